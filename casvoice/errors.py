@@ -1,0 +1,56 @@
+"""Exceptions raised by casvoice.
+
+Every error names the offending quantity and, where possible, the fix. The CLI maps
+:class:`CasvoiceError` (and subclasses) to exit status 2.
+"""
+
+from __future__ import annotations
+
+
+class CasvoiceError(Exception):
+    """Base class of all casvoice errors (user-facing, exit status 2 in the CLI)."""
+
+
+class ParameterError(CasvoiceError, ValueError):
+    """A model parameter is unknown or non-physical (names the parameter and its bounds)."""
+
+
+class GeometryError(CasvoiceError, ValueError):
+    """A vocal-tract geometry is invalid (names the quantity and the arc length where it fails)."""
+
+
+class DataFileError(CasvoiceError, ValueError):
+    """A data file cannot be read or parsed (names the file and line)."""
+
+
+class StepSizeError(CasvoiceError):
+    """The time step violates the switching-threshold condition of the thesis scheme (spec §4).
+
+    Attributes
+    ----------
+    dt : float
+        The step used (s).
+    suggested_dt : float
+        A step that would satisfy the condition for the observed closing speed (s).
+    """
+
+    def __init__(self, message: str, dt: float, suggested_dt: float):
+        super().__init__(message)
+        self.dt = dt
+        self.suggested_dt = suggested_dt
+
+
+class DivergenceError(CasvoiceError):
+    """A simulation produced NaN/inf or left the physical state space."""
+
+    def __init__(self, message: str, time: float | None = None):
+        super().__init__(message)
+        self.time = time
+
+
+class NoRealSolutionError(CasvoiceError):
+    """An inverse problem (e.g. stiffness for target frequencies) has no real solution."""
+
+
+class MissingExtraError(CasvoiceError, ImportError):
+    """An optional dependency (extra) is needed, e.g. ``pip install casvoice[vtl]``."""

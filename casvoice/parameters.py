@@ -1,0 +1,187 @@
+"""Model parameters as data: SI units throughout, names are the spec's symbols (spec §8).
+
+``GlottisParameters`` holds everything the glottis + flow model needs. The flow's lumped
+constants (``A_o``, ``A_m``, ``C_iner``, ``C_VT``) are the thesis' published values by
+default; a coupled model overwrites them from its tract geometry. Parameters are packed
+into a vector (:meth:`GlottisParameters.vector`) that enters the compiled CasADi functions
+as an *input*, so one compiled object serves every parameter set.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import numpy as np
+
+from .errors import ParameterError
+
+
+def _f(default: float, doc: str, lo: float | None = None, hi: float | None = None, strict=True):
+    """A float field with its documentation (units) and physical bounds in the metadata."""
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "strict": strict})
+
+
+@dataclass(frozen=True)
+class GlottisParameters:
+    """Parameters of the two-mass-per-fold glottis and its flow (spec §1–3, §8).
+
+    Fold ``j = 1`` is the lower fold, ``j = 2`` the upper; index ``i = 1`` is the narrow
+    (outlet, x = L) end, ``i = 2`` the wide (inlet, x = 0) end, ``i = 3`` the midpoint mass.
+    """
+
+    rho: float = _f(1.2, "air density (kg/m^3)", 0.0)
+    c: float = _f(343.0, "speed of sound (m/s)", 0.0)
+    mu: float = _f(18.7e-6, "dynamic viscosity of air (Pa s)", 0.0)
+    rho_h: float = _f(1020.0, "fold tissue density (kg/m^3)", 0.0)
+    L: float = _f(6.8e-3, "fold thickness along the flow (m)", 0.0)
+    h: float = _f(18e-3, "channel width (m)", 0.0)
+    H0: float = _f(11.2e-3, "channel height at the wide end x = 0, at rest (m)", 0.0)
+    g: float = _f(0.4e-3, "glottal gap at the narrow end x = L, at rest (m)", 0.0, strict=False)
+    l: float = _f(0.35 * 6.8e-3, "spring offset from the fold midpoint (m); springs at L/2 ± l", 0.0, strict=False)
+    m11: float = _f(1.686e-4, "lower fold, narrow-end mass (kg)", 0.0)
+    m12: float = _f(0.595e-4, "lower fold, wide-end mass (kg)", 0.0)
+    m13: float = _f(2.531e-4, "lower fold, midpoint mass (kg)", 0.0, strict=False)
+    m21: float = _f(1.686e-4, "upper fold, narrow-end mass (kg)", 0.0)
+    m22: float = _f(0.595e-4, "upper fold, wide-end mass (kg)", 0.0)
+    m23: float = _f(2.531e-4, "upper fold, midpoint mass (kg)", 0.0, strict=False)
+    k11: float = _f(124.0, "lower fold spring at L/2 + l (N/m)", 0.0)
+    k12: float = _f(69.0, "lower fold spring at L/2 - l (N/m)", 0.0)
+    k21: float = _f(124.0, "upper fold spring at L/2 + l (N/m)", 0.0)
+    k22: float = _f(69.0, "upper fold spring at L/2 - l (N/m)", 0.0)
+    b11: float = _f(0.1, "lower fold damper, narrow end (N s/m)", 0.0, strict=False)
+    b12: float = _f(0.1, "lower fold damper, wide end (N s/m)", 0.0, strict=False)
+    b21: float = _f(0.1, "upper fold damper, narrow end (N s/m)", 0.0, strict=False)
+    b22: float = _f(0.1, "upper fold damper, wide end (N s/m)", 0.0, strict=False)
+    k_H: float = _f(730.0, "Hertz contact stiffness (N/m^1.5)", 0.0, strict=False)
+    p_sub: float = _f(800.0, "subglottal pressure above ambient (Pa)", 0.0, strict=False)
+    L2: float = _f(0.8e-3, "glottal viscous-loss length in C_g (m), (2.10)", 0.0, strict=False)
+    eps: float = _f(2.5e-5, "flow/force switching threshold on the opening dW1 (m)", 0.0)
+    A_o: float = _f(
+        8.22e-11 * 18e-3 / (12 * 18.7e-6 * 0.8e-3),
+        "vocal-tract inlet area A(0) (m^2); lumped default from C_g = 8.22e-11 N s",
+        0.0,
+    )
+    A_m: float = _f(3e-4, "mouth area A(L_VT) (m^2)", 0.0)
+    C_iner: float = _f(3.30e3, "inertance rho * int ds/A (kg/m^4), (2.11)", 0.0)
+    C_VT: float = _f(0.0, "vocal-tract viscous loss coefficient (kg/(m^2 s)), (2.8)", 0.0, strict=False)
+
+    # ---- derived quantities -------------------------------------------------------
+    @property
+    def H1(self) -> float:
+        """Supraglottal channel height A_o/h (m), (2.13)."""
+        return self.A_o / self.h
+
+    @property
+    def C_g(self) -> float:
+        """Glottal loss coefficient 12 μ A_o L2/h (N s), (2.10)."""
+        return 12 * self.mu * self.A_o * self.L2 / self.h
+
+    # ---- packing ------------------------------------------------------------------
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Field names in vector order."""
+        return tuple(f.name for f in fields(cls))
+
+    def vector(self) -> np.ndarray:
+        """All parameters as a float vector in :meth:`names` order (the compiled functions' input)."""
+        return np.array([getattr(self, n) for n in self.names()], dtype=float)
+
+    def with_(self, **changes) -> GlottisParameters:
+        """A copy with some fields changed (validated)."""
+        unknown = set(changes) - set(self.names())
+        if unknown:
+            raise ParameterError(
+                f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(self.names())}"
+            )
+        return replace(self, **{k: float(v) for k, v in changes.items()}).validated()
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["H1"] = self.H1
+        d["C_g"] = self.C_g
+        return d
+
+    @classmethod
+    def doc(cls, name: str) -> str:
+        for f in fields(cls):
+            if f.name == name:
+                return f.metadata["doc"]
+        raise ParameterError(f"unknown parameter {name!r}")
+
+    def validated(self) -> GlottisParameters:
+        """Return self, or raise :class:`ParameterError` naming the non-physical quantity."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(f"parameter {f.name} = {v!r} is not a finite number ({f.metadata['doc']})")
+            lo, strict = f.metadata["lo"], f.metadata["strict"]
+            if lo is not None and (v <= lo if strict else v < lo):
+                rel = ">" if strict else ">="
+                raise ParameterError(
+                    f"parameter {f.name} = {v:g} is non-physical: it must be {rel} {lo:g} ({f.metadata['doc']})"
+                )
+        if self.l >= self.L / 2:
+            raise ParameterError(
+                f"spring offset l = {self.l:g} m must be below L/2 = {self.L / 2:g} m "
+                "(the springs sit at L/2 ± l on the fold)"
+            )
+        if self.H1 >= self.H0:
+            raise ParameterError(
+                f"supraglottal height H1 = A_o/h = {self.H1:g} m must be below H0 = {self.H0:g} m "
+                "(the glottal channel narrows towards the tract); reduce A_o or raise H0"
+            )
+        if self.eps >= self.H0:
+            raise ParameterError(f"threshold eps = {self.eps:g} m must be far below H0 = {self.H0:g} m")
+        return self
+
+
+# Initial state of spec §8 (closed glottis), in the package's state order:
+# (w11, w12, w21, w22, dw11, dw12, dw21, dw22, v_o)   [m, m/s, m/s]
+STATE_NAMES = ("w11", "w12", "w21", "w22", "dw11", "dw12", "dw21", "dw22", "v_o")
+THESIS_INITIAL_STATE = np.array(
+    [3.4388213e-4, -1.3732215e-4, -3.4388213e-4, 1.3732215e-4,
+     0.0792975, -0.0334912, -0.0792975, 0.0334912, 0.0]
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named starting point: parameters, initial state and a description."""
+
+    name: str
+    description: str
+    parameters: GlottisParameters
+    initial_state: np.ndarray = field(default_factory=lambda: THESIS_INITIAL_STATE.copy())
+
+
+def _presets() -> dict[str, Preset]:
+    base = GlottisParameters()
+    return {
+        "glottis": Preset(
+            "glottis",
+            "Symmetric glottis alone (spec §8 reference set, lumped flow constants, b = 0.1 N s/m, no tract)",
+            base,
+        ),
+        "glottis-asym": Preset(
+            "glottis-asym",
+            "Asymmetric glottis alone: m21 = 1.2 m11, all else as 'glottis' (thesis Fig. 2.6)",
+            base.with_(m21=1.2 * base.m11),
+        ),
+        "glottis-stiff": Preset(
+            "glottis-stiff",
+            "Stiffer glottis of the second straight-tube set (k1 = 682, k2 = 379.5 N/m, g = 0.2 mm, p_sub = 1800 Pa)",
+            base.with_(k11=682.0, k21=682.0, k12=379.5, k22=379.5, g=0.2e-3, p_sub=1800.0),
+        ),
+    }
+
+
+PRESETS: dict[str, Preset] = _presets()
+
+
+def get_preset(name: str) -> Preset:
+    """Look up a preset by name, with the list of names in the error."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ParameterError(f"unknown preset {name!r}; available: {', '.join(PRESETS)}") from None
