@@ -26,8 +26,8 @@ x = sp.symbols("x", real=True)
 dW1, dW2, L, h, rho, v, H1, p_c, H0 = sp.symbols("dW1 dW2 L h rho v_o H1 p_c H0", positive=True)
 d = sp.symbols("d", real=True)
 
-PHI_SERIES_RADIUS = 0.05
-PHI_SERIES_TERMS = 14  # remainder ≤ r^14/16 ≈ 4e-20 at r = 0.05 (relative to |φ| ≈ 1/2)
+PHI_SERIES_RADIUS = 0.02
+PHI_SERIES_TERMS = 10  # remainder ≤ r^10/12 ≈ 9e-19 at r = 0.02 (relative to |φ| ≈ 1/2)
 
 
 def pressure_drop():
@@ -114,8 +114,8 @@ def derive() -> list[Generated]:
         Generated(
             "phi_series",
             (d,),
-            phi_series(d),
-            f"Taylor series of φ at 0 with {PHI_SERIES_TERMS} terms; use for |d| < PHI_SERIES_RADIUS.",
+            sp.horner(phi_series(d), wrt=d),
+            f"Taylor series of φ at 0 with {PHI_SERIES_TERMS} terms (Horner form); use for |d| < PHI_SERIES_RADIUS.",
         ),
         Generated(
             "bernoulli_coefficient",

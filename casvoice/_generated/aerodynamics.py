@@ -5,13 +5,13 @@ this file matches its derivation numerically and by source hash.
 """
 
 SOURCE = "derivations/aerodynamics.py"
-SOURCE_SHA256 = "125f2d2017ce9ff17919cdc81165e6b116fee5a21a1795f1d598862776e540e0"
+SOURCE_SHA256 = "aafa8d5d29fef596b5247c8ba15bc2234988edbf4c74f55a0f61f731a28b79e0"
 SYMPY_VERSION = "1.14.0"
 
 from casvoice._backend import pick  # noqa: E402
 
-PHI_SERIES_RADIUS = 0.05
-PHI_SERIES_TERMS = 14
+PHI_SERIES_RADIUS = 0.02
+PHI_SERIES_TERMS = 10
 
 
 def phi_closed(d, B=None):
@@ -21,10 +21,10 @@ def phi_closed(d, B=None):
     return (-d + B.log1p(d))/d**2
 
 def phi_series(d, B=None):
-    """Taylor series of φ at 0 with 14 terms; use for |d| < PHI_SERIES_RADIUS."""
+    """Taylor series of φ at 0 with 10 terms (Horner form); use for |d| < PHI_SERIES_RADIUS."""
     if B is None:
         B = pick(d)
-    return d**13/15 - d**12/14 + d**11/13 - d**10/12 + d**9/11 - d**8/10 + d**7/9 - d**6/8 + d**5/7 - d**4/6 + d**3/5 - d**2/4 + d/3 + (-1/2)
+    return d*(d*(d*(d*(d*(d*(d*(d*(d/11 + (-1/10)) + (1/9)) + (-1/8)) + (1/7)) + (-1/6)) + (1/5)) + (-1/4)) + (1/3)) + (-1/2)
 
 def bernoulli_coefficient(rho, v_o, h, L, H1, B=None):
     """c = ρ v_o² h L H1²/2 (N m²) of (2.19)–(2.21)."""

@@ -1,0 +1,104 @@
+"""Turn a one-step SX function into a fast chunked simulator, compiled to C once and cached.
+
+``chunked(step, n_inner, n_outer)`` iterates the step with nested ``mapaccum`` (never one
+graph node per step, so build and compile times stay small). ``compile_function`` writes C
+with CasADi's code generator, compiles it with the system C compiler (``cc``/``gcc``,
+``-O3``) into a shared library named by the SHA-256 of the C source, and loads it with
+``casadi.external``. A second run with the same model structure loads the cached library
+without recompiling. Without a C compiler (or with ``CASVOICE_NO_COMPILE=1``) the
+interpreted CasADi function is returned, with a warning.
+
+Cache folder: ``$CASVOICE_CACHE`` or ``~/.cache/casvoice``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+
+# -fno-math-errno lets sqrt inline; no -ffast-math: NaN must survive to be detected.
+CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
+
+
+def cache_dir() -> Path:
+    d = Path(os.environ.get("CASVOICE_CACHE", Path.home() / ".cache" / "casvoice"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def c_compiler() -> str | None:
+    """The C compiler to use, or None (``$CC``, then cc, gcc, clang)."""
+    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cand and shutil.which(cand):
+            return shutil.which(cand)
+    return None
+
+
+def chunked(step: ca.Function, n_inner: int, n_outer: int, name: str) -> ca.Function:
+    """``F(z0, p) -> (z_end, Y)`` running ``n_inner * n_outer`` steps of ``step(z, p) -> (z, y)``.
+
+    ``p`` is one column, broadcast to every step (``mapaccum`` would otherwise take one
+    column per step, see NOTES-casadi.md). ``Y`` has one column per step.
+    """
+    nz, np_ = step.size1_in(0), step.size1_in(1)
+
+    def accumulate(f: ca.Function, n: int, fname: str) -> ca.Function:
+        acc = f.mapaccum(f"{fname}_acc", n)
+        z = ca.MX.sym("z", nz)
+        p = ca.MX.sym("p", np_)
+        Z, Y = acc(z, ca.repmat(p, 1, n))
+        return ca.Function(fname, [z, p], [Z[:, -1], Y], ["z0", "p"], ["z", "y"])
+
+    inner = accumulate(step, n_inner, f"{name}_inner")
+    return accumulate(inner, n_outer, name)
+
+
+def compile_function(fun: ca.Function, *, compile: bool | None = None) -> tuple[ca.Function, bool]:
+    """Compile ``fun`` to a cached shared library; returns ``(function, compiled?)``."""
+    if compile is None:
+        compile = os.environ.get("CASVOICE_NO_COMPILE", "") not in ("1", "true", "yes")
+    if not compile:
+        return fun, False
+    cc = c_compiler()
+    if cc is None:
+        warnings.warn(
+            "no C compiler found (set $CC or install gcc): running the interpreted CasADi "
+            "function, about 4x slower",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return fun, False
+    name = fun.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        cgen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cgen.add(fun)
+        src_path = Path(cgen.generate(tmp + os.sep))
+        source = src_path.read_bytes()
+        digest = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:20]
+        lib = cache_dir() / f"{name}_{digest}.so"
+        if not lib.exists():
+            tmp_lib = Path(tmp) / lib.name
+            cmd = [cc, *CFLAGS, str(src_path), "-o", str(tmp_lib), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                warnings.warn(
+                    f"C compilation failed ({' '.join(cmd)}): {res.stderr[:500]}; "
+                    "running the interpreted CasADi function",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                return fun, False
+            # Atomic publish, so concurrent processes (sweeps) never load a half-written file.
+            fd, part = tempfile.mkstemp(dir=cache_dir(), suffix=".part")
+            os.close(fd)
+            shutil.copyfile(tmp_lib, part)
+            os.replace(part, lib)
+    return ca.external(name, str(lib)), True

@@ -1,0 +1,131 @@
+"""A plain-NumPy implementation of the thesis scheme (spec §4): the test oracle.
+
+Written independently of the CasADi graph: the forces come straight from the printed
+formulas (2.19)–(2.21) (no series, fine away from ΔW1 = ΔW2), the mass matrices from
+(2.5) as printed, the loop is plain Python. Slow (~100 µs a step) and kept that way: it
+is the flat reference model every compiled engine is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..parameters import THESIS_INITIAL_STATE, GlottisParameters
+
+
+def _matrices(p: GlottisParameters, j: int):
+    m1, m2, m3 = (getattr(p, f"m{j}{i}") for i in (1, 2, 3))
+    k1, k2 = getattr(p, f"k{j}1"), getattr(p, f"k{j}2")
+    a = (p.L / 2 + p.l) / p.L
+    b = (p.L / 2 - p.l) / p.L
+    M = np.array([[m1 + m3 / 4, m3 / 4], [m3 / 4, m2 + m3 / 4]])
+    K = np.array([[a * a * k1 + b * b * k2, a * b * (k1 + k2)], [a * b * (k1 + k2), b * b * k1 + a * a * k2]])
+    B = np.diag([getattr(p, f"b{j}1"), getattr(p, f"b{j}2")])
+    return np.linalg.inv(M), K, B
+
+
+def force(p: GlottisParameters, x8, v: float, mode_open: bool, p_c: float = 0.0):
+    """(F1, F2) (N) by (2.19)–(2.21) in the open mode, Hertz contact + p_c part when closed."""
+    dW1 = p.g - x8[0] + x8[2]
+    dW2 = p.H0 - x8[1] + x8[3]
+    H1 = p.A_o / p.h
+    cp = H1 * (p.H0 - H1) * p.h / (4 * p.L)
+    if mode_open:
+        c = p.rho * v * v * p.h * p.L * H1 * H1 / 2
+        lg = math.log(dW2 / dW1)
+        F1 = c * (-1 / (dW1 * (dW2 - dW1)) + lg / (dW1 - dW2) ** 2) - cp * p_c
+        F2 = c * (1 / (dW2 * (dW2 - dW1)) - lg / (dW1 - dW2) ** 2) + cp * p_c
+        return F1, F2
+    fH = p.k_H * (-dW1) ** 1.5 if dW1 < 0 else 0.0
+    return fH - cp * p_c, cp * p_c
+
+
+def simulate_reference(
+    p: GlottisParameters,
+    duration: float,
+    dt: float = 2e-5,
+    x0=None,
+    flow_cutoff: str = "eps",
+):
+    """Run the thesis algorithm; returns ``(t, x, mode)`` with the initial point first."""
+    ops = [_matrices(p, 1), _matrices(p, 2)]
+    x = np.array(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
+    t = 0.0
+    mode_open = (p.g - x[0] + x[2]) > p.eps
+    prev = None  # (t_prev, x_prev)
+    ts, xs, modes = [t], [x.copy()], [float(mode_open)]
+    C_g = 12 * p.mu * p.A_o * p.L2 / p.h
+
+    def rhs(x8, v):
+        F = np.array(force(p, x8, v, mode_open))
+        out = np.empty(8)
+        for j, sign in ((0, -1.0), (1, 1.0)):
+            Minv, K, B = ops[j]
+            W, dW = x8[2 * j : 2 * j + 2], x8[4 + 2 * j : 6 + 2 * j]
+            out[2 * j : 2 * j + 2] = dW
+            out[4 + 2 * j : 6 + 2 * j] = Minv @ (-B @ dW - K @ W + sign * F)
+        return out
+
+    def guard(x8):
+        return p.g - x8[0] + x8[2] - p.eps
+
+    while t < duration - 1e-12 * duration:
+        x8, v = x[:8], x[8]
+        k1 = rhs(x8, v)
+        k2 = rhs(x8 + 0.5 * dt * k1, v)
+        k3 = rhs(x8 + 0.5 * dt * k2, v)
+        k4 = rhs(x8 + dt * k3, v)
+        x8n = x8 + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        g0, g1 = guard(x8), guard(x8n)
+        switched = (g1 <= 0) if mode_open else (g1 > 0)
+        hstep = dt
+        if switched:
+            tau, w = _switch(prev, t, x, g0, g1, dt, guard)
+            x8n = w[0] * (prev[1][:8] if prev is not None else 0) + w[1] * x8 + w[2] * x8n
+            hstep = tau
+        new_open = (not mode_open) if switched else mode_open
+        dW1n = p.g - x8n[0] + x8n[2]
+        dW1f = max(dW1n, 1e-3 * p.eps)
+        v_semi = (v + hstep / (p.C_iner * p.A_o) * (p.p_sub - 0.5 * p.rho * (p.A_o / p.A_m) ** 2 * v * v)) / (
+            1 + hstep * (C_g / dW1f**3 + p.C_VT) / (p.C_iner * p.A_o)
+        )
+        flowing = (mode_open and new_open) if flow_cutoff == "eps" else dW1n > 0
+        vn = v_semi if flowing else 0.0
+        prev = (t, x.copy())
+        x = np.concatenate([x8n, [vn]])
+        t = t + hstep
+        mode_open = new_open
+        ts.append(t)
+        xs.append(x.copy())
+        modes.append(float(mode_open))
+    ts, xs, modes = np.array(ts), np.array(xs), np.array(modes)
+    keep = ts <= duration * (1 + 1e-12)  # same end rule as casvoice.engines.run.simulate
+    return ts[keep], xs[keep], modes[keep]
+
+
+def _switch(prev, t, x, g0, g1, dt, guard):
+    """Switch time in (0, dt] by the quadratic through k−1, k, k+1 (time relative to t_k)."""
+    if prev is None:
+        tau = dt * g0 / (g0 - g1)
+        return tau, (0.0, 1 - tau / dt, tau / dt)
+    tp = prev[0] - t
+    gp = guard(prev[1][:8])
+    # Quadratic a τ² + b τ + c through (tp, gp), (0, g0), (dt, g1).
+    s1 = (g1 - g0) / dt
+    s0 = (g0 - gp) / (-tp)
+    a = (s1 - s0) / (dt - tp)
+    b = s1 - a * dt
+    c = g0
+    if abs(a) * dt > 1e-12 * abs(b):
+        disc = max(b * b - 4 * a * c, 0.0)
+        q = -0.5 * (b + math.copysign(math.sqrt(disc), b) if b != 0 else math.sqrt(disc))
+        roots = [r for r in (q / a, c / q if q != 0 else math.inf) if 0 < r <= dt]
+        tau = min(roots) if roots else dt * g0 / (g0 - g1)
+    else:
+        tau = dt * g0 / (g0 - g1)
+    w_p = tau * (tau - dt) / (tp * (tp - dt))
+    w_0 = (tau - tp) * (tau - dt) / (tp * dt)
+    w_1 = (tau - tp) * tau / ((dt - tp) * dt)
+    return tau, (w_p, w_0, w_1)

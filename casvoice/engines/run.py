@@ -1,0 +1,283 @@
+"""``simulate()``: run the glottis with a chosen engine, compiled and chunked.
+
+The engines (:mod:`.thesis`, :mod:`.accurate`) define one step as SX expressions of the
+carried state ``z`` and the input vector ``p = (parameters, Δt)``; this module freezes it into
+a ``casadi.Function``, iterates it in chunks of steps, compiles it once per model structure
+(cached on disk), and checks each chunk for divergence and for the thesis scheme's step
+condition before continuing, so a bad run stops early with a specific error.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .. import glottis as G
+from ..errors import DivergenceError, ParameterError, StepSizeError
+from ..parameters import STATE_NAMES, THESIS_INITIAL_STATE, GlottisParameters, Preset
+from ..progress import Progress
+from . import accurate, thesis
+from .compile import chunked, compile_function
+
+SCHEMES = ("thesis", "accurate")
+# Steps per compiled call = UNROLL * N_INNER * N_OUTER. UNROLL steps are fused into one SX
+# function (fewer per-iteration copies in mapaccum: 0.51 → 0.44 µs/step for the thesis scheme).
+UNROLL, N_INNER, N_OUTER = 4, 250, 5
+
+# Physical bounds beyond which a run is declared diverged (m).
+MAX_INTERPENETRATION = 2e-3
+
+
+@dataclass
+class Simulation:
+    """Result of a glottis simulation (SI units).
+
+    ``t`` (s) has the initial time first; ``x`` (m, m/s) the states in
+    :data:`casvoice.parameters.STATE_NAMES` order; ``mode`` 1 open / 0 closed;
+    ``switch_times`` (s) and ``switch_to_open`` (bool) the located mode switches.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    mode: np.ndarray
+    switch_times: np.ndarray
+    switch_to_open: np.ndarray
+    params: GlottisParameters
+    dt: float
+    scheme: str
+    wall_s: float
+    compiled: bool
+    flow_cutoff: str = "eps"
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return len(self.t) - 1
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def state(self, name: str) -> np.ndarray:
+        return self.x[:, STATE_NAMES.index(name)]
+
+    @property
+    def dW1(self) -> np.ndarray:
+        """Opening at the narrow end ΔW1 (m)."""
+        p = self.params
+        return p.g - self.x[:, 0] + self.x[:, 2]
+
+    @property
+    def dW2(self) -> np.ndarray:
+        """Opening at the wide end ΔW2 (m)."""
+        p = self.params
+        return p.H0 - self.x[:, 1] + self.x[:, 3]
+
+    @property
+    def glottal_area(self) -> np.ndarray:
+        """A_g = h ΔW1 where ΔW1 > 0, else 0 (m²), spec §7."""
+        return self.params.h * np.maximum(self.dW1, 0.0)
+
+    @property
+    def flow(self) -> np.ndarray:
+        """Glottal volume flow A_o v_o (m³/s)."""
+        return self.params.A_o * self.x[:, 8]
+
+
+_FUNCTION_CACHE: dict = {}
+
+
+def step_function(scheme: str, flow_cutoff: str = "eps") -> ca.Function:
+    """The frozen one-step function ``step(z, p) -> (z_next, y)`` of an engine."""
+    key = ("step", scheme, flow_cutoff)
+    if key not in _FUNCTION_CACHE:
+        npar = len(GlottisParameters.names())
+        p = ca.SX.sym("p", npar + 1)
+        P = G.unpack(p[:npar])
+        dt = p[npar]
+        if scheme == "thesis":
+            z, z_next, y = thesis.build_step(P, dt, flow_cutoff=flow_cutoff)
+        elif scheme == "accurate":
+            if flow_cutoff != "eps":
+                raise ParameterError(
+                    "flow_cutoff='zero' (the reference code's convention) is implemented in the "
+                    "thesis scheme only; use scheme='thesis' or flow_cutoff='eps'"
+                )
+            z, z_next, y = accurate.build_step(P, dt)
+        else:
+            raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+        # cse: the RK stages rebuild identical subexpressions (M, K, coefficients); CSE halves
+        # the instruction count.
+        _FUNCTION_CACHE[key] = ca.Function(
+            f"glottis_{scheme}_{flow_cutoff}_step", [z, p], [z_next, y], {"cse": True}
+        )
+    return _FUNCTION_CACHE[key]
+
+
+def multi_step_function(scheme: str, flow_cutoff: str = "eps", unroll: int = UNROLL) -> ca.Function:
+    """``unroll`` steps fused into one SX function; ``y`` stacks the steps' outputs."""
+    key = ("multi", scheme, flow_cutoff, unroll)
+    if key not in _FUNCTION_CACHE:
+        step = step_function(scheme, flow_cutoff)
+        z, p = step.sx_in()
+        zz, ys = z, []
+        for _ in range(unroll):
+            zz, y = step.call([zz, p])
+            ys.append(y)
+        _FUNCTION_CACHE[key] = ca.Function(
+            f"{step.name()}{unroll}", [z, p], [zz, ca.vertcat(*ys)], {"cse": True}
+        )
+    return _FUNCTION_CACHE[key]
+
+
+def chunk_function(scheme: str, flow_cutoff: str = "eps", compile: bool | None = None,
+                   n_inner: int = N_INNER, n_outer: int = N_OUTER, unroll: int = UNROLL):
+    """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs ``unroll * n_inner * n_outer`` steps.
+
+    ``Y`` has ``unroll * ny`` rows per column; :func:`unstack` turns it into one column a step.
+    """
+    key = ("chunk", scheme, flow_cutoff, compile, n_inner, n_outer, unroll)
+    if key not in _FUNCTION_CACHE:
+        step = multi_step_function(scheme, flow_cutoff, unroll)
+        F = chunked(step, n_inner, n_outer, f"{step.name()}_{n_inner}x{n_outer}")
+        _FUNCTION_CACHE[key] = compile_function(F, compile=compile)
+    return _FUNCTION_CACHE[key]
+
+
+def unstack(Y: np.ndarray, ny: int) -> np.ndarray:
+    """(unroll·ny, n) → (ny, unroll·n), steps in time order."""
+    return np.asarray(Y).reshape(ny, -1, order="F")
+
+
+def _initial_mode(x0, params: GlottisParameters) -> float:
+    """Mode from the *initial state* (the reference code wrongly used the rest position)."""
+    dW1 = params.g - x0[0] + x0[2]
+    return G.OPEN if dW1 > params.eps else G.CLOSED
+
+
+def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: bool):
+    t = Y[0]
+    bad = ~np.all(np.isfinite(Y), axis=0)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise DivergenceError(
+            f"the run diverged (NaN/inf in the state) at t = {t[k - 1] if k else t[0]:.6g} s; "
+            "check the parameters (e.g. p_sub, stiffnesses, masses) or reduce dt",
+            time=float(t[k - 1] if k else t[0]),
+        )
+    dW1 = params.g - Y[1] + Y[3]
+    dW2 = params.H0 - Y[2] + Y[4]
+    phys = (dW1 < -MAX_INTERPENETRATION) | (dW2 <= 0)
+    if phys.any():
+        k = int(np.argmax(phys))
+        raise DivergenceError(
+            f"the folds left the physical range at t = {t[k]:.6g} s (dW1 = {dW1[k]:.3g} m, "
+            f"dW2 = {dW2[k]:.3g} m; interpenetration beyond {MAX_INTERPENETRATION:g} m or a "
+            "closed inlet): raise k_H or the stiffnesses, or lower p_sub",
+            time=float(t[k]),
+        )
+    if scheme == "thesis" and strict:
+        change = np.abs(Y[11])
+        k = int(np.argmax(change))
+        if change[k] >= params.eps:
+            suggested = 0.5 * dt * params.eps / change[k]
+            raise StepSizeError(
+                f"step condition of the thesis scheme violated at t = {t[k]:.6g} s: the opening "
+                f"dW1 changed by {change[k]:.3g} m in one step of dt = {dt:g} s, more than the "
+                f"switching threshold eps = {params.eps:g} m. Use dt <= {suggested:.2g} s, or the "
+                "'accurate' scheme, which locates switches inside a step",
+                dt=dt,
+                suggested_dt=suggested,
+            )
+
+
+def simulate(
+    model: GlottisParameters | Preset | str = "glottis",
+    duration: float = 0.5,
+    dt: float = 2e-5,
+    scheme: str = "thesis",
+    x0=None,
+    *,
+    flow_cutoff: str = "eps",
+    compile: bool | None = None,
+    strict: bool = True,
+    progress: bool | None = None,
+) -> Simulation:
+    """Simulate the glottis alone (lumped flow constants) from ``x0``.
+
+    Parameters
+    ----------
+    model : GlottisParameters, Preset or preset name
+    duration : simulated time (s)
+    dt : time step (s); the thesis scheme needs ΔW1 to change by less than ε per step
+    scheme : ``"thesis"`` (spec §4) or ``"accurate"`` (switch located inside the step)
+    x0 : initial 9-state (m, m/s); default the spec §8 closed-glottis state
+    flow_cutoff : ``"eps"`` (flow zero while ΔW1 ≤ ε) or ``"zero"`` (reference code: while ΔW1 ≤ 0)
+    compile : force (True) or forbid (False) C compilation; default: compile when possible
+    strict : raise :class:`StepSizeError` when the thesis step condition is violated
+    progress : show a progress bar (default: on a terminal, for runs longer than 2 s)
+    """
+    from ..parameters import get_preset
+
+    if isinstance(model, str):
+        model = get_preset(model)
+    if isinstance(model, Preset):
+        params = model.parameters
+        x0 = model.initial_state if x0 is None else x0
+    else:
+        params = model
+    params = params.validated()
+    x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
+    if x0.shape != (G.N_STATE,):
+        raise ParameterError(f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ParameterError(f"time step dt = {dt!r} s must be positive")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ParameterError(f"duration = {duration!r} s must be positive")
+    if scheme not in SCHEMES:
+        raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+
+    t_start = time.perf_counter()
+    F, compiled = chunk_function(scheme, flow_cutoff, compile)
+    mode0 = _initial_mode(x0, params)
+    eng = thesis if scheme == "thesis" else accurate
+    z = eng.initial_z(x0, 0.0, mode0)
+    p = np.concatenate([params.vector(), [dt]])
+
+    blocks = []
+    t_now = 0.0
+    with Progress(duration, f"simulate[{scheme}]", enabled=progress) as bar:
+        while t_now < duration - 1e-12 * duration:
+            z_dm, Y_dm = F(z, p)
+            z = np.asarray(z_dm).ravel()
+            Y = unstack(Y_dm, len(eng.Y_NAMES))
+            _check_chunk(Y, params, dt, scheme, strict)
+            blocks.append(Y)
+            t_now = float(Y[0, -1])
+            bar.update(t_now, f"t = {t_now:.3f} s")
+    Y = np.concatenate(blocks, axis=1)
+    keep = Y[0] <= duration * (1 + 1e-12)
+    Y = Y[:, keep]
+    wall = time.perf_counter() - t_start
+
+    t = np.concatenate([[0.0], Y[0]])
+    x = np.vstack([x0[None, :], Y[1:10].T])
+    mode = np.concatenate([[mode0], Y[10]])
+    sw = Y[12] >= 0
+    return Simulation(
+        t=t,
+        x=x,
+        mode=mode,
+        switch_times=Y[12][sw],
+        switch_to_open=Y[10][sw] > 0.5,
+        params=params,
+        dt=dt,
+        scheme=scheme,
+        wall_s=wall,
+        compiled=compiled,
+        flow_cutoff=flow_cutoff,
+    )

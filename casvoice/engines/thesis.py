@@ -1,0 +1,124 @@
+"""The thesis' reference time stepping (spec §4), as one CasADi SX step.
+
+Per step of length Δt:
+
+1. classical RK4 for the 8 mechanical states with the mode *and* the flow v_o frozen
+   (the open-mode force is used even on the wrong side of ε inside the step);
+2. if the guard ΔW1 − ε changed sign against the mode, fit quadratics through the last
+   three points k−1, k, k+1 (in time relative to t_k, which keeps the fit well
+   conditioned), take the root in (t_k, t_k+1] as the switching time, replace point k+1 by
+   the interpolated state there (a shortened step) and switch the mode;
+3. advance the flow (2.12) by the semi-implicit Euler step over the step actually taken,
+   using ΔW1 at the step's end; the flow is zero in the closed mode (``flow_cutoff="eps"``)
+   or, as in the reference MATLAB code, only where ΔW1 ≤ 0 (``flow_cutoff="zero"``).
+
+The carried state ``z`` is ``(x[9], x_prev[9], t, t_prev, mode, have_prev)``; the first step
+has no point k−1 and interpolates linearly.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .. import glottis as G
+
+NZ = 2 * G.N_STATE + 4
+Y_NAMES = ("t", "w11", "w12", "w21", "w22", "dw11", "dw12", "dw21", "dw22", "v_o", "mode", "ddW1", "t_switch")
+
+
+def rk4(f, x, h):
+    """One classical RK4 step of ẋ = f(x)."""
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _safe(den, tiny=1e-300):
+    """A denominator that is never exactly zero (keeps unused if_else branches NaN-free)."""
+    return ca.if_else(ca.fabs(den) > tiny, den, tiny)
+
+
+def switch_time_quadratic(tau_p, g_p, g0, g1, dt, have_prev):
+    """Root in (0, dt] of the quadratic through (tau_p, g_p), (0, g0), (dt, g1); tau_p < 0.
+
+    Falls back to the secant root when there is no previous point or the quadratic term is
+    negligible. Returns (tau, weights (w_p, w_0, w_1) of the Lagrange interpolant at tau).
+    """
+    tau_lin = dt * g0 / _safe(g0 - g1)
+    s1 = (g1 - g0) / dt
+    s0 = (g0 - g_p) / _safe(-tau_p)
+    a = (s1 - s0) / _safe(dt - tau_p)
+    b = s1 - a * dt
+    c = g0
+    disc = ca.fmax(b * b - 4 * a * c, 0)
+    q = -0.5 * (b + ca.if_else(b >= 0, 1, -1) * ca.sqrt(disc))
+    r1 = q / _safe(a)
+    r2 = c / _safe(q)
+    in1 = ca.logic_and(r1 > 0, r1 <= dt)
+    in2 = ca.logic_and(r2 > 0, r2 <= dt)
+    tau_q = ca.if_else(in2, ca.if_else(in1, ca.fmin(r1, r2), r2), ca.if_else(in1, r1, tau_lin))
+    quad_ok = ca.logic_and(have_prev > 0.5, ca.fabs(a) * dt > 1e-12 * ca.fabs(b))
+    tau = ca.if_else(quad_ok, tau_q, tau_lin)
+    # Lagrange weights at tau on nodes (tau_p, 0, dt); linear weights without k−1.
+    tp = ca.if_else(have_prev > 0.5, tau_p, -dt)
+    wq_p = tau * (tau - dt) / (tp * (tp - dt))
+    wq_0 = (tau - tp) * (tau - dt) / (tp * dt)
+    wq_1 = (tau - tp) * tau / ((dt - tp) * dt)
+    w_p = ca.if_else(have_prev > 0.5, wq_p, 0)
+    w_0 = ca.if_else(have_prev > 0.5, wq_0, 1 - tau / dt)
+    w_1 = ca.if_else(have_prev > 0.5, wq_1, tau / dt)
+    return tau, (w_p, w_0, w_1)
+
+
+def build_step(P, dt, p_c=0.0, flow_cutoff: str = "eps"):
+    """SX expressions of one thesis step; returns ``(z_sym, z_next, y)``.
+
+    ``P`` is the parameter namespace of :func:`casvoice.glottis.unpack`, ``dt`` the step (s),
+    ``p_c`` the supraglottal pressure (Pa) held over the step.
+    """
+    if flow_cutoff not in ("eps", "zero"):
+        raise ValueError(f"flow_cutoff must be 'eps' or 'zero', got {flow_cutoff!r}")
+    n = G.N_STATE
+    z = ca.SX.sym("z", NZ)
+    x, xp = z[:n], z[n : 2 * n]
+    t, tprev, mode, have_prev = z[2 * n], z[2 * n + 1], z[2 * n + 2], z[2 * n + 3]
+    v = x[8]
+
+    def f(x8):
+        xx = ca.vertcat(x8, v)
+        return G.mechanics_rhs(xx, G.load_force(xx, mode, p_c, P), P)
+
+    x8_new = rk4(f, x[:8], dt)
+    g_old = G.guard(x, P)
+    g_new = G.guard(ca.vertcat(x8_new, v), P)
+    g_p = G.guard(xp, P)
+    switched = ca.if_else(mode > 0.5, g_new <= 0, g_new > 0)
+    tau, (w_p, w_0, w_1) = switch_time_quadratic(tprev - t, g_p, g_old, g_new, dt, have_prev)
+    x8_sw = w_p * xp[:8] + w_0 * x[:8] + w_1 * x8_new
+    hstep = ca.if_else(switched, tau, dt)
+    x8_next = ca.if_else(switched, x8_sw, x8_new)
+    mode_next = ca.if_else(switched, 1 - mode, mode)
+
+    dW1_next = G.openings(x8_next, P)[0]
+    v_semi = G.flow_semi_implicit(v, dW1_next, hstep, P)
+    if flow_cutoff == "eps":
+        flowing = ca.logic_and(mode > 0.5, mode_next > 0.5)
+    else:
+        flowing = dW1_next > 0
+    v_next = ca.if_else(flowing, v_semi, 0)
+
+    x_next = ca.vertcat(x8_next, v_next)
+    t_next = t + hstep
+    z_next = ca.vertcat(x_next, x, t_next, t, mode_next, 1)
+    ddW1 = G.openings(x8_new, P)[0] - G.openings(x, P)[0]
+    y = ca.vertcat(t_next, x_next, mode_next, ddW1, ca.if_else(switched, t_next, -1))
+    return z, z_next, y
+
+
+def initial_z(x0, t0: float, mode0: float):
+    """Carried state at the start: no previous point yet."""
+    import numpy as np
+
+    return np.concatenate([x0, x0, [t0, t0, mode0, 0.0]])
