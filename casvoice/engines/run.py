@@ -26,7 +26,7 @@ from .compile import chunked, compile_function
 SCHEMES = ("thesis", "accurate")
 # Steps per compiled call = UNROLL * N_INNER * N_OUTER. UNROLL steps are fused into one SX
 # function (fewer per-iteration copies in mapaccum: 0.51 → 0.44 µs/step for the thesis scheme).
-UNROLL, N_INNER, N_OUTER = 4, 250, 5
+UNROLL, N_INNER, N_OUTER = 4, 250, 2
 
 # Physical bounds beyond which a run is declared diverged (m).
 MAX_INTERPENETRATION = 2e-3
@@ -148,6 +148,43 @@ def chunk_function(scheme: str, flow_cutoff: str = "eps", compile: bool | None =
     return _FUNCTION_CACHE[key]
 
 
+class ChunkRunner:
+    """Calls ``F(z, p) -> (z, Y)`` repeatedly through CasADi's zero-copy buffer interface.
+
+    Converting DM outputs to NumPy costs twice the simulation itself; instead each call
+    writes its ``Y`` straight into the next column block of one preallocated Fortran-order
+    array (grown by doubling if a run needs more chunks than estimated).
+    """
+
+    def __init__(self, F: ca.Function, z0, p, n_chunks: int):
+        self.z = np.array(z0, dtype=float)
+        self.p = np.array(p, dtype=float)
+        self.z_out = np.zeros(F.size1_out(0))
+        self.rows, self.cols = F.size_out(1)
+        self.out = np.empty((self.rows, self.cols * max(n_chunks, 1)), order="F")
+        self.used = 0
+        self._buf, self._eval = F.buffer()
+        self._buf.set_arg(0, memoryview(self.z))
+        self._buf.set_arg(1, memoryview(self.p))
+        self._buf.set_res(0, memoryview(self.z_out))
+
+    def run(self) -> np.ndarray:
+        """Advance one chunk; returns a view of its (stacked) outputs."""
+        if self.used + self.cols > self.out.shape[1]:
+            grown = np.empty((self.rows, 2 * self.out.shape[1]), order="F")
+            grown[:, : self.used] = self.out[:, : self.used]
+            self.out = grown
+        block = self.out[:, self.used : self.used + self.cols]
+        self._buf.set_res(1, memoryview(block.reshape(-1, order="F")))
+        self._eval()
+        self.z[:] = self.z_out
+        self.used += self.cols
+        return block
+
+    def result(self) -> np.ndarray:
+        return self.out[:, : self.used]
+
+
 def unstack(Y: np.ndarray, ny: int) -> np.ndarray:
     """(unroll·ny, n) → (ny, unroll·n), steps in time order."""
     return np.asarray(Y).reshape(ny, -1, order="F")
@@ -161,13 +198,14 @@ def _initial_mode(x0, params: GlottisParameters) -> float:
 
 def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: bool):
     t = Y[0]
-    bad = ~np.all(np.isfinite(Y), axis=0)
-    if bad.any():
+    if not np.isfinite(Y).all():
+        bad = ~np.all(np.isfinite(Y), axis=0)
         k = int(np.argmax(bad))
+        t_bad = float(t[k - 1] if k else t[0])
         raise DivergenceError(
-            f"the run diverged (NaN/inf in the state) at t = {t[k - 1] if k else t[0]:.6g} s; "
-            "check the parameters (e.g. p_sub, stiffnesses, masses) or reduce dt",
-            time=float(t[k - 1] if k else t[0]),
+            f"the run diverged (NaN/inf in the state) at t = {t_bad:.6g} s; check the "
+            "parameters (e.g. p_sub, stiffnesses, masses) or reduce dt",
+            time=t_bad,
         )
     dW1 = params.g - Y[1] + Y[3]
     dW2 = params.H0 - Y[2] + Y[4]
@@ -248,24 +286,25 @@ def simulate(
     z = eng.initial_z(x0, 0.0, mode0)
     p = np.concatenate([params.vector(), [dt]])
 
-    blocks = []
     t_now = 0.0
+    steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // len(eng.Y_NAMES))
+    chunk = ChunkRunner(F, z, p, math.ceil(duration / dt / steps_per_chunk) + 1)
+    ny = len(eng.Y_NAMES)
     with Progress(duration, f"simulate[{scheme}]", enabled=progress) as bar:
         while t_now < duration - 1e-12 * duration:
-            z_dm, Y_dm = F(z, p)
-            z = np.asarray(z_dm).ravel()
-            Y = unstack(Y_dm, len(eng.Y_NAMES))
+            Y = unstack(chunk.run(), ny)
             _check_chunk(Y, params, dt, scheme, strict)
-            blocks.append(Y)
             t_now = float(Y[0, -1])
             bar.update(t_now, f"t = {t_now:.3f} s")
-    Y = np.concatenate(blocks, axis=1)
-    keep = Y[0] <= duration * (1 + 1e-12)
-    Y = Y[:, keep]
+    Y = unstack(chunk.result(), ny)
+    n = int(np.searchsorted(Y[0], duration * (1 + 1e-12), side="right"))
+    Y = Y[:, :n]
     wall = time.perf_counter() - t_start
 
     t = np.concatenate([[0.0], Y[0]])
-    x = np.vstack([x0[None, :], Y[1:10].T])
+    x = np.empty((n + 1, G.N_STATE))
+    x[0] = x0
+    x[1:] = Y[1:10].T
     mode = np.concatenate([[mode0], Y[10]])
     sw = Y[12] >= 0
     return Simulation(
