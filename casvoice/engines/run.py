@@ -207,17 +207,6 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
             "parameters (e.g. p_sub, stiffnesses, masses) or reduce dt",
             time=t_bad,
         )
-    dW1 = params.g - Y[1] + Y[3]
-    dW2 = params.H0 - Y[2] + Y[4]
-    phys = (dW1 < -MAX_INTERPENETRATION) | (dW2 <= 0)
-    if phys.any():
-        k = int(np.argmax(phys))
-        raise DivergenceError(
-            f"the folds left the physical range at t = {t[k]:.6g} s (dW1 = {dW1[k]:.3g} m, "
-            f"dW2 = {dW2[k]:.3g} m; interpenetration beyond {MAX_INTERPENETRATION:g} m or a "
-            "closed inlet): raise k_H or the stiffnesses, or lower p_sub",
-            time=float(t[k]),
-        )
     if scheme == "thesis" and strict:
         change = np.abs(Y[11])
         k = int(np.argmax(change))
@@ -231,6 +220,17 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
                 dt=dt,
                 suggested_dt=suggested,
             )
+    dW1 = params.g - Y[1] + Y[3]
+    dW2 = params.H0 - Y[2] + Y[4]
+    phys = (dW1 < -MAX_INTERPENETRATION) | (dW2 <= 0)
+    if phys.any():
+        k = int(np.argmax(phys))
+        raise DivergenceError(
+            f"the folds left the physical range at t = {t[k]:.6g} s (dW1 = {dW1[k]:.3g} m, "
+            f"dW2 = {dW2[k]:.3g} m; interpenetration beyond {MAX_INTERPENETRATION:g} m or a "
+            "closed inlet): raise k_H or the stiffnesses, or lower p_sub",
+            time=float(t[k]),
+        )
 
 
 def simulate(
