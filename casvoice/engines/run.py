@@ -196,7 +196,9 @@ def _initial_mode(x0, params: GlottisParameters) -> float:
     return G.OPEN if dW1 > params.eps else G.CLOSED
 
 
-def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: bool):
+def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: bool, t_end: float):
+    # Only the steps up to t_end count: the last chunk runs past the requested duration.
+    Y = Y[:, : max(int(np.searchsorted(Y[0], t_end * (1 + 1e-12), side="right")), 1)]
     t = Y[0]
     if not np.isfinite(Y).all():
         bad = ~np.all(np.isfinite(Y), axis=0)
@@ -293,7 +295,7 @@ def simulate(
     with Progress(duration, f"simulate[{scheme}]", enabled=progress) as bar:
         while t_now < duration - 1e-12 * duration:
             Y = unstack(chunk.run(), ny)
-            _check_chunk(Y, params, dt, scheme, strict)
+            _check_chunk(Y, params, dt, scheme, strict, duration)
             t_now = float(Y[0, -1])
             bar.update(t_now, f"t = {t_now:.3f} s")
     Y = unstack(chunk.result(), ny)
