@@ -65,7 +65,10 @@ def bench_glottis(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
             else:
                 label = f"{scheme}, {'compiled C' if compiled else 'interpreted CasADi'}"
             best = min(
-                (simulate(preset, duration=d, dt=dt, scheme=scheme, compile=compiled) for _ in range(repeats)),
+                (
+                    simulate(preset, duration=d, dt=dt, scheme=scheme, compile=compiled)
+                    for _ in range(repeats)
+                ),
                 key=lambda s: s.wall_s,
             )
             rows.append(_row(label, best.steps, best.wall_s, best.duration))

@@ -39,7 +39,12 @@ def fold_matrices(P, j: int):
     m = [getattr(P, f"m{j}{i}") for i in (1, 2, 3)]
     M = ca.vertcat(*[ca.horzcat(*row) for row in mech.mass_matrix(*m, B=B)])
     K = ca.vertcat(
-        *[ca.horzcat(*row) for row in mech.stiffness_matrix(getattr(P, f"k{j}1"), getattr(P, f"k{j}2"), P.L, P.l, B=B)]
+        *[
+            ca.horzcat(*row)
+            for row in mech.stiffness_matrix(
+                getattr(P, f"k{j}1"), getattr(P, f"k{j}2"), P.L, P.l, B=B
+            )
+        ]
     )
     Bd = ca.diag(ca.vertcat(getattr(P, f"b{j}1"), getattr(P, f"b{j}2")))
     return M, K, Bd

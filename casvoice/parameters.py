@@ -38,7 +38,12 @@ class GlottisParameters:
     h: float = _f(18e-3, "channel width (m)", 0.0)
     H0: float = _f(11.2e-3, "channel height at the wide end x = 0, at rest (m)", 0.0)
     g: float = _f(0.4e-3, "glottal gap at the narrow end x = L, at rest (m)", 0.0, strict=False)
-    l: float = _f(0.35 * 6.8e-3, "spring offset from the fold midpoint (m); springs at L/2 ± l", 0.0, strict=False)
+    l: float = _f(
+        0.35 * 6.8e-3,
+        "spring offset from the fold midpoint (m); springs at L/2 ± l",
+        0.0,
+        strict=False,
+    )
     m11: float = _f(1.686e-4, "lower fold, narrow-end mass (kg)", 0.0)
     m12: float = _f(0.595e-4, "lower fold, wide-end mass (kg)", 0.0)
     m13: float = _f(2.531e-4, "lower fold, midpoint mass (kg)", 0.0, strict=False)
@@ -64,7 +69,9 @@ class GlottisParameters:
     )
     A_m: float = _f(3e-4, "mouth area A(L_VT) (m^2)", 0.0)
     C_iner: float = _f(3.30e3, "inertance rho * int ds/A (kg/m^4), (2.11)", 0.0)
-    C_VT: float = _f(0.0, "vocal-tract viscous loss coefficient (kg/(m^2 s)), (2.8)", 0.0, strict=False)
+    C_VT: float = _f(
+        0.0, "vocal-tract viscous loss coefficient (kg/(m^2 s)), (2.8)", 0.0, strict=False
+    )
 
     # ---- derived quantities -------------------------------------------------------
     @property
@@ -114,7 +121,9 @@ class GlottisParameters:
         for f in fields(self):
             v = getattr(self, f.name)
             if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ParameterError(f"parameter {f.name} = {v!r} is not a finite number ({f.metadata['doc']})")
+                raise ParameterError(
+                    f"parameter {f.name} = {v!r} is not a finite number ({f.metadata['doc']})"
+                )
             lo, strict = f.metadata["lo"], f.metadata["strict"]
             if lo is not None and (v <= lo if strict else v < lo):
                 rel = ">" if strict else ">="
@@ -132,7 +141,9 @@ class GlottisParameters:
                 "(the glottal channel narrows towards the tract); reduce A_o or raise H0"
             )
         if self.eps >= self.H0:
-            raise ParameterError(f"threshold eps = {self.eps:g} m must be far below H0 = {self.H0:g} m")
+            raise ParameterError(
+                f"threshold eps = {self.eps:g} m must be far below H0 = {self.H0:g} m"
+            )
         return self
 
 

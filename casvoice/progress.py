@@ -13,7 +13,9 @@ class Progress:
     has taken more than ``delay`` seconds.
     """
 
-    def __init__(self, total: float, label: str = "", enabled: bool | None = None, delay: float = 2.0):
+    def __init__(
+        self, total: float, label: str = "", enabled: bool | None = None, delay: float = 2.0
+    ):
         self.total = max(float(total), 1e-300)
         self.label = label
         self.enabled = sys.stderr.isatty() if enabled is None else enabled

@@ -21,8 +21,10 @@ def main(argv=None) -> int:
         mod = importlib.import_module(f"derivations.{name}")
         mod.check()
         path = write(name, Path(mod.__file__), mod.derive(), getattr(mod, "CONSTANTS", {}))
-        print(f"{name}: checks passed, wrote {path.relative_to(Path.cwd()) if path.is_relative_to(Path.cwd()) else path}"
-              f" ({time.perf_counter() - t0:.1f} s)")
+        print(
+            f"{name}: checks passed, wrote {path.relative_to(Path.cwd()) if path.is_relative_to(Path.cwd()) else path}"
+            f" ({time.perf_counter() - t0:.1f} s)"
+        )
         if hasattr(mod, "report"):
             print("  " + mod.report().replace("\n", "\n  "))
     return 0

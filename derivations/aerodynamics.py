@@ -77,9 +77,17 @@ def check():
     total_i, FA1_i, FA2_i = integrated_forces()
     total_s, FA1_s, FA2_s, c, cp = spec_forces()
     pts = [
-        {dW1: sp.Rational(p1), dW2: sp.Rational(p2), L: sp.Rational(3, 2), h: sp.Rational(7, 5),
-         rho: sp.Rational(6, 5), v: sp.Rational(9, 4), H1: sp.Rational(1, 3), H0: sp.Rational(5, 2),
-         p_c: sp.Rational(pc)}
+        {
+            dW1: sp.Rational(p1),
+            dW2: sp.Rational(p2),
+            L: sp.Rational(3, 2),
+            h: sp.Rational(7, 5),
+            rho: sp.Rational(6, 5),
+            v: sp.Rational(9, 4),
+            H1: sp.Rational(1, 3),
+            H0: sp.Rational(5, 2),
+            p_c: sp.Rational(pc),
+        }
         for p1, p2, pc in [("1/5", "3", "0"), ("2", "1/7", "5/3"), ("3/4", "4/5", "-2")]
     ]
     # (2.19) exactly; (2.20)/(2.21) equal the integrated moment balance.

@@ -21,9 +21,9 @@ m_tot, T_mom, I_mom = sp.symbols("m_tot T_mom I_mom", positive=True)
 x = sp.symbols("x", real=True)
 
 # Fold depth profile a(x) (m), spec §1: the printed parabola.
-PROFILE = -sp.Rational(159861, 1000) * (x - sp.Rational(5812, 1000) * sp.Rational(1, 1000)) ** 2 + sp.Rational(
-    54, 10
-) * sp.Rational(1, 1000)
+PROFILE = -sp.Rational(159861, 1000) * (
+    x - sp.Rational(5812, 1000) * sp.Rational(1, 1000)
+) ** 2 + sp.Rational(54, 10) * sp.Rational(1, 1000)
 
 
 def lagrangian_matrices():
@@ -36,7 +36,10 @@ def lagrangian_matrices():
         + sp.Rational(1, 2) * m2 * w2.diff(t) ** 2
         + sp.Rational(1, 2) * m3 * ((w1.diff(t) + w2.diff(t)) / 2) ** 2
     )
-    V = sp.Rational(1, 2) * k1 * (a * w1 + b * w2) ** 2 + sp.Rational(1, 2) * k2 * (b * w1 + a * w2) ** 2
+    V = (
+        sp.Rational(1, 2) * k1 * (a * w1 + b * w2) ** 2
+        + sp.Rational(1, 2) * k2 * (b * w1 + a * w2) ** 2
+    )
     Lag = T - V
     q = [w1, w2]
     eqs = [sp.expand(Lag.diff(qi.diff(t)).diff(t) - Lag.diff(qi)) for qi in q]

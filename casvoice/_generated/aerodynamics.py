@@ -5,7 +5,7 @@ this file matches its derivation numerically and by source hash.
 """
 
 SOURCE = "derivations/aerodynamics.py"
-SOURCE_SHA256 = "aafa8d5d29fef596b5247c8ba15bc2234988edbf4c74f55a0f61f731a28b79e0"
+SOURCE_SHA256 = "7756f8c040e5f68013b3f3bf380b28f4296b946ac10c86f68bb7e2a05baf9155"
 SYMPY_VERSION = "1.14.0"
 
 from casvoice._backend import pick  # noqa: E402

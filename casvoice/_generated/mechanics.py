@@ -5,7 +5,7 @@ this file matches its derivation numerically and by source hash.
 """
 
 SOURCE = "derivations/mechanics.py"
-SOURCE_SHA256 = "95d3c56c9f70f352afc0db9e89fe8774b443fb347e51052032f8ce64afa6f652"
+SOURCE_SHA256 = "bba927a62a859d3c4b916b9703192085a1b2536848bcb4d73068badaafde6ec0"
 SYMPY_VERSION = "1.14.0"
 
 from casvoice._backend import pick  # noqa: E402

@@ -65,7 +65,7 @@ def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
     start = t[0] + (0.5 * (t[-1] - t[0]) if skip is None else skip)
     opens = sim.switch_times[sim.switch_to_open & (sim.switch_times >= start)]
     closes = sim.switch_times[~sim.switch_to_open & (sim.switch_times >= start)]
-    win = (t >= start)
+    win = t >= start
     max_area = float(np.max(sim.glottal_area[win]) * 1e6) if win.any() else math.nan
     nan = math.nan
     if len(opens) < 2:

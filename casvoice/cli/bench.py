@@ -7,7 +7,9 @@ from ._common import emit
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="per-step cost (µs) and real-time factor of each engine")
-    p.add_argument("--quick", action="store_true", help="short runs (a smoke test, noisier numbers)")
+    p.add_argument(
+        "--quick", action="store_true", help="short runs (a smoke test, noisier numbers)"
+    )
     p.add_argument("--dt", type=float, default=2e-5, help="time step (s) [2e-5]")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_bench)

@@ -23,13 +23,29 @@ def register(sub) -> None:
         description="Simulate a preset (glottis alone: lumped flow constants, no tract).",
     )
     p.add_argument("--preset", default="glottis", help=f"one of: {', '.join(PRESETS)}")
-    p.add_argument("--set", action="append", metavar="PARAM=VALUE", help="override a parameter (SI units); repeatable")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="PARAM=VALUE",
+        help="override a parameter (SI units); repeatable",
+    )
     p.add_argument("--duration", type=float, default=0.5, help="simulated time (s) [0.5]")
-    p.add_argument("--scheme", choices=SCHEMES, default="thesis", help="time-stepping engine [thesis]")
+    p.add_argument(
+        "--scheme", choices=SCHEMES, default="thesis", help="time-stepping engine [thesis]"
+    )
     p.add_argument("--dt", type=float, default=2e-5, help="time step (s) [2e-5]")
-    p.add_argument("--skip", type=float, default=None, help="transient discarded before metrics (s) [half the run]")
-    p.add_argument("--flow-cutoff", choices=("eps", "zero"), default="eps",
-                   help="flow stops where dW1 <= eps (spec) or dW1 <= 0 (reference code) [eps]")
+    p.add_argument(
+        "--skip",
+        type=float,
+        default=None,
+        help="transient discarded before metrics (s) [half the run]",
+    )
+    p.add_argument(
+        "--flow-cutoff",
+        choices=("eps", "zero"),
+        default="eps",
+        help="flow stops where dW1 <= eps (spec) or dW1 <= 0 (reference code) [eps]",
+    )
     p.add_argument("--no-compile", action="store_true", help="run the interpreted CasADi function")
     p.add_argument("--out", type=Path, help="write the trajectory to FILE.npz")
     p.add_argument("--plot", type=Path, help="write a summary figure to FILE.png")
@@ -150,11 +166,20 @@ def _presets(args) -> int:
     docs = {f.name: f.metadata["doc"] for f in fields(GlottisParameters)}
     docs["H1"] = "derived: supraglottal height A_o/h (m)"
     docs["C_g"] = "derived: glottal loss coefficient 12 mu A_o L2/h (N s)"
-    lines = [f"{pr.name}: {pr.description}"] + [f"  {k:7s} = {v:<12.6g} {docs[k]}" for k, v in vals.items()]
-    lines.append("  initial state: " + ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, pr.initial_state)))
+    lines = [f"{pr.name}: {pr.description}"] + [
+        f"  {k:7s} = {v:<12.6g} {docs[k]}" for k, v in vals.items()
+    ]
+    lines.append(
+        "  initial state: "
+        + ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, pr.initial_state))
+    )
     emit(
-        {"name": pr.name, "description": pr.description, "parameters": vals,
-         "initial_state": dict(zip(STATE_NAMES, pr.initial_state.tolist()))},
+        {
+            "name": pr.name,
+            "description": pr.description,
+            "parameters": vals,
+            "initial_state": dict(zip(STATE_NAMES, pr.initial_state.tolist())),
+        },
         args.json,
         "\n".join(lines),
     )

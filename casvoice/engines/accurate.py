@@ -24,7 +24,21 @@ from .. import glottis as G
 from .thesis import _safe
 
 NZ = G.N_STATE + 2
-Y_NAMES = ("t", "w11", "w12", "w21", "w22", "dw11", "dw12", "dw21", "dw22", "v_o", "mode", "ddW1", "t_switch")
+Y_NAMES = (
+    "t",
+    "w11",
+    "w12",
+    "w21",
+    "w22",
+    "dw11",
+    "dw12",
+    "dw21",
+    "dw22",
+    "v_o",
+    "mode",
+    "ddW1",
+    "t_switch",
+)
 
 # ARS(4,4,3) tableaux (explicit AE, implicit AI; both stiffly accurate, same c).
 AE = np.array(

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import casadi as ca
 
-
 # -fno-math-errno lets sqrt inline; no -ffast-math: NaN must survive to be detected.
 CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
 

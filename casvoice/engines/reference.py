@@ -21,7 +21,9 @@ def _matrices(p: GlottisParameters, j: int):
     a = (p.L / 2 + p.l) / p.L
     b = (p.L / 2 - p.l) / p.L
     M = np.array([[m1 + m3 / 4, m3 / 4], [m3 / 4, m2 + m3 / 4]])
-    K = np.array([[a * a * k1 + b * b * k2, a * b * (k1 + k2)], [a * b * (k1 + k2), b * b * k1 + a * a * k2]])
+    K = np.array(
+        [[a * a * k1 + b * b * k2, a * b * (k1 + k2)], [a * b * (k1 + k2), b * b * k1 + a * a * k2]]
+    )
     B = np.diag([getattr(p, f"b{j}1"), getattr(p, f"b{j}2")])
     return np.linalg.inv(M), K, B
 
@@ -88,9 +90,9 @@ def simulate_reference(
         new_open = (not mode_open) if switched else mode_open
         dW1n = p.g - x8n[0] + x8n[2]
         dW1f = max(dW1n, 1e-3 * p.eps)
-        v_semi = (v + hstep / (p.C_iner * p.A_o) * (p.p_sub - 0.5 * p.rho * (p.A_o / p.A_m) ** 2 * v * v)) / (
-            1 + hstep * (C_g / dW1f**3 + p.C_VT) / (p.C_iner * p.A_o)
-        )
+        v_semi = (
+            v + hstep / (p.C_iner * p.A_o) * (p.p_sub - 0.5 * p.rho * (p.A_o / p.A_m) ** 2 * v * v)
+        ) / (1 + hstep * (C_g / dW1f**3 + p.C_VT) / (p.C_iner * p.A_o))
         flowing = (mode_open and new_open) if flow_cutoff == "eps" else dW1n > 0
         vn = v_semi if flowing else 0.0
         prev = (t, x.copy())

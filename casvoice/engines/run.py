@@ -134,8 +134,14 @@ def multi_step_function(scheme: str, flow_cutoff: str = "eps", unroll: int = UNR
     return _FUNCTION_CACHE[key]
 
 
-def chunk_function(scheme: str, flow_cutoff: str = "eps", compile: bool | None = None,
-                   n_inner: int = N_INNER, n_outer: int = N_OUTER, unroll: int = UNROLL):
+def chunk_function(
+    scheme: str,
+    flow_cutoff: str = "eps",
+    compile: bool | None = None,
+    n_inner: int = N_INNER,
+    n_outer: int = N_OUTER,
+    unroll: int = UNROLL,
+):
     """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs ``unroll * n_inner * n_outer`` steps.
 
     ``Y`` has ``unroll * ny`` rows per column; :func:`unstack` turns it into one column a step.
@@ -273,7 +279,9 @@ def simulate(
     params = params.validated()
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
     if x0.shape != (G.N_STATE,):
-        raise ParameterError(f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}")
+        raise ParameterError(
+            f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}"
+        )
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"time step dt = {dt!r} s must be positive")
     if not (math.isfinite(duration) and duration > 0):

@@ -23,7 +23,21 @@ import casadi as ca
 from .. import glottis as G
 
 NZ = 2 * G.N_STATE + 4
-Y_NAMES = ("t", "w11", "w12", "w21", "w22", "dw11", "dw12", "dw21", "dw22", "v_o", "mode", "ddW1", "t_switch")
+Y_NAMES = (
+    "t",
+    "w11",
+    "w12",
+    "w21",
+    "w22",
+    "dw11",
+    "dw12",
+    "dw21",
+    "dw22",
+    "v_o",
+    "mode",
+    "ddW1",
+    "t_switch",
+)
 
 
 def rk4(f, x, h):

@@ -1,0 +1,42 @@
+"""casvoice: a symbolic-numeric CasADi toolkit for physical models of voice production.
+
+The public API, re-exported here; each object lives in the module its name suggests.
+"""
+
+from . import errors, plots
+from .analysis.metrics import PulseMetrics, pulse_metrics
+from .analysis.mode_plots import plot_fold_modes
+from .analysis.modes import fold_modes
+from .engines import SCHEMES, Simulation, simulate
+from .engines.reference import simulate_reference
+from .inverse import invert_stiffness
+from .parameters import (
+    PRESETS,
+    STATE_NAMES,
+    THESIS_INITIAL_STATE,
+    GlottisParameters,
+    Preset,
+    get_preset,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PRESETS",
+    "SCHEMES",
+    "STATE_NAMES",
+    "THESIS_INITIAL_STATE",
+    "GlottisParameters",
+    "Preset",
+    "PulseMetrics",
+    "Simulation",
+    "errors",
+    "fold_modes",
+    "get_preset",
+    "invert_stiffness",
+    "plot_fold_modes",
+    "plots",
+    "pulse_metrics",
+    "simulate",
+    "simulate_reference",
+]

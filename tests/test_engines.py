@@ -1,0 +1,66 @@
+"""Engines against the NumPy oracle and against each other; compiled vs interpreted."""
+
+import numpy as np
+import pytest
+
+from casvoice.analysis.metrics import pulse_metrics
+from casvoice.engines import simulate
+from casvoice.engines.reference import simulate_reference
+from casvoice.parameters import get_preset
+
+
+@pytest.mark.parametrize("preset", ["glottis", "glottis-asym"])
+def test_thesis_engine_matches_numpy_oracle(preset):
+    """Same algorithm, independent implementations: agreement to rounding over 0.5 s."""
+    pr = get_preset(preset)
+    sim = simulate(pr, duration=0.5, scheme="thesis")
+    t, x, mode = simulate_reference(pr.parameters, 0.5, 2e-5, pr.initial_state)
+    assert sim.t.shape == t.shape
+    np.testing.assert_array_equal(sim.mode, mode)
+    np.testing.assert_allclose(sim.t, t, rtol=0, atol=1e-15)
+    scale = np.max(np.abs(x), axis=0)
+    assert np.max(np.abs(sim.x - x) / scale) < 1e-11
+    assert len(sim.switch_times) > 100  # the run really self-oscillates and switches
+
+
+def test_reference_code_flow_cutoff_matches_oracle():
+    pr = get_preset("glottis")
+    sim = simulate(pr, duration=0.2, flow_cutoff="zero")
+    t, x, _ = simulate_reference(pr.parameters, 0.2, 2e-5, pr.initial_state, flow_cutoff="zero")
+    np.testing.assert_allclose(sim.x, x, rtol=0, atol=1e-11 * np.max(np.abs(x)))
+
+
+@pytest.mark.parametrize("scheme", ["thesis", "accurate"])
+def test_compiled_equals_interpreted(scheme):
+    a = simulate("glottis", duration=0.05, scheme=scheme, compile=True)
+    b = simulate("glottis", duration=0.05, scheme=scheme, compile=False)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * np.max(np.abs(b.x)))
+
+
+def test_accurate_and_thesis_agree_on_the_oscillation():
+    """Different schemes, same physics: F0 and open quotient within 1 %."""
+    ma = pulse_metrics(simulate("glottis", duration=0.4, scheme="accurate"))
+    mt = pulse_metrics(simulate("glottis", duration=0.4, scheme="thesis", dt=5e-6))
+    assert ma.periods > 10
+    assert abs(ma.f0_hz - mt.f0_hz) / ma.f0_hz < 0.01
+    assert abs(ma.open_quotient - mt.open_quotient) < 0.01
+
+
+def test_initial_mode_from_state_not_rest():
+    """The spec's initial state is closed (ΔW1 < 0) although the rest position is open."""
+    sim = simulate("glottis", duration=0.001)
+    assert sim.mode[0] == 0.0 and sim.dW1[0] < 0
+
+
+def test_flow_stops_when_closed_and_is_nonnegative():
+    sim = simulate("glottis", duration=0.1, scheme="accurate")
+    assert np.all(sim.x[sim.mode == 0, 8] == 0.0)
+    assert np.all(sim.x[:, 8] >= 0)
+
+
+def test_asymmetry_breaks_fold_mirror_symmetry():
+    """Symmetric folds move as mirror images (w21 = −w11); m21 = 1.2 m11 breaks that."""
+    s = simulate("glottis", duration=0.1)
+    np.testing.assert_allclose(s.state("w21"), -s.state("w11"), atol=1e-15)
+    a = simulate("glottis-asym", duration=0.1)
+    assert np.max(np.abs(a.state("w21") + a.state("w11"))) > 1e-5
