@@ -21,24 +21,9 @@ import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from .thesis import _safe
+from .thesis import Y_NAMES, _safe  # noqa: F401  (Y_NAMES: same output layout)
 
 NZ = G.N_STATE + 2
-Y_NAMES = (
-    "t",
-    "w11",
-    "w12",
-    "w21",
-    "w22",
-    "dw11",
-    "dw12",
-    "dw21",
-    "dw22",
-    "v_o",
-    "mode",
-    "ddW1",
-    "t_switch",
-)
 
 # ARS(4,4,3) tableaux (explicit AE, implicit AI; both stiffly accurate, same c).
 AE = np.array(

@@ -21,23 +21,10 @@ from __future__ import annotations
 import casadi as ca
 
 from .. import glottis as G
+from ..parameters import STATE_NAMES
 
 NZ = 2 * G.N_STATE + 4
-Y_NAMES = (
-    "t",
-    "w11",
-    "w12",
-    "w21",
-    "w22",
-    "dw11",
-    "dw12",
-    "dw21",
-    "dw22",
-    "v_o",
-    "mode",
-    "ddW1",
-    "t_switch",
-)
+Y_NAMES = ("t", *STATE_NAMES, "mode", "ddW1", "t_switch")  # per-step outputs of every engine
 
 
 def rk4(f, x, h):
