@@ -113,8 +113,13 @@ def _fmt(v, spec):
 
 
 def _atomic_path(path: Path) -> tuple[int, str]:
+    """A temporary file beside ``path`` with the permissions a plain ``open`` would give."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    return tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".part")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".part")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    return fd, tmp
 
 
 def _save_npz(path: Path, sim) -> None:
