@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -52,7 +52,6 @@ class Simulation:
     wall_s: float
     compiled: bool
     flow_cutoff: str = "eps"
-    meta: dict = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
