@@ -3,7 +3,7 @@
 The public API, re-exported here; each object lives in the module its name suggests.
 """
 
-from . import errors, plots
+from . import errors, plots, tract
 from .analysis.metrics import PulseMetrics, pulse_metrics
 from .analysis.mode_plots import plot_fold_modes
 from .analysis.modes import fold_modes
@@ -39,4 +39,5 @@ __all__ = [
     "pulse_metrics",
     "simulate",
     "simulate_reference",
+    "tract",
 ]

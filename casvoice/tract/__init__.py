@@ -1,0 +1,48 @@
+"""The vocal tract (spec §5): geometry, Webster FEM with curvature, resonances, plots.
+
+Pipeline: :mod:`.geometry` (TractGeometry + constructors; CSV in :mod:`.tables`, imaging
+slices in :mod:`.slices`, VocalTractLab in :mod:`.vtl`) → :mod:`.fem` (assembly (3.18),
+Crank–Nicolson (3.19)) → :mod:`.resonances` (formants, pressure modes) → :mod:`.plots`.
+"""
+
+from .fem import (
+    CNStepper,
+    TractArrays,
+    TractSystem,
+    assemble,
+    casadi_assembly,
+    casadi_cn_step,
+    cn_step,
+    energy,
+    ldl_factor,
+    ldl_solve,
+    outputs,
+    simulate,
+    step_work,
+    tract_system,
+)
+from .geometry import (
+    THESIS_INERTANCE,
+    THESIS_INLET_AREA,
+    NodalGeometry,
+    TractGeometry,
+    expansion,
+    from_centerline,
+    load,
+    oe,
+    three_point_curvature,
+    uniform,
+)
+from .resonances import Resonances, formants, quarter_wave, resonances
+from .slices import SliceResult, from_slices, process_slices
+from .tables import read_csv, write_csv
+from .vtl import from_vocaltractlab
+
+__all__ = [
+    "CNStepper", "NodalGeometry", "Resonances", "SliceResult", "THESIS_INERTANCE",
+    "THESIS_INLET_AREA", "TractArrays", "TractGeometry", "TractSystem", "assemble",
+    "casadi_assembly", "casadi_cn_step", "cn_step", "energy", "expansion", "formants",
+    "from_centerline", "from_slices", "from_vocaltractlab", "ldl_factor", "ldl_solve", "load",
+    "oe", "outputs", "process_slices", "quarter_wave", "read_csv", "resonances", "simulate",
+    "step_work", "three_point_curvature", "tract_system", "uniform", "write_csv",
+]
