@@ -49,6 +49,10 @@ class _Printer(StrPrinter):
     def _print_Float(self, expr):
         return repr(float(expr))
 
+    def _print_Pi(self, expr):
+        # A literal, so generated modules need no `pi` name of their own.
+        return repr(float(sp.pi))
+
 
 def _print(expr, printer) -> str:
     if isinstance(expr, (list, tuple)):

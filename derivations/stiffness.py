@@ -44,7 +44,6 @@ Run ``python -m derivations stiffness`` to check these results and regenerate
 from __future__ import annotations
 
 import functools
-import math
 
 import sympy as sp
 
@@ -61,8 +60,7 @@ q, ratio = sp.symbols("q ratio", positive=True)  # l/L, f2/f1 (dimensionless)
 lam = sp.symbols("lam", positive=True)  # λ = ω² (1/s²)
 delta = sp.symbols("delta", positive=True)  # stands for √D in the proofs
 
-# The generated module defines ``pi`` (StrPrinter prints sp.pi as ``pi``).
-CONSTANTS: dict = {"pi": math.pi}
+CONSTANTS: dict = {}
 
 
 def _require(ok, what: str) -> None:
