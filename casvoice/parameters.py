@@ -135,11 +135,6 @@ class GlottisParameters:
                 f"spring offset l = {self.l:g} m must be below L/2 = {self.L / 2:g} m "
                 "(the springs sit at L/2 ± l on the fold)"
             )
-        if self.H1 >= self.H0:
-            raise ParameterError(
-                f"supraglottal height H1 = A_o/h = {self.H1:g} m must be below H0 = {self.H0:g} m "
-                "(the glottal channel narrows towards the tract); reduce A_o or raise H0"
-            )
         if self.eps >= self.H0:
             raise ParameterError(
                 f"threshold eps = {self.eps:g} m must be far below H0 = {self.H0:g} m"

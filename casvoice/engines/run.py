@@ -154,23 +154,24 @@ def chunk_function(
 
 
 class ChunkRunner:
-    """Calls ``F(z, p) -> (z, Y)`` repeatedly through CasADi's zero-copy buffer interface.
+    """Calls ``F(z, *inputs) -> (z, Y)`` repeatedly through CasADi's zero-copy buffer interface.
 
     Converting DM outputs to NumPy costs twice the simulation itself; instead each call
     writes its ``Y`` straight into the next column block of one preallocated Fortran-order
     array (grown by doubling if a run needs more chunks than estimated).
     """
 
-    def __init__(self, F: ca.Function, z0, p, n_chunks: int):
+    def __init__(self, F: ca.Function, z0, inputs, n_chunks: int):
         self.z = np.array(z0, dtype=float)
-        self.p = np.array(p, dtype=float)
+        self.inputs = [np.array(a, dtype=float) for a in inputs]
         self.z_out = np.zeros(F.size1_out(0))
         self.rows, self.cols = F.size_out(1)
         self.out = np.empty((self.rows, self.cols * max(n_chunks, 1)), order="F")
         self.used = 0
         self._buf, self._eval = F.buffer()
         self._buf.set_arg(0, memoryview(self.z))
-        self._buf.set_arg(1, memoryview(self.p))
+        for i, a in enumerate(self.inputs):
+            self._buf.set_arg(i + 1, memoryview(a))
         self._buf.set_res(0, memoryview(self.z_out))
 
     def run(self) -> np.ndarray:
@@ -277,16 +278,7 @@ def simulate(
         params = model
     params = params.validated()
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
-    if x0.shape != (G.N_STATE,):
-        raise ParameterError(
-            f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}"
-        )
-    if not (math.isfinite(dt) and dt > 0):
-        raise ParameterError(f"time step dt = {dt!r} s must be positive")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f"duration = {duration!r} s must be positive")
-    if scheme not in SCHEMES:
-        raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+    check_run_arguments(x0, dt, duration, scheme)
 
     t_start = time.perf_counter()
     F, compiled = chunk_function(scheme, flow_cutoff, compile)
@@ -294,12 +286,31 @@ def simulate(
     eng = thesis if scheme == "thesis" else accurate
     z = eng.initial_z(x0, 0.0, mode0)
     p = np.concatenate([params.vector(), [dt]])
+    Y, _ = run_chunks(F, z, [p], len(eng.Y_NAMES), duration, dt, params, scheme, strict, progress)
+    return simulation_from(Y, x0, mode0, params, dt, scheme, time.perf_counter() - t_start,
+                           compiled, flow_cutoff)
 
+
+def check_run_arguments(x0, dt: float, duration: float, scheme: str) -> None:
+    if x0.shape != (G.N_STATE,):
+        raise ParameterError(f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ParameterError(f"time step dt = {dt!r} s must be positive")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ParameterError(f"duration = {duration!r} s must be positive")
+    if scheme not in SCHEMES:
+        raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+
+
+def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress, label="simulate"):
+    """Call the chunk function until ``duration``; check every chunk; returns (Y, z_final).
+
+    ``Y`` has one column per step up to ``duration`` (the last chunk's overshoot removed).
+    """
     t_now = 0.0
-    steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // len(eng.Y_NAMES))
-    chunk = ChunkRunner(F, z, p, math.ceil(duration / dt / steps_per_chunk) + 1)
-    ny = len(eng.Y_NAMES)
-    with Progress(duration, f"simulate[{scheme}]", enabled=progress) as bar:
+    steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
+    chunk = ChunkRunner(F, z, inputs, math.ceil(duration / dt / steps_per_chunk) + 1)
+    with Progress(duration, f"{label}[{scheme}]", enabled=progress) as bar:
         while t_now < duration - 1e-12 * duration:
             Y = unstack(chunk.run(), ny)
             _check_chunk(Y, params, dt, scheme, strict, duration)
@@ -307,16 +318,19 @@ def simulate(
             bar.update(t_now, f"t = {t_now:.3f} s")
     Y = unstack(chunk.result(), ny)
     n = int(np.searchsorted(Y[0], duration * (1 + 1e-12), side="right"))
-    Y = Y[:, :n]
-    wall = time.perf_counter() - t_start
+    return Y[:, :n], chunk.z
 
+
+def simulation_from(Y, x0, mode0, params, dt, scheme, wall, compiled, flow_cutoff, cls=None, **extra):
+    """Assemble a :class:`Simulation` (or ``cls``) from the per-step outputs ``Y``."""
+    n = Y.shape[1]
     t = np.concatenate([[0.0], Y[0]])
     x = np.empty((n + 1, G.N_STATE))
     x[0] = x0
     x[1:] = Y[1:10].T
     mode = np.concatenate([[mode0], Y[10]])
     sw = Y[12] >= 0
-    return Simulation(
+    return (cls or Simulation)(
         t=t,
         x=x,
         mode=mode,
@@ -328,4 +342,5 @@ def simulate(
         wall_s=wall,
         compiled=compiled,
         flow_cutoff=flow_cutoff,
+        **extra,
     )
