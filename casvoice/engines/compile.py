@@ -24,7 +24,7 @@ from pathlib import Path
 import casadi as ca
 
 # -fno-math-errno lets sqrt inline; no -ffast-math: NaN must survive to be detected.
-CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
+CFLAGS = ("-O3", "-fno-math-errno", "-fPIC", "-shared")
 
 
 def cache_dir() -> Path:

@@ -50,8 +50,17 @@ def simulate_reference(
     dt: float = 2e-5,
     x0=None,
     flow_cutoff: str = "eps",
+    tract=None,
+    pc_gain: float = 1.0,
 ):
-    """Run the thesis algorithm; returns ``(t, x, mode)`` with the initial point first."""
+    """Run the thesis algorithm; returns ``(t, x, mode)`` with the initial point first.
+
+    With ``tract`` (a :class:`~casvoice.tract.fem.TractSystem`) the Webster tract is advanced
+    with the same steps by Crank–Nicolson as printed in (3.19), solved with dense LU
+    factorisations of M, K, R (the full-step factorisation reused, shortened steps
+    refactorised), the load trapezoidal, and p_c = pc_gain · μ_1 fed into the force; then
+    the return value is ``(t, x, mode, tract_signals)`` with ``p_c``, ``p_mouth`` arrays.
+    """
     ops = [_matrices(p, 1), _matrices(p, 2)]
     x = np.array(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
     t = 0.0
@@ -60,8 +69,12 @@ def simulate_reference(
     ts, xs, modes = [t], [x.copy()], [float(mode_open)]
     C_g = 12 * p.mu * p.A_o * p.L2 / p.h
 
+    cn = _DenseCN(tract, p.rho) if tract is not None else None
+    p_c = 0.0
+    pcs, pms = [0.0], [0.0]
+
     def rhs(x8, v):
-        F = np.array(force(p, x8, v, mode_open))
+        F = np.array(force(p, x8, v, mode_open, pc_gain * p_c))
         out = np.empty(8)
         for j, sign in ((0, -1.0), (1, 1.0)):
             Minv, K, B = ops[j]
@@ -95,6 +108,11 @@ def simulate_reference(
         ) / (1 + hstep * (C_g / dW1f**3 + p.C_VT) / (p.C_iner * p.A_o))
         flowing = (mode_open and new_open) if flow_cutoff == "eps" else dW1n > 0
         vn = v_semi if flowing else 0.0
+        if cn is not None:
+            cn.step(hstep, dt, v, vn)
+            p_c = cn.mu[0]
+            pcs.append(cn.mu[0])
+            pms.append(cn.mu[-1])
         prev = (t, x.copy())
         x = np.concatenate([x8n, [vn]])
         t = t + hstep
@@ -104,7 +122,44 @@ def simulate_reference(
         modes.append(float(mode_open))
     ts, xs, modes = np.array(ts), np.array(xs), np.array(modes)
     keep = ts <= duration * (1 + 1e-12)  # same end rule as casvoice.engines.run.simulate
-    return ts[keep], xs[keep], modes[keep]
+    if cn is None:
+        return ts[keep], xs[keep], modes[keep]
+    sig = {"p_c": np.array(pcs)[keep], "p_mouth": np.array(pms)[keep]}
+    return ts[keep], xs[keep], modes[keep], sig
+
+
+class _DenseCN:
+    """(3.19) with dense matrices: (h/2 K + 2ρ/h M + ρR) ξⁿ = (−h/2 K + 2ρ/h M + ρR) ξⁿ⁻¹
+    + 2 M μⁿ⁻¹ + h b̄,  μⁿ = (2ρ/h)(ξⁿ − ξⁿ⁻¹) − μⁿ⁻¹,  b̄_1 = A(0)/2 · (v_oⁿ⁻¹ + v_oⁿ)/2."""
+
+    def __init__(self, system, rho):
+        from scipy.linalg import lu_factor
+
+        self.M, self.K, self.R = system.dense()
+        self.rho = rho
+        self.a0 = system.area[0]
+        self.xi = np.zeros(len(system.area))
+        self.mu = np.zeros(len(system.area))
+        self._lu = {}
+        self._lu_factor = lu_factor
+
+    def _lhs(self, h, full):
+        A = h / 2 * self.K + 2 * self.rho / h * self.M + self.rho * self.R
+        if not full:
+            return self._lu_factor(A)
+        if h not in self._lu:  # refactorise only when the step length changes
+            self._lu[h] = self._lu_factor(A)
+        return self._lu[h]
+
+    def step(self, h, dt, v_old, v_new):
+        from scipy.linalg import lu_solve
+
+        rhs = (-h / 2 * self.K + 2 * self.rho / h * self.M + self.rho * self.R) @ self.xi
+        rhs += 2 * self.M @ self.mu
+        rhs[0] += h * self.a0 / 2 * (v_old + v_new) / 2
+        xi = lu_solve(self._lhs(h, h == dt), rhs)
+        self.mu = 2 * self.rho / h * (xi - self.xi) - self.mu
+        self.xi = xi
 
 
 def _switch(prev, t, x, g0, g1, dt, guard):

@@ -302,10 +302,13 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: str) -> None:
         raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
 
 
-def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress, label="simulate"):
+def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress, label="simulate",
+               untrimmed=False):
     """Call the chunk function until ``duration``; check every chunk; returns (Y, z_final).
 
-    ``Y`` has one column per step up to ``duration`` (the last chunk's overshoot removed).
+    ``Y`` has one column per step up to ``duration`` (the last chunk's overshoot removed);
+    ``z_final`` is the carried state after the last chunk. With ``untrimmed=True`` returns
+    ``(Y_all, n_kept, z_final)``, so that ``z_final`` matches the last column of ``Y_all``.
     """
     t_now = 0.0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
@@ -318,6 +321,8 @@ def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress,
             bar.update(t_now, f"t = {t_now:.3f} s")
     Y = unstack(chunk.result(), ny)
     n = int(np.searchsorted(Y[0], duration * (1 + 1e-12), side="right"))
+    if untrimmed:
+        return Y, n, chunk.z
     return Y[:, :n], chunk.z
 
 

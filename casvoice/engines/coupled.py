@@ -1,0 +1,217 @@
+"""The coupled glottis + Webster tract, one compiled graph (spec §6).
+
+One step: the glottis step of the chosen engine with the supraglottal pressure
+p_c = gain · μ_1 held over the step (gain 0 in feed-forward), then the Crank–Nicolson tract
+step (3.19) over the step actually taken, driven by the trapezoidal load of v_o. A full step
+uses the LDLᵀ factors precomputed for Δt (no division); a shortened switching step of the
+thesis scheme refactorises inside the graph. The two tract branches sit behind a CasADi
+conditional, so only one runs.
+
+Chunks are unrolled MX graphs of step calls (the tract's ~900 constant inputs are passed by
+pointer, not copied per step as ``mapaccum`` would), nested in an outer ``mapaccum``.
+Geometry, parameters and initial state are inputs: one compiled function per
+(scheme, N) serves every tube, parameter set and feedback setting.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .. import glottis as G
+from .._generated import webster as W
+from ..coupled import CoupledModel, tract_inputs, tract_layout
+from ..parameters import GlottisParameters
+from ..tract.fem import TractArrays, TractSystem, cn_step, tri_matvec
+from . import accurate, thesis
+from .compile import compile_function
+from .run import Simulation, _initial_mode, check_run_arguments, run_chunks, simulation_from
+
+Y_NAMES = (*thesis.Y_NAMES, "p_c", "p_mouth", "v_mouth")
+STEPS_INNER, N_OUTER = 250, 8
+
+_CACHE: dict = {}
+
+
+def _arrays(q, n: int) -> TractArrays:
+    L = tract_layout(n)
+    sc = q[L["scalars"]]
+    return TractArrays(q[L["m_diag"]], q[L["m_off"]], q[L["k_diag"]], q[L["k_off"]],
+                       q[L["r_diag"]], sc[0], sc[1], sc[2])
+
+
+def _tract_step(xi, mu, v0, v1, h, q, n: int, factored: bool):
+    """CN step (3.19); ``factored`` uses the factors precomputed for Δt (no division)."""
+    L = tract_layout(n)
+    a = _arrays(q, n)
+    if not factored:
+        return cn_step(xi, mu, v0, v1, h, a)
+    rhs = tri_matvec(q[L["rhs_d"]], q[L["rhs_o"]], xi) + 2 * tri_matvec(a.m_diag, a.m_off, mu)
+    load = h * W.inlet_load(a.a_inlet, (v0 + v1) / 2)
+    Dinv, l = q[L["D_inv"]], q[L["l"]]
+    y = [rhs[0] + load]
+    for i in range(1, n):
+        y.append(rhs[i] - l[i - 1] * y[i - 1])
+    x = [None] * n
+    x[n - 1] = y[n - 1] * Dinv[n - 1]
+    for i in range(n - 2, -1, -1):
+        x[i] = y[i] * Dinv[i] - l[i] * x[i + 1]
+    xi_new = ca.vertcat(*x)
+    return xi_new, W.cn_mu_update(xi_new, xi, mu, h, a.rho)
+
+
+def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
+    """``step(z, p, q) -> (z_next, y)``; z = (glottis z, ξ, μ), p = (parameters, Δt, p_c gain).
+
+    Built from three SX functions that all take the whole carried state by pointer (MX
+    slicing would copy ~230 numbers a step): the glottis step, and the tract's full and
+    shortened steps behind a conditional.
+    """
+    key = ("step", scheme, n, flow_cutoff)
+    if key in _CACHE:
+        return _CACHE[key]
+    npar = len(GlottisParameters.names())
+    eng = thesis if scheme == "thesis" else accurate
+    ng = eng.NZ
+    t_index = ng - 4 if scheme == "thesis" else ng - 2
+    nq = tract_layout(n)["size"]
+
+    z = ca.SX.sym("z", ng + 2 * n)
+    ps = ca.SX.sym("p", npar + 2)
+    P = G.unpack(ps[:npar])
+    pc = ps[npar + 1] * z[ng + n]  # p_c = gain · μ_1, held over the step
+    kw = {"flow_cutoff": flow_cutoff} if scheme == "thesis" else {}
+    zg_sym, zg_next, yg = eng.build_step(P, ps[npar], p_c=pc, **kw)
+    zg_next = ca.substitute([zg_next, yg], [zg_sym], [z[:ng]])
+    glottis = ca.Function(f"glottis_{scheme}", [z, ps], zg_next, {"cse": True})
+
+    zgn = ca.SX.sym("zg_next", ng)
+    yg_s = ca.SX.sym("y", len(thesis.Y_NAMES))
+    q = ca.SX.sym("q", nq)
+    xi, mu = z[ng : ng + n], z[ng + n :]
+    h = yg_s[0] - z[t_index]
+    outs = []
+    for factored in (False, True):
+        xi_n, mu_n = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
+        v_mouth = -(xi_n[n - 1] - xi_n[n - 2]) / q[tract_layout(n)["scalars"]][2]
+        outs.append(ca.Function(
+            f"tract_{'full' if factored else 'short'}", [z, zgn, yg_s, q],
+            [ca.vertcat(zgn, xi_n, mu_n), ca.vertcat(yg_s, mu_n[0], mu_n[n - 1], v_mouth)],
+            {"cse": True},
+        ))
+    tract = ca.Function.if_else("tract", outs[0], outs[1])  # cond → shortened-step branch
+
+    zm = ca.MX.sym("z", ng + 2 * n)
+    pm = ca.MX.sym("p", npar + 2)
+    qm = ca.MX.sym("q", nq)
+    zg_n, y = glottis(zm, pm)
+    shortened = (y[12] >= 0) if scheme == "thesis" else ca.MX(0)
+    z_next, y_out = tract(shortened, zm, zg_n, y, qm)
+    f = ca.Function(f"coupled_{scheme}_{flow_cutoff}_{n}", [zm, pm, qm], [z_next, y_out])
+    _CACHE[key] = f
+    return f
+
+
+def chunk_function(scheme: str, n: int, flow_cutoff: str = "eps", compile: bool | None = None,
+                   steps_inner: int = STEPS_INNER, n_outer: int = N_OUTER):
+    """``(F, compiled)``; ``F(z, p, q) -> (z, Y)`` runs ``steps_inner * n_outer`` steps."""
+    key = ("chunk", scheme, n, flow_cutoff, compile, steps_inner, n_outer)
+    if key in _CACHE:
+        return _CACHE[key]
+    step = step_function(scheme, n, flow_cutoff)
+    z = ca.MX.sym("z", step.size1_in(0))
+    p = ca.MX.sym("p", step.size1_in(1))
+    q = ca.MX.sym("q", step.size1_in(2))
+    zz, ys = z, []
+    for _ in range(steps_inner):
+        zz, y = step(zz, p, q)
+        ys.append(y)
+    inner = ca.Function(f"{step.name()}_inner", [z, p, q], [zz, ca.horzcat(*ys)])
+    acc = inner.mapaccum(f"{step.name()}_acc", n_outer)
+    Z, Y = acc(z, ca.repmat(p, 1, n_outer), ca.repmat(q, 1, n_outer))
+    F = ca.Function(f"{step.name()}_{steps_inner}x{n_outer}", [z, p, q], [Z[:, -1], Y])
+    _CACHE[key] = compile_function(F, compile=compile)
+    return _CACHE[key]
+
+
+@dataclass
+class CoupledSimulation(Simulation):
+    """A :class:`Simulation` of the coupled model plus the tract's signals (SI units).
+
+    p_c : supraglottal pressure μ_1 (Pa); p_mouth : mouth pressure μ_{N+1} (Pa);
+    v_mouth : mouth particle velocity (m/s); system : the assembled tract; ``end``: the
+    tract state (xi, mu) at time ``end["t"]`` (the last computed step, at or just after the
+    requested duration) with the acoustic work supplied/dissipated up to then (J).
+    """
+
+    p_c: np.ndarray = None
+    p_mouth: np.ndarray = None
+    v_mouth: np.ndarray = None
+    system: TractSystem = None
+    model: CoupledModel = None
+    end: dict = None  # state and work totals at the end of the last computed chunk
+
+    @property
+    def mouth_flow(self) -> np.ndarray:
+        """Mouth volume flow A(L) v_mouth (m³/s)."""
+        return self.system.area[-1] * self.v_mouth
+
+
+def simulate_coupled(
+    model: CoupledModel,
+    duration: float = 0.5,
+    dt: float = 2e-5,
+    scheme: str = "thesis",
+    *,
+    flow_cutoff: str = "eps",
+    compile: bool | None = None,
+    strict: bool = True,
+    progress: bool | None = None,
+) -> CoupledSimulation:
+    """Simulate glottis + tract from ``model.initial_state`` with the tract at rest."""
+    params = model.parameters.validated()
+    x0 = np.asarray(model.initial_state, dtype=float)
+    check_run_arguments(x0, dt, duration, scheme)
+    t0 = time.perf_counter()
+    system = model.system()
+    n = system.n_elements + 1
+    F, compiled = chunk_function(scheme, n, flow_cutoff, compile)
+    mode0 = _initial_mode(x0, params)
+    zg = (thesis if scheme == "thesis" else accurate).initial_z(x0, 0.0, mode0)
+    z = np.concatenate([zg, np.zeros(2 * n)])
+    p = np.concatenate([params.vector(), [dt, model.pc_gain()]])
+    q = tract_inputs(system, dt)
+    Y_all, n_keep, z_end = run_chunks(F, z, [p, q], len(Y_NAMES), duration, dt, params, scheme,
+                                      strict, progress, label="coupled", untrimmed=True)
+    ng = zg.shape[0]
+    supplied, dissipated = _tract_work(Y_all, z, params, system)
+    Y = Y_all[:, :n_keep]
+    return simulation_from(
+        Y, x0, mode0, params, dt, scheme, time.perf_counter() - t0, compiled, flow_cutoff,
+        cls=CoupledSimulation,
+        p_c=np.concatenate([[0.0], Y[13]]),
+        p_mouth=np.concatenate([[0.0], Y[14]]),
+        v_mouth=np.concatenate([[0.0], Y[15]]),
+        system=system,
+        model=model,
+        end=dict(t=float(Y_all[0, -1]), xi=z_end[ng : ng + n], mu=z_end[ng + n :],
+                 work_supplied=supplied, work_dissipated=dissipated),
+    )
+
+
+def _tract_work(Y, z0, params, system: TractSystem):
+    """Acoustic work (J) over all steps of ``Y``, from the outputs alone (see fem.step_work):
+    supplied 2h μ̄_1 b̄_1 at the glottis end, dissipated 2h μ̄ᵀ R μ̄ at the mouth."""
+    t = np.concatenate([[0.0], Y[0]])
+    h = np.diff(t)
+    v = np.concatenate([[z0[8]], Y[9]])
+    m1 = np.concatenate([[0.0], Y[13]])
+    mN = np.concatenate([[0.0], Y[14]])
+    vbar = (v[1:] + v[:-1]) / 2
+    supplied = np.sum(2 * h * (m1[1:] + m1[:-1]) / 2 * W.inlet_load(system.arrays.a_inlet, vbar))
+    r = system.arrays.r_diag[-1]
+    dissipated = np.sum(2 * h * r * ((mN[1:] + mN[:-1]) / 2) ** 2)
+    return float(supplied), float(dissipated)
