@@ -53,11 +53,15 @@ class CoupledModel:
 
     def __post_init__(self):
         if self.pc_coupling not in ("spec", "reference"):
-            raise ParameterError(f"pc_coupling must be 'spec' or 'reference', got {self.pc_coupling!r}")
+            raise ParameterError(
+                f"pc_coupling must be 'spec' or 'reference', got {self.pc_coupling!r}"
+            )
         if int(self.n_elements) < 2:
             raise ParameterError(f"n_elements = {self.n_elements} must be at least 2")
         if not (self.theta > 0):
-            raise ParameterError(f"theta = {self.theta} must be positive (normalized mouth resistance)")
+            raise ParameterError(
+                f"theta = {self.theta} must be positive (normalized mouth resistance)"
+            )
 
     def with_(self, **changes) -> CoupledModel:
         """Change model fields or glottis parameters by name (glottis names go to ``glottis``)."""
@@ -71,11 +75,19 @@ class CoupledModel:
         """Glottis parameters with the flow's lumped constants from the geometry (spec §2)."""
         lump = self.geometry.lumped(self.glottis.rho, self.glottis.mu)
         c_vt = lump["C_VT"] if self.C_VT is None else self.C_VT
-        return self.glottis.with_(A_o=lump["A_o"], A_m=lump["A_m"], C_iner=lump["C_iner"], C_VT=c_vt)
+        return self.glottis.with_(
+            A_o=lump["A_o"], A_m=lump["A_m"], C_iner=lump["C_iner"], C_VT=c_vt
+        )
 
     def system(self) -> TractSystem:
-        return tract_system(self.geometry, self.n_elements, self.theta, self.glottis.rho,
-                            self.glottis.c, self.curved)
+        return tract_system(
+            self.geometry,
+            self.n_elements,
+            self.theta,
+            self.glottis.rho,
+            self.glottis.c,
+            self.curved,
+        )
 
     def pc_gain(self) -> float:
         """Factor on μ_1 so that c_p · (gain μ_1) is the force per the chosen convention."""
@@ -107,9 +119,18 @@ def tract_inputs(system: TractSystem, dt: float) -> np.ndarray:
 
 def tract_layout(n_nodes: int) -> dict[str, slice]:
     """Slices of :func:`tract_inputs` by name for N+1 = ``n_nodes`` nodes."""
-    sizes = [("m_diag", n_nodes), ("m_off", n_nodes - 1), ("k_diag", n_nodes), ("k_off", n_nodes - 1),
-             ("r_diag", n_nodes), ("scalars", 3), ("rhs_d", n_nodes), ("rhs_o", n_nodes - 1),
-             ("D_inv", n_nodes), ("l", n_nodes - 1)]
+    sizes = [
+        ("m_diag", n_nodes),
+        ("m_off", n_nodes - 1),
+        ("k_diag", n_nodes),
+        ("k_off", n_nodes - 1),
+        ("r_diag", n_nodes),
+        ("scalars", 3),
+        ("rhs_d", n_nodes),
+        ("rhs_o", n_nodes - 1),
+        ("D_inv", n_nodes),
+        ("l", n_nodes - 1),
+    ]
     out, k = {}, 0
     for name, n in sizes:
         out[name] = slice(k, k + n)

@@ -109,3 +109,61 @@ def glottis_summary(sim, span: float | None = 0.05):
         f"mean flow {m.mean_flow_lps:.3f} L/s, skew {m.pulse_skew:.2f}"
     )
     return fig
+
+
+def coupled_summary(sim, span: float | None = 0.03, skip: float | None = None):
+    """Fig. 4.1: glottal and mouth volume flow, mouth pressure, spectra of mouth pressure
+    and glottal flow (with the harmonics of F0 and the tract's resistive resonances)."""
+    from .analysis.spectra import spectrum
+    from .tract.resonances import resistive
+
+    w = _window(sim, span)
+    t = sim.t[w] * 1e3
+    skip = 0.5 * sim.duration if skip is None else skip
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
+    ax[0, 0].plot(t, sim.flow[w] * 1e3, label="glottal flow")
+    ax[0, 0].plot(t, sim.mouth_flow[w] * 1e3, label="mouth flow", alpha=0.8)
+    ax[0, 0].set_ylabel("volume flow (L/s)")
+    ax[0, 0].legend(fontsize=8)
+    ax[1, 0].plot(t, sim.p_mouth[w], color="C2", label="mouth")
+    ax[1, 0].plot(t, sim.p_c[w], color="C3", alpha=0.7, label="supraglottal $p_c$")
+    ax[1, 0].set_ylabel("pressure (Pa)")
+    ax[1, 0].set_xlabel("time (ms)")
+    ax[1, 0].legend(fontsize=8)
+    res = resistive(sim.system, count=4)
+    for a, sig, label in (
+        (ax[0, 1], sim.p_mouth, "mouth pressure"),
+        (ax[1, 1], sim.flow, "glottal flow"),
+    ):
+        f, level = spectrum(sim.t, sig, sim.dt, skip=skip)
+        a.plot(f, level, lw=0.7)
+        for F in res.frequencies_hz:
+            a.axvline(F, color="k", ls=":", lw=0.8)
+        a.set_xlim(0, 5000)
+        a.set_ylim(-90, 5)
+        a.set_ylabel(f"{label} (dB)")
+    ax[1, 1].set_xlabel("frequency (Hz); dotted: resistive tract resonances")
+    m = pulse_metrics(sim)
+    fig.suptitle(
+        f"{sim.model.name}: {'feedback' if sim.model.feedback else 'feed-forward'}, "
+        f"{sim.model.geometry.name} tract, F0 = {m.f0_hz:.1f} Hz, OQ = {m.open_quotient:.2f}, "
+        f"skew = {m.pulse_skew:.2f}"
+    )
+    return fig
+
+
+def feedback_comparison(sim_ff, sim_fb, span: float | None = 0.05):
+    """Fig. 4.3: phase portraits (w11, ẇ11), (w12, ẇ12) with and without feedback, pulse skew."""
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for sim, label in ((sim_ff, "feed-forward"), (sim_fb, "feedback")):
+        w = _window(sim, span)
+        m = pulse_metrics(sim)
+        lab = f"{label} (skew {m.pulse_skew:.3f}, F0 {m.f0_hz:.1f} Hz)"
+        ax[0].plot(sim.state("w11")[w] * 1e3, sim.state("dw11")[w], lw=0.8, label=lab)
+        ax[1].plot(sim.state("w12")[w] * 1e3, sim.state("dw12")[w], lw=0.8, label=lab)
+    ax[0].set_xlabel("$w_{11}$ (mm)")
+    ax[0].set_ylabel("$\\dot w_{11}$ (m/s)")
+    ax[1].set_xlabel("$w_{12}$ (mm)")
+    ax[1].set_ylabel("$\\dot w_{12}$ (m/s)")
+    ax[0].legend(fontsize=8)
+    return fig

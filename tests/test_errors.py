@@ -62,8 +62,8 @@ def test_nan_in_a_run_is_reported_with_its_time():
 
 
 def test_runaway_folds_are_stopped():
-    """Without contact stiffness the folds pass through each other: a physical-range error."""
-    p = GlottisParameters().with_(k_H=0.0, p_sub=3000.0)
+    """Without contact stiffness and at 20 kPa the folds pass through each other: a physical-range error."""
+    p = GlottisParameters().with_(k_H=0.0, p_sub=20000.0)
     with pytest.raises(DivergenceError, match="physical range"):
         simulate(p, duration=0.3, dt=2e-6, scheme="accurate")
 

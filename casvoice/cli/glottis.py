@@ -10,19 +10,37 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.metrics import pulse_metrics
+from ..coupled import coupled_presets
 from ..engines import SCHEMES, simulate
 from ..errors import ParameterError
 from ..parameters import PRESETS, STATE_NAMES, GlottisParameters, get_preset
 from ._common import emit, parse_assignments
 
+COUPLED = coupled_presets()
+ALL_PRESETS = [*PRESETS, *COUPLED]
+
 
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
-        help="simulate the glottis and print F0, open quotient, mean flow, skew",
-        description="Simulate a preset (glottis alone: lumped flow constants, no tract).",
+        help="simulate the glottis (alone or with the vocal tract); print F0, OQ, flow, skew",
+        description="Simulate a preset: glottis alone (lumped flow constants) or coupled to a "
+        "Webster vocal tract (feedforward, feedback).",
     )
-    p.add_argument("--preset", default="glottis", help=f"one of: {', '.join(PRESETS)}")
+    p.add_argument("--preset", default="glottis", help=f"one of: {', '.join(ALL_PRESETS)}")
+    p.add_argument(
+        "--geometry",
+        metavar="NAME|FILE.csv|vtl:SHAPE",
+        default=None,
+        help="vocal tract of a coupled preset: oe (default), uniform, expansion, a CSV, vtl:SHAPE",
+    )
+    p.add_argument(
+        "--length", type=float, default=None, help="tube length (m) for uniform/expansion"
+    )
+    p.add_argument("--area", type=float, default=None, help="tube area (m^2) for uniform/expansion")
+    p.add_argument(
+        "--wav", type=Path, help="coupled presets: write the mouth pressure to FILE.wav (44.1 kHz)"
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -59,24 +77,41 @@ def register(sub) -> None:
 
 
 def _simulate(args) -> int:
-    preset = get_preset(args.preset)
-    params = preset.parameters.with_(**parse_assignments(args.set))
     if args.out is not None and args.out.suffix != ".npz":
         raise ParameterError(f"--out must name a .npz file, got {args.out}")
-    sim = simulate(
-        params,
+    if args.wav is not None and args.wav.suffix.lower() != ".wav":
+        raise ParameterError(f"--wav must name a .wav file, got {args.wav}")
+    changes = parse_assignments(args.set)
+    kw = dict(
         duration=args.duration,
         dt=args.dt,
         scheme=args.scheme,
-        x0=preset.initial_state,
         flow_cutoff=args.flow_cutoff,
         compile=False if args.no_compile else None,
     )
+    if args.preset in COUPLED:
+        from ..engines.coupled import simulate_coupled
+        from ..tract.geometry import load
+
+        model = COUPLED[args.preset].with_(**changes)
+        if args.geometry is not None or args.length is not None or args.area is not None:
+            model = model.with_(geometry=load(args.geometry or "oe", args.length, args.area))
+        sim = simulate_coupled(model, **kw)
+        name = f"{model.name} ({model.geometry.name} tract)"
+    else:
+        if args.geometry is not None or args.wav is not None:
+            raise ParameterError(
+                f"--geometry and --wav need a coupled preset ({', '.join(COUPLED)}); "
+                f"{args.preset!r} is the glottis alone"
+            )
+        preset = get_preset(args.preset)
+        sim = simulate(preset.parameters.with_(**changes), x0=preset.initial_state, **kw)
+        name = preset.name
     if args.skip is not None and not (0 <= args.skip < args.duration):
         raise ParameterError(f"--skip {args.skip} s must lie in [0, duration = {args.duration} s)")
     m = pulse_metrics(sim, skip=args.skip)
     result = {
-        "preset": preset.name,
+        "preset": args.preset,
         "scheme": sim.scheme,
         **m.to_dict(),
         "steps": sim.steps,
@@ -86,17 +121,30 @@ def _simulate(args) -> int:
         "compiled": sim.compiled,
         "switches": int(len(sim.switch_times)),
     }
+    coupled = args.preset in COUPLED
+    if coupled:
+        result.update(
+            feedback=sim.model.feedback,
+            geometry=sim.model.geometry.name,
+            mouth_pressure_rms_pa=float(np.sqrt(np.mean(sim.p_mouth[sim.t >= sim.t[-1] / 2] ** 2))),
+        )
     if args.out is not None:
         _save_npz(args.out, sim)
         result["out"] = str(args.out)
-    if args.plot is not None:
-        from ..plots import glottis_summary
+    if args.wav is not None:
+        from ..analysis.spectra import write_wav
 
-        fig = glottis_summary(sim)
+        skip = 0.5 * sim.duration if args.skip is None else args.skip
+        write_wav(args.wav, sim.t, sim.p_mouth, sim.dt, skip=min(skip, 0.1))
+        result["wav"] = str(args.wav)
+    if args.plot is not None:
+        from ..plots import coupled_summary, glottis_summary
+
+        fig = coupled_summary(sim) if coupled else glottis_summary(sim)
         _save_fig(fig, args.plot)
         result["plot"] = str(args.plot)
     text = (
-        f"{preset.name} [{sim.scheme}, dt = {sim.dt:g} s, {sim.steps} steps in {sim.wall_s * 1e3:.1f} ms]\n"
+        f"{name} [{sim.scheme}, dt = {sim.dt:g} s, {sim.steps} steps in {sim.wall_s * 1e3:.1f} ms]\n"
         f"  F0             {_fmt(m.f0_hz, '.2f')} Hz over {m.periods} periods\n"
         f"  open quotient  {_fmt(m.open_quotient, '.3f')}\n"
         f"  mean flow      {_fmt(m.mean_flow_lps, '.4f')} L/s (peak {_fmt(m.peak_flow_lps, '.3f')} L/s)\n"
@@ -140,6 +188,11 @@ def _save_npz(path: Path, sim) -> None:
                 parameters=sim.params.vector(),
                 dt=sim.dt,
                 scheme=sim.scheme,
+                **(
+                    {"p_c": sim.p_c, "p_mouth": sim.p_mouth, "v_mouth": sim.v_mouth}
+                    if hasattr(sim, "p_mouth")
+                    else {}
+                ),
             )
         os.replace(tmp, path)
     finally:
@@ -164,7 +217,26 @@ def _save_fig(fig, path: Path) -> None:
 def _presets(args) -> int:
     if args.show is None:
         rows = {name: pr.description for name, pr in PRESETS.items()}
+        rows.update({name: _coupled_description(m) for name, m in COUPLED.items()})
         emit({"presets": rows}, args.json, "\n".join(f"{k:15s} {v}" for k, v in rows.items()))
+        return 0
+    if args.show in COUPLED:
+        m = COUPLED[args.show]
+        vals = m.parameters.to_dict()
+        emit(
+            {
+                "name": args.show,
+                "description": _coupled_description(m),
+                "parameters": vals,
+                "geometry": m.geometry.summary(),
+                "feedback": m.feedback,
+                "theta": m.theta,
+                "n_elements": m.n_elements,
+            },
+            args.json,
+            f"{args.show}: {_coupled_description(m)}\n"
+            + "\n".join(f"  {k:7s} = {v:<12.6g}" for k, v in vals.items()),
+        )
         return 0
     pr = get_preset(args.show)
     vals = pr.parameters.to_dict()
@@ -189,3 +261,10 @@ def _presets(args) -> int:
         "\n".join(lines),
     )
     return 0
+
+
+def _coupled_description(m) -> str:
+    return (
+        f"Glottis + {m.geometry.name} tract ({m.n_elements} elements, theta = {m.theta}), "
+        f"{'feedback' if m.feedback else 'feed-forward (p_c not fed back)'}, b = {m.glottis.b11} N s/m"
+    )

@@ -39,8 +39,16 @@ _CACHE: dict = {}
 def _arrays(q, n: int) -> TractArrays:
     L = tract_layout(n)
     sc = q[L["scalars"]]
-    return TractArrays(q[L["m_diag"]], q[L["m_off"]], q[L["k_diag"]], q[L["k_off"]],
-                       q[L["r_diag"]], sc[0], sc[1], sc[2])
+    return TractArrays(
+        q[L["m_diag"]],
+        q[L["m_off"]],
+        q[L["k_diag"]],
+        q[L["k_off"]],
+        q[L["r_diag"]],
+        sc[0],
+        sc[1],
+        sc[2],
+    )
 
 
 def _tract_step(xi, mu, v0, v1, h, q, n: int, factored: bool):
@@ -97,11 +105,14 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     for factored in (False, True):
         xi_n, mu_n = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
         v_mouth = -(xi_n[n - 1] - xi_n[n - 2]) / q[tract_layout(n)["scalars"]][2]
-        outs.append(ca.Function(
-            f"tract_{'full' if factored else 'short'}", [z, zgn, yg_s, q],
-            [ca.vertcat(zgn, xi_n, mu_n), ca.vertcat(yg_s, mu_n[0], mu_n[n - 1], v_mouth)],
-            {"cse": True},
-        ))
+        outs.append(
+            ca.Function(
+                f"tract_{'full' if factored else 'short'}",
+                [z, zgn, yg_s, q],
+                [ca.vertcat(zgn, xi_n, mu_n), ca.vertcat(yg_s, mu_n[0], mu_n[n - 1], v_mouth)],
+                {"cse": True},
+            )
+        )
     tract = ca.Function.if_else("tract", outs[0], outs[1])  # cond → shortened-step branch
 
     zm = ca.MX.sym("z", ng + 2 * n)
@@ -115,8 +126,14 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     return f
 
 
-def chunk_function(scheme: str, n: int, flow_cutoff: str = "eps", compile: bool | None = None,
-                   steps_inner: int = STEPS_INNER, n_outer: int = N_OUTER):
+def chunk_function(
+    scheme: str,
+    n: int,
+    flow_cutoff: str = "eps",
+    compile: bool | None = None,
+    steps_inner: int = STEPS_INNER,
+    n_outer: int = N_OUTER,
+):
     """``(F, compiled)``; ``F(z, p, q) -> (z, Y)`` runs ``steps_inner * n_outer`` steps."""
     key = ("chunk", scheme, n, flow_cutoff, compile, steps_inner, n_outer)
     if key in _CACHE:
@@ -184,21 +201,46 @@ def simulate_coupled(
     z = np.concatenate([zg, np.zeros(2 * n)])
     p = np.concatenate([params.vector(), [dt, model.pc_gain()]])
     q = tract_inputs(system, dt)
-    Y_all, n_keep, z_end = run_chunks(F, z, [p, q], len(Y_NAMES), duration, dt, params, scheme,
-                                      strict, progress, label="coupled", untrimmed=True)
+    Y_all, n_keep, z_end = run_chunks(
+        F,
+        z,
+        [p, q],
+        len(Y_NAMES),
+        duration,
+        dt,
+        params,
+        scheme,
+        strict,
+        progress,
+        label="coupled",
+        untrimmed=True,
+    )
     ng = zg.shape[0]
     supplied, dissipated = _tract_work(Y_all, z, params, system)
     Y = Y_all[:, :n_keep]
     return simulation_from(
-        Y, x0, mode0, params, dt, scheme, time.perf_counter() - t0, compiled, flow_cutoff,
+        Y,
+        x0,
+        mode0,
+        params,
+        dt,
+        scheme,
+        time.perf_counter() - t0,
+        compiled,
+        flow_cutoff,
         cls=CoupledSimulation,
         p_c=np.concatenate([[0.0], Y[13]]),
         p_mouth=np.concatenate([[0.0], Y[14]]),
         v_mouth=np.concatenate([[0.0], Y[15]]),
         system=system,
         model=model,
-        end=dict(t=float(Y_all[0, -1]), xi=z_end[ng : ng + n], mu=z_end[ng + n :],
-                 work_supplied=supplied, work_dissipated=dissipated),
+        end=dict(
+            t=float(Y_all[0, -1]),
+            xi=z_end[ng : ng + n],
+            mu=z_end[ng + n :],
+            work_supplied=supplied,
+            work_dissipated=dissipated,
+        ),
     )
 
 

@@ -28,8 +28,11 @@ SCHEMES = ("thesis", "accurate")
 # function (fewer per-iteration copies in mapaccum: 0.51 → 0.44 µs/step for the thesis scheme).
 UNROLL, N_INNER, N_OUTER = 4, 250, 2
 
-# Physical bounds beyond which a run is declared diverged (m).
-MAX_INTERPENETRATION = 2e-3
+# A run is declared diverged when the folds interpenetrate by more than this many channel
+# heights H0 (ΔW1 < −2 H0) or the inlet closes (ΔW2 ≤ 0). The weak Hertz contact lets the
+# folds overlap by ~H0 in violent but bounded runs (a uniform 3 cm² tube with feedback),
+# which the accurate engine must still be able to simulate.
+MAX_INTERPENETRATION_H0 = 2.0
 
 
 @dataclass
@@ -230,12 +233,13 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
             )
     dW1 = params.g - Y[1] + Y[3]
     dW2 = params.H0 - Y[2] + Y[4]
-    phys = (dW1 < -MAX_INTERPENETRATION) | (dW2 <= 0)
+    bound = MAX_INTERPENETRATION_H0 * params.H0
+    phys = (dW1 < -bound) | (dW2 <= 0)
     if phys.any():
         k = int(np.argmax(phys))
         raise DivergenceError(
             f"the folds left the physical range at t = {t[k]:.6g} s (dW1 = {dW1[k]:.3g} m, "
-            f"dW2 = {dW2[k]:.3g} m; interpenetration beyond {MAX_INTERPENETRATION:g} m or a "
+            f"dW2 = {dW2[k]:.3g} m; interpenetration beyond {bound:g} m or a "
             "closed inlet): raise k_H or the stiffnesses, or lower p_sub",
             time=float(t[k]),
         )

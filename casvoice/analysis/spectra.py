@@ -1,0 +1,76 @@
+"""Spectra and audio of simulated signals (scipy.signal, scipy.io.wavfile).
+
+The thesis scheme's time grid is not uniform (shortened switching steps), so signals are
+first interpolated linearly onto the uniform grid of the nominal step.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+from scipy.io import wavfile
+
+from ..errors import ParameterError
+
+
+def uniform(t, y, dt: float, start: float | None = None):
+    """(t_u, y_u): ``y`` interpolated onto a uniform grid of step ``dt`` from ``start``."""
+    t = np.asarray(t)
+    t0 = t[0] if start is None else start
+    tu = np.arange(t0, t[-1], dt)
+    return tu, np.interp(tu, t, y)
+
+
+def spectrum(t, y, dt: float, skip: float = 0.0, window: str = "hann"):
+    """Power spectrum of y(t) after ``skip`` seconds: ``(f (Hz), level (dB re max))``."""
+    tu, yu = uniform(t, y, dt, start=t[0] + skip)
+    if len(yu) < 16:
+        raise ParameterError(f"too short a signal for a spectrum after skipping {skip} s")
+    f, P = signal.periodogram(yu - np.mean(yu), fs=1.0 / dt, window=window, scaling="spectrum")
+    with np.errstate(divide="ignore"):
+        level = 10 * np.log10(P / np.max(P))
+    return f, level
+
+
+def harmonic_levels(f, level, f0: float, count: int):
+    """Spectrum level (dB) at the harmonics k f0, k = 1 … count (peak within ±f0/4)."""
+    out = []
+    for k in range(1, count + 1):
+        sel = np.abs(f - k * f0) <= f0 / 4
+        out.append(float(np.max(level[sel])) if sel.any() else np.nan)
+    return np.array(out)
+
+
+def write_wav(path, t, y, dt: float, rate: int = 44100, skip: float = 0.0) -> Path:
+    """Write y(t) as 16-bit mono WAV at ``rate`` Hz, normalised to 0.9 of full scale.
+
+    Resampled with ``scipy.signal.resample_poly`` (polyphase, anti-aliased); written to a
+    temporary file and renamed, so nothing half-written is left behind.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".wav":
+        raise ParameterError(f"--wav must name a .wav file, got {path}")
+    tu, yu = uniform(t, y, dt, start=t[0] + skip)
+    ratio = Fraction(rate * dt).limit_denominator(2000)
+    audio = signal.resample_poly(yu - np.mean(yu), ratio.numerator, ratio.denominator)
+    peak = np.max(np.abs(audio))
+    audio = np.zeros_like(audio) if peak == 0 else 0.9 * audio / peak
+    pcm = np.round(audio * 32767).astype(np.int16)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".wav.part")
+    os.close(fd)
+    try:
+        wavfile.write(tmp, rate, pcm)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
