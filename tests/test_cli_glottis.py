@@ -100,3 +100,28 @@ def test_bench_quick(capsys):
     engines = [r["engine"] for r in res["glottis"]]
     assert any("oracle" in e for e in engines) and len(engines) == 5
     assert all(r["us_per_step"] > 0 for r in res["glottis"])
+
+
+def test_coupled_main_job_writes_wav_and_figure(capsys, tmp_path):
+    from scipy.io import wavfile
+
+    wav, png = tmp_path / "voice.wav", tmp_path / "voice.png"
+    code, out, _ = run(capsys, "simulate", "--preset", "feedback", "--duration", "0.2", "--json",
+                       "--wav", str(wav), "--plot", str(png))
+    assert code == 0
+    res = json.loads(out)
+    assert KEYS <= set(res) and res["feedback"] is True and res["geometry"] == "oe"
+    rate, audio = wavfile.read(wav)
+    assert rate == 44100 and audio.dtype == np.int16 and len(audio) > 0.09 * rate
+    assert 0.85 * 32767 < np.max(np.abs(audio)) <= 32767
+    assert png.stat().st_size > 10_000
+
+
+def test_coupled_geometry_option_and_errors(capsys, tmp_path):
+    code, out, err = run(capsys, "simulate", "--preset", "feedback", "--geometry", "uniform",
+                         "--length", "0.17", "--area", "3e-4", "--duration", "0.05",
+                         "--wav", str(tmp_path / "v.wav"))
+    assert code == 2 and "step condition" in err and "accurate" in err
+    assert not list(tmp_path.iterdir())
+    code, _, err = run(capsys, "simulate", "--preset", "glottis", "--geometry", "oe")
+    assert code == 2 and "coupled preset" in err

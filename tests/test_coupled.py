@@ -1,0 +1,122 @@
+"""The coupled glottis + Webster tract: oracle, feed-forward identity, power balance, spectra."""
+
+import numpy as np
+import pytest
+
+from casvoice.analysis.metrics import pulse_metrics
+from casvoice.analysis.spectra import spectrum
+from casvoice.coupled import coupled_presets
+from casvoice.engines import simulate
+from casvoice.engines.coupled import simulate_coupled
+from casvoice.engines.reference import simulate_reference
+from casvoice.errors import DivergenceError, StepSizeError
+from casvoice.tract.fem import energy
+from casvoice.tract.geometry import load
+from casvoice.tract.resonances import resistive
+
+PRESETS = coupled_presets()
+
+
+@pytest.mark.parametrize("name", ["feedforward", "feedback"])
+def test_compiled_coupled_thesis_matches_numpy_oracle(name):
+    """Same algorithm; the oracle solves (3.19) with dense LU, the engine with banded LDLᵀ."""
+    m = PRESETS[name]
+    sim = simulate_coupled(m, duration=0.1)
+    t, x, mode, sig = simulate_reference(m.parameters, 0.1, 2e-5, m.initial_state,
+                                         tract=m.system(), pc_gain=m.pc_gain())
+    assert sim.t.shape == t.shape
+    np.testing.assert_array_equal(sim.mode, mode)
+    assert np.max(np.abs(sim.x - x) / np.max(np.abs(x), axis=0)) < 1e-9
+    for key in ("p_c", "p_mouth"):
+        ref = sig[key]
+        assert np.max(np.abs(getattr(sim, key) - ref)) < 1e-8 * np.max(np.abs(ref))
+
+
+def test_feedforward_glottis_equals_glottis_alone():
+    """Without feedback the tract cannot act on the folds: the glottis-only run with the
+    geometry's lumped constants gives the same trajectory, to rounding."""
+    m = PRESETS["feedforward"]
+    cs = simulate_coupled(m, duration=0.3)
+    gs = simulate(m.parameters, duration=0.3, x0=m.initial_state)
+    np.testing.assert_array_equal(cs.mode, gs.mode)
+    np.testing.assert_allclose(cs.x, gs.x, rtol=0, atol=1e-12 * np.max(np.abs(gs.x)))
+
+
+@pytest.mark.parametrize("name,scheme", [("feedforward", "thesis"), ("feedback", "thesis"),
+                                         ("feedback", "accurate")])
+def test_discrete_power_balance(name, scheme):
+    """Stored acoustic energy = work of the glottal flow on the tract − mouth dissipation,
+    with the work summed from the per-step outputs alone (shortened steps included)."""
+    sim = simulate_coupled(PRESETS[name], duration=0.1, scheme=scheme)
+    e = sim.end
+    stored = energy(e["xi"], e["mu"], sim.system.arrays)
+    assert e["work_supplied"] > 0 and e["work_dissipated"] > 0 and stored > 0
+    assert abs(e["work_supplied"] - e["work_dissipated"] - stored) < 1e-9 * e["work_supplied"]
+
+
+@pytest.fixture(scope="module")
+def uniform_feedforward():
+    """Feed-forward through a uniform tube (0.17 m, 3 cm²), whose resonances are known."""
+    m = PRESETS["feedforward"].with_(geometry=load("uniform", 0.17, 3e-4))
+    return simulate_coupled(m, duration=0.4, scheme="accurate")
+
+
+def test_mouth_spectrum_is_harmonic():
+    """Feed-forward through the default tract: a periodic voice, so every strong spectral
+    peak of the mouth pressure lies at a multiple of F0. (The uniform 3 cm² tube's
+    oscillation is slowly modulated, ~14 Hz sidebands, so it is not used here.)"""
+    sim = simulate_coupled(PRESETS["feedforward"], duration=0.5)
+    f0 = pulse_metrics(sim, skip=0.15).f0_hz
+    f, level = spectrum(sim.t, sim.p_mouth, sim.dt, skip=0.15)
+    df = f[1] - f[0]
+    peaks = [i for i in range(1, len(f) - 1)
+             if level[i] > -40 and level[i] >= level[i - 1] and level[i] >= level[i + 1] and f[i] < 4000]
+    assert len(peaks) >= 10
+    for i in peaks:  # every strong peak sits on a multiple of F0 (within a bin and the F0 estimate)
+        k = round(f[i] / f0)
+        assert abs(f[i] - k * f0) <= df + k * 0.002 * f0
+
+
+def test_mouth_spectrum_envelope_peaks_at_tract_resonances(uniform_feedforward):
+    """|P_mouth / U_glottis| at the harmonics peaks at the harmonic nearest each resistive
+    resonance (quarter-wave tube: F1 ≈ 504 Hz, F2 ≈ 1513 Hz)."""
+    sim = uniform_feedforward
+    f0 = pulse_metrics(sim, skip=0.15).f0_hz
+    fp, lp = spectrum(sim.t, sim.p_mouth, sim.dt, skip=0.15)
+    fu, lu = spectrum(sim.t, sim.flow, sim.dt, skip=0.15)
+    k = np.arange(1, int(2200 / f0))
+    ratio = np.array([np.max(lp[np.abs(fp - kk * f0) < f0 / 4]) - np.max(lu[np.abs(fu - kk * f0) < f0 / 4])
+                      for kk in k])
+    res = resistive(sim.system, count=2).frequencies_hz
+    assert abs(res[0] - 343 / (4 * 0.17)) < 3
+    for F, band in ((res[0], k * f0 < 1000), (res[1], (k * f0 > 1000) & (k * f0 < 2200))):
+        best = k[band][np.argmax(ratio[band])] * f0
+        assert abs(best - F) <= 0.5 * f0 + 1, (best, F)
+
+
+def test_fast_closure_thesis_says_so_accurate_simulates():
+    """A uniform 3 cm² tube with feedback closes faster than ε per reference step."""
+    m = PRESETS["feedback"].with_(geometry=load("uniform", 0.17, 3e-4))
+    with pytest.raises(StepSizeError, match="dt <=") as exc:
+        simulate_coupled(m, duration=0.1)
+    assert exc.value.suggested_dt < 2e-5
+    sim = simulate_coupled(m, duration=0.2, scheme="accurate")
+    assert pulse_metrics(sim, skip=0.1).periods >= 5
+    assert np.all(np.isfinite(sim.p_mouth))
+
+
+def test_nan_in_a_coupled_run_is_reported():
+    m = PRESETS["feedback"]
+    x0 = m.initial_state.copy()
+    x0[5] = np.nan
+    with pytest.raises(DivergenceError, match="diverged"):
+        simulate_coupled(m.with_(initial_state=x0), duration=0.01)
+
+
+def test_curvature_and_feedback_change_the_voice():
+    """Feedback acts on the folds (F0 moves); the oe preset runs in both modes."""
+    ff = pulse_metrics(simulate_coupled(PRESETS["feedforward"].with_(b11=0.065, b12=0.065, b21=0.065,
+                                                                        b22=0.065), duration=0.3))
+    fb = pulse_metrics(simulate_coupled(PRESETS["feedback"], duration=0.3))
+    assert ff.periods > 10 and fb.periods > 10
+    assert abs(fb.f0_hz - ff.f0_hz) > 0.5
