@@ -85,6 +85,45 @@ def bench_glottis(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
     return {"machine": machine(), "dt_s": dt, "glottis": rows, "first_run_s": builds}
 
 
+_PEAK_SCRIPT = """
+import resource, sys, time
+from casvoice.coupled import coupled_presets
+from casvoice.engines.coupled import simulate_coupled
+t = time.perf_counter()
+sim = simulate_coupled(coupled_presets()["feedback"], duration=float(sys.argv[1]))
+print(time.perf_counter() - t, sim.steps, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> dict:
+    """Coupled model (oe tract, N = 100, feedback): µs/step and the peak memory of a long run.
+
+    The peak resident memory is measured in a fresh process running the whole simulation
+    (10 s, or 1 s with ``quick``), including Python, CasADi and the returned signals.
+    """
+    import subprocess
+    import sys
+
+    from .coupled import coupled_presets
+    from .engines.coupled import simulate_coupled
+
+    model = coupled_presets()["feedback"]
+    rows = []
+    d = 0.2 if quick else 1.0
+    for scheme in ("thesis", "accurate"):
+        simulate_coupled(model, duration=0.01, dt=dt, scheme=scheme)  # build/compile or load
+        best = min((simulate_coupled(model, duration=d, dt=dt, scheme=scheme) for _ in range(repeats)),
+                   key=lambda s: s.wall_s)
+        rows.append(_row(f"coupled {scheme}, compiled C, N = {model.n_elements}", best.steps,
+                         best.wall_s, best.duration))
+    long = 1.0 if quick else 10.0
+    out = subprocess.run([sys.executable, "-c", _PEAK_SCRIPT, str(long)], capture_output=True,
+                         text=True, check=True).stdout.split()
+    wall, steps, rss_kb = float(out[0]), int(out[1]), int(out[2])
+    return {"rows": rows, "long_run": {"duration_s": long, "wall_s": wall, "steps": steps,
+                                       "peak_rss_mb": rss_kb / 1024}}
+
+
 def format_table(result: dict) -> str:
     m = result["machine"]
     lines = [
@@ -101,4 +140,17 @@ def format_table(result: dict) -> str:
         "  first run (build + compile, or load from cache): "
         + ", ".join(f"{k} {v:.2f} s" for k, v in result["first_run_s"].items())
     )
+    if "coupled" in result:
+        c = result["coupled"]
+        lines.append(f"coupled glottis + oe tract (feedback), dt = {result['dt_s']:g} s")
+        for r in c["rows"]:
+            lines.append(
+                f"  {r['engine']:42s} {r['us_per_step']:9.3f} {r['realtime_factor']:12.1f} "
+                f"{'':>9s} {1e3 / r['realtime_factor']:8.1f} ms"
+            )
+        lr = c["long_run"]
+        lines.append(
+            f"  a {lr['duration_s']:g} s run in a fresh process: {lr['wall_s']:.2f} s (incl. start-up), "
+            f"peak memory {lr['peak_rss_mb']:.0f} MB"
+        )
     return "\n".join(lines)

@@ -16,8 +16,9 @@ def register(sub) -> None:
 
 
 def _bench(args) -> int:
-    from ..bench import bench_glottis, format_table
+    from ..bench import bench_coupled, bench_glottis, format_table
 
     result = bench_glottis(quick=args.quick, dt=args.dt)
+    result["coupled"] = bench_coupled(quick=args.quick, dt=args.dt)
     emit(result, args.json, format_table(result))
     return 0
