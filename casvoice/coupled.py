@@ -101,36 +101,28 @@ class CoupledModel:
 
 
 def tract_inputs(system: TractSystem, dt: float) -> np.ndarray:
-    """The tract input vector of the compiled coupled step (layout: :data:`TRACT_LAYOUT`).
+    """The tract input vector of the compiled coupled step (layout: :func:`tract_layout`).
 
-    Holds the banded system and, for the full step ``dt``, the CN right-hand-side diagonals
-    and the LDLᵀ factors of the left-hand matrix with D inverted, so a full step needs no
-    division; shortened steps refactorise inside the graph.
+    Holds 2M, K, R, the scalars (A(0), ρ, last element length), the LDLᵀ factors of the
+    full-step left-hand matrix of (3.19) with D inverted (a full step needs no division;
+    shortened steps refactorise inside the graph) and c = 2ρ/Δt of the carried variable
+    σ = μ + c ξ (see :mod:`casvoice.engines.coupled`).
     """
     a = system.arrays
-    lhs_d, lhs_o, rhs_d, rhs_o = cn_matrices(dt, a)
+    lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
     D, l = ldl_factor(lhs_d, lhs_o)
     return np.concatenate([
-        a.m_diag, a.m_off, a.k_diag, a.k_off, a.r_diag,
+        2 * a.m_diag, 2 * a.m_off, a.k_diag, a.k_off, a.r_diag,
         [a.a_inlet, a.rho, a.ds_last],
-        rhs_d, rhs_o, 1.0 / D, l,
+        1.0 / D, l, [2 * a.rho / dt],
     ])  # fmt: skip
 
 
 def tract_layout(n_nodes: int) -> dict[str, slice]:
     """Slices of :func:`tract_inputs` by name for N+1 = ``n_nodes`` nodes."""
-    sizes = [
-        ("m_diag", n_nodes),
-        ("m_off", n_nodes - 1),
-        ("k_diag", n_nodes),
-        ("k_off", n_nodes - 1),
-        ("r_diag", n_nodes),
-        ("scalars", 3),
-        ("rhs_d", n_nodes),
-        ("rhs_o", n_nodes - 1),
-        ("D_inv", n_nodes),
-        ("l", n_nodes - 1),
-    ]
+    sizes = [("m2_diag", n_nodes), ("m2_off", n_nodes - 1), ("k_diag", n_nodes),
+             ("k_off", n_nodes - 1), ("r_diag", n_nodes), ("scalars", 3), ("D_inv", n_nodes),
+             ("l", n_nodes - 1), ("c_sigma", 1)]
     out, k = {}, 0
     for name, n in sizes:
         out[name] = slice(k, k + n)

@@ -39,40 +39,43 @@ _CACHE: dict = {}
 def _arrays(q, n: int) -> TractArrays:
     L = tract_layout(n)
     sc = q[L["scalars"]]
-    return TractArrays(
-        q[L["m_diag"]],
-        q[L["m_off"]],
-        q[L["k_diag"]],
-        q[L["k_off"]],
-        q[L["r_diag"]],
-        sc[0],
-        sc[1],
-        sc[2],
-    )
+    return TractArrays(q[L["m2_diag"]] / 2, q[L["m2_off"]] / 2, q[L["k_diag"]], q[L["k_off"]],
+                       q[L["r_diag"]], sc[0], sc[1], sc[2])
 
 
-def _tract_step(xi, mu, v0, v1, h, q, n: int, factored: bool):
-    """CN step (3.19); ``factored`` uses the factors precomputed for Δt (no division)."""
+def _tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
+    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt; returns (ξ', σ', μ').
+
+    With A = h/2 K + cM + ρR, (3.19) becomes ξ' = −ξ + A⁻¹(2Mσ + 2ρRξ + h b̄),
+    μ' = c ξ' − σ, σ' = 2c ξ' − σ: one tridiagonal product instead of two, ~12 operations a
+    node. A full step uses the factors precomputed for Δt (no division); a shortened step
+    (h < Δt) goes back to μ and takes the general step of :func:`casvoice.tract.fem.cn_step`.
+    """
     L = tract_layout(n)
-    a = _arrays(q, n)
+    c = q[L["c_sigma"]][0]
     if not factored:
-        return cn_step(xi, mu, v0, v1, h, a)
-    rhs = tri_matvec(q[L["rhs_d"]], q[L["rhs_o"]], xi) + 2 * tri_matvec(a.m_diag, a.m_off, mu)
-    load = h * W.inlet_load(a.a_inlet, (v0 + v1) / 2)
+        a = _arrays(q, n)
+        xi_n, mu_n = cn_step(xi, sigma - c * xi, v0, v1, h, a)
+        return xi_n, mu_n + c * xi_n, mu_n
+    a_inlet, rho = q[L["scalars"]][0], q[L["scalars"]][1]
+    rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], sigma)
+    rhs0 = rhs[0] + h * W.inlet_load(a_inlet, (v0 + v1) / 2)
+    rhsN = rhs[n - 1] + 2 * rho * q[L["r_diag"]][n - 1] * xi[n - 1]
     Dinv, l = q[L["D_inv"]], q[L["l"]]
-    y = [rhs[0] + load]
+    y = [rhs0]
     for i in range(1, n):
-        y.append(rhs[i] - l[i - 1] * y[i - 1])
+        y.append((rhsN if i == n - 1 else rhs[i]) - l[i - 1] * y[i - 1])
     x = [None] * n
     x[n - 1] = y[n - 1] * Dinv[n - 1]
     for i in range(n - 2, -1, -1):
         x[i] = y[i] * Dinv[i] - l[i] * x[i + 1]
-    xi_new = ca.vertcat(*x)
-    return xi_new, W.cn_mu_update(xi_new, xi, mu, h, a.rho)
+    xi_n = ca.vertcat(*x) - xi
+    mu_n = c * xi_n - sigma
+    return xi_n, mu_n + c * xi_n, mu_n
 
 
 def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
-    """``step(z, p, q) -> (z_next, y)``; z = (glottis z, ξ, μ), p = (parameters, Δt, p_c gain).
+    """``step(z, p, q) -> (z_next, y)``; z = (glottis z, ξ, σ), p = (parameters, Δt, p_c gain).
 
     Built from three SX functions that all take the whole carried state by pointer (MX
     slicing would copy ~230 numbers a step): the glottis step, and the tract's full and
@@ -90,7 +93,8 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     z = ca.SX.sym("z", ng + 2 * n)
     ps = ca.SX.sym("p", npar + 2)
     P = G.unpack(ps[:npar])
-    pc = ps[npar + 1] * z[ng + n]  # p_c = gain · μ_1, held over the step
+    # p_c = gain · μ_1, held over the step; the tract carries σ = μ + (2ρ/Δt) ξ.
+    pc = ps[npar + 1] * (z[ng + n] - 2 * P.rho / ps[npar] * z[ng])
     kw = {"flow_cutoff": flow_cutoff} if scheme == "thesis" else {}
     zg_sym, zg_next, yg = eng.build_step(P, ps[npar], p_c=pc, **kw)
     zg_next = ca.substitute([zg_next, yg], [zg_sym], [z[:ng]])
@@ -99,17 +103,17 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     zgn = ca.SX.sym("zg_next", ng)
     yg_s = ca.SX.sym("y", len(thesis.Y_NAMES))
     q = ca.SX.sym("q", nq)
-    xi, mu = z[ng : ng + n], z[ng + n :]
+    xi, mu = z[ng : ng + n], z[ng + n :]  # mu holds the carried σ = μ + (2ρ/Δt) ξ
     h = yg_s[0] - z[t_index]
     outs = []
     for factored in (False, True):
-        xi_n, mu_n = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
+        xi_n, sigma_n, mu_n = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
         v_mouth = -(xi_n[n - 1] - xi_n[n - 2]) / q[tract_layout(n)["scalars"]][2]
         outs.append(
             ca.Function(
                 f"tract_{'full' if factored else 'short'}",
                 [z, zgn, yg_s, q],
-                [ca.vertcat(zgn, xi_n, mu_n), ca.vertcat(yg_s, mu_n[0], mu_n[n - 1], v_mouth)],
+                [ca.vertcat(zgn, xi_n, sigma_n), ca.vertcat(yg_s, mu_n[0], mu_n[n - 1], v_mouth)],
                 {"cse": True},
             )
         )
@@ -237,7 +241,7 @@ def simulate_coupled(
         end=dict(
             t=float(Y_all[0, -1]),
             xi=z_end[ng : ng + n],
-            mu=z_end[ng + n :],
+            mu=z_end[ng + n :] - 2 * params.rho / dt * z_end[ng : ng + n],
             work_supplied=supplied,
             work_dissipated=dissipated,
         ),
