@@ -7,7 +7,9 @@ from . import errors, plots, tract
 from .analysis.metrics import PulseMetrics, pulse_metrics
 from .analysis.mode_plots import plot_fold_modes
 from .analysis.modes import fold_modes
+from .coupled import CoupledModel, coupled_presets
 from .engines import SCHEMES, Simulation, simulate
+from .engines.coupled import CoupledSimulation, simulate_coupled
 from .engines.reference import simulate_reference
 from .inverse import invert_stiffness
 from .parameters import (
@@ -26,10 +28,13 @@ __all__ = [
     "SCHEMES",
     "STATE_NAMES",
     "THESIS_INITIAL_STATE",
+    "CoupledModel",
+    "CoupledSimulation",
     "GlottisParameters",
     "Preset",
     "PulseMetrics",
     "Simulation",
+    "coupled_presets",
     "errors",
     "fold_modes",
     "get_preset",
@@ -38,6 +43,7 @@ __all__ = [
     "plots",
     "pulse_metrics",
     "simulate",
+    "simulate_coupled",
     "simulate_reference",
     "tract",
 ]
