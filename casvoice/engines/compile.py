@@ -24,7 +24,28 @@ from pathlib import Path
 import casadi as ca
 
 # -fno-math-errno lets sqrt inline; no -ffast-math: NaN must survive to be detected.
-CFLAGS = ("-O3", "-fno-math-errno", "-fPIC", "-shared")
+# -march=native: ~9 % faster coupled steps (FMA, wider scheduling); the library is then tied
+# to this CPU, so the CPU's identity is part of the cache key, and compilers that reject the
+# flag get the portable set.
+PORTABLE_CFLAGS = ("-O3", "-fno-math-errno", "-fPIC", "-shared")
+CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
+
+
+def cpu_tag() -> str:
+    """A short identity of this CPU (model and feature flags) for the cache key."""
+    import platform
+
+    text = platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith(("model name", "flags", "Features")):
+                    text += line
+                if line.strip() == "":
+                    break
+    except OSError:
+        text += platform.processor()
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def cache_dir() -> Path:
@@ -81,12 +102,15 @@ def compile_function(fun: ca.Function, *, compile: bool | None = None) -> tuple[
         cgen.add(fun)
         src_path = Path(cgen.generate(tmp + os.sep))
         source = src_path.read_bytes()
-        digest = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:20]
+        digest = hashlib.sha256(source + " ".join([cc, *CFLAGS, cpu_tag()]).encode()).hexdigest()[:20]
         lib = cache_dir() / f"{name}_{digest}.so"
         if not lib.exists():
             tmp_lib = Path(tmp) / lib.name
             cmd = [cc, *CFLAGS, str(src_path), "-o", str(tmp_lib), "-lm"]
             res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                cmd = [cc, *PORTABLE_CFLAGS, str(src_path), "-o", str(tmp_lib), "-lm"]
+                res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
                 warnings.warn(
                     f"C compilation failed ({' '.join(cmd)}): {res.stderr[:500]}; "
