@@ -44,19 +44,19 @@ def _arrays(q, n: int) -> TractArrays:
 
 
 def _tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
-    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt; returns (ξ', σ', μ').
+    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt; returns (ξ', σ', μ'_ends)
+    with μ'_ends = (μ'_1, μ'_{N+1}).
 
     With A = h/2 K + cM + ρR, (3.19) becomes ξ' = −ξ + A⁻¹(2Mσ + 2ρRξ + h b̄),
-    μ' = c ξ' − σ, σ' = 2c ξ' − σ: one tridiagonal product instead of two, ~12 operations a
+    μ' = c ξ' − σ, σ' = 2c ξ' − σ: one tridiagonal product instead of two, ~13 operations a
     node. A full step uses the factors precomputed for Δt (no division); a shortened step
     (h < Δt) goes back to μ and takes the general step of :func:`casvoice.tract.fem.cn_step`.
     """
     L = tract_layout(n)
     c = q[L["c_sigma"]][0]
     if not factored:
-        a = _arrays(q, n)
-        xi_n, mu_n = cn_step(xi, sigma - c * xi, v0, v1, h, a)
-        return xi_n, mu_n + c * xi_n, mu_n
+        xi_n, mu_n = cn_step(xi, sigma - c * xi, v0, v1, h, _arrays(q, n))
+        return xi_n, mu_n + c * xi_n, ca.vertcat(mu_n[0], mu_n[n - 1])
     a_inlet, rho = q[L["scalars"]][0], q[L["scalars"]][1]
     rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], sigma)
     rhs0 = rhs[0] + h * W.inlet_load(a_inlet, (v0 + v1) / 2)
@@ -70,8 +70,10 @@ def _tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
     for i in range(n - 2, -1, -1):
         x[i] = y[i] * Dinv[i] - l[i] * x[i + 1]
     xi_n = ca.vertcat(*x) - xi
-    mu_n = c * xi_n - sigma
-    return xi_n, mu_n + c * xi_n, mu_n
+    # σ' = 2c ξ' − σ for the state; μ' = c ξ' − σ only where it is an output (glottis, mouth).
+    sigma_n = (2 * c) * xi_n - sigma
+    mu_ends = c * ca.vertcat(xi_n[0], xi_n[n - 1]) - ca.vertcat(sigma[0], sigma[n - 1])
+    return xi_n, sigma_n, mu_ends
 
 
 def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
@@ -107,13 +109,13 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     h = yg_s[0] - z[t_index]
     outs = []
     for factored in (False, True):
-        xi_n, sigma_n, mu_n = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
+        xi_n, sigma_n, mu_ends = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
         v_mouth = -(xi_n[n - 1] - xi_n[n - 2]) / q[tract_layout(n)["scalars"]][2]
         outs.append(
             ca.Function(
                 f"tract_{'full' if factored else 'short'}",
                 [z, zgn, yg_s, q],
-                [ca.vertcat(zgn, xi_n, sigma_n), ca.vertcat(yg_s, mu_n[0], mu_n[n - 1], v_mouth)],
+                [ca.vertcat(zgn, xi_n, sigma_n), ca.vertcat(yg_s, mu_ends, v_mouth)],
                 {"cse": True},
             )
         )
@@ -148,7 +150,8 @@ def chunk_function(
     q = ca.MX.sym("q", step.size1_in(2))
     zz, ys = z, []
     for _ in range(steps_inner):
-        zz, y = step(zz, p, q)
+        # always_inline: the step's MX body joins the chunk, one call level less per step
+        zz, y = step.call([zz, p, q], True, False)
         ys.append(y)
     inner = ca.Function(f"{step.name()}_inner", [z, p, q], [zz, ca.horzcat(*ys)])
     acc = inner.mapaccum(f"{step.name()}_acc", n_outer)
