@@ -120,3 +120,15 @@ def test_curvature_and_feedback_change_the_voice():
     fb = pulse_metrics(simulate_coupled(PRESETS["feedback"], duration=0.3))
     assert ff.periods > 10 and fb.periods > 10
     assert abs(fb.f0_hz - ff.f0_hz) > 0.5
+
+
+def test_decimated_snapshots_match_the_signals():
+    """Snapshots of the tract state (every 250 steps) agree with the per-step pressures."""
+    sim = simulate_coupled(PRESETS["feedback"], duration=0.05)
+    snap = sim.snapshots
+    assert len(snap["t"]) == int(0.05 / (250 * 2e-5)) and snap["mu"].shape[1] == 101
+    k = np.searchsorted(sim.t, snap["t"])
+    np.testing.assert_array_equal(sim.t[k], snap["t"])
+    scale = np.max(np.abs(sim.p_c))
+    np.testing.assert_allclose(snap["mu"][:, 0], sim.p_c[k], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(snap["mu"][:, -1], sim.p_mouth[k], rtol=0, atol=1e-12 * scale)

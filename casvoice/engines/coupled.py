@@ -156,7 +156,8 @@ def chunk_function(
     inner = ca.Function(f"{step.name()}_inner", [z, p, q], [zz, ca.horzcat(*ys)])
     acc = inner.mapaccum(f"{step.name()}_acc", n_outer)
     Z, Y = acc(z, ca.repmat(p, 1, n_outer), ca.repmat(q, 1, n_outer))
-    F = ca.Function(f"{step.name()}_{steps_inner}x{n_outer}", [z, p, q], [Z[:, -1], Y])
+    # Z holds the state after every inner chunk: decimated snapshots, for free.
+    F = ca.Function(f"{step.name()}_{steps_inner}x{n_outer}", [z, p, q], [Z[:, -1], Y, Z])
     _CACHE[key] = compile_function(F, compile=compile)
     return _CACHE[key]
 
@@ -177,6 +178,7 @@ class CoupledSimulation(Simulation):
     system: TractSystem = None
     model: CoupledModel = None
     end: dict = None  # state and work totals at the end of the last computed chunk
+    snapshots: dict = None  # tract state every STEPS_INNER steps: t (s), xi, mu (n_snap, N+1)
 
     @property
     def mouth_flow(self) -> np.ndarray:
@@ -208,7 +210,7 @@ def simulate_coupled(
     z = np.concatenate([zg, np.zeros(2 * n)])
     p = np.concatenate([params.vector(), [dt, model.pc_gain()]])
     q = tract_inputs(system, dt)
-    Y_all, n_keep, z_end = run_chunks(
+    Y_all, n_keep, z_end, (Z,) = run_chunks(
         F,
         z,
         [p, q],
@@ -241,6 +243,8 @@ def simulate_coupled(
         v_mouth=np.concatenate([[0.0], Y[15]]),
         system=system,
         model=model,
+        snapshots=_snapshots(Z, ng, n, ng - 4 if scheme == "thesis" else ng - 2,
+                             2 * params.rho / dt, duration),
         end=dict(
             t=float(Y_all[0, -1]),
             xi=z_end[ng : ng + n],
@@ -249,6 +253,15 @@ def simulate_coupled(
             work_dissipated=dissipated,
         ),
     )
+
+
+def _snapshots(Z, ng: int, n: int, t_index: int, c: float, duration: float) -> dict:
+    """Decimated tract states from the chunk outputs: one every STEPS_INNER steps, up to
+    ``duration``; μ recovered from the carried σ = μ + c ξ."""
+    t = Z[t_index]
+    keep = t <= duration * (1 + 1e-12)
+    xi = Z[ng : ng + n, keep].T
+    return {"t": t[keep], "xi": xi, "mu": Z[ng + n :, keep].T - c * xi}
 
 
 def _tract_work(Y, z0, params, system: TractSystem):

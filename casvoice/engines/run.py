@@ -176,6 +176,11 @@ class ChunkRunner:
         for i, a in enumerate(self.inputs):
             self._buf.set_arg(i + 1, memoryview(a))
         self._buf.set_res(0, memoryview(self.z_out))
+        # Further outputs (e.g. decimated state snapshots) are kept, one array per chunk.
+        self.extra = [np.zeros(F.size_out(k), order="F") for k in range(2, F.n_out())]
+        for k, a in enumerate(self.extra):
+            self._buf.set_res(k + 2, memoryview(a.reshape(-1, order="F")))
+        self.extra_chunks: list[list[np.ndarray]] = [[] for _ in self.extra]
 
     def run(self) -> np.ndarray:
         """Advance one chunk; returns a view of its (stacked) outputs."""
@@ -188,6 +193,8 @@ class ChunkRunner:
         self._eval()
         self.z[:] = self.z_out
         self.used += self.cols
+        for k, a in enumerate(self.extra):
+            self.extra_chunks[k].append(a.copy(order="F"))
         return block
 
     def result(self) -> np.ndarray:
@@ -312,7 +319,8 @@ def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress,
 
     ``Y`` has one column per step up to ``duration`` (the last chunk's overshoot removed);
     ``z_final`` is the carried state after the last chunk. With ``untrimmed=True`` returns
-    ``(Y_all, n_kept, z_final)``, so that ``z_final`` matches the last column of ``Y_all``.
+    ``(Y_all, n_kept, z_final, extras)``, so that ``z_final`` matches the last column of
+    ``Y_all``; ``extras`` are the chunk function's further outputs, concatenated.
     """
     t_now = 0.0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
@@ -326,7 +334,8 @@ def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress,
     Y = unstack(chunk.result(), ny)
     n = int(np.searchsorted(Y[0], duration * (1 + 1e-12), side="right"))
     if untrimmed:
-        return Y, n, chunk.z
+        extras = [np.concatenate(c, axis=1) for c in chunk.extra_chunks]
+        return Y, n, chunk.z, extras
     return Y[:, :n], chunk.z
 
 
