@@ -111,18 +111,45 @@ def tract_inputs(system: TractSystem, dt: float) -> np.ndarray:
     a = system.arrays
     lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
     D, l = ldl_factor(lhs_d, lhs_o)
+    g_fwd, g_bwd = block_gains(l, SOLVE_BLOCK)
     return np.concatenate([
         2 * a.m_diag, 2 * a.m_off, a.k_diag, a.k_off, a.r_diag,
         [a.a_inlet, a.rho, a.ds_last],
-        1.0 / D, l, [2 * a.rho / dt],
+        1.0 / D, l, [2 * a.rho / dt], g_fwd, g_bwd,
     ])  # fmt: skip
+
+
+# Block length of the full-step tridiagonal solve (see casvoice.engines.coupled._block_solve).
+SOLVE_BLOCK = 4
+
+
+def block_gains(l: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Products of −l over the blocks of the blocked LDLᵀ substitution (length n each).
+
+    Forward, node i in the block based at j = b⌊(i−1)/b⌋: g_fwd[i] = Π_{k=j}^{i−1} (−l_k), so
+    y_i = s_i + g_fwd[i] y_j with s the block's own sweep from zero. Backward, node i in the
+    block topped by T (T ≡ n−1 mod b, T > i): g_bwd[i] = Π_{k=i}^{T−1} (−l_k).
+    """
+    n = len(l) + 1
+    g_fwd, g_bwd = np.ones(n), np.ones(n)
+    g_fwd[1:] = _blocked_cumprod(-np.asarray(l, float), b)
+    g_bwd[:-1] = _blocked_cumprod(-np.asarray(l, float)[::-1], b)[::-1]
+    return g_fwd, g_bwd
+
+
+def _blocked_cumprod(a: np.ndarray, b: int) -> np.ndarray:
+    """Cumulative products of ``a`` restarted every ``b`` entries."""
+    m = len(a)
+    pad = np.ones(-(-m // b) * b)
+    pad[:m] = a
+    return np.cumprod(pad.reshape(-1, b), axis=1).reshape(-1)[:m]
 
 
 def tract_layout(n_nodes: int) -> dict[str, slice]:
     """Slices of :func:`tract_inputs` by name for N+1 = ``n_nodes`` nodes."""
     sizes = [("m2_diag", n_nodes), ("m2_off", n_nodes - 1), ("k_diag", n_nodes),
              ("k_off", n_nodes - 1), ("r_diag", n_nodes), ("scalars", 3), ("D_inv", n_nodes),
-             ("l", n_nodes - 1), ("c_sigma", 1)]
+             ("l", n_nodes - 1), ("c_sigma", 1), ("g_fwd", n_nodes), ("g_bwd", n_nodes)]
     out, k = {}, 0
     for name, n in sizes:
         out[name] = slice(k, k + n)

@@ -121,8 +121,13 @@ def contact_force(dW1, p_c, P):
 
 
 def load_force(x, mode, p_c, P):
-    """Load force (F1, F2) in the given mode (1 open, 0 closed), spec §3."""
+    """Load force (F1, F2) in the given mode (1 open, 0 closed), spec §3.
+
+    A Python-constant ``mode`` builds only that mode's force law.
+    """
     dW1, dW2 = openings(x, P)
+    if isinstance(mode, (int, float)):
+        return aero_force(dW1, dW2, x[8], p_c, P) if mode > 0.5 else contact_force(dW1, p_c, P)
     Fo = aero_force(dW1, dW2, x[8], p_c, P)
     Fc = contact_force(dW1, p_c, P)
     return ca.if_else(mode > 0.5, Fo[0], Fc[0]), ca.if_else(mode > 0.5, Fo[1], Fc[1])

@@ -64,3 +64,27 @@ def test_asymmetry_breaks_fold_mirror_symmetry():
     np.testing.assert_allclose(s.state("w21"), -s.state("w11"), atol=1e-15)
     a = simulate("glottis-asym", duration=0.1)
     assert np.max(np.abs(a.state("w21") + a.state("w11"))) > 1e-5
+
+
+@pytest.mark.parametrize("flow_cutoff", ["eps", "zero"])
+def test_branched_thesis_step_equals_one_piece_step(flow_cutoff):
+    """The engine's branched step (only the taken force law and switch branch run) against
+    the one-piece SX step that evaluates both, on every carried state of a run: open,
+    closed and switching steps alike."""
+    from casvoice.engines.run import branched_step_function, step_function
+    from casvoice.engines.thesis import initial_z
+
+    pr = get_preset("glottis")
+    sim = simulate(pr, duration=0.03, flow_cutoff=flow_cutoff)
+    p = np.concatenate([pr.parameters.vector(), [2e-5]])
+    one, branched = step_function("thesis", flow_cutoff), branched_step_function(flow_cutoff)
+    z = initial_z(sim.x[0], 0.0, sim.mode[0])
+    switches = 0
+    for k in range(sim.steps):
+        z1, y1 = (np.array(a).ravel() for a in one(z, p))
+        z2, y2 = (np.array(a).ravel() for a in branched(z, p))
+        np.testing.assert_allclose(z2, z1, rtol=1e-14, atol=1e-18)
+        np.testing.assert_allclose(y2, y1, rtol=1e-14, atol=1e-18)
+        switches += y1[12] >= 0
+        z = z1
+    assert switches >= 6  # the comparison crossed both kinds of switch

@@ -81,6 +81,29 @@ def chunked(step: ca.Function, n_inner: int, n_outer: int, name: str) -> ca.Func
     return accumulate(inner, n_outer, name)
 
 
+def unrolled_chunk(step: ca.Function, n_inner: int, n_outer: int, name: str,
+                   snapshots: bool = False) -> ca.Function:
+    """``F(z0, *inputs) -> (z_end, Y[, Z])`` running ``n_inner * n_outer`` steps of an MX
+    ``step(z, *inputs) -> (z, y)``.
+
+    ``n_inner`` step calls are inlined into one MX graph (their SX pieces are called with
+    the inputs by pointer, where ``mapaccum`` would copy them every step; inlining saves a
+    call level), and that graph is iterated ``n_outer`` times by ``mapaccum``. ``Y`` has one
+    column per step; ``Z`` (with ``snapshots``) the state after every inner chunk.
+    """
+    z = ca.MX.sym("z", step.size1_in(0))
+    ins = [ca.MX.sym(f"in{k}", step.size1_in(k)) for k in range(1, step.n_in())]
+    zz, ys = z, []
+    for _ in range(n_inner):
+        zz, y = step.call([zz, *ins], True, False)  # always_inline
+        ys.append(y)
+    inner = ca.Function(f"{name}_inner", [z, *ins], [zz, ca.horzcat(*ys)])
+    acc = inner.mapaccum(f"{name}_acc", n_outer)
+    Z, Y = acc(z, *[ca.repmat(a, 1, n_outer) for a in ins])
+    outs = [Z[:, -1], Y, Z] if snapshots else [Z[:, -1], Y]
+    return ca.Function(name, [z, *ins], outs)
+
+
 def compile_function(fun: ca.Function, *, compile: bool | None = None) -> tuple[ca.Function, bool]:
     """Compile ``fun`` to a cached shared library; returns ``(function, compiled?)``."""
     if compile is None:

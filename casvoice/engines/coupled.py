@@ -23,12 +23,19 @@ import numpy as np
 
 from .. import glottis as G
 from .._generated import webster as W
-from ..coupled import CoupledModel, tract_inputs, tract_layout
+from ..coupled import SOLVE_BLOCK, CoupledModel, tract_inputs, tract_layout
 from ..parameters import GlottisParameters
 from ..tract.fem import TractArrays, TractSystem, cn_step, tri_matvec
 from . import accurate, thesis
-from .compile import compile_function
-from .run import Simulation, _initial_mode, check_run_arguments, run_chunks, simulation_from
+from .compile import compile_function, unrolled_chunk
+from .run import (
+    Simulation,
+    _initial_mode,
+    check_run_arguments,
+    initial_outputs,
+    run_chunks,
+    simulation_from,
+)
 
 Y_NAMES = (*thesis.Y_NAMES, "p_c", "p_mouth", "v_mouth")
 STEPS_INNER, N_OUTER = 250, 8
@@ -61,14 +68,8 @@ def _tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
     rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], sigma)
     rhs0 = rhs[0] + h * W.inlet_load(a_inlet, (v0 + v1) / 2)
     rhsN = rhs[n - 1] + 2 * rho * q[L["r_diag"]][n - 1] * xi[n - 1]
-    Dinv, l = q[L["D_inv"]], q[L["l"]]
-    y = [rhs0]
-    for i in range(1, n):
-        y.append((rhsN if i == n - 1 else rhs[i]) - l[i - 1] * y[i - 1])
-    x = [None] * n
-    x[n - 1] = y[n - 1] * Dinv[n - 1]
-    for i in range(n - 2, -1, -1):
-        x[i] = y[i] * Dinv[i] - l[i] * x[i + 1]
+    r = [rhs0] + [rhs[i] for i in range(1, n - 1)] + [rhsN]
+    x = _block_solve(r, q[L["D_inv"]], q[L["l"]], q[L["g_fwd"]], q[L["g_bwd"]], SOLVE_BLOCK)
     xi_n = ca.vertcat(*x) - xi
     # σ' = 2c ξ' − σ for the state; μ' = c ξ' − σ only where it is an output (glottis, mouth).
     sigma_n = (2 * c) * xi_n - sigma
@@ -76,12 +77,67 @@ def _tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
     return xi_n, sigma_n, mu_ends
 
 
+def _block_solve(r, Dinv, l, g_fwd, g_bwd, b: int):
+    """Solve (L D Lᵀ) x = r, blocked so that the serial dependency chain is n/b long, not n.
+
+    The substitutions y_i = r_i − l_{i−1} y_{i−1} and x_i = y_i/D_i − l_i x_{i+1} are latency
+    bound: each node waits for its neighbour. Each block of b nodes first sweeps from zero
+    (independent of the other blocks), then adds its base value times the precomputed
+    product of −l (:func:`casvoice.coupled.block_gains`): one multiply-add a node more, a
+    chain b times shorter. Same result up to rounding (|l| < 1, the products do not grow).
+    """
+    n = len(r)
+    y = [r[0]] + [None] * (n - 1)
+    for j in range(0, n - 1, b):
+        s = 0
+        for i in range(j + 1, min(j + b, n - 1) + 1):
+            s = r[i] if i == j + 1 else r[i] - l[i - 1] * s
+            y[i] = s  # local sweep; corrected below once y_j is known
+        for i in range(j + 1, min(j + b, n - 1) + 1):
+            y[i] = y[i] + g_fwd[i] * y[j]
+    u = [y[i] * Dinv[i] for i in range(n)]
+    x = [None] * (n - 1) + [u[n - 1]]
+    for top in range(n - 1, 0, -b):
+        t = 0
+        for i in range(top - 1, max(top - b, 0) - 1, -1):
+            t = u[i] if i == top - 1 else u[i] - l[i] * t
+            x[i] = t
+        for i in range(top - 1, max(top - b, 0) - 1, -1):
+            x[i] = x[i] + g_bwd[i] * x[top]
+    return x
+
+
+def _glottis_pieces(scheme: str, z, ps, npar: int, ng: int, n: int, flow_cutoff: str):
+    """The glottis part of the coupled step; returns ``call(zm, pm) -> (zg_next, y, switched)``.
+
+    The pieces are SX functions of the whole carried state ``z`` (taken by pointer) with
+    p_c = gain · μ_1 held over the step: the branched thesis step
+    (:func:`.thesis.branched_step`), or one SX function for the accurate scheme (its
+    sub-steps need both force laws).
+    """
+    P = G.unpack(ps[:npar])
+    dt = ps[npar]
+    # The tract carries σ = μ + (2ρ/Δt) ξ, so μ_1 = σ_1 − (2ρ/Δt) ξ_1.
+    pc = ps[npar + 1] * (z[ng + n] - 2 * P.rho / dt * z[ng])
+    if scheme == "thesis":
+        return thesis.branched_step(z, ps, P, dt, pc, flow_cutoff, prefix="glottis")
+    zg_sym, zg_next, yg = accurate.build_step(P, dt, p_c=pc)
+    zg_next, yg = ca.substitute([zg_next, yg], [zg_sym], [z[:ng]])
+    glottis = ca.Function("glottis_accurate", [z, ps], [zg_next, yg], {"cse": True})
+
+    def call(zm, pm):
+        zg_n, y = glottis(zm, pm)
+        return zg_n, y, ca.MX(0)
+
+    return call
+
+
 def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     """``step(z, p, q) -> (z_next, y)``; z = (glottis z, ξ, σ), p = (parameters, Δt, p_c gain).
 
-    Built from three SX functions that all take the whole carried state by pointer (MX
-    slicing would copy ~230 numbers a step): the glottis step, and the tract's full and
-    shortened steps behind a conditional.
+    Built from SX functions that all take the whole carried state by pointer (MX slicing
+    would copy ~230 numbers a step): the glottis pieces (:func:`_glottis_pieces`), and the
+    tract's full and shortened steps behind a conditional.
     """
     key = ("step", scheme, n, flow_cutoff)
     if key in _CACHE:
@@ -94,13 +150,7 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
 
     z = ca.SX.sym("z", ng + 2 * n)
     ps = ca.SX.sym("p", npar + 2)
-    P = G.unpack(ps[:npar])
-    # p_c = gain · μ_1, held over the step; the tract carries σ = μ + (2ρ/Δt) ξ.
-    pc = ps[npar + 1] * (z[ng + n] - 2 * P.rho / ps[npar] * z[ng])
-    kw = {"flow_cutoff": flow_cutoff} if scheme == "thesis" else {}
-    zg_sym, zg_next, yg = eng.build_step(P, ps[npar], p_c=pc, **kw)
-    zg_next = ca.substitute([zg_next, yg], [zg_sym], [z[:ng]])
-    glottis = ca.Function(f"glottis_{scheme}", [z, ps], zg_next, {"cse": True})
+    glottis = _glottis_pieces(scheme, z, ps, npar, ng, n, flow_cutoff)
 
     zgn = ca.SX.sym("zg_next", ng)
     yg_s = ca.SX.sym("y", len(thesis.Y_NAMES))
@@ -124,8 +174,7 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     zm = ca.MX.sym("z", ng + 2 * n)
     pm = ca.MX.sym("p", npar + 2)
     qm = ca.MX.sym("q", nq)
-    zg_n, y = glottis(zm, pm)
-    shortened = (y[12] >= 0) if scheme == "thesis" else ca.MX(0)
+    zg_n, y, shortened = glottis(zm, pm)
     z_next, y_out = tract(shortened, zm, zg_n, y, qm)
     f = ca.Function(f"coupled_{scheme}_{flow_cutoff}_{n}", [zm, pm, qm], [z_next, y_out])
     _CACHE[key] = f
@@ -140,24 +189,15 @@ def chunk_function(
     steps_inner: int = STEPS_INNER,
     n_outer: int = N_OUTER,
 ):
-    """``(F, compiled)``; ``F(z, p, q) -> (z, Y)`` runs ``steps_inner * n_outer`` steps."""
+    """``(F, compiled)``; ``F(z, p, q) -> (z, Y, Z)`` runs ``steps_inner * n_outer`` steps;
+    ``Z`` holds the carried state every ``steps_inner`` steps."""
     key = ("chunk", scheme, n, flow_cutoff, compile, steps_inner, n_outer)
     if key in _CACHE:
         return _CACHE[key]
     step = step_function(scheme, n, flow_cutoff)
-    z = ca.MX.sym("z", step.size1_in(0))
-    p = ca.MX.sym("p", step.size1_in(1))
-    q = ca.MX.sym("q", step.size1_in(2))
-    zz, ys = z, []
-    for _ in range(steps_inner):
-        # always_inline: the step's MX body joins the chunk, one call level less per step
-        zz, y = step.call([zz, p, q], True, False)
-        ys.append(y)
-    inner = ca.Function(f"{step.name()}_inner", [z, p, q], [zz, ca.horzcat(*ys)])
-    acc = inner.mapaccum(f"{step.name()}_acc", n_outer)
-    Z, Y = acc(z, ca.repmat(p, 1, n_outer), ca.repmat(q, 1, n_outer))
-    # Z holds the state after every inner chunk: decimated snapshots, for free.
-    F = ca.Function(f"{step.name()}_{steps_inner}x{n_outer}", [z, p, q], [Z[:, -1], Y, Z])
+    # The state after every inner chunk comes out too: decimated snapshots, for free.
+    F = unrolled_chunk(step, steps_inner, n_outer, f"{step.name()}_{steps_inner}x{n_outer}",
+                       snapshots=True)
     _CACHE[key] = compile_function(F, compile=compile)
     return _CACHE[key]
 
@@ -210,27 +250,15 @@ def simulate_coupled(
     z = np.concatenate([zg, np.zeros(2 * n)])
     p = np.concatenate([params.vector(), [dt, model.pc_gain()]])
     q = tract_inputs(system, dt)
+    y0 = np.concatenate([initial_outputs(x0, mode0), [0.0, 0.0, 0.0]])  # tract at rest
     Y_all, n_keep, z_end, (Z,) = run_chunks(
-        F,
-        z,
-        [p, q],
-        len(Y_NAMES),
-        duration,
-        dt,
-        params,
-        scheme,
-        strict,
-        progress,
-        label="coupled",
-        untrimmed=True,
+        F, z, [p, q], y0, duration, dt, params, scheme, strict, progress, label="coupled"
     )
     ng = zg.shape[0]
-    supplied, dissipated = _tract_work(Y_all, z, params, system)
-    Y = Y_all[:, :n_keep]
+    supplied, dissipated = _tract_work(Y_all, system)
+    Y = Y_all[:, : n_keep + 1]
     return simulation_from(
         Y,
-        x0,
-        mode0,
         params,
         dt,
         scheme,
@@ -238,9 +266,9 @@ def simulate_coupled(
         compiled,
         flow_cutoff,
         cls=CoupledSimulation,
-        p_c=np.concatenate([[0.0], Y[13]]),
-        p_mouth=np.concatenate([[0.0], Y[14]]),
-        v_mouth=np.concatenate([[0.0], Y[15]]),
+        p_c=Y[13],
+        p_mouth=Y[14],
+        v_mouth=Y[15],
         system=system,
         model=model,
         snapshots=_snapshots(Z, ng, n, ng - 4 if scheme == "thesis" else ng - 2,
@@ -264,16 +292,14 @@ def _snapshots(Z, ng: int, n: int, t_index: int, c: float, duration: float) -> d
     return {"t": t[keep], "xi": xi, "mu": Z[ng + n :, keep].T - c * xi}
 
 
-def _tract_work(Y, z0, params, system: TractSystem):
-    """Acoustic work (J) over all steps of ``Y``, from the outputs alone (see fem.step_work):
-    supplied 2h μ̄_1 b̄_1 at the glottis end, dissipated 2h μ̄ᵀ R μ̄ at the mouth."""
-    t = np.concatenate([[0.0], Y[0]])
-    h = np.diff(t)
-    v = np.concatenate([[z0[8]], Y[9]])
-    m1 = np.concatenate([[0.0], Y[13]])
-    mN = np.concatenate([[0.0], Y[14]])
+def _tract_work(Y, system: TractSystem):
+    """Acoustic work (J) over all steps of ``Y`` (initial point first), from the outputs
+    alone (see fem.step_work): supplied 2h μ̄_1 b̄_1 at the glottis end, dissipated
+    2h μ̄ᵀ R μ̄ at the mouth."""
+    h = np.diff(Y[0])
+    v, m1, mN = Y[9], Y[13], Y[14]
     vbar = (v[1:] + v[:-1]) / 2
-    supplied = np.sum(2 * h * (m1[1:] + m1[:-1]) / 2 * W.inlet_load(system.arrays.a_inlet, vbar))
+    supplied = np.sum(h * (m1[1:] + m1[:-1]) * W.inlet_load(system.arrays.a_inlet, vbar))
     r = system.arrays.r_diag[-1]
-    dissipated = np.sum(2 * h * r * ((mN[1:] + mN[:-1]) / 2) ** 2)
+    dissipated = np.sum(h * (r / 2) * (mN[1:] + mN[:-1]) ** 2)
     return float(supplied), float(dissipated)

@@ -21,12 +21,15 @@ from ..errors import DivergenceError, ParameterError, StepSizeError
 from ..parameters import STATE_NAMES, THESIS_INITIAL_STATE, GlottisParameters, Preset
 from ..progress import Progress
 from . import accurate, thesis
-from .compile import chunked, compile_function
+from .compile import chunked, compile_function, unrolled_chunk
 
 SCHEMES = ("thesis", "accurate")
-# Steps per compiled call = UNROLL * N_INNER * N_OUTER. UNROLL steps are fused into one SX
-# function (fewer per-iteration copies in mapaccum: 0.51 → 0.44 µs/step for the thesis scheme).
+# accurate: steps per compiled call = UNROLL * N_INNER * N_OUTER. UNROLL steps are fused into
+# one SX function (fewer per-iteration copies in mapaccum).
 UNROLL, N_INNER, N_OUTER = 4, 250, 2
+# thesis: STEPS_INNER branched steps inlined, N_OUTER_BRANCHED times per call (0.45 → 0.36
+# µs/step against the fused SX step, whose if_else evaluates both force laws every step).
+STEPS_INNER, N_OUTER_BRANCHED = 250, 8
 
 # A run is declared diverged when the folds interpenetrate by more than this many channel
 # heights H0 (ΔW1 < −2 H0) or the inlet closes (ΔW2 ≤ 0). The weak Hertz contact lets the
@@ -93,14 +96,17 @@ class Simulation:
 _FUNCTION_CACHE: dict = {}
 
 
+def _parameter_symbols():
+    npar = len(GlottisParameters.names())
+    p = ca.SX.sym("p", npar + 1)
+    return p, G.unpack(p[:npar]), p[npar]
+
+
 def step_function(scheme: str, flow_cutoff: str = "eps") -> ca.Function:
-    """The frozen one-step function ``step(z, p) -> (z_next, y)`` of an engine."""
+    """The frozen one-step SX function ``step(z, p) -> (z_next, y)`` of an engine."""
     key = ("step", scheme, flow_cutoff)
     if key not in _FUNCTION_CACHE:
-        npar = len(GlottisParameters.names())
-        p = ca.SX.sym("p", npar + 1)
-        P = G.unpack(p[:npar])
-        dt = p[npar]
+        p, P, dt = _parameter_symbols()
         if scheme == "thesis":
             z, z_next, y = thesis.build_step(P, dt, flow_cutoff=flow_cutoff)
         elif scheme == "accurate":
@@ -120,6 +126,23 @@ def step_function(scheme: str, flow_cutoff: str = "eps") -> ca.Function:
     return _FUNCTION_CACHE[key]
 
 
+def branched_step_function(flow_cutoff: str = "eps") -> ca.Function:
+    """The thesis step as an MX function over CasADi conditionals
+    (:func:`.thesis.branched_step`): only the taken branch runs, same results as
+    :func:`step_function`."""
+    key = ("branched", flow_cutoff)
+    if key not in _FUNCTION_CACHE:
+        p, P, dt = _parameter_symbols()
+        z = ca.SX.sym("z", thesis.NZ)
+        call = thesis.branched_step(z, p, P, dt, flow_cutoff=flow_cutoff,
+                                    prefix=f"glottis_{flow_cutoff}")
+        zm, pm = ca.MX.sym("z", thesis.NZ), ca.MX.sym("p", p.shape[0])
+        z_next, y, _ = call(zm, pm)
+        _FUNCTION_CACHE[key] = ca.Function(f"glottis_thesis_{flow_cutoff}_branched",
+                                           [zm, pm], [z_next, y])
+    return _FUNCTION_CACHE[key]
+
+
 def multi_step_function(scheme: str, flow_cutoff: str = "eps", unroll: int = UNROLL) -> ca.Function:
     """``unroll`` steps fused into one SX function; ``y`` stacks the steps' outputs."""
     key = ("multi", scheme, flow_cutoff, unroll)
@@ -136,22 +159,23 @@ def multi_step_function(scheme: str, flow_cutoff: str = "eps", unroll: int = UNR
     return _FUNCTION_CACHE[key]
 
 
-def chunk_function(
-    scheme: str,
-    flow_cutoff: str = "eps",
-    compile: bool | None = None,
-    n_inner: int = N_INNER,
-    n_outer: int = N_OUTER,
-    unroll: int = UNROLL,
-):
-    """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs ``unroll * n_inner * n_outer`` steps.
+def chunk_function(scheme: str, flow_cutoff: str = "eps", compile: bool | None = None):
+    """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs one chunk of steps.
 
-    ``Y`` has ``unroll * ny`` rows per column; :func:`unstack` turns it into one column a step.
+    thesis: the branched step, ``STEPS_INNER`` calls inlined, ``N_OUTER`` times (2000 steps);
+    accurate: ``UNROLL`` steps fused into one SX function, iterated by nested ``mapaccum``
+    (``UNROLL * N_INNER * N_OUTER`` steps). ``Y`` may stack several steps per column;
+    :func:`unstack` turns it into one column a step.
     """
-    key = ("chunk", scheme, flow_cutoff, compile, n_inner, n_outer, unroll)
+    key = ("chunk", scheme, flow_cutoff, compile)
     if key not in _FUNCTION_CACHE:
-        step = multi_step_function(scheme, flow_cutoff, unroll)
-        F = chunked(step, n_inner, n_outer, f"{step.name()}_{n_inner}x{n_outer}")
+        if scheme == "thesis":
+            step = branched_step_function(flow_cutoff)
+            F = unrolled_chunk(step, STEPS_INNER, N_OUTER_BRANCHED,
+                               f"{step.name()}_{STEPS_INNER}x{N_OUTER_BRANCHED}")
+        else:
+            step = multi_step_function(scheme, flow_cutoff, UNROLL)
+            F = chunked(step, N_INNER, N_OUTER, f"{step.name()}_{N_INNER}x{N_OUTER}")
         _FUNCTION_CACHE[key] = compile_function(F, compile=compile)
     return _FUNCTION_CACHE[key]
 
@@ -160,17 +184,23 @@ class ChunkRunner:
     """Calls ``F(z, *inputs) -> (z, Y)`` repeatedly through CasADi's zero-copy buffer interface.
 
     Converting DM outputs to NumPy costs twice the simulation itself; instead each call
-    writes its ``Y`` straight into the next column block of one preallocated Fortran-order
-    array (grown by doubling if a run needs more chunks than estimated).
+    writes its ``Y`` straight into the next block of one preallocated flat buffer (grown by
+    doubling if a run needs more chunks than estimated). ``head`` (the initial point's
+    outputs) fills the front of the buffer, so that the result read as (ny, steps + 1) in
+    Fortran order has the initial point as its first column and the results built from it
+    are views, not copies.
     """
 
-    def __init__(self, F: ca.Function, z0, inputs, n_chunks: int):
+    def __init__(self, F: ca.Function, z0, inputs, n_chunks: int, head=()):
         self.z = np.array(z0, dtype=float)
         self.inputs = [np.array(a, dtype=float) for a in inputs]
         self.z_out = np.zeros(F.size1_out(0))
         self.rows, self.cols = F.size_out(1)
-        self.out = np.empty((self.rows, self.cols * max(n_chunks, 1)), order="F")
-        self.used = 0
+        self.block_size = self.rows * self.cols
+        self.head = len(head)
+        self.flat = np.empty(self.head + self.block_size * max(n_chunks, 1))
+        self.flat[: self.head] = head
+        self.used = self.head
         self._buf, self._eval = F.buffer()
         self._buf.set_arg(0, memoryview(self.z))
         for i, a in enumerate(self.inputs):
@@ -183,22 +213,23 @@ class ChunkRunner:
         self.extra_chunks: list[list[np.ndarray]] = [[] for _ in self.extra]
 
     def run(self) -> np.ndarray:
-        """Advance one chunk; returns a view of its (stacked) outputs."""
-        if self.used + self.cols > self.out.shape[1]:
-            grown = np.empty((self.rows, 2 * self.out.shape[1]), order="F")
-            grown[:, : self.used] = self.out[:, : self.used]
-            self.out = grown
-        block = self.out[:, self.used : self.used + self.cols]
-        self._buf.set_res(1, memoryview(block.reshape(-1, order="F")))
+        """Advance one chunk; returns a view of its (stacked) outputs, ``(rows, cols)``."""
+        if self.used + self.block_size > self.flat.shape[0]:
+            grown = np.empty(self.head + 2 * (self.flat.shape[0] - self.head))
+            grown[: self.used] = self.flat[: self.used]
+            self.flat = grown
+        block = self.flat[self.used : self.used + self.block_size]
+        self._buf.set_res(1, memoryview(block))
         self._eval()
         self.z[:] = self.z_out
-        self.used += self.cols
+        self.used += self.block_size
         for k, a in enumerate(self.extra):
             self.extra_chunks[k].append(a.copy(order="F"))
-        return block
+        return block.reshape(self.rows, self.cols, order="F")
 
     def result(self) -> np.ndarray:
-        return self.out[:, : self.used]
+        """Everything written so far, ``head`` first (flat)."""
+        return self.flat[: self.used]
 
 
 def unstack(Y: np.ndarray, ny: int) -> np.ndarray:
@@ -216,7 +247,9 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
     # Only the steps up to t_end count: the last chunk runs past the requested duration.
     Y = Y[:, : max(int(np.searchsorted(Y[0], t_end * (1 + 1e-12), side="right")), 1)]
     t = Y[0]
-    if not np.isfinite(Y).all():
+    # One sum is the cheap test: any NaN/inf makes it non-finite (an overflowing sum of
+    # finite values would only trigger the exact check below).
+    if not math.isfinite(float(Y.sum())) and not np.isfinite(Y).all():
         bad = ~np.all(np.isfinite(Y), axis=0)
         k = int(np.argmax(bad))
         t_bad = float(t[k - 1] if k else t[0])
@@ -226,9 +259,10 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
             time=t_bad,
         )
     if scheme == "thesis" and strict:
-        change = np.abs(Y[11])
-        k = int(np.argmax(change))
-        if change[k] >= params.eps:
+        ddW1 = Y[11]
+        if max(float(ddW1.max()), -float(ddW1.min())) >= params.eps:
+            change = np.abs(ddW1)
+            k = int(np.argmax(change))
             suggested = 0.5 * dt * params.eps / change[k]
             raise StepSizeError(
                 f"step condition of the thesis scheme violated at t = {t[k]:.6g} s: the opening "
@@ -238,12 +272,13 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
                 dt=dt,
                 suggested_dt=suggested,
             )
-    dW1 = params.g - Y[1] + Y[3]
-    dW2 = params.H0 - Y[2] + Y[4]
+    # ΔW1 = g − w11 + w21 below −bound (interpenetration), or ΔW2 = H0 − w12 + w22 ≤ 0 (closed
+    # inlet): tested on the differences alone, the index searched only on failure.
     bound = MAX_INTERPENETRATION_H0 * params.H0
-    phys = (dW1 < -bound) | (dW2 <= 0)
-    if phys.any():
-        k = int(np.argmax(phys))
+    d1, d2 = Y[3] - Y[1], Y[4] - Y[2]
+    if float(d1.min()) < -bound - params.g or float(d2.min()) <= -params.H0:
+        dW1, dW2 = params.g + d1, params.H0 + d2
+        k = int(np.argmax((dW1 < -bound) | (dW2 <= 0)))
         raise DivergenceError(
             f"the folds left the physical range at t = {t[k]:.6g} s (dW1 = {dW1[k]:.3g} m, "
             f"dW2 = {dW2[k]:.3g} m; interpenetration beyond {bound:g} m or a "
@@ -297,9 +332,15 @@ def simulate(
     eng = thesis if scheme == "thesis" else accurate
     z = eng.initial_z(x0, 0.0, mode0)
     p = np.concatenate([params.vector(), [dt]])
-    Y, _ = run_chunks(F, z, [p], len(eng.Y_NAMES), duration, dt, params, scheme, strict, progress)
-    return simulation_from(Y, x0, mode0, params, dt, scheme, time.perf_counter() - t_start,
+    Y, n, _, _ = run_chunks(F, z, [p], initial_outputs(x0, mode0), duration, dt, params, scheme,
+                            strict, progress)
+    return simulation_from(Y[:, : n + 1], params, dt, scheme, time.perf_counter() - t_start,
                            compiled, flow_cutoff)
+
+
+def initial_outputs(x0, mode0: float, t0: float = 0.0) -> np.ndarray:
+    """The per-step outputs (:data:`.thesis.Y_NAMES`) of the initial point: no switch, ddW1 0."""
+    return np.concatenate([[t0], x0, [mode0, 0.0, -1.0]])
 
 
 def check_run_arguments(x0, dt: float, duration: float, scheme: str) -> None:
@@ -313,18 +354,21 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: str) -> None:
         raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
 
 
-def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress, label="simulate",
-               untrimmed=False):
-    """Call the chunk function until ``duration``; check every chunk; returns (Y, z_final).
+def run_chunks(F, z, inputs, y0, duration, dt, params, scheme, strict, progress,
+               label="simulate"):
+    """Call the chunk function until ``duration``, checking every chunk.
 
-    ``Y`` has one column per step up to ``duration`` (the last chunk's overshoot removed);
-    ``z_final`` is the carried state after the last chunk. With ``untrimmed=True`` returns
-    ``(Y_all, n_kept, z_final, extras)``, so that ``z_final`` matches the last column of
-    ``Y_all``; ``extras`` are the chunk function's further outputs, concatenated.
+    ``y0`` are the outputs of the initial point (one per output row). Returns
+    ``(Y, n_kept, z_final, extras)``: ``Y`` (ny, 1 + steps) has ``y0`` first and every
+    computed step, including the last chunk's overshoot past ``duration`` (so that
+    ``z_final``, the carried state after the last chunk, matches its last column);
+    ``n_kept`` counts the steps up to ``duration``; ``extras`` are the chunk function's
+    further outputs, concatenated.
     """
+    ny = len(y0)
     t_now = 0.0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
-    chunk = ChunkRunner(F, z, inputs, math.ceil(duration / dt / steps_per_chunk) + 1)
+    chunk = ChunkRunner(F, z, inputs, math.ceil(duration / dt / steps_per_chunk) + 1, head=y0)
     with Progress(duration, f"{label}[{scheme}]", enabled=progress) as bar:
         while t_now < duration - 1e-12 * duration:
             Y = unstack(chunk.run(), ny)
@@ -332,28 +376,21 @@ def run_chunks(F, z, inputs, ny, duration, dt, params, scheme, strict, progress,
             t_now = float(Y[0, -1])
             bar.update(t_now, f"t = {t_now:.3f} s")
     Y = unstack(chunk.result(), ny)
-    n = int(np.searchsorted(Y[0], duration * (1 + 1e-12), side="right"))
-    if untrimmed:
-        extras = [np.concatenate(c, axis=1) for c in chunk.extra_chunks]
-        return Y, n, chunk.z, extras
-    return Y[:, :n], chunk.z
+    n = int(np.searchsorted(Y[0, 1:], duration * (1 + 1e-12), side="right"))
+    extras = [np.concatenate(c, axis=1) for c in chunk.extra_chunks]
+    return Y, n, chunk.z, extras
 
 
-def simulation_from(Y, x0, mode0, params, dt, scheme, wall, compiled, flow_cutoff, cls=None, **extra):
-    """Assemble a :class:`Simulation` (or ``cls``) from the per-step outputs ``Y``."""
-    n = Y.shape[1]
-    t = np.concatenate([[0.0], Y[0]])
-    x = np.empty((n + 1, G.N_STATE))
-    x[0] = x0
-    x[1:] = Y[1:10].T
-    mode = np.concatenate([[mode0], Y[10]])
-    sw = Y[12] >= 0
+def simulation_from(Y, params, dt, scheme, wall, compiled, flow_cutoff, cls=None, **extra):
+    """Assemble a :class:`Simulation` (or ``cls``) from the outputs ``Y`` (ny, 1 + steps),
+    initial point first; the arrays are views of ``Y``."""
+    sw = Y[12, 1:] >= 0
     return (cls or Simulation)(
-        t=t,
-        x=x,
-        mode=mode,
-        switch_times=Y[12][sw],
-        switch_to_open=Y[10][sw] > 0.5,
+        t=Y[0],
+        x=Y[1:10].T,
+        mode=Y[10],
+        switch_times=Y[12, 1:][sw],
+        switch_to_open=Y[10, 1:][sw] > 0.5,
         params=params,
         dt=dt,
         scheme=scheme,

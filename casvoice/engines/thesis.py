@@ -73,34 +73,65 @@ def switch_time_quadratic(tau_p, g_p, g0, g1, dt, have_prev):
     return tau, (w_p, w_0, w_1)
 
 
-def build_step(P, dt, p_c=0.0, flow_cutoff: str = "eps"):
-    """SX expressions of one thesis step; returns ``(z_sym, z_next, y)``.
+def _select(cond, a, b):
+    """``if_else`` that folds a Python-constant condition away (branch-specialised steps)."""
+    if isinstance(cond, bool):
+        return a if cond else b
+    return ca.if_else(cond, a, b)
 
-    ``P`` is the parameter namespace of :func:`casvoice.glottis.unpack`, ``dt`` the step (s),
-    ``p_c`` the supraglottal pressure (Pa) held over the step.
-    """
+
+def _check_cutoff(flow_cutoff: str) -> None:
     if flow_cutoff not in ("eps", "zero"):
         raise ValueError(f"flow_cutoff must be 'eps' or 'zero', got {flow_cutoff!r}")
+
+
+def mechanics_step(z, P, dt, p_c=0.0, mode=None):
+    """Step 1: RK4 of the 8 mechanical states with the mode and v_o frozen.
+
+    ``mode`` None takes it from ``z`` (both force laws evaluated, one selected); 0 or 1
+    specialises the step to the closed or open force law. Returns ``(x8_new, switched)``,
+    ``switched`` true where the guard changed sign against the mode.
+    """
     n = G.N_STATE
-    z = ca.SX.sym("z", NZ)
-    x, xp = z[:n], z[n : 2 * n]
-    t, tprev, mode, have_prev = z[2 * n], z[2 * n + 1], z[2 * n + 2], z[2 * n + 3]
+    x = z[:n]
     v = x[8]
+    m = z[2 * n + 2] if mode is None else mode
 
     def f(x8):
         xx = ca.vertcat(x8, v)
-        return G.mechanics_rhs(xx, G.load_force(xx, mode, p_c, P), P)
+        return G.mechanics_rhs(xx, G.load_force(xx, m, p_c, P), P)
 
     x8_new = rk4(f, x[:8], dt)
-    g_old = G.guard(x, P)
     g_new = G.guard(ca.vertcat(x8_new, v), P)
-    g_p = G.guard(xp, P)
-    switched = ca.if_else(mode > 0.5, g_new <= 0, g_new > 0)
-    tau, (w_p, w_0, w_1) = switch_time_quadratic(tprev - t, g_p, g_old, g_new, dt, have_prev)
-    x8_sw = w_p * xp[:8] + w_0 * x[:8] + w_1 * x8_new
-    hstep = ca.if_else(switched, tau, dt)
-    x8_next = ca.if_else(switched, x8_sw, x8_new)
-    mode_next = ca.if_else(switched, 1 - mode, mode)
+    if mode is None:
+        switched = ca.if_else(m > 0.5, g_new <= 0, g_new > 0)
+    else:
+        switched = g_new <= 0 if mode == G.OPEN else g_new > 0
+    return x8_new, switched
+
+
+def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str = "eps"):
+    """Steps 2–3: the switch (if ``switched``) and the flow; returns ``(z_next, y)``.
+
+    ``switched`` may be symbolic or a Python bool (the branch-specialised step of the
+    coupled engine, which skips the switch-time root on the ~99.5 % of steps without one).
+    """
+    _check_cutoff(flow_cutoff)
+    n = G.N_STATE
+    x, xp = z[:n], z[n : 2 * n]
+    t, tprev, mode, have_prev = z[2 * n], z[2 * n + 1], z[2 * n + 2], z[2 * n + 3]
+    v = x[8]
+    if switched is False:
+        x8_next, hstep, mode_next = x8_new, dt, mode
+    else:
+        g_old = G.guard(x, P)
+        g_new = G.guard(ca.vertcat(x8_new, v), P)
+        g_p = G.guard(xp, P)
+        tau, (w_p, w_0, w_1) = switch_time_quadratic(tprev - t, g_p, g_old, g_new, dt, have_prev)
+        x8_sw = w_p * xp[:8] + w_0 * x[:8] + w_1 * x8_new
+        hstep = _select(switched, tau, dt)
+        x8_next = _select(switched, x8_sw, x8_new)
+        mode_next = _select(switched, 1 - mode, mode)
 
     dW1_next = G.openings(x8_next, P)[0]
     v_semi = G.flow_semi_implicit(v, dW1_next, hstep, P)
@@ -114,8 +145,55 @@ def build_step(P, dt, p_c=0.0, flow_cutoff: str = "eps"):
     t_next = t + hstep
     z_next = ca.vertcat(x_next, x, t_next, t, mode_next, 1)
     ddW1 = G.openings(x8_new, P)[0] - G.openings(x, P)[0]
-    y = ca.vertcat(t_next, x_next, mode_next, ddW1, ca.if_else(switched, t_next, -1))
+    y = ca.vertcat(t_next, x_next, mode_next, ddW1, _select(switched, t_next, -1))
+    return z_next, y
+
+
+def build_step(P, dt, p_c=0.0, flow_cutoff: str = "eps"):
+    """SX expressions of one thesis step; returns ``(z_sym, z_next, y)``.
+
+    ``P`` is the parameter namespace of :func:`casvoice.glottis.unpack`, ``dt`` the step (s),
+    ``p_c`` the supraglottal pressure (Pa) held over the step.
+    """
+    _check_cutoff(flow_cutoff)
+    z = ca.SX.sym("z", NZ)
+    x8_new, switched = mechanics_step(z, P, dt, p_c)
+    z_next, y = finish_step(z, x8_new, switched, P, dt, flow_cutoff)
     return z, z_next, y
+
+
+def branched_step(z, ps, P, dt, p_c=0.0, flow_cutoff: str = "eps", prefix: str = "glottis"):
+    """The thesis step as CasADi conditionals over SX functions; returns ``call(zm, pm) ->
+    (zg_next, y, switched)`` for MX arguments.
+
+    ``z`` (SX) is the whole carried state, the glottis's ``z[:NZ]`` first (the coupled engine
+    appends the tract); ``ps`` (SX) the input vector that ``P``, ``dt`` and ``p_c`` are
+    expressions of. The step is split at its two branch points and only the taken side runs:
+    RK4 with the open *or* the closed force law (the mode is frozen over the step), then the
+    plain finish *or* the switch (quadratic root and interpolation, ~0.5 % of steps). An SX
+    ``if_else`` would evaluate both sides; this is ~20 % faster than :func:`build_step`, with
+    the same operations and results equal to rounding.
+    """
+    zg = z[:NZ]
+    rk = []
+    for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
+        x8, sw = mechanics_step(zg, P, dt, p_c, mode=mode)
+        rk.append(ca.Function(f"{prefix}_rk4_{name}", [z, ps], [x8, sw], {"cse": True}))
+    x8s = ca.SX.sym("x8", 8)
+    fin = []
+    for switched, name in ((True, "switch"), (False, "plain")):
+        zg_next, yg = finish_step(zg, x8s, switched, P, dt, flow_cutoff)
+        fin.append(ca.Function(f"{prefix}_finish_{name}", [z, ps, x8s], [zg_next, yg],
+                               {"cse": True}))
+    rk_fn = ca.Function.if_else(f"{prefix}_rk4", rk[0], rk[1])  # condition: open mode
+    fin_fn = ca.Function.if_else(f"{prefix}_finish", fin[0], fin[1])  # condition: switched
+
+    def call(zm, pm):
+        x8, sw = rk_fn(zm[2 * G.N_STATE + 2] > 0.5, zm, pm)
+        zg_n, y = fin_fn(sw, zm, pm, x8)
+        return zg_n, y, sw
+
+    return call
 
 
 def initial_z(x0, t0: float, mode0: float):

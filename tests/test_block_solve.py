@@ -1,0 +1,57 @@
+"""The blocked LDLᵀ substitution of the coupled engine's full tract step.
+
+Checked against SciPy's banded solver on random symmetric positive definite tridiagonal
+systems, including the CN matrix of the bundled tract, for block lengths that do and do not
+divide the size.
+"""
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.linalg import solve_banded
+
+from casvoice.coupled import block_gains, coupled_presets
+from casvoice.engines.coupled import _block_solve
+from casvoice.tract.fem import cn_matrices, ldl_factor
+
+
+def _solve(d, e, r, b):
+    D, l = ldl_factor(d, e)
+    g_fwd, g_bwd = block_gains(l, b)
+    n = len(d)
+    R = ca.SX.sym("r", n)
+    x = _block_solve([R[i] for i in range(n)], 1 / D, l, g_fwd, g_bwd, b)
+    return np.array(ca.Function("f", [R], [ca.vertcat(*x)])(r)).ravel()
+
+
+def _banded(d, e):
+    ab = np.zeros((3, len(d)))
+    ab[0, 1:], ab[1], ab[2, :-1] = e, d, e
+    return ab
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(2, 40), b=st.integers(1, 9), seed=st.integers(0, 2**31))
+def test_block_solve_matches_banded_solver(n, b, seed):
+    rng = np.random.default_rng(seed)
+    e = rng.uniform(-1, 1, n - 1)
+    d = np.abs(np.concatenate([[0], e])) + np.abs(np.concatenate([e, [0]])) + rng.uniform(0.01, 2, n)
+    r = rng.normal(size=n)
+    x = _solve(d, e, r, b)
+    ref = solve_banded((1, 1), _banded(d, e), r)
+    np.testing.assert_allclose(x, ref, rtol=0, atol=1e-11 * np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("b", [1, 2, 4, 7])
+def test_block_solve_on_the_tract_matrix(b):
+    """The full-step matrix of (3.19) for oe, N = 100, Δt = 2e-5: |l| close to 1, the case
+    with |l| up to 0.88, so that
+    products of −l over a block decay slowly."""
+    a = coupled_presets()["feedback"].system().arrays
+    d, e, _, _ = cn_matrices(2e-5, a)
+    r = np.random.default_rng(1).normal(size=len(d))
+    x = _solve(d, e, r, b)
+    ref = solve_banded((1, 1), _banded(d, e), r)
+    np.testing.assert_allclose(x, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
