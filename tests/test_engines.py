@@ -80,7 +80,7 @@ def test_branched_thesis_step_equals_one_piece_step(flow_cutoff):
     one, branched = step_function("thesis", flow_cutoff), branched_step_function(flow_cutoff)
     z = initial_z(sim.x[0], 0.0, sim.mode[0])
     switches = 0
-    for k in range(sim.steps):
+    for _ in range(sim.steps):
         z1, y1 = (np.array(a).ravel() for a in one(z, p))
         z2, y2 = (np.array(a).ravel() for a in branched(z, p))
         np.testing.assert_allclose(z2, z1, rtol=1e-14, atol=1e-18)
