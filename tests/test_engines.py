@@ -66,19 +66,22 @@ def test_asymmetry_breaks_fold_mirror_symmetry():
     assert np.max(np.abs(a.state("w21") + a.state("w11"))) > 1e-5
 
 
-@pytest.mark.parametrize("flow_cutoff", ["eps", "zero"])
-def test_branched_thesis_step_equals_one_piece_step(flow_cutoff):
+@pytest.mark.parametrize("scheme,flow_cutoff",
+                         [("thesis", "eps"), ("thesis", "zero"), ("accurate", "eps")])
+def test_branched_step_equals_one_piece_step(scheme, flow_cutoff):
     """The engine's branched step (only the taken force law and switch branch run) against
     the one-piece SX step that evaluates both, on every carried state of a run: open,
     closed and switching steps alike."""
+    from casvoice.engines import accurate, thesis
     from casvoice.engines.run import branched_step_function, step_function
-    from casvoice.engines.thesis import initial_z
 
     pr = get_preset("glottis")
-    sim = simulate(pr, duration=0.03, flow_cutoff=flow_cutoff)
+    sim = simulate(pr, duration=0.03, scheme=scheme, flow_cutoff=flow_cutoff)
     p = np.concatenate([pr.parameters.vector(), [2e-5]])
-    one, branched = step_function("thesis", flow_cutoff), branched_step_function(flow_cutoff)
-    z = initial_z(sim.x[0], 0.0, sim.mode[0])
+    one = step_function(scheme, flow_cutoff)
+    branched = branched_step_function(scheme, flow_cutoff)
+    eng = thesis if scheme == "thesis" else accurate
+    z = eng.initial_z(sim.x[0], 0.0, sim.mode[0])
     switches = 0
     for _ in range(sim.steps):
         z1, y1 = (np.array(a).ravel() for a in one(z, p))

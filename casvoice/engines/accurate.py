@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from .thesis import Y_NAMES, _safe  # noqa: F401  (Y_NAMES: same output layout)
+from .thesis import Y_NAMES, _safe, _select  # noqa: F401  (Y_NAMES: same output layout)
 
 NZ = G.N_STATE + 2
 
@@ -44,17 +44,37 @@ AI = np.array(
 ROOT_ITERATIONS = 8
 
 
-def imex_step(x, mode, h, p_c, P):
-    """One ARS(4,4,3) step of length h in a fixed mode. Returns the new 9-state."""
+# Stage times of ARS(4,4,3) as fractions of the step (row sums of AE).
+C_STAGE = AE.sum(axis=1)
+
+
+def _pc_at(p_c, t):
+    """p_c at time ``t`` from the step's start: a constant, or a callable of t (the coupled
+    engine's linear extrapolation)."""
+    return p_c(t) if callable(p_c) else p_c
+
+
+def imex_step(x, mode, h, p_c, P, t0=0.0):
+    """One ARS(4,4,3) step of length h in a fixed mode from time ``t0`` (s, from the
+    step's start; used by a time-dependent ``p_c``). Returns the new 9-state.
+
+    ``mode`` may be symbolic or a Python constant (then only that mode's terms are built).
+    """
+    const = isinstance(mode, (int, float))
     open_ = mode > 0.5
 
-    def f_explicit(X):
-        F = G.load_force(X, mode, p_c, P)
+    def sel(a, b):
+        if const:
+            return a if open_ else b
+        return ca.if_else(open_, a, b)
+
+    def f_explicit(X, pc):
+        F = G.load_force(X, mode, pc, P)
         mech = G.mechanics_rhs(X, F, P)
-        return ca.vertcat(mech, ca.if_else(open_, G.flow_source(X[8], P), 0))
+        return ca.vertcat(mech, sel(G.flow_source(X[8], P), 0))
 
     def loss_rate(X):
-        return ca.if_else(open_, G.flow_loss_rate(G.openings(X, P)[0], P), 0)
+        return sel(G.flow_loss_rate(G.openings(X, P)[0], P), 0)
 
     fE, fI = [], []  # stage values of the explicit field and of the implicit (loss) term
     X = x
@@ -69,53 +89,121 @@ def imex_step(x, mode, h, p_c, P):
         lam = loss_rate(acc)
         v_i = acc[8] / (1 + h * AI[i, i] * lam)
         X = ca.vertcat(acc[:8], v_i)
-        fE.append(f_explicit(X))
+        fE.append(f_explicit(X, _pc_at(p_c, t0 + C_STAGE[i] * h)))
         fI.append(-lam * v_i)
     return X  # stiffly accurate: the last stage is the step's result
 
 
-def build_step(P, dt, p_c=0.0, iterations: int = ROOT_ITERATIONS):
-    """SX expressions of one accurate step; returns ``(z_sym, z_next, y)``."""
+def full_step(z, P, dt, p_c=0.0, mode=None):
+    """The step in the current mode; returns ``(x_full, crossing)``, ``crossing`` true where
+    the guard changed sign against the mode. ``mode`` None reads it from ``z``; 0 or 1
+    specialises to that mode."""
     n = G.N_STATE
-    z = ca.SX.sym("z", NZ)
-    x, t, mode = z[:n], z[n], z[n + 1]
-
-    x_full = imex_step(x, mode, dt, p_c, P)
-    g0 = G.guard(x, P)
+    x = z[:n]
+    m = z[n + 1] if mode is None else mode
+    x_full = imex_step(x, m, dt, p_c, P)
     g1 = G.guard(x_full, P)
-    crossing = ca.if_else(mode > 0.5, g1 <= 0, g1 > 0)
+    if mode is None:
+        crossing = ca.if_else(m > 0.5, g1 <= 0, g1 > 0)
+    else:
+        crossing = g1 <= 0 if mode == G.OPEN else g1 > 0
+    return x_full, crossing
 
-    # Illinois iterations on τ ∈ [0, dt]; the bracket stays valid (and NaN-free) even when
-    # no crossing happened, since then the result is discarded.
-    ta, ga, tb, gb = 0, g0, dt, g1
-    side = 0
-    for _ in range(iterations):
-        tc = (ta * gb - tb * ga) / _safe(gb - ga)
-        tc = ca.fmin(ca.fmax(tc, 0), dt)
-        gc = G.guard(imex_step(x, mode, tc, p_c, P), P)
-        same_as_a = gc * ga > 0
-        # Illinois: halve the retained end's value when the same end is kept twice in a row.
-        ga_new = ca.if_else(same_as_a, gc, ca.if_else(side < 0, ga * 0.5, ga))
-        gb_new = ca.if_else(same_as_a, ca.if_else(side > 0, gb * 0.5, gb), gc)
-        ta, tb = ca.if_else(same_as_a, tc, ta), ca.if_else(same_as_a, tb, tc)
-        side = ca.if_else(same_as_a, 1, -1)
-        ga, gb = ga_new, gb_new
-    tau = (ta * gb - tb * ga) / _safe(gb - ga)
-    tau = ca.fmin(ca.fmax(tau, 0), dt)
 
-    x_sw = imex_step(x, mode, tau, p_c, P)
-    new_mode = 1 - mode
-    # Reset: the flow stops on closing; on opening it starts from rest (it was zero).
-    x_sw = ca.vertcat(x_sw[:8], ca.if_else(new_mode > 0.5, x_sw[8], 0))
-    x_after = imex_step(x_sw, new_mode, dt - tau, p_c, P)
+def finish_step(z, x_full, crossing, P, dt, p_c=0.0, mode=None,
+                iterations: int = ROOT_ITERATIONS):
+    """Locate the switch and finish the step (if ``crossing``); returns ``(z_next, y)``.
 
-    x_next = ca.if_else(crossing, x_after, x_full)
-    mode_next = ca.if_else(crossing, new_mode, mode)
+    ``crossing`` may be symbolic or a Python bool, ``mode`` symbolic (None: from ``z``) or
+    a Python constant: the branch-specialised pieces of :func:`branched_step`.
+    """
+    n = G.N_STATE
+    x, t = z[:n], z[n]
+    m = z[n + 1] if mode is None else mode
+    if crossing is False:
+        x_next, mode_next, tau = x_full, m, None
+    else:
+        g0 = G.guard(x, P)
+        g1 = G.guard(x_full, P)
+        # Illinois iterations on τ ∈ [0, dt]; the bracket stays valid (and NaN-free) even when
+        # no crossing happened, since then the result is discarded.
+        ta, ga, tb, gb = 0, g0, dt, g1
+        side = 0
+        for _ in range(iterations):
+            tc = (ta * gb - tb * ga) / _safe(gb - ga)
+            tc = ca.fmin(ca.fmax(tc, 0), dt)
+            gc = G.guard(imex_step(x, m, tc, p_c, P), P)
+            same_as_a = gc * ga > 0
+            # Illinois: halve the retained end's value when the same end is kept twice in a row.
+            ga_new = ca.if_else(same_as_a, gc, ca.if_else(side < 0, ga * 0.5, ga))
+            gb_new = ca.if_else(same_as_a, ca.if_else(side > 0, gb * 0.5, gb), gc)
+            ta, tb = ca.if_else(same_as_a, tc, ta), ca.if_else(same_as_a, tb, tc)
+            side = ca.if_else(same_as_a, 1, -1)
+            ga, gb = ga_new, gb_new
+        tau = (ta * gb - tb * ga) / _safe(gb - ga)
+        tau = ca.fmin(ca.fmax(tau, 0), dt)
+
+        x_sw = imex_step(x, m, tau, p_c, P)
+        new_mode = 1 - m
+        # Reset: the flow stops on closing; on opening it starts from rest (it was zero).
+        if mode is None:
+            v_sw = ca.if_else(new_mode > 0.5, x_sw[8], 0)
+        else:
+            v_sw = x_sw[8] if new_mode > 0.5 else 0
+        x_sw = ca.vertcat(x_sw[:8], v_sw)
+        x_after = imex_step(x_sw, new_mode, dt - tau, p_c, P, t0=tau)
+        x_next = _select(crossing, x_after, x_full)
+        mode_next = _select(crossing, new_mode, m)
     t_next = t + dt
     z_next = ca.vertcat(x_next, t_next, mode_next)
     ddW1 = G.openings(x_next, P)[0] - G.openings(x, P)[0]
-    y = ca.vertcat(t_next, x_next, mode_next, ddW1, ca.if_else(crossing, t + tau, -1))
+    t_switch = -1 if tau is None else _select(crossing, t + tau, -1)
+    y = ca.vertcat(t_next, x_next, mode_next, ddW1, t_switch)
+    return z_next, y
+
+
+def build_step(P, dt, p_c=0.0, iterations: int = ROOT_ITERATIONS):
+    """SX expressions of one accurate step; returns ``(z_sym, z_next, y)``.
+
+    ``p_c`` (Pa): a constant over the step or a callable of the time from the step's start.
+    """
+    z = ca.SX.sym("z", NZ)
+    x_full, crossing = full_step(z, P, dt, p_c)
+    z_next, y = finish_step(z, x_full, crossing, P, dt, p_c, iterations=iterations)
     return z, z_next, y
+
+
+def branched_step(z, ps, P, dt, p_c=0.0, prefix: str = "glottis"):
+    """The accurate step as CasADi conditionals over SX functions (see
+    :func:`.thesis.branched_step`); returns ``call(zm, pm) -> (zg_next, y, crossing)``.
+
+    The full step runs with the current mode's force law only; the switch search (eight
+    Illinois sub-steps and the rest of the step in the new mode, ten IMEX steps) only on
+    the ~0.5 % of steps where the guard changed sign.
+    """
+    zg = z[:NZ]
+    full = []
+    for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
+        xf, cr = full_step(zg, P, dt, p_c, mode=mode)
+        full.append(ca.Function(f"{prefix}_imex_{name}", [z, ps], [xf, cr], {"cse": True}))
+    xs = ca.SX.sym("x_full", G.N_STATE)
+    fin = {}
+    for key, crossing, mode in (("plain", False, None), ("from_open", True, G.OPEN),
+                                ("from_closed", True, G.CLOSED)):
+        zn, yg = finish_step(zg, xs, crossing, P, dt, p_c, mode=mode)
+        fin[key] = ca.Function(f"{prefix}_finish_{key}", [z, ps, xs], [zn, yg], {"cse": True})
+    full_fn = ca.Function.if_else(f"{prefix}_imex", full[0], full[1])  # condition: open
+    # index 0: no crossing; 1: crossing from closed; otherwise (2): crossing from open
+    fin_fn = ca.Function.conditional(f"{prefix}_finish", [fin["plain"], fin["from_closed"]],
+                                     fin["from_open"])
+
+    def call(zm, pm):
+        open_ = zm[G.N_STATE + 1] > 0.5
+        xf, cr = full_fn(open_, zm, pm)
+        zg_n, y = fin_fn(cr * (1 + open_), zm, pm, xf)
+        return zg_n, y, cr
+
+    return call
 
 
 def initial_z(x0, t0: float, mode0: float):

@@ -1,7 +1,8 @@
-"""Turn a one-step SX function into a fast chunked simulator, compiled to C once and cached.
+"""Turn a one-step function into a fast chunked simulator, compiled to C once and cached.
 
-``chunked(step, n_inner, n_outer)`` iterates the step with nested ``mapaccum`` (never one
-graph node per step, so build and compile times stay small). ``compile_function`` writes C
+``unrolled_chunk(step, n_inner, n_outer)`` inlines ``n_inner`` step calls into one MX graph
+and iterates it with ``mapaccum`` (a few hundred graph nodes per chunk, not one per step, so
+build and compile times stay small). ``compile_function`` writes C
 with CasADi's code generator, compiles it with the system C compiler (``cc``/``gcc``,
 ``-O3``) into a shared library named by the SHA-256 of the C source, and loads it with
 ``casadi.external``. A second run with the same model structure loads the cached library
@@ -60,25 +61,6 @@ def c_compiler() -> str | None:
         if cand and shutil.which(cand):
             return shutil.which(cand)
     return None
-
-
-def chunked(step: ca.Function, n_inner: int, n_outer: int, name: str) -> ca.Function:
-    """``F(z0, p) -> (z_end, Y)`` running ``n_inner * n_outer`` steps of ``step(z, p) -> (z, y)``.
-
-    ``p`` is one column, broadcast to every step (``mapaccum`` would otherwise take one
-    column per step, see NOTES-casadi.md). ``Y`` has one column per step.
-    """
-    nz, np_ = step.size1_in(0), step.size1_in(1)
-
-    def accumulate(f: ca.Function, n: int, fname: str) -> ca.Function:
-        acc = f.mapaccum(f"{fname}_acc", n)
-        z = ca.MX.sym("z", nz)
-        p = ca.MX.sym("p", np_)
-        Z, Y = acc(z, ca.repmat(p, 1, n))
-        return ca.Function(fname, [z, p], [Z[:, -1], Y], ["z0", "p"], ["z", "y"])
-
-    inner = accumulate(step, n_inner, f"{name}_inner")
-    return accumulate(inner, n_outer, name)
 
 
 def unrolled_chunk(step: ca.Function, n_inner: int, n_outer: int, name: str,

@@ -111,9 +111,8 @@ def _glottis_pieces(scheme: str, z, ps, npar: int, ng: int, n: int, flow_cutoff:
     """The glottis part of the coupled step; returns ``call(zm, pm) -> (zg_next, y, switched)``.
 
     The pieces are SX functions of the whole carried state ``z`` (taken by pointer) with
-    p_c = gain · μ_1 held over the step: the branched thesis step
-    (:func:`.thesis.branched_step`), or one SX function for the accurate scheme (its
-    sub-steps need both force laws).
+    p_c = gain · μ_1 held over the step: the branched steps of :mod:`.thesis` and
+    :mod:`.accurate`.
     """
     P = G.unpack(ps[:npar])
     dt = ps[npar]
@@ -121,15 +120,7 @@ def _glottis_pieces(scheme: str, z, ps, npar: int, ng: int, n: int, flow_cutoff:
     pc = ps[npar + 1] * (z[ng + n] - 2 * P.rho / dt * z[ng])
     if scheme == "thesis":
         return thesis.branched_step(z, ps, P, dt, pc, flow_cutoff, prefix="glottis")
-    zg_sym, zg_next, yg = accurate.build_step(P, dt, p_c=pc)
-    zg_next, yg = ca.substitute([zg_next, yg], [zg_sym], [z[:ng]])
-    glottis = ca.Function("glottis_accurate", [z, ps], [zg_next, yg], {"cse": True})
-
-    def call(zm, pm):
-        zg_n, y = glottis(zm, pm)
-        return zg_n, y, ca.MX(0)
-
-    return call
+    return accurate.branched_step(z, ps, P, dt, pc, prefix="glottis")
 
 
 def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:

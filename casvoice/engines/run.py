@@ -21,15 +21,14 @@ from ..errors import DivergenceError, ParameterError, StepSizeError
 from ..parameters import STATE_NAMES, THESIS_INITIAL_STATE, GlottisParameters, Preset
 from ..progress import Progress
 from . import accurate, thesis
-from .compile import chunked, compile_function, unrolled_chunk
+from .compile import compile_function, unrolled_chunk
 
 SCHEMES = ("thesis", "accurate")
-# accurate: steps per compiled call = UNROLL * N_INNER * N_OUTER. UNROLL steps are fused into
-# one SX function (fewer per-iteration copies in mapaccum).
-UNROLL, N_INNER, N_OUTER = 4, 250, 2
-# thesis: STEPS_INNER branched steps inlined, N_OUTER_BRANCHED times per call (0.45 → 0.36
-# µs/step against the fused SX step, whose if_else evaluates both force laws every step).
-STEPS_INNER, N_OUTER_BRANCHED = 250, 8
+# Steps per compiled call = STEPS_INNER * N_OUTER: STEPS_INNER branched steps inlined into one
+# MX graph, iterated N_OUTER times by mapaccum. Branched, because an SX if_else evaluates
+# both sides: both force laws, and the switch search, on every step (thesis 0.46 → 0.33
+# µs/step, accurate 2.9 → see README).
+STEPS_INNER, N_OUTER = 250, 8
 
 # A run is declared diverged when the folds interpenetrate by more than this many channel
 # heights H0 (ΔW1 < −2 H0) or the inlet closes (ΔW2 ≤ 0). The weak Hertz contact lets the
@@ -126,56 +125,35 @@ def step_function(scheme: str, flow_cutoff: str = "eps") -> ca.Function:
     return _FUNCTION_CACHE[key]
 
 
-def branched_step_function(flow_cutoff: str = "eps") -> ca.Function:
-    """The thesis step as an MX function over CasADi conditionals
-    (:func:`.thesis.branched_step`): only the taken branch runs, same results as
+def branched_step_function(scheme: str = "thesis", flow_cutoff: str = "eps") -> ca.Function:
+    """The step as an MX function over CasADi conditionals (:func:`.thesis.branched_step`,
+    :func:`.accurate.branched_step`): only the taken branch runs, same results as
     :func:`step_function`."""
-    key = ("branched", flow_cutoff)
+    step_function(scheme, flow_cutoff)  # validates the arguments
+    key = ("branched", scheme, flow_cutoff)
     if key not in _FUNCTION_CACHE:
         p, P, dt = _parameter_symbols()
-        z = ca.SX.sym("z", thesis.NZ)
-        call = thesis.branched_step(z, p, P, dt, flow_cutoff=flow_cutoff,
-                                    prefix=f"glottis_{flow_cutoff}")
-        zm, pm = ca.MX.sym("z", thesis.NZ), ca.MX.sym("p", p.shape[0])
+        eng = thesis if scheme == "thesis" else accurate
+        z = ca.SX.sym("z", eng.NZ)
+        if scheme == "thesis":
+            call = thesis.branched_step(z, p, P, dt, flow_cutoff=flow_cutoff,
+                                        prefix=f"glottis_{flow_cutoff}")
+        else:
+            call = accurate.branched_step(z, p, P, dt, prefix="glottis_accurate")
+        zm, pm = ca.MX.sym("z", eng.NZ), ca.MX.sym("p", p.shape[0])
         z_next, y, _ = call(zm, pm)
-        _FUNCTION_CACHE[key] = ca.Function(f"glottis_thesis_{flow_cutoff}_branched",
+        _FUNCTION_CACHE[key] = ca.Function(f"glottis_{scheme}_{flow_cutoff}_branched",
                                            [zm, pm], [z_next, y])
     return _FUNCTION_CACHE[key]
 
 
-def multi_step_function(scheme: str, flow_cutoff: str = "eps", unroll: int = UNROLL) -> ca.Function:
-    """``unroll`` steps fused into one SX function; ``y`` stacks the steps' outputs."""
-    key = ("multi", scheme, flow_cutoff, unroll)
-    if key not in _FUNCTION_CACHE:
-        step = step_function(scheme, flow_cutoff)
-        z, p = step.sx_in()
-        zz, ys = z, []
-        for _ in range(unroll):
-            zz, y = step.call([zz, p])
-            ys.append(y)
-        _FUNCTION_CACHE[key] = ca.Function(
-            f"{step.name()}{unroll}", [z, p], [zz, ca.vertcat(*ys)], {"cse": True}
-        )
-    return _FUNCTION_CACHE[key]
-
-
 def chunk_function(scheme: str, flow_cutoff: str = "eps", compile: bool | None = None):
-    """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs one chunk of steps.
-
-    thesis: the branched step, ``STEPS_INNER`` calls inlined, ``N_OUTER`` times (2000 steps);
-    accurate: ``UNROLL`` steps fused into one SX function, iterated by nested ``mapaccum``
-    (``UNROLL * N_INNER * N_OUTER`` steps). ``Y`` may stack several steps per column;
-    :func:`unstack` turns it into one column a step.
-    """
+    """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs one chunk of ``STEPS_INNER * N_OUTER``
+    steps of the branched step, ``STEPS_INNER`` calls inlined, iterated by ``mapaccum``."""
     key = ("chunk", scheme, flow_cutoff, compile)
     if key not in _FUNCTION_CACHE:
-        if scheme == "thesis":
-            step = branched_step_function(flow_cutoff)
-            F = unrolled_chunk(step, STEPS_INNER, N_OUTER_BRANCHED,
-                               f"{step.name()}_{STEPS_INNER}x{N_OUTER_BRANCHED}")
-        else:
-            step = multi_step_function(scheme, flow_cutoff, UNROLL)
-            F = chunked(step, N_INNER, N_OUTER, f"{step.name()}_{N_INNER}x{N_OUTER}")
+        step = branched_step_function(scheme, flow_cutoff)
+        F = unrolled_chunk(step, STEPS_INNER, N_OUTER, f"{step.name()}_{STEPS_INNER}x{N_OUTER}")
         _FUNCTION_CACHE[key] = compile_function(F, compile=compile)
     return _FUNCTION_CACHE[key]
 
