@@ -132,3 +132,23 @@ def test_decimated_snapshots_match_the_signals():
     scale = np.max(np.abs(sim.p_c))
     np.testing.assert_allclose(snap["mu"][:, 0], sim.p_c[k], rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(snap["mu"][:, -1], sim.p_mouth[k], rtol=0, atol=1e-12 * scale)
+
+
+def test_accurate_coupled_engine_is_second_order():
+    """With p_c extrapolated over the step the accurate coupled scheme converges at the
+    order of its Crank–Nicolson tract, 2 (holding p_c gave ≈ 1.4, tending to 1). Fold
+    positions over 20 ms of feedback/oe on the 20 µs grid, against Δt = 2.5e-7 s."""
+    m = PRESETS["feedback"]
+
+    def positions(dt):
+        s = simulate_coupled(m, duration=0.02, dt=dt, scheme="accurate")
+        return s.x[:: int(round(2e-5 / dt)), :4]
+
+    ref = positions(2.5e-7)
+    errs = []
+    for dt in (5e-6, 2.5e-6, 1.25e-6):
+        x = positions(dt)
+        k = min(len(x), len(ref))
+        errs.append(np.max(np.abs(x[:k] - ref[:k])) / np.max(np.abs(ref)))
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 1.8) & (orders < 2.3)), (errs, orders)

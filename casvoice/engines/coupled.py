@@ -107,24 +107,45 @@ def _block_solve(r, Dinv, l, g_fwd, g_bwd, b: int):
     return x
 
 
+# Extra carried numbers after (glottis z, ξ, σ): the accurate scheme keeps (μ_1, t) of the
+# previous step to extrapolate p_c over the step.
+N_EXTRA = {"thesis": 0, "accurate": 2}
+
+
 def _glottis_pieces(scheme: str, z, ps, npar: int, ng: int, n: int, flow_cutoff: str):
     """The glottis part of the coupled step; returns ``call(zm, pm) -> (zg_next, y, switched)``.
 
-    The pieces are SX functions of the whole carried state ``z`` (taken by pointer) with
-    p_c = gain · μ_1 held over the step: the branched steps of :mod:`.thesis` and
-    :mod:`.accurate`.
+    The pieces are the branched steps of :mod:`.thesis` and :mod:`.accurate`, SX functions
+    of the whole carried state ``z`` (taken by pointer). p_c = gain · μ_1:
+    * thesis: held over the step (spec §4), as the reference algorithm does;
+    * accurate: extrapolated linearly in time from this step's and the previous step's μ_1.
+      Holding it would make the coupling, and the whole scheme, first order in Δt; the
+      extrapolation makes it second order, the order of the Crank–Nicolson tract
+      (tests/test_coupled.py measures both).
     """
     P = G.unpack(ps[:npar])
     dt = ps[npar]
+    gain = ps[npar + 1]
     # The tract carries σ = μ + (2ρ/Δt) ξ, so μ_1 = σ_1 − (2ρ/Δt) ξ_1.
-    pc = ps[npar + 1] * (z[ng + n] - 2 * P.rho / dt * z[ng])
+    mu1 = z[ng + n] - 2 * P.rho / dt * z[ng]
     if scheme == "thesis":
-        return thesis.branched_step(z, ps, P, dt, pc, flow_cutoff, prefix="glottis")
-    return accurate.branched_step(z, ps, P, dt, pc, prefix="glottis")
+        return thesis.branched_step(z, ps, P, dt, gain * mu1, flow_cutoff, prefix="glottis")
+    t, mu1_prev, t_prev = z[ng - 2], z[ng + 2 * n], z[ng + 2 * n + 1]
+    slope = (mu1 - mu1_prev) / (t - t_prev)
+    return accurate.branched_step(z, ps, P, dt, lambda tau: gain * (mu1 + tau * slope),
+                                  prefix="glottis")
+
+
+def initial_state(scheme: str, zg: np.ndarray, n: int) -> np.ndarray:
+    """Carried state of the coupled step: glottis ``zg``, the tract at rest (ξ = σ = 0) and,
+    for the accurate scheme, a previous point with the same μ_1 (no extrapolated trend)."""
+    extra = [0.0, zg[-2] - 1.0] if N_EXTRA[scheme] else []
+    return np.concatenate([zg, np.zeros(2 * n), extra])
 
 
 def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
-    """``step(z, p, q) -> (z_next, y)``; z = (glottis z, ξ, σ), p = (parameters, Δt, p_c gain).
+    """``step(z, p, q) -> (z_next, y)``; z = (glottis z, ξ, σ[, μ_1 and t of the previous
+    step: accurate]), p = (parameters, Δt, p_c gain).
 
     Built from SX functions that all take the whole carried state by pointer (MX slicing
     would copy ~230 numbers a step): the glottis pieces (:func:`_glottis_pieces`), and the
@@ -139,30 +160,34 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     t_index = ng - 4 if scheme == "thesis" else ng - 2
     nq = tract_layout(n)["size"]
 
-    z = ca.SX.sym("z", ng + 2 * n)
+    nz = ng + 2 * n + N_EXTRA[scheme]
+    z = ca.SX.sym("z", nz)
     ps = ca.SX.sym("p", npar + 2)
     glottis = _glottis_pieces(scheme, z, ps, npar, ng, n, flow_cutoff)
 
     zgn = ca.SX.sym("zg_next", ng)
     yg_s = ca.SX.sym("y", len(thesis.Y_NAMES))
     q = ca.SX.sym("q", nq)
-    xi, mu = z[ng : ng + n], z[ng + n :]  # mu holds the carried σ = μ + (2ρ/Δt) ξ
+    xi, mu = z[ng : ng + n], z[ng + n : ng + 2 * n]  # mu holds σ = μ + (2ρ/Δt) ξ
     h = yg_s[0] - z[t_index]
+    L = tract_layout(n)
+    # accurate: this step's (μ_1, t) become the previous point of the next step
+    extra = [xi[0:0]] if not N_EXTRA[scheme] else [mu[0] - q[L["c_sigma"]][0] * xi[0], z[t_index]]
     outs = []
     for factored in (False, True):
         xi_n, sigma_n, mu_ends = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)
-        v_mouth = -(xi_n[n - 1] - xi_n[n - 2]) / q[tract_layout(n)["scalars"]][2]
+        v_mouth = -(xi_n[n - 1] - xi_n[n - 2]) / q[L["scalars"]][2]
         outs.append(
             ca.Function(
                 f"tract_{'full' if factored else 'short'}",
                 [z, zgn, yg_s, q],
-                [ca.vertcat(zgn, xi_n, sigma_n), ca.vertcat(yg_s, mu_ends, v_mouth)],
+                [ca.vertcat(zgn, xi_n, sigma_n, *extra), ca.vertcat(yg_s, mu_ends, v_mouth)],
                 {"cse": True},
             )
         )
     tract = ca.Function.if_else("tract", outs[0], outs[1])  # cond → shortened-step branch
 
-    zm = ca.MX.sym("z", ng + 2 * n)
+    zm = ca.MX.sym("z", nz)
     pm = ca.MX.sym("p", npar + 2)
     qm = ca.MX.sym("q", nq)
     zg_n, y, shortened = glottis(zm, pm)
@@ -238,7 +263,7 @@ def simulate_coupled(
     F, compiled = chunk_function(scheme, n, flow_cutoff, compile)
     mode0 = _initial_mode(x0, params)
     zg = (thesis if scheme == "thesis" else accurate).initial_z(x0, 0.0, mode0)
-    z = np.concatenate([zg, np.zeros(2 * n)])
+    z = initial_state(scheme, zg, n)
     p = np.concatenate([params.vector(), [dt, model.pc_gain()]])
     q = tract_inputs(system, dt)
     y0 = np.concatenate([initial_outputs(x0, mode0), [0.0, 0.0, 0.0]])  # tract at rest
@@ -267,7 +292,7 @@ def simulate_coupled(
         end=dict(
             t=float(Y_all[0, -1]),
             xi=z_end[ng : ng + n],
-            mu=z_end[ng + n :] - 2 * params.rho / dt * z_end[ng : ng + n],
+            mu=z_end[ng + n : ng + 2 * n] - 2 * params.rho / dt * z_end[ng : ng + n],
             work_supplied=supplied,
             work_dissipated=dissipated,
         ),
@@ -280,7 +305,7 @@ def _snapshots(Z, ng: int, n: int, t_index: int, c: float, duration: float) -> d
     t = Z[t_index]
     keep = t <= duration * (1 + 1e-12)
     xi = Z[ng : ng + n, keep].T
-    return {"t": t[keep], "xi": xi, "mu": Z[ng + n :, keep].T - c * xi}
+    return {"t": t[keep], "xi": xi, "mu": Z[ng + n : ng + 2 * n, keep].T - c * xi}
 
 
 def _tract_work(Y, system: TractSystem):
