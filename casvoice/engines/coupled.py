@@ -1,11 +1,12 @@
 """The coupled glottis + Webster tract, one compiled graph (spec §6).
 
-One step: the glottis step of the chosen engine with the supraglottal pressure
-p_c = gain · μ_1 held over the step (gain 0 in feed-forward), then the Crank–Nicolson tract
-step (3.19) over the step actually taken, driven by the trapezoidal load of v_o. A full step
-uses the LDLᵀ factors precomputed for Δt (no division); a shortened switching step of the
-thesis scheme refactorises inside the graph. The two tract branches sit behind a CasADi
-conditional, so only one runs.
+One step: the (branched) glottis step of the chosen engine with the supraglottal pressure
+p_c = gain · μ_1 (gain 0 in feed-forward; held over the step by the thesis scheme,
+extrapolated linearly by the accurate one), then the Crank–Nicolson tract step (3.19) over
+the step actually taken, driven by the trapezoidal load of v_o. A full step uses the LDLᵀ
+factors precomputed for Δt (no division) and a blocked substitution (:func:`_block_solve`);
+a shortened switching step of the thesis scheme refactorises inside the graph. Branches sit
+behind CasADi conditionals, so only the taken one runs.
 
 Chunks are unrolled MX graphs of step calls (the tract's ~900 constant inputs are passed by
 pointer, not copied per step as ``mapaccum`` would), nested in an outer ``mapaccum``.

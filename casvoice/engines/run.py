@@ -27,7 +27,7 @@ SCHEMES = ("thesis", "accurate")
 # Steps per compiled call = STEPS_INNER * N_OUTER: STEPS_INNER branched steps inlined into one
 # MX graph, iterated N_OUTER times by mapaccum. Branched, because an SX if_else evaluates
 # both sides: both force laws, and the switch search, on every step (thesis 0.46 → 0.33
-# µs/step, accurate 2.9 → see README).
+# µs/step, accurate 2.9 → 0.32 µs/step).
 STEPS_INNER, N_OUTER = 250, 8
 
 # A run is declared diverged when the folds interpenetrate by more than this many channel
