@@ -6,6 +6,7 @@ import pytest
 from casvoice.analysis.metrics import pulse_metrics
 from casvoice.engines import simulate
 from casvoice.engines.reference import simulate_reference
+from casvoice.glottis import N_STATE
 from casvoice.parameters import get_preset
 
 
@@ -91,3 +92,41 @@ def test_branched_step_equals_one_piece_step(scheme, flow_cutoff):
         switches += y1[12] >= 0
         z = z1
     assert switches >= 6  # the comparison crossed both kinds of switch
+
+
+@pytest.mark.parametrize("scheme", ["thesis", "accurate"])
+def test_branched_step_keeps_the_derivatives(scheme):
+    """CasADi differentiates through the conditionals: the Jacobians of the branched step
+    (w.r.t. state and parameters) equal those of the one-piece step, on an open, a closed
+    and a switching step. This is what continuation and Floquet analysis will build on."""
+    from casvoice.engines import accurate, thesis
+    from casvoice.engines.run import branched_step_function, step_function
+
+    pr = get_preset("glottis")
+    sim = simulate(pr, duration=0.03, scheme=scheme)
+    p = np.concatenate([pr.parameters.vector(), [2e-5]])
+    one, branched = step_function(scheme), branched_step_function(scheme)
+    J1, J2 = one.jacobian(), branched.jacobian()
+    eng = thesis if scheme == "thesis" else accurate
+    k_switch = int(np.searchsorted(sim.t, sim.switch_times[0])) - 1  # the step that switches
+    k_open = int(np.flatnonzero(sim.mode > 0.5)[5])
+    k_closed = int(np.flatnonzero(sim.mode < 0.5)[5])
+    for k in (k_open, k_closed, k_switch):
+        z = eng.initial_z(sim.x[k], sim.t[k], sim.mode[k])
+        if scheme == "thesis":  # give the switch quadratic its previous point
+            z[N_STATE : 2 * N_STATE], z[2 * N_STATE + 1], z[2 * N_STATE + 3] = sim.x[k - 1], sim.t[k - 1], 1
+        assert (float(branched(z, p)[1][12]) >= 0) == (k == k_switch)
+        # Blocks d(z_next, y)/d(z, p). The mode (and thesis' have_prev flag) is discrete: its
+        # derivative is meaningless and depends on how the branch is written, so it is left out.
+        discrete = [eng.NZ - 1] if scheme == "accurate" else [eng.NZ - 2, eng.NZ - 1]
+        rows = (discrete, [10])  # in z_next, in y
+        blocks = zip(J1(z, p, *one(z, p)), J2(z, p, *branched(z, p)))
+        for i, (a, b) in enumerate(blocks):
+            a, b = np.array(a), np.array(b)
+            for m in (a, b):
+                m[rows[i // 2], :] = 0
+                if i % 2 == 0:  # w.r.t. z
+                    m[:, discrete] = 0
+            assert np.all(np.isfinite(a))
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-13 * np.max(np.abs(a)))
+
