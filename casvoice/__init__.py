@@ -3,7 +3,7 @@
 The public API, re-exported here; each object lives in the module its name suggests.
 """
 
-from . import errors, plots, tract
+from . import errors, experiments, plots, sweeps, tract
 from .analysis.metrics import PulseMetrics, pulse_metrics
 from .analysis.mode_plots import plot_fold_modes
 from .analysis.modes import fold_modes
@@ -11,6 +11,7 @@ from .coupled import CoupledModel, coupled_presets
 from .engines import SCHEMES, Simulation, simulate
 from .engines.coupled import CoupledSimulation, simulate_coupled
 from .engines.reference import simulate_reference
+from .experiments import straight_tube_sweep
 from .inverse import invert_stiffness
 from .parameters import (
     PRESETS,
@@ -20,6 +21,7 @@ from .parameters import (
     Preset,
     get_preset,
 )
+from .sweeps import run_sweep
 
 __version__ = "0.1.0"
 
@@ -45,5 +47,9 @@ __all__ = [
     "simulate",
     "simulate_coupled",
     "simulate_reference",
+    "straight_tube_sweep",
+    "sweeps",
+    "run_sweep",
+    "experiments",
     "tract",
 ]

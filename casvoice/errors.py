@@ -54,3 +54,8 @@ class NoRealSolutionError(CasvoiceError):
 
 class MissingExtraError(CasvoiceError, ImportError):
     """An optional dependency (extra) is needed, e.g. ``pip install casvoice[vtl]``."""
+
+
+class WorkerError(CasvoiceError):
+    """A sweep's worker process died (killed, out of memory, crashed); finished points are
+    kept in the sweep file and a rerun continues from them."""

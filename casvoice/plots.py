@@ -167,3 +167,56 @@ def feedback_comparison(sim_ff, sim_fb, span: float | None = 0.05):
     ax[1].set_ylabel("$\\dot w_{12}$ (m/s)")
     ax[0].legend(fontsize=8)
     return fig
+
+
+def _sweep_rows(result):
+    """The successful rows of a straight-tube sweep, sorted by F1: a SweepResult or dicts."""
+    rows = [p.result for p in result.points if p.ok] if hasattr(result, "points") else list(result)
+    return sorted(rows, key=lambda r: r["F1"])
+
+
+def f0_vs_f1(result, title: str | None = None):
+    """Figs. 4.5 and 4.7: F0 against the tube's F1, with the lines F0 = F1, 2F0 = F1, 3F0 = F1.
+
+    ``result``: a :class:`casvoice.sweeps.SweepResult` of
+    :func:`casvoice.experiments.straight_tube_sweep`, or its result dicts.
+    """
+    rows = _sweep_rows(result)
+    f1 = np.array([r["F1"] for r in rows])
+    f0 = np.array([r["f0_hz"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    ax.plot(f1, f0, "o-", ms=4, lw=1, label="F0 (simulated)")
+    grid = np.linspace(0.9 * f1.min(), 1.1 * f1.max(), 200)
+    for k, style in ((1, "-"), (2, "--"), (3, ":")):
+        ax.plot(grid, grid / k, "k", ls=style, lw=0.8, label=f"{k if k > 1 else ''}F0 = F1")
+    lo, hi = np.nanmin(f0), np.nanmax(f0)
+    pad = max(0.15 * (hi - lo), 5.0)
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_xlim(grid[0], grid[-1])
+    ax.set_xlabel("F1 of the tube (Hz)")
+    ax.set_ylabel("F0 (Hz)")
+    ax.set_title(title or "F0 against the tube resonance F1")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def spectrum_vs_f1(result, step_hz: float = 10.0, title: str | None = None):
+    """Fig. 4.6: the mouth-pressure spectrum (dB re its maximum) of each run against F1,
+    with the tube's F1 and the harmonics of F0 drawn over it."""
+    rows = _sweep_rows(result)
+    f1 = np.array([r["F1"] for r in rows])
+    spec = np.array([r["spectrum_db"] for r in rows]).T
+    freq = np.arange(spec.shape[0]) * step_hz
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    im = ax.pcolormesh(f1, freq, np.clip(spec, -60, 0), shading="nearest", cmap="magma")
+    fig.colorbar(im, ax=ax, label="mouth pressure (dB re max)")
+    ax.plot(f1, f1, "c-", lw=1, label="F1")
+    f0 = np.array([r["f0_hz"] for r in rows])
+    for k in range(1, 4):
+        ax.plot(f1, k * f0, "w:", lw=0.8, label="harmonics of F0" if k == 1 else None)
+    ax.set_ylim(0, min(freq[-1], 1500))
+    ax.set_xlabel("F1 of the tube (Hz)")
+    ax.set_ylabel("frequency (Hz)")
+    ax.set_title(title or "Mouth-pressure spectrum against F1")
+    ax.legend(fontsize=8, loc="upper left")
+    return fig

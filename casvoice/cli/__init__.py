@@ -14,7 +14,7 @@ import sys
 from ..errors import CasvoiceError
 
 # Subcommand modules, in the order their commands appear in --help.
-_MODULES = ("glottis", "inverse", "tract", "bench")
+_MODULES = ("glottis", "inverse", "tract", "sweep", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -41,3 +44,28 @@ def parse_assignments(items: list[str] | None) -> dict[str, float]:
         except ValueError:
             raise ParameterError(f"--set {key}: {val!r} is not a number") from None
     return out
+
+
+def atomic_path(path: Path) -> tuple[int, str]:
+    """A temporary file beside ``path`` with the permissions a plain ``open`` would give."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".part")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    return fd, tmp
+
+
+def save_figure(fig, path: Path) -> None:
+    """Save ``fig`` atomically (no half-written image is ever left) and close it."""
+    import matplotlib.pyplot as plt
+
+    fd, tmp = atomic_path(path)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)

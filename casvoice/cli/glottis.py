@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import fields
 from pathlib import Path
 
@@ -14,7 +13,7 @@ from ..coupled import coupled_presets
 from ..engines import SCHEMES, simulate
 from ..errors import ParameterError
 from ..parameters import PRESETS, STATE_NAMES, GlottisParameters, get_preset
-from ._common import emit, parse_assignments
+from ._common import atomic_path, emit, parse_assignments, save_figure
 
 COUPLED = coupled_presets()
 ALL_PRESETS = [*PRESETS, *COUPLED]
@@ -141,7 +140,7 @@ def _simulate(args) -> int:
         from ..plots import coupled_summary, glottis_summary
 
         fig = coupled_summary(sim) if coupled else glottis_summary(sim)
-        _save_fig(fig, args.plot)
+        save_figure(fig, args.plot)
         result["plot"] = str(args.plot)
     text = (
         f"{name} [{sim.scheme}, dt = {sim.dt:g} s, {sim.steps} steps in {sim.wall_s * 1e3:.1f} ms]\n"
@@ -160,19 +159,9 @@ def _fmt(v, spec):
     return "n/a" if v is None or v != v else format(v, spec)
 
 
-def _atomic_path(path: Path) -> tuple[int, str]:
-    """A temporary file beside ``path`` with the permissions a plain ``open`` would give."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".part")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    return fd, tmp
-
-
 def _save_npz(path: Path, sim) -> None:
     """Write atomically: nothing half-written is left if anything fails."""
-    fd, tmp = _atomic_path(path)
+    fd, tmp = atomic_path(path)
     os.close(fd)
     try:
         with open(tmp, "wb") as fh:
@@ -196,20 +185,6 @@ def _save_npz(path: Path, sim) -> None:
             )
         os.replace(tmp, path)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def _save_fig(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    fd, tmp = _atomic_path(path)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
         if os.path.exists(tmp):
             os.unlink(tmp)
 

@@ -1,0 +1,162 @@
+"""The straight-tube resonator experiment (spec §6; thesis Figs. 4.5–4.7): F0 against F1.
+
+An uncurved tube whose inlet has the area A(0) of the realistic tract and which opens to
+the mouth area (:func:`casvoice.tract.expansion`) loads the glottis, with feedback. Its
+length tunes its lowest resonance F1. Each length is an independent simulation from the
+default initial state; the first half of the run (the transient) is discarded, and F0, the
+pulse shape and the mouth-pressure spectrum are recorded against F1. The question is what
+F0 does when F1 crosses F0, 2F0, 3F0.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis.metrics import pulse_metrics
+from ..analysis.spectra import spectrum
+from ..coupled import CoupledModel, coupled_presets
+from ..engines.coupled import simulate_coupled
+from ..errors import ParameterError
+from ..parameters import GlottisParameters
+from ..sweeps import SweepResult, run_sweep
+from ..tract.geometry import expansion
+from ..tract.resonances import formants, resistive
+
+
+@dataclass(frozen=True)
+class TubeSet:
+    """One set of the experiment: the glottis, the range of tube lengths (m) and the F1 (Hz)
+    the thesis reports at the two ends of that range."""
+
+    name: str
+    description: str
+    glottis: GlottisParameters
+    lengths: tuple[float, float]
+    thesis_f1: tuple[float, float]
+
+
+def _sets() -> dict[str, TubeSet]:
+    fb = coupled_presets()["feedback"].glottis  # b = 0.065 N s/m: the value with feedback (§8)
+    return {
+        "set1": TubeSet("set1", "default glottis (k1 = 124, k2 = 69 N/m, b = 0.065 N s/m), "
+                        "tubes 0.20 … 0.71 m", fb, (0.20, 0.71), (438.8, 123.2)),
+        "set2": TubeSet("set2", "stiffer glottis k1 = 682, k2 = 379.5 N/m, g = 0.2 mm, "
+                        "p_sub = 1800 Pa, tubes 0.16 … 0.50 m",
+                        fb.with_(k11=682.0, k21=682.0, k12=379.5, k22=379.5, g=0.2e-3,
+                                 p_sub=1800.0), (0.16, 0.50), (560.0, 175.0)),
+    }
+
+
+TUBE_SETS: dict[str, TubeSet] = _sets()
+
+
+def tube_set(name: str) -> TubeSet:
+    try:
+        return TUBE_SETS[name]
+    except KeyError:
+        raise ParameterError(f"unknown tube set {name!r}; choose one of {sorted(TUBE_SETS)}") from None
+
+
+def tube_point(
+    length: float,
+    set_name: str = "set1",
+    duration: float = 0.6,
+    dt: float = 2e-5,
+    scheme: str = "accurate",
+    n_elements: int = 100,
+    feedback: bool = True,
+    spectrum_max_hz: float = 4000.0,
+    spectrum_step_hz: float = 10.0,
+) -> dict:
+    """One run of the experiment: the tube of ``length`` (m) on the set's glottis.
+
+    Returns (all JSON values): ``length`` (m); ``F1`` (Hz, Dirichlet mouth, as Table 3.1),
+    ``F1_resistive`` and ``B1_resistive`` (Hz, frequency and bandwidth with the resistive
+    mouth); the pulse metrics of the second half of the run (``f0_hz``, ``open_quotient``,
+    ``mean_flow_lps``, ``peak_flow_lps``, ``pulse_skew``, ``periods``); ``period_spread``,
+    the relative standard deviation of the periods (≈ 0 for a periodic oscillation); and
+    ``spectrum_db``, the mouth-pressure power spectrum of that half (dB re its maximum) at
+    0, ``spectrum_step_hz``, … ``spectrum_max_hz``.
+    """
+    ts = tube_set(set_name)
+    geometry = expansion(length)
+    model = CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
+                         n_elements=n_elements, name=f"{set_name}-{length:g}m")
+    sim = simulate_coupled(model, duration=duration, dt=dt, scheme=scheme, progress=False)
+    skip = duration / 2
+    m = pulse_metrics(sim, skip=skip)
+    opens = sim.switch_times[sim.switch_to_open & (sim.switch_times >= skip)]
+    periods = np.diff(opens)
+    spread = float(np.std(periods) / np.mean(periods)) if len(periods) > 1 else math.nan
+    f, level = spectrum(sim.t, sim.p_mouth, dt, skip=skip)
+    grid = np.arange(0.0, spectrum_max_hz + spectrum_step_hz / 2, spectrum_step_hz)
+    # the maximum of the periodogram over each grid cell: harmonics are never missed
+    edges = np.concatenate([grid - spectrum_step_hz / 2, [grid[-1] + spectrum_step_hz / 2]])
+    cells = np.searchsorted(edges, f, side="right") - 1
+    spec = np.full(len(grid), -np.inf)
+    inside = (cells >= 0) & (cells < len(grid))
+    np.maximum.at(spec, cells[inside], level[inside])
+    res = resistive(model.system(), count=1)
+    return {
+        "length": float(length),
+        "F1": float(formants(geometry, n_elements, count=1)[0]),
+        "F1_resistive": float(res.frequencies_hz[0]),
+        "B1_resistive": float(res.bandwidths_hz[0]),
+        **{k: m.to_dict()[k] for k in ("f0_hz", "open_quotient", "mean_flow_lps",
+                                       "peak_flow_lps", "pulse_skew", "periods")},
+        "period_spread": spread,
+        "spectrum_db": [round(float(v), 2) if np.isfinite(v) else -300.0 for v in spec],
+    }
+
+
+def lengths_for(set_name: str, count: int | None = None) -> np.ndarray:
+    """The set's lengths (m): ``count`` evenly spaced over its range (default 1 cm apart)."""
+    lo, hi = tube_set(set_name).lengths
+    n = int(round((hi - lo) / 0.01)) + 1 if count is None else int(count)
+    if n < 1:
+        raise ParameterError(f"count = {count} must be at least 1")
+    return np.round(np.linspace(lo, hi, n), 6)
+
+
+def straight_tube_sweep(
+    set_name: str = "set1",
+    lengths=None,
+    store=None,
+    *,
+    duration: float = 0.6,
+    dt: float = 2e-5,
+    scheme: str = "accurate",
+    n_elements: int = 100,
+    feedback: bool = True,
+    workers: int | None = None,
+    executor=None,
+    retry_failed: bool = False,
+    progress: bool | None = None,
+) -> SweepResult:
+    """Run the experiment over ``lengths`` (m; default :func:`lengths_for`) with
+    :func:`casvoice.sweeps.run_sweep`; ``store`` (a .jsonl file) keeps and resumes it.
+
+    The default scheme is ``accurate``: with these tubes the glottis closes by more than ε in
+    one 20 µs step (the thesis scheme's step condition fails, e.g. at 0.30 m on set 1), and
+    the accurate scheme, which locates the switch inside the step, costs the same.
+    The run settings go into the store's header, so a rerun with other settings is refused
+    instead of mixed in. The compiled step is built once here, before the workers start,
+    which then load it from the disk cache.
+    """
+    tube_set(set_name)
+    lengths = lengths_for(set_name) if lengths is None else np.asarray(lengths, float)
+    settings = dict(set_name=set_name, duration=float(duration), dt=float(dt), scheme=scheme,
+                    n_elements=int(n_elements), feedback=bool(feedback))
+    # Compile (or load) before forking out, so that workers never compile concurrently.
+    from ..engines.coupled import chunk_function
+
+    chunk_function(scheme, n_elements + 1)
+    task = functools.partial(tube_point, **settings)
+    return run_sweep(task, [{"length": float(v)} for v in lengths], store,
+                     meta={"experiment": "straight_tube", **settings}, workers=workers,
+                     executor=executor, retry_failed=retry_failed, progress=progress,
+                     label=f"straight tube [{set_name}]")

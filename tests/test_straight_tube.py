@@ -1,0 +1,94 @@
+"""The straight-tube F0–F1 experiment (spec §6): what is recorded, and the command."""
+
+import json
+
+import numpy as np
+import pytest
+
+from casvoice.cli import main
+from casvoice.engines import simulate
+from casvoice.experiments.straight_tube import TUBE_SETS, straight_tube_sweep, tube_point
+from casvoice.tract import expansion
+from casvoice.tract.resonances import formants, quarter_wave
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """Set 1 at two lengths: F1 far above F0 (0.20 m) and F1 just above F0 (0.60 m)."""
+    store = tmp_path_factory.mktemp("sweep") / "set1.jsonl"
+    return straight_tube_sweep("set1", [0.2, 0.6], store, duration=0.4, workers=1), store
+
+
+def test_recorded_f1_is_the_tube_resonance(sweep):
+    res, _ = sweep
+    for p in res.points:
+        r = p.result
+        assert r["F1"] == formants(expansion(r["length"]), 100, count=1)[0]
+        # a closed–open tube with a narrow inlet: a little above the quarter-wave law c/4L
+        qw = quarter_wave(r["length"], 1)[0]
+        assert qw < r["F1"] < 1.05 * qw
+        assert abs(r["F1_resistive"] - r["F1"]) < 0.01 * r["F1"] and r["B1_resistive"] > 0
+        assert len(r["spectrum_db"]) == 401 and max(r["spectrum_db"]) == 0.0
+
+
+def test_the_resonance_pulls_f0_only_when_it_is_close(sweep):
+    """Far below F1 (F1 ≈ 3.6 F0) the tube moves F0 by a few per cent (3.3 %, against the
+    same run without feedback); with F1 just above F0 the oscillation locks onto the
+    resonance, 30 % away from its feed-forward F0 (thesis Fig. 4.5)."""
+    res, _ = sweep
+    far, near = (p.result for p in res.points)
+    far_ff = tube_point(0.2, duration=0.4, feedback=False)
+    assert abs(far["f0_hz"] - far_ff["f0_hz"]) < 0.05 * far_ff["f0_hz"]
+    near_ff = tube_point(0.6, duration=0.4, feedback=False)
+    assert abs(near["f0_hz"] - near["F1"]) < 0.02 * near["F1"]
+    assert abs(near["f0_hz"] - near_ff["f0_hz"]) > 0.2 * near_ff["f0_hz"]
+    for r in (far, near):
+        assert r["periods"] > 15 and r["period_spread"] < 1e-3  # periodic after the transient
+
+
+def test_feed_forward_point_is_the_glottis_alone():
+    """Without feedback the sweep's F0 is that of the glottis engine with the tube's lumped
+    constants (the tube enters only through A_o, A_m, C_iner)."""
+    from casvoice.analysis.metrics import pulse_metrics
+    from casvoice.coupled import CoupledModel
+
+    r = tube_point(0.3, duration=0.4, feedback=False)
+    m = CoupledModel(glottis=TUBE_SETS["set1"].glottis, geometry=expansion(0.3))
+    g = simulate(m.parameters, duration=0.4, scheme="accurate", x0=m.initial_state)
+    assert r["f0_hz"] == pytest.approx(pulse_metrics(g, skip=0.2).f0_hz, rel=1e-9)
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_sweep_command_json_files_and_resume(capsys, tmp_path):
+    store, png, spec = tmp_path / "s.jsonl", tmp_path / "f0f1.png", tmp_path / "spec.png"
+    argv = ["sweep", "--set", "set2", "--lengths", "0.2,0.4", "--duration", "0.3",
+            "--workers", "1", "--out", str(store), "--json"]
+    code, out, _ = run(capsys, *argv, "--plot", str(png), "--spectrum-plot", str(spec))
+    assert code == 0
+    res = json.loads(out)
+    assert res["computed"] == 2 and res["failed"] == []
+    assert [p["length"] for p in res["points"]] == [0.2, 0.4]
+    assert {"F1", "f0_hz", "open_quotient", "pulse_skew", "period_spread"} <= set(res["points"][0])
+    assert png.stat().st_size > 10_000 and spec.stat().st_size > 10_000
+    code, out, _ = run(capsys, *argv)
+    assert code == 0 and json.loads(out)["computed"] == 0  # resumed: nothing left to run
+    assert np.isclose(json.loads(out)["points"][1]["f0_hz"], res["points"][1]["f0_hz"])
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--lengths", "0.2:0.3"], "START:STOP:COUNT"),
+    (["--out", "x.csv"], ".jsonl"),
+    (["--plot", "x.txt"], ".png"),
+    (["--lengths", "0.005", "--workers", "1"], "inlet_length"),
+])
+def test_sweep_command_errors(capsys, tmp_path, args, msg):
+    code, out, err = run(capsys, "sweep", *args)
+    if msg == "inlet_length":  # a non-physical tube is a failed point, not a crash
+        assert code == 0 and msg in out
+    else:
+        assert code == 2 and msg in err
