@@ -185,7 +185,8 @@ def f0_vs_f1(result, title: str | None = None):
     f1 = np.array([r["F1"] for r in rows])
     f0 = np.array([r["f0_hz"] for r in rows])
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
-    ax.plot(f1, f0, "o-", ms=4, lw=1, label="F0 (simulated)")
+    # points only: independent runs, and F0 jumps where the oscillation locks onto F1
+    ax.plot(f1, f0, "o", ms=4, label="F0 (one run per tube)")
     grid = np.linspace(0.9 * f1.min(), 1.1 * f1.max(), 200)
     for k, style in ((1, "-"), (2, "--"), (3, ":")):
         ax.plot(grid, grid / k, "k", ls=style, lw=0.8, label=f"{k if k > 1 else ''}F0 = F1")

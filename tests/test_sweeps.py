@@ -96,3 +96,15 @@ def test_a_dying_worker_is_reported_and_finished_points_kept(tmp_path):
     res = run_sweep(functools.partial(crash_at, stop=None), pts(1, 2), store, workers=1,
                     meta={"task": "crash"})
     assert res.column("y") == [1, 4]
+
+
+def test_a_dask_executor_runs_the_sweep(tmp_path):
+    """Any concurrent.futures executor serves; dask's (extra [dask]) is checked when
+    installed."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        res = run_sweep(square, pts(1, 2, -1), tmp_path / "d.jsonl",
+                        executor=client.get_executor())
+    assert res.column("y")[:2] == [1, 4] and res.points[2].error["type"] == "ParameterError"
