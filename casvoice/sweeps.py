@@ -82,8 +82,9 @@ class SweepStore:
     """An append-only JSON Lines file of :class:`PointResult` records after a header line.
 
     Each record is written with one ``write`` and flushed to disk before the next point is
-    taken. A last line cut short by an interruption is ignored (with a warning); any other
-    malformed line is an error naming the line.
+    taken. A last line cut short by an interruption is dropped (with a warning) and its
+    point run again; any other malformed line is an error naming the line. One sweep at a
+    time per file: two processes appending to the same file are not coordinated.
     """
 
     def __init__(self, path, meta: dict):
@@ -92,7 +93,7 @@ class SweepStore:
         self.records: dict[str, PointResult] = {}
         if self.path.exists() and self.path.stat().st_size > 0:
             self._read()
-        else:
+        if not self.path.exists() or self.path.stat().st_size == 0:  # new, or a cut header
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._write_line({"format": FORMAT, "meta": self.meta})
 

@@ -108,3 +108,12 @@ def test_a_dask_executor_runs_the_sweep(tmp_path):
         res = run_sweep(square, pts(1, 2, -1), tmp_path / "d.jsonl",
                         executor=client.get_executor())
     assert res.column("y")[:2] == [1, 4] and res.points[2].error["type"] == "ParameterError"
+
+
+def test_a_header_cut_short_is_written_again(tmp_path):
+    store = tmp_path / "s.jsonl"
+    store.write_text('{"format": "casvoice-sw')  # killed while writing the header
+    with pytest.warns(RuntimeWarning, match="cut-off last line"):
+        res = run_sweep(square, pts(2), store, workers=1)
+    assert res.column("y") == [4]
+    assert json.loads(store.read_text().splitlines()[0])["format"] == "casvoice-sweep/1"

@@ -10,7 +10,10 @@ inside the step.
   the crossing time τ is found by Illinois (modified regula falsi) iterations on the guard
   evaluated at the end of sub-steps of length τ from the step's start, to a tolerance
   independent of Δt; then the reset (v_o := 0 on closing) and the rest of the step, Δt − τ,
-  in the new mode. The mode is a state, the step is one SX expression.
+  in the new mode. The mode is a state. :func:`build_step` gives the step as one SX
+  expression; :func:`branched_step` splits it so that the switch search runs only on steps
+  that cross the guard.
+* p_c may be a callable of the time within the step (the coupled engine extrapolates it).
 
 Carried state ``z``: ``(x[9], t, mode)``.
 """

@@ -173,7 +173,7 @@ def step_function(scheme: str, n: int, flow_cutoff: str = "eps") -> ca.Function:
     h = yg_s[0] - z[t_index]
     L = tract_layout(n)
     # accurate: this step's (μ_1, t) become the previous point of the next step
-    extra = [xi[0:0]] if not N_EXTRA[scheme] else [mu[0] - q[L["c_sigma"]][0] * xi[0], z[t_index]]
+    extra = [mu[0] - q[L["c_sigma"]][0] * xi[0], z[t_index]] if N_EXTRA[scheme] else []
     outs = []
     for factored in (False, True):
         xi_n, sigma_n, mu_ends = _tract_step(xi, mu, z[8], zgn[8], h, q, n, factored)

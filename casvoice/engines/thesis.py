@@ -1,4 +1,5 @@
-"""The thesis' reference time stepping (spec §4), as one CasADi SX step.
+"""The thesis' reference time stepping (spec §4): one SX step (:func:`build_step`), and the
+same operations split at their branch points for the engines (:func:`branched_step`).
 
 Per step of length Δt:
 
