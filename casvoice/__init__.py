@@ -4,9 +4,11 @@ The public API, re-exported here; each object lives in the module its name sugge
 """
 
 from . import errors, experiments, plots, sweeps, tract
+from .analysis.iaif import iaif, simulation_iaif
 from .analysis.metrics import PulseMetrics, pulse_metrics
 from .analysis.mode_plots import plot_fold_modes
 from .analysis.modes import fold_modes
+from .analysis.pulses import FantPulse, LFPulse, fant_fit
 from .coupled import CoupledModel, coupled_presets
 from .engines import SCHEMES, Simulation, simulate
 from .engines.coupled import CoupledSimulation, simulate_coupled
@@ -31,6 +33,11 @@ __all__ = [
     "STATE_NAMES",
     "THESIS_INITIAL_STATE",
     "CoupledModel",
+    "FantPulse",
+    "LFPulse",
+    "fant_fit",
+    "iaif",
+    "simulation_iaif",
     "CoupledSimulation",
     "GlottisParameters",
     "Preset",

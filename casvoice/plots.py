@@ -221,3 +221,48 @@ def spectrum_vs_f1(result, step_hz: float = 10.0, title: str | None = None):
     ax.set_title(title or "Mouth-pressure spectrum against F1")
     ax.legend(fontsize=8, loc="upper left")
     return fig
+
+
+def fant_fit(sim, period: int = -1):
+    """Fig. 2.7: one simulated glottal pulse and the Fant (1979) pulse fitted to it by its
+    opening, peak and closing instants and its peak flow."""
+    from .analysis.pulses import fant_fit as fit
+
+    pulse, d = fit(sim, period)
+    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    t0 = pulse.T1
+    ax.plot((d["t"] - t0) * 1e3, d["flow"] * 1e3, label="simulated")
+    ax.plot((d["t"] - t0) * 1e3, d["model"] * 1e3, "--", label=f"Fant (rms {100 * d['rms_rel']:.1f} % of peak)")
+    ax.set_xlabel("time from opening (ms)")
+    ax.set_ylabel("glottal flow (L/s)")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def iaif_flow(sim, fs: float = 10000.0, source: str = "mouth", span: float = 0.03):
+    """Fig. 4.2: the glottal flow recovered by IAIF from the mouth signal against the model's
+    flow: both high-passed at 30 Hz, scaled to unit standard deviation, the recovered flow
+    advanced by the glottis-to-mouth delay found by correlation; the title compares the IAIF
+    formants with the Webster resonances (resistive mouth)."""
+    from .analysis.iaif import flow_agreement, simulation_iaif
+    from .tract.resonances import resistive
+
+    res, t, ug = simulation_iaif(sim, fs, source)
+    agree = flow_agreement(res.flow, ug, fs)
+    a, b = agree["high_passed"]
+    lag = int(round(agree["lag_s"] * fs))
+    a, b = a[lag:], b[: len(b) - lag]
+    tt = np.arange(len(b)) / fs * 1e3
+    w = tt >= tt[-1] - span * 1e3
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    ax.plot(tt[w], b[w] / np.std(b), label="model flow")
+    ax.plot(tt[w], a[w] / np.std(a), "--",
+            label=f"IAIF ({source}), {1e3 * agree['lag_s']:.1f} ms earlier; "
+                  f"correlation {agree['correlation']:.3f}")
+    ref = resistive(sim.system, count=4).frequencies_hz
+    ax.set_title("IAIF formants " + ", ".join(f"{f:.0f}" for f in res.formants_hz[:4])
+                 + " Hz; Webster " + ", ".join(f"{f:.0f}" for f in ref) + " Hz", fontsize=9)
+    ax.set_xlabel("time (ms, last span)")
+    ax.set_ylabel("flow (unit standard deviation)")
+    ax.legend(fontsize=8)
+    return fig

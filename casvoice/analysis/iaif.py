@@ -1,0 +1,153 @@
+"""Iterative adaptive inverse filtering (IAIF, Alku 1992; spec §7) and the LPC pieces it uses.
+
+IAIF estimates the vocal-tract filter by iterated all-pole (LPC) fits, the glottal
+contribution being removed first by a low-order fit, and inverse filters the signal to
+recover the glottal flow. A first-order lip-radiation model (1 − d z⁻¹) is cancelled by the
+leaky integrator 1/(1 − d z⁻¹). LPC is the autocorrelation method
+(``scipy.linalg.solve_toeplitz``); filtering is ``scipy.signal.lfilter``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+from scipy.linalg import solve_toeplitz
+
+from ..errors import ParameterError
+
+
+def lpc(x, order: int, window: str = "hann") -> np.ndarray:
+    """All-pole coefficients ``a`` (``a[0] = 1``) of order ``order`` by the autocorrelation
+    method on the windowed signal: x[n] ≈ −Σ a[k] x[n−k]."""
+    x = np.asarray(x, dtype=float)
+    if order < 1 or len(x) <= order:
+        raise ParameterError(f"LPC order {order} needs 1 <= order < {len(x)} samples")
+    xw = x * signal.get_window(window, len(x))
+    r = signal.correlate(xw, xw, mode="full", method="fft")[len(x) - 1 : len(x) + order]
+    if r[0] <= 0:
+        raise ParameterError("LPC of a zero signal")
+    r[0] *= 1 + 1e-9  # white-noise correction: keeps the Toeplitz system positive definite
+    return np.concatenate([[1.0], solve_toeplitz(r[:order], -r[1 : order + 1])])
+
+
+def lpc_formants(a, fs: float, fmin: float = 90.0, max_bandwidth: float = 600.0):
+    """Formant frequencies and bandwidths (Hz) from the roots of A(z), sorted by frequency:
+    the poles in the upper half plane with frequency ≥ ``fmin`` and bandwidth
+    −(fs/π) ln|z| ≤ ``max_bandwidth``."""
+    z = np.roots(a)
+    z = z[np.imag(z) > 0]
+    f = np.angle(z) * fs / (2 * np.pi)
+    b = -np.log(np.abs(z)) * fs / np.pi
+    keep = (f >= fmin) & (b <= max_bandwidth)
+    order = np.argsort(f[keep])
+    return f[keep][order], b[keep][order]
+
+
+@dataclass
+class IAIFResult:
+    """flow: the recovered glottal flow (arbitrary scale and offset); flow_derivative: its
+    differences (one sample step); vocal_tract: the final LPC polynomial of the tract;
+    formants_hz, bandwidths_hz: its resonances; fs: sample rate (Hz)."""
+
+    flow: np.ndarray
+    flow_derivative: np.ndarray
+    vocal_tract: np.ndarray
+    formants_hz: np.ndarray
+    bandwidths_hz: np.ndarray
+    fs: float
+
+
+def iaif(x, fs: float, vt_order: int | None = None, glottis_order: int | None = None,
+         lip: float | None = 0.97, highpass_hz: float = 40.0) -> IAIFResult:
+    """IAIF of the pressure ``x`` sampled at ``fs`` (Hz); returns an :class:`IAIFResult`.
+
+    vt_order : LPC order of the tract (default 2 round(fs/2000) + 4)
+    glottis_order : LPC order of the glottal contribution in the second pass (default
+        2 round(fs/4000))
+    lip : lip-radiation coefficient d of (1 − d z⁻¹), cancelled by integration; ``None``
+        when ``x`` is proportional to the flow already (no radiation to undo)
+    highpass_hz : a zero-phase high-pass (4th-order Butterworth, forward and backward)
+        first removes drift below this frequency
+    """
+    x = np.asarray(x, dtype=float)
+    if len(x) < 64:
+        raise ParameterError(f"IAIF needs a longer signal than {len(x)} samples")
+    vt = vt_order or 2 * round(fs / 2000) + 4
+    gl = glottis_order or max(2 * round(fs / 4000), 1)
+    if highpass_hz:
+        x = signal.sosfiltfilt(signal.butter(4, highpass_hz, "high", fs=fs, output="sos"), x)
+
+    def integrate(y):
+        return y if lip is None else signal.lfilter([1.0], [1.0, -lip], y)
+
+    # 1st pass: a one-pole glottal tilt, then the tract, then the glottal flow
+    y = signal.lfilter(lpc(x, 1), [1.0], x)
+    a_vt = lpc(y, vt)
+    g = integrate(signal.lfilter(a_vt, [1.0], x))
+    # 2nd pass: the glottal contribution of order gl, removed; the tract again
+    y = integrate(signal.lfilter(lpc(g, gl), [1.0], x))
+    a_vt = lpc(y, vt)
+    dg = signal.lfilter(a_vt, [1.0], x)
+    flow = integrate(dg)
+    f, b = lpc_formants(a_vt, fs)
+    return IAIFResult(flow, np.diff(flow, prepend=flow[0]), a_vt, f, b, fs)
+
+
+def flow_agreement(recovered, model, fs: float, max_lag: float = 2e-3,
+                   highpass_hz: float = 30.0) -> dict:
+    """How well a recovered flow matches the model's: both high-passed at ``highpass_hz``
+    (zero phase; the recovered flow has an arbitrary offset and drift), then the largest
+    correlation over delays of the recovered flow in [0, ``max_lag``] s.
+
+    The delay is physical: inverse filtering removes the tract's resonances, not the sound's
+    travel time from glottis to mouth (≈ 0.5 ms through 17 cm). Returns ``{"correlation",
+    "lag_s", "correlation_at_zero_lag", "high_passed": (recovered, model)}``.
+    """
+    sos = signal.butter(2, highpass_hz, "high", fs=fs, output="sos")
+    a, b = signal.sosfiltfilt(sos, recovered), signal.sosfiltfilt(sos, model)
+    # drop the filters' start-up at both ends
+    edge = int(0.03 * fs)
+    a, b = a[edge:-edge], b[edge:-edge]
+    lags = range(0, int(round(max_lag * fs)) + 1)
+    corr = [np.corrcoef(a[k:], b[: len(b) - k])[0, 1] for k in lags]
+    k = int(np.argmax(corr))
+    return {"correlation": float(corr[k]), "lag_s": k / fs,
+            "correlation_at_zero_lag": float(corr[0]), "high_passed": (a, b)}
+
+
+def simulation_iaif(sim, fs: float = 10000.0, source: str = "mouth", skip: float | None = None,
+                    **options):
+    """IAIF of a coupled simulation (spec §7, thesis Table 4.1 and Fig. 4.2).
+
+    source : ``"mouth"`` (default) — the mouth pressure μ_{N+1} itself, which the resistive
+        mouth condition makes proportional to the mouth flow: no radiation to cancel
+        (``lip=None``). ``"radiated"`` — the time derivative of the mouth volume flow, the
+        far-field radiated pressure up to a constant, whose lip radiation is cancelled
+        (``lip`` 0.97 unless given, spec §7). Cancelling a lip radiation on the mouth
+        pressure itself would integrate a flow-like signal once too often (measured flow
+        correlation 0.06 on feedforward/oe, against 0.96 without).
+    Signals after ``skip`` (default half the run) are resampled to ``fs`` with
+    ``scipy.signal.resample_poly``. Returns ``(result, t, model_flow)``: the
+    :class:`IAIFResult` and the model's glottal flow A_o v_o (m³/s) on the same samples.
+    """
+    from .spectra import uniform
+
+    if source not in ("radiated", "mouth"):
+        raise ParameterError(f"source must be 'radiated' or 'mouth', got {source!r}")
+    ratio = 1.0 / (sim.dt * fs)
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ParameterError(f"fs = {fs:g} Hz must divide the simulation rate "
+                             f"1/dt = {1 / sim.dt:g} Hz")
+    start = sim.t[0] + (0.5 * (sim.t[-1] - sim.t[0]) if skip is None else skip)
+    tu, ug = uniform(sim.t, sim.flow, sim.dt, start=start)
+    _, x = uniform(sim.t, sim.p_mouth if source == "mouth" else sim.mouth_flow, sim.dt,
+                   start=start)
+    r = int(round(ratio))
+    ug, x = signal.resample_poly(ug, 1, r), signal.resample_poly(x, 1, r)
+    if source == "radiated":
+        x = np.diff(x, prepend=x[0]) * fs
+    options.setdefault("lip", 0.97 if source == "radiated" else None)
+    t = tu[0] + np.arange(len(ug)) / fs
+    return iaif(x, fs, **options), t, ug
