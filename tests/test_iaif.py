@@ -36,7 +36,7 @@ def test_lpc_recovers_an_all_pole_filter():
 def test_iaif_on_a_synthetic_vowel():
     """An LF pulse train at 100 Hz through four known resonances and a lip radiation
     (1 − 0.99 z⁻¹): IAIF finds the resonances within 1 % and the flow with correlation
-    above 0.95."""
+    above 0.99 (measured 0.996)."""
     T0 = 0.01
     lf = LFPulse(0.45 * T0, 0.6 * T0, 0.02 * T0, T0)
     t = np.arange(int(0.4 * FS)) / FS
@@ -46,7 +46,7 @@ def test_iaif_on_a_synthetic_vowel():
     res = iaif(p[seg], FS, lip=0.99)
     np.testing.assert_allclose(res.formants_hz[:4], [f for f, _ in FORMANTS], rtol=0.01)
     agree = flow_agreement(res.flow, U[seg], FS)
-    assert agree["correlation"] > 0.95 and agree["lag_s"] < 5e-4
+    assert agree["correlation"] > 0.99 and agree["lag_s"] < 5e-4
 
 
 @pytest.fixture(scope="module")
