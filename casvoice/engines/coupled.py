@@ -85,7 +85,8 @@ def _block_solve(r, Dinv, l, g_fwd, g_bwd, b: int):
     bound: each node waits for its neighbour. Each block of b nodes first sweeps from zero
     (independent of the other blocks), then adds its base value times the precomputed
     product of −l (:func:`casvoice.coupled.block_gains`): one multiply-add a node more, a
-    chain b times shorter. Same result up to rounding (|l| < 1, the products do not grow).
+    chain b times shorter. Same result up to rounding: the CN matrix is diagonally dominant,
+    so |l| < 1 (≤ 0.88 for oe at Δt = 2e-5 s) and the products do not grow.
     """
     n = len(r)
     y = [r[0]] + [None] * (n - 1)
@@ -122,7 +123,7 @@ def _glottis_pieces(scheme: str, z, ps, npar: int, ng: int, n: int, flow_cutoff:
     * accurate: extrapolated linearly in time from this step's and the previous step's μ_1.
       Holding it would make the coupling, and the whole scheme, first order in Δt; the
       extrapolation makes it second order, the order of the Crank–Nicolson tract
-      (tests/test_coupled.py measures both).
+      (tests/test_coupled.py; holding measured ≈ 1.4 over the same Δt range).
     """
     P = G.unpack(ps[:npar])
     dt = ps[npar]
