@@ -219,7 +219,9 @@ def run_sweep(
             point_key(p)
         except TypeError as exc:
             raise ParameterError(f"sweep point {p!r} is not JSON-serialisable: {exc}") from None
-    meta = {"task": f"{task.__module__}.{task.__qualname__}"} if meta is None else meta
+    if meta is None:
+        fn = getattr(task, "func", task)  # functools.partial: name the function
+        meta = {"task": f"{fn.__module__}.{fn.__qualname__}"}
     st = SweepStore(store, meta) if store is not None else None
     known = st.records if st is not None else {}
     todo, seen = [], set()
@@ -255,18 +257,25 @@ def run_sweep(
             )
             with _single_threaded_children():  # workers start at submit
                 futures = [ex.submit(_run_point, task, p) for p in todo]
+            kept: set = set()
             try:
                 for i, fut in enumerate(cf.as_completed(futures)):
                     try:
                         rec = fut.result()
                     except cf.process.BrokenProcessPool as exc:
-                        done = sum(f.done() and not f.cancelled() and f.exception() is None
-                                   for f in futures)
+                        # keep whatever else finished before the pool broke, then report
+                        for f in futures:
+                            if (f not in kept and f.done() and not f.cancelled()
+                                    and f.exception() is None):
+                                keep(f.result())
+                                kept.add(f)
                         raise WorkerError(
-                            f"a worker process of the sweep died ({exc}); {done} points "
-                            "finished" + (f" and are kept in {store}: run the same sweep "
-                                          "again to continue" if store else "")) from None
+                            f"a worker process of the sweep died ({exc}); {len(kept)} "
+                            f"points of {len(todo)} finished"
+                            + (f" and are kept in {store}: run the same sweep again to "
+                               "continue" if store else "")) from None
                     keep(rec)
+                    kept.add(fut)
                     bar.update(i + 1, f"{i + 1}/{len(todo)}")
             except BaseException:
                 for fut in futures:

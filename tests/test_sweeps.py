@@ -117,3 +117,9 @@ def test_a_header_cut_short_is_written_again(tmp_path):
         res = run_sweep(square, pts(2), store, workers=1)
     assert res.column("y") == [4]
     assert json.loads(store.read_text().splitlines()[0])["format"] == "casvoice-sweep/1"
+
+
+def test_default_meta_names_the_function_of_a_partial(tmp_path):
+    store = tmp_path / "s.jsonl"
+    run_sweep(functools.partial(interrupt_at, stop=None), pts(1), store, workers=1)
+    assert json.loads(store.read_text().splitlines()[0])["meta"] == {"task": "_sweep_tasks.interrupt_at"}
