@@ -79,8 +79,9 @@ def tube_point(
     mouth); the pulse metrics of the second half of the run (``f0_hz``, ``open_quotient``,
     ``mean_flow_lps``, ``peak_flow_lps``, ``pulse_skew``, ``periods``); ``period_spread``,
     the relative standard deviation of the periods (≈ 0 for a periodic oscillation); and
-    ``spectrum_db``, the mouth-pressure power spectrum of that half (dB re its maximum) at
-    0, ``spectrum_step_hz``, … ``spectrum_max_hz``.
+    ``spectrum_db``, the mouth-pressure power spectrum of that half (dB re its maximum; the
+    maximum of the periodogram in each cell, −300 where a cell is empty or zero) at 0,
+    ``spectrum_step_hz``, … ``spectrum_max_hz``.
     """
     ts = tube_set(set_name)
     geometry = expansion(length)
@@ -100,7 +101,7 @@ def tube_point(
     spec = np.full(len(grid), -np.inf)
     inside = (cells >= 0) & (cells < len(grid))
     np.maximum.at(spec, cells[inside], level[inside])
-    res = resistive(model.system(), count=1)
+    res = resistive(sim.system, count=1)
     return {
         "length": float(length),
         "F1": float(formants(geometry, n_elements, count=1)[0]),
