@@ -14,7 +14,7 @@ from .engines import SCHEMES, Simulation, simulate
 from .engines.coupled import CoupledSimulation, simulate_coupled
 from .engines.reference import simulate_reference
 from .experiments import straight_tube_sweep
-from .inverse import invert_stiffness
+from .inverse import fit_pulse, invert_stiffness
 from .parameters import (
     PRESETS,
     STATE_NAMES,
@@ -36,6 +36,7 @@ __all__ = [
     "FantPulse",
     "LFPulse",
     "fant_fit",
+    "fit_pulse",
     "iaif",
     "simulation_iaif",
     "CoupledSimulation",

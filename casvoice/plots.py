@@ -266,3 +266,21 @@ def iaif_flow(sim, fs: float = 10000.0, source: str = "mouth", span: float = 0.0
     ax.set_ylabel("flow (unit standard deviation)")
     ax.legend(fontsize=8)
     return fig
+
+
+def pulse_fit(fit):
+    """Fig. 5.1: the target pulse, the sine-driven pulse of (2.12) at the fitted constants
+    and at the starting ones (:func:`casvoice.inverse.fit_pulse`)."""
+    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    t = (fit.t - fit.t[0]) * 1e3
+    ax.plot(t, fit.target * 1e3, "k", lw=2, label="target")
+    ax.plot(t, fit.flow * 1e3, "--", label=f"fitted (rms {100 * fit.rms_rel:.1f} %)")
+    ax.plot(t, fit.flow_start * 1e3, ":", label=f"start (rms {100 * fit.rms_rel_start:.1f} %)")
+    text = ", ".join(f"{k} = {v:.3g}" for k, v in fit.parameters.items())
+    sv = ", ".join(f"{v:.1e}" for v in fit.singular_values)
+    ax.set_title(f"{text}\nrelative singular values {sv}"
+                 + ("" if fit.unique else " (not unique)"), fontsize=8)
+    ax.set_xlabel("time from opening (ms)")
+    ax.set_ylabel("glottal flow (L/s)")
+    ax.legend(fontsize=8)
+    return fig

@@ -1,5 +1,7 @@
-"""Inverse problems on the frozen model: stiffness from natural frequencies (2.23), …"""
+"""Inverse problems on the frozen model: stiffness from natural frequencies (2.23), the flow
+constants from a target glottal pulse (spec §7)."""
 
+from .pulsefit import PulseFit, fit_pulse, pulse_flow, sine_driven_pulse
 from .stiffness import (
     AdmissibleRanges,
     StiffnessResult,
@@ -10,6 +12,10 @@ from .stiffness import (
 
 __all__ = [
     "AdmissibleRanges",
+    "PulseFit",
+    "fit_pulse",
+    "pulse_flow",
+    "sine_driven_pulse",
     "StiffnessResult",
     "admissible_ranges",
     "invert_stiffness",
