@@ -3,12 +3,13 @@
 The public API, re-exported here; each object lives in the module its name suggests.
 """
 
-from . import errors, experiments, plots, sweeps, tract
+from . import continuation, errors, experiments, plots, sweeps, tract
 from .analysis.iaif import iaif, simulation_iaif
 from .analysis.metrics import PulseMetrics, pulse_metrics
 from .analysis.mode_plots import plot_fold_modes
 from .analysis.modes import fold_modes
 from .analysis.pulses import FantPulse, LFPulse, fant_fit
+from .continuation import periodic_orbit
 from .coupled import CoupledModel, coupled_presets
 from .engines import SCHEMES, Simulation, simulate
 from .engines.coupled import CoupledSimulation, simulate_coupled
@@ -47,6 +48,8 @@ __all__ = [
     "coupled_presets",
     "errors",
     "fold_modes",
+    "periodic_orbit",
+    "continuation",
     "get_preset",
     "invert_stiffness",
     "plot_fold_modes",

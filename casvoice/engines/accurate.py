@@ -113,6 +113,34 @@ def full_step(z, P, dt, p_c=0.0, mode=None):
     return x_full, crossing
 
 
+def switch_point(x, x_full, mode, P, dt, p_c=0.0, iterations: int = ROOT_ITERATIONS):
+    """Where the guard ΔW1 − ε crosses zero inside the step from ``x`` (whose full step in
+    ``mode`` is ``x_full``): ``(tau, x_sw)``, the time from the step's start (s) and the
+    state there, before any reset. Illinois iterations on sub-steps from ``x``, so ``x_sw``
+    is a smooth function of ``x`` and its derivative carries the saltation of the switch.
+    """
+    g0 = G.guard(x, P)
+    g1 = G.guard(x_full, P)
+    # Illinois iterations on τ ∈ [0, dt]; the bracket stays valid (and NaN-free) even when
+    # no crossing happened, since then the result is discarded.
+    ta, ga, tb, gb = 0, g0, dt, g1
+    side = 0
+    for _ in range(iterations):
+        tc = (ta * gb - tb * ga) / _safe(gb - ga)
+        tc = ca.fmin(ca.fmax(tc, 0), dt)
+        gc = G.guard(imex_step(x, mode, tc, p_c, P), P)
+        same_as_a = gc * ga > 0
+        # Illinois: halve the retained end's value when the same end is kept twice in a row.
+        ga_new = ca.if_else(same_as_a, gc, ca.if_else(side < 0, ga * 0.5, ga))
+        gb_new = ca.if_else(same_as_a, ca.if_else(side > 0, gb * 0.5, gb), gc)
+        ta, tb = ca.if_else(same_as_a, tc, ta), ca.if_else(same_as_a, tb, tc)
+        side = ca.if_else(same_as_a, 1, -1)
+        ga, gb = ga_new, gb_new
+    tau = (ta * gb - tb * ga) / _safe(gb - ga)
+    tau = ca.fmin(ca.fmax(tau, 0), dt)
+    return tau, imex_step(x, mode, tau, p_c, P)
+
+
 def finish_step(z, x_full, crossing, P, dt, p_c=0.0, mode=None,
                 iterations: int = ROOT_ITERATIONS):
     """Locate the switch and finish the step (if ``crossing``); returns ``(z_next, y)``.
@@ -126,27 +154,7 @@ def finish_step(z, x_full, crossing, P, dt, p_c=0.0, mode=None,
     if crossing is False:
         x_next, mode_next, tau = x_full, m, None
     else:
-        g0 = G.guard(x, P)
-        g1 = G.guard(x_full, P)
-        # Illinois iterations on τ ∈ [0, dt]; the bracket stays valid (and NaN-free) even when
-        # no crossing happened, since then the result is discarded.
-        ta, ga, tb, gb = 0, g0, dt, g1
-        side = 0
-        for _ in range(iterations):
-            tc = (ta * gb - tb * ga) / _safe(gb - ga)
-            tc = ca.fmin(ca.fmax(tc, 0), dt)
-            gc = G.guard(imex_step(x, m, tc, p_c, P), P)
-            same_as_a = gc * ga > 0
-            # Illinois: halve the retained end's value when the same end is kept twice in a row.
-            ga_new = ca.if_else(same_as_a, gc, ca.if_else(side < 0, ga * 0.5, ga))
-            gb_new = ca.if_else(same_as_a, ca.if_else(side > 0, gb * 0.5, gb), gc)
-            ta, tb = ca.if_else(same_as_a, tc, ta), ca.if_else(same_as_a, tb, tc)
-            side = ca.if_else(same_as_a, 1, -1)
-            ga, gb = ga_new, gb_new
-        tau = (ta * gb - tb * ga) / _safe(gb - ga)
-        tau = ca.fmin(ca.fmax(tau, 0), dt)
-
-        x_sw = imex_step(x, m, tau, p_c, P)
+        tau, x_sw = switch_point(x, x_full, m, P, dt, p_c, iterations)
         new_mode = 1 - m
         # Reset: the flow stops on closing; on opening it starts from rest (it was zero).
         if mode is None:

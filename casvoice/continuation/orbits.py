@@ -1,0 +1,144 @@
+"""Periodic orbits of the glottis alone and their Floquet multipliers (saltation included).
+
+Poincaré section: the opening event, ΔW1 = ε crossed from closed to open. The Poincaré map
+P takes a state there, at t = 0 in the open mode, through the accurate scheme's fixed steps
+to the next opening, and returns the state at that instant. Every switch on the way, the
+closing and the final opening, is located inside its step by Illinois iterations on
+sub-steps (:func:`casvoice.engines.accurate.switch_point`). The switch time is therefore a
+smooth function of the step's start, and the Jacobian of P by AD, the product of the step
+Jacobians, carries the saltation of each switch. No saltation matrix is assembled by hand.
+
+A fixed point x* = P(x*) is a periodic orbit; the eigenvalues of ∂P/∂x there are its Floquet
+multipliers. One is ≈ 0: the direction along the flow, which P maps back to x*. The orbit is
+stable when all the others lie inside the unit circle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .. import glottis as G
+from ..engines import accurate
+from ..engines.run import step_function
+from ..errors import CasvoiceError, ParameterError
+from ..parameters import GlottisParameters
+
+_CACHE: dict = {}
+
+
+def _functions():
+    """(step, its Jacobian, the opening-crossing point and its Jacobian), built once."""
+    if "f" not in _CACHE:
+        step = step_function("accurate")
+        npar = len(GlottisParameters.names())
+        z = ca.SX.sym("z", accurate.NZ)
+        p = ca.SX.sym("p", npar + 1)
+        P = G.unpack(p[:npar])
+        x = z[: G.N_STATE]
+        # the step that opens the glottis: from the closed mode
+        x_full = accurate.imex_step(x, G.CLOSED, p[npar], 0.0, P)
+        tau, x_sw = accurate.switch_point(x, x_full, G.CLOSED, P, p[npar])
+        cross = ca.Function("opening_point", [z, p], [tau, x_sw])
+        dstep = ca.Function("step_jac", [z, p], [ca.jacobian(step(z, p)[0], z)])
+        dcross = ca.Function("opening_point_jac", [z, p], [ca.jacobian(x_sw, z)])
+        _CACHE["f"] = (step, dstep, cross, dcross)
+    return _CACHE["f"]
+
+
+def poincare_map(x0, params: GlottisParameters, dt: float = 2e-5, max_steps: int = 100_000):
+    """``(x1, T, M)``: the state at the next opening from ``x0`` (at an opening, t = 0, open
+    mode), the time taken (s) and the Jacobian ∂x1/∂x0 (9 × 9), by AD through every step."""
+    step, dstep, cross, dcross = _functions()
+    p = np.concatenate([params.validated().vector(), [dt]])
+    z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
+    J = np.eye(accurate.NZ)
+    closed_seen = False
+    for _ in range(max_steps):
+        z_next, y = (np.array(a).ravel() for a in step(z, p))
+        if closed_seen and y[12] >= 0 and z_next[-1] > 0.5:  # this step opens the glottis
+            tau, x_sw = (np.array(a).ravel() for a in cross(z, p))
+            dx = np.array(dcross(z, p))  # ∂x_sw/∂z (9 × 11)
+            M = (dx @ J)[:, : G.N_STATE]
+            return x_sw, float(z[G.N_STATE] + tau[0]), M
+        if y[12] >= 0 and z_next[-1] < 0.5:
+            closed_seen = True
+        J = np.array(dstep(z, p)) @ J
+        z = z_next
+    raise CasvoiceError(f"no opening within {max_steps} steps of dt = {dt:g} s: the glottis "
+                        "does not oscillate from this state (or closes for good)")
+
+
+@dataclass
+class PeriodicOrbit:
+    """A periodic orbit through the opening section.
+
+    x0 : the state at the opening (m, m/s; STATE_NAMES order); period : T (s)
+    multipliers : Floquet multipliers (eigenvalues of the monodromy matrix), by modulus,
+        descending; monodromy : ∂P/∂x at x0 (9 × 9)
+    residual : |P(x0) − x0| relative to |x0|; iterations : Newton steps taken
+    """
+
+    x0: np.ndarray
+    period: float
+    multipliers: np.ndarray
+    monodromy: np.ndarray
+    residual: float
+    iterations: int
+    params: GlottisParameters
+    dt: float
+
+    @property
+    def f0_hz(self) -> float:
+        return 1.0 / self.period
+
+    @property
+    def stable(self) -> bool:
+        return bool(np.abs(self.multipliers[0]) < 1)
+
+
+def periodic_orbit(params: GlottisParameters | None = None, x_guess=None, dt: float = 2e-5,
+                   tol: float = 1e-12, max_iter: int = 20, settle: float = 0.3) -> PeriodicOrbit:
+    """Newton's method on P(x) = x (accurate scheme, step ``dt``).
+
+    x_guess : a state at an opening; default: the opening state after ``settle`` seconds of
+        simulation from the spec §8 initial state (the attracting orbit)
+    """
+    from ..engines import simulate
+
+    params = (params or GlottisParameters()).validated()
+    if x_guess is None:
+        sim = simulate(params, duration=settle, scheme="accurate", dt=dt, progress=False)
+        opens = sim.switch_times[sim.switch_to_open]
+        if len(opens) < 2:
+            raise CasvoiceError(f"the glottis does not oscillate within {settle} s; no "
+                                "periodic orbit to start from (pass x_guess)")
+        x_guess, _, _ = poincare_map(_state_at(sim, opens[-2]), params, dt)
+    x = np.asarray(x_guess, float)
+    if x.shape != (G.N_STATE,):
+        raise ParameterError(f"x_guess must have {G.N_STATE} entries, got {x.shape}")
+    iterations = 0
+    for _ in range(max_iter):
+        iterations += 1
+        x1, T, M = poincare_map(x, params, dt)
+        r = x1 - x
+        res = float(np.linalg.norm(r) / np.linalg.norm(x))
+        if res < tol:
+            break
+        x = x - np.linalg.solve(M - np.eye(G.N_STATE), r)
+    else:
+        raise CasvoiceError(f"Newton did not converge in {max_iter} steps (residual {res:.2e}); "
+                            "a multiplier near 1 (a bifurcation) or a poor guess")
+    mult = np.linalg.eigvals(M)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return PeriodicOrbit(x, T, mult, M, res, iterations, params, dt)
+
+
+def _state_at(sim, t):
+    """The simulated state at time ``t`` by linear interpolation between steps, with the
+    flow from rest (at an opening)."""
+    x = np.array([np.interp(t, sim.t, sim.x[:, i]) for i in range(G.N_STATE)])
+    x[8] = 0.0
+    return x

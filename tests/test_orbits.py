@@ -1,0 +1,61 @@
+"""Periodic orbits and Floquet multipliers of the glottis: the orbit against the simulated
+oscillation, the AD monodromy against finite differences, the dominant multiplier against
+the decay of a perturbation in an independent, finer simulation."""
+
+import numpy as np
+import pytest
+
+from casvoice.continuation import periodic_orbit, poincare_map
+from casvoice.engines import simulate
+from casvoice.errors import CasvoiceError
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    return periodic_orbit()
+
+
+def test_orbit_is_the_simulated_oscillation(orbit):
+    assert orbit.residual < 1e-12 and orbit.iterations <= 6
+    sim = simulate("glottis", duration=0.5, scheme="accurate")
+    opens = sim.switch_times[sim.switch_to_open]
+    assert orbit.period == pytest.approx(np.mean(np.diff(opens[-10:])), rel=1e-5)
+    assert orbit.stable
+    # the flow direction: P maps a shift along the orbit back to the same opening state
+    assert np.min(np.abs(orbit.multipliers)) < 1e-8
+
+
+def test_monodromy_by_ad_equals_finite_differences(orbit):
+    """The Jacobian through the located switches (saltation included) against central
+    differences of the Poincaré map itself."""
+    x0, M = orbit.x0, orbit.monodromy
+    fd = np.zeros_like(M)
+    for j in range(9):
+        h = 1e-7 * max(abs(x0[j]), 1e-3)
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        fd[:, j] = (poincare_map(xp, orbit.params)[0] - poincare_map(xm, orbit.params)[0]) / (2 * h)
+    assert np.max(np.abs(fd - M)) < 1e-6 * np.max(np.abs(M))
+
+
+def test_dominant_multiplier_is_the_decay_of_a_perturbation(orbit):
+    """Start on the orbit, displaced along the dominant Floquet direction, and simulate with
+    a 10× finer step: the deviation of successive periods shrinks by |λ_1| per period."""
+    w, V = np.linalg.eig(orbit.monodromy)
+    k = int(np.argmax(np.abs(w)))
+    assert abs(w[k].imag) < 1e-12  # real, so the decay is monotone
+    v = np.real(V[:, k]) / np.linalg.norm(np.real(V[:, k]))
+    x = orbit.x0 + 1e-3 * np.linalg.norm(orbit.x0) * v
+    sim = simulate(orbit.params, duration=0.15, scheme="accurate", dt=2e-6, x0=x)
+    per = np.diff(sim.switch_times[sim.switch_to_open])
+    dev = per[:-1] - per[-1]
+    ratios = dev[1:6] / dev[:5]
+    np.testing.assert_allclose(ratios, abs(w[k]), rtol=0.01)
+
+
+def test_no_oscillation_is_reported():
+    from casvoice.parameters import GlottisParameters
+
+    with pytest.raises(CasvoiceError, match="oscillate"):
+        periodic_orbit(GlottisParameters(p_sub=50.0), settle=0.1)
