@@ -59,3 +59,16 @@ def test_no_oscillation_is_reported():
 
     with pytest.raises(CasvoiceError, match="oscillate"):
         periodic_orbit(GlottisParameters(p_sub=50.0), settle=0.1)
+
+
+def test_orbit_command(capsys):
+    import json
+
+    from casvoice.cli import main
+
+    assert main(["orbit", "--preset", "glottis-asym", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 110 < out["f0_hz"] < 118 and out["stable"] and len(out["multipliers"]) == 9
+    assert out["multipliers"][0]["abs"] >= out["multipliers"][-1]["abs"]
+    assert main(["orbit", "--set", "p_sub=50"]) == 2
+    assert "does not oscillate" in capsys.readouterr().err

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ..errors import CasvoiceError
 
 # Subcommand modules, in the order their commands appear in --help.
-_MODULES = ("glottis", "inverse", "tract", "sweep", "bench")
+_MODULES = ("glottis", "inverse", "tract", "sweep", "orbit", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,3 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"casvoice {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`casvoice ... | head`): no traceback; silence the final flush
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
