@@ -1,6 +1,6 @@
-"""Periodic orbits of the glottis and their stability (Floquet multipliers); continuation in a
-parameter is the next step (roadmap)."""
+"""Periodic orbits of the glottis, their stability (Floquet multipliers) and their
+continuation in one parameter."""
 
-from .orbits import PeriodicOrbit, periodic_orbit, poincare_map
+from .orbits import Branch, PeriodicOrbit, continue_orbit, periodic_orbit, poincare_map
 
-__all__ = ["PeriodicOrbit", "periodic_orbit", "poincare_map"]
+__all__ = ["Branch", "PeriodicOrbit", "continue_orbit", "periodic_orbit", "poincare_map"]

@@ -41,34 +41,39 @@ def _functions():
         # the step that opens the glottis: from the closed mode
         x_full = accurate.imex_step(x, G.CLOSED, p[npar], 0.0, P)
         tau, x_sw = accurate.switch_point(x, x_full, G.CLOSED, P, p[npar])
-        cross = ca.Function("opening_point", [z, p], [tau, x_sw])
-        dstep = ca.Function("step_jac", [z, p], [ca.jacobian(step(z, p)[0], z)])
-        dcross = ca.Function("opening_point_jac", [z, p], [ca.jacobian(x_sw, z)])
-        _CACHE["f"] = (step, dstep, cross, dcross)
+        cross = ca.Function("opening_point", [z, p], [tau, x_sw, ca.jacobian(x_sw, z)])
+        z_next, y = step(z, p)
+        # one evaluation gives the step and its Jacobian
+        step_jac = ca.Function("step_jac", [z, p], [z_next, y, ca.jacobian(z_next, z)],
+                               {"cse": True})
+        _CACHE["f"] = (step_jac, cross)
     return _CACHE["f"]
 
 
-def poincare_map(x0, params: GlottisParameters, dt: float = 2e-5, max_steps: int = 100_000):
+def poincare_map(x0, params: GlottisParameters, dt: float = 2e-5, max_period: float = 0.05):
     """``(x1, T, M)``: the state at the next opening from ``x0`` (at an opening, t = 0, open
-    mode), the time taken (s) and the Jacobian ∂x1/∂x0 (9 × 9), by AD through every step."""
-    step, dstep, cross, dcross = _functions()
+    mode), the time taken (s) and the Jacobian ∂x1/∂x0 (9 × 9), by AD through every step.
+    Raises :class:`CasvoiceError` when no closing and reopening follow within ``max_period``
+    seconds (F0 below 20 Hz by default)."""
+    step_jac, cross = _functions()
+    max_steps = int(max_period / dt) + 1
     p = np.concatenate([params.validated().vector(), [dt]])
     z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
     J = np.eye(accurate.NZ)
     closed_seen = False
     for _ in range(max_steps):
-        z_next, y = (np.array(a).ravel() for a in step(z, p))
+        z_next, y, Jk = step_jac(z, p)
+        z_next, y = np.array(z_next).ravel(), np.array(y).ravel()
         if closed_seen and y[12] >= 0 and z_next[-1] > 0.5:  # this step opens the glottis
-            tau, x_sw = (np.array(a).ravel() for a in cross(z, p))
-            dx = np.array(dcross(z, p))  # ∂x_sw/∂z (9 × 11)
-            M = (dx @ J)[:, : G.N_STATE]
-            return x_sw, float(z[G.N_STATE] + tau[0]), M
+            tau, x_sw, dx = cross(z, p)  # dx = ∂x_sw/∂z (9 × 11)
+            M = (np.array(dx) @ J)[:, : G.N_STATE]
+            return np.array(x_sw).ravel(), float(z[G.N_STATE] + float(tau)), M
         if y[12] >= 0 and z_next[-1] < 0.5:
             closed_seen = True
-        J = np.array(dstep(z, p)) @ J
+        J = np.array(Jk) @ J
         z = z_next
-    raise CasvoiceError(f"no opening within {max_steps} steps of dt = {dt:g} s: the glottis "
-                        "does not oscillate from this state (or closes for good)")
+    raise CasvoiceError(f"no closing and reopening within {max_period:g} s: the glottis does "
+                        "not oscillate from this state (it stays open or closed)")
 
 
 @dataclass
@@ -142,3 +147,64 @@ def _state_at(sim, t):
     x = np.array([np.interp(t, sim.t, sim.x[:, i]) for i in range(G.N_STATE)])
     x[8] = 0.0
     return x
+
+
+@dataclass
+class Branch:
+    """Orbits followed in one parameter: ``values`` where an orbit was found, in order,
+    ``orbits`` the matching :class:`PeriodicOrbit`s, and ``stopped`` why the continuation
+    ended early (None if it reached the last value)."""
+
+    parameter: str
+    values: list
+    orbits: list
+    stopped: str | None = None
+
+    @property
+    def f0_hz(self) -> np.ndarray:
+        return np.array([o.f0_hz for o in self.orbits])
+
+    @property
+    def max_multiplier(self) -> np.ndarray:
+        """|λ_1| along the branch: the orbit loses stability where it reaches 1."""
+        return np.array([abs(o.multipliers[0]) for o in self.orbits])
+
+
+def continue_orbit(parameter: str, values, params: GlottisParameters | None = None,
+                   dt: float = 2e-5, tol: float = 1e-12) -> Branch:
+    """Follow the periodic orbit through ``values`` of one parameter (natural-parameter
+    continuation with a secant predictor: each orbit starts Newton from the extrapolation of
+    the previous two).
+
+    Stops, keeping what it found, where Newton fails or the orbit disappears: typically
+    where the oscillation no longer closes the glottis, a grazing of the switching surface
+    at which the Poincaré section of the opening ceases to exist, or where a multiplier
+    reaches 1. The reference glottis grazes between p_sub = 300 and 280 Pa: below, the folds
+    oscillate without closing (the smallest ΔW1 is 28 µm > ε at 280 Pa).
+    """
+    params = (params or GlottisParameters()).validated()
+    if parameter not in GlottisParameters.names():
+        raise ParameterError(f"unknown parameter {parameter!r}; choose one of "
+                             f"{GlottisParameters.names()}")
+    values = [float(v) for v in values]
+    if len(values) < 1:
+        raise ParameterError("values must hold at least one parameter value")
+    branch = Branch(parameter, [], [])
+    for v in values:
+        p = params.with_(**{parameter: v})
+        try:
+            p.validated()
+            if len(branch.orbits) >= 2:  # secant predictor in (value, x0)
+                (v0, o0), (v1, o1) = zip(branch.values[-2:], branch.orbits[-2:])
+                guess = o1.x0 + (o1.x0 - o0.x0) * (v - v1) / (v1 - v0)
+            elif branch.orbits:
+                guess = branch.orbits[-1].x0
+            else:
+                guess = None
+            orb = periodic_orbit(p, guess, dt=dt, tol=tol)
+        except CasvoiceError as exc:
+            branch.stopped = f"at {parameter} = {v:g}: {exc}"
+            break
+        branch.values.append(v)
+        branch.orbits.append(orb)
+    return branch
