@@ -30,7 +30,8 @@ _CACHE: dict = {}
 
 
 def _functions():
-    """(step, its Jacobian, the opening-crossing point and its Jacobian), built once."""
+    """``(step_jac, cross)``: the accurate step with its Jacobian w.r.t. the carried state,
+    and the opening point of a step from the closed mode (τ, x_sw, ∂x_sw/∂z); built once."""
     if "f" not in _CACHE:
         step = step_function("accurate")
         npar = len(GlottisParameters.names())
