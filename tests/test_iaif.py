@@ -74,3 +74,18 @@ def test_iaif_input_checks(feedforward):
         simulation_iaif(feedforward, source="lips")
     with pytest.raises(ParameterError, match="longer"):
         iaif(np.ones(10), FS)
+
+
+def test_iaif_command(capsys, tmp_path):
+    import json
+
+    from casvoice.cli import main
+
+    png = tmp_path / "iaif.png"
+    assert main(["iaif", "--duration", "0.4", "--plot", str(png), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(out["formants_hz"][:4], out["webster_hz"], rtol=0.03)
+    assert out["flow_correlation"] > 0.9 and 2e-4 <= out["flow_delay_s"] <= 7e-4
+    assert png.stat().st_size > 10_000
+    assert main(["iaif", "--duration", "0.05"]) == 2
+    assert "duration" in capsys.readouterr().err

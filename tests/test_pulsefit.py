@@ -75,3 +75,18 @@ def test_pulse_fit_input_checks():
         fit_pulse(np.zeros(2001), A, T, free=("k11",))
     with pytest.raises(ParameterError, match="samples"):
         fit_pulse(np.ones(10), A, T)
+
+
+def test_pulsefit_command(capsys, tmp_path):
+    import json
+
+    from casvoice.cli import main
+
+    png = tmp_path / "fit.png"
+    assert main(["pulsefit", "--plot", str(png), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["success"] and out["unique"] and out["rms_rel"] < 0.5 * out["rms_rel_start"]
+    assert set(out["parameters"]) == {"C_iner", "C_g", "C_VT"} and png.stat().st_size > 10_000
+    assert main(["pulsefit", "--free", "k11"]) == 2
+    assert main(["pulsefit", "--lf", "0.7,0.9"]) == 2
+    assert "TP,TE,TA" in capsys.readouterr().err
