@@ -92,13 +92,8 @@ def _iaif(args) -> int:
 
 
 def _pulsefit(args) -> int:
-    import numpy as np
-
     from .. import plots
-    from ..analysis.metrics import pulse_metrics
-    from ..analysis.pulses import LFPulse
-    from ..engines import simulate
-    from ..inverse.pulsefit import fit_pulse
+    from ..inverse.pulsefit import fit_pulse, reference_lf_target
 
     _check_plot(args.plot)
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
@@ -107,12 +102,8 @@ def _pulsefit(args) -> int:
     except ValueError:
         raise ParameterError(f"--lf expects three fractions TP,TE,TA, got {args.lf!r}") from None
     # the opening and open time of the reference glottis drive the flow equation
-    ref = simulate("glottis", duration=0.5)
-    m = pulse_metrics(ref)
-    A, T = m.max_area_mm2 * 1e-6 / ref.params.h, m.open_quotient / m.f0_hz
-    lf = LFPulse(rp * T, re * T, ra * T, T)
-    scale = m.peak_flow_lps * 1e-3 / np.max(lf.flow(np.linspace(0, T, 2001)))
-    fit = fit_pulse(lambda t: scale * lf.flow(t), A, T, free=free)
+    target, A, T, lf = reference_lf_target(rp, re, ra)
+    fit = fit_pulse(target, A, T, free=free)
     out = {"free": list(free), "parameters": fit.parameters, "start": fit.start,
            "rms_rel": fit.rms_rel, "rms_rel_start": fit.rms_rel_start,
            "singular_values": fit.singular_values.tolist(), "unique": fit.unique,

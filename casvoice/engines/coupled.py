@@ -30,6 +30,8 @@ from ..tract.fem import TractArrays, TractSystem, cn_step, tri_matvec
 from . import accurate, thesis
 from .compile import compile_function, unrolled_chunk
 from .run import (
+    N_OUTER,
+    STEPS_INNER,
     Simulation,
     _initial_mode,
     check_run_arguments,
@@ -39,7 +41,6 @@ from .run import (
 )
 
 Y_NAMES = (*thesis.Y_NAMES, "p_c", "p_mouth", "v_mouth")
-STEPS_INNER, N_OUTER = 250, 8
 
 _CACHE: dict = {}
 

@@ -21,7 +21,7 @@ from ..analysis.spectra import spectrum
 from ..coupled import CoupledModel, coupled_presets
 from ..engines.coupled import simulate_coupled
 from ..errors import ParameterError
-from ..parameters import GlottisParameters
+from ..parameters import GlottisParameters, get_preset
 from ..sweeps import SweepResult, run_sweep
 from ..tract.geometry import expansion
 from ..tract.resonances import formants, resistive
@@ -41,13 +41,14 @@ class TubeSet:
 
 def _sets() -> dict[str, TubeSet]:
     fb = coupled_presets()["feedback"].glottis  # b = 0.065 N s/m: the value with feedback (§8)
+    damped = {k: fb.b11 for k in ("b11", "b12", "b21", "b22")}
+    stiff = get_preset("glottis-stiff").parameters.with_(**damped)
     return {
         "set1": TubeSet("set1", "default glottis (k1 = 124, k2 = 69 N/m, b = 0.065 N s/m), "
                         "tubes 0.20 … 0.71 m", fb, (0.20, 0.71), (438.8, 123.2)),
         "set2": TubeSet("set2", "stiffer glottis k1 = 682, k2 = 379.5 N/m, g = 0.2 mm, "
                         "p_sub = 1800 Pa, tubes 0.16 … 0.50 m",
-                        fb.with_(k11=682.0, k21=682.0, k12=379.5, k22=379.5, g=0.2e-3,
-                                 p_sub=1800.0), (0.16, 0.50), (560.0, 175.0)),
+                        stiff, (0.16, 0.50), (560.0, 175.0)),
     }
 
 

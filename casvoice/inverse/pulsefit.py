@@ -209,3 +209,22 @@ def fit_pulse(target, amplitude: float, duration: float, *,
         null_direction=null, success=bool(stats["success"]), iterations=int(stats["iter_count"]),
         free=free,
     )
+
+
+def reference_lf_target(tp: float = 0.7, te: float = 0.9, ta: float = 0.02):
+    """The thesis-style fitting problem on the reference glottis: ``(target, A, T, lf)``.
+
+    A (m) and T (s) are the largest opening and the open time of a 0.5 s reference-glottis
+    run; ``lf`` is the LF pulse with tp, te, ta given as fractions of T and tc = T; ``target``
+    is its flow scaled to the run's peak flow (m³/s), a callable of time.
+    """
+    from ..analysis.metrics import pulse_metrics
+    from ..analysis.pulses import LFPulse
+    from ..engines import simulate
+
+    ref = simulate("glottis", duration=0.5, progress=False)
+    m = pulse_metrics(ref)
+    A, T = m.max_area_mm2 * 1e-6 / ref.params.h, m.open_quotient / m.f0_hz
+    lf = LFPulse(tp * T, te * T, ta * T, T)
+    scale = m.peak_flow_lps * 1e-3 / np.max(lf.flow(np.linspace(0, T, 2001)))
+    return (lambda t: scale * lf.flow(t)), A, T, lf
