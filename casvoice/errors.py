@@ -59,3 +59,21 @@ class MissingExtraError(CasvoiceError, ImportError):
 class WorkerError(CasvoiceError):
     """A sweep's worker process died (killed, out of memory, crashed); finished points are
     kept in the sweep file and a rerun continues from them."""
+
+
+class StoreLockedError(CasvoiceError):
+    """Another sweep holds the lock of this sweep file and is writing it: wait for it to
+    finish, or pass another file.
+
+    Attributes
+    ----------
+    path : str
+        The sweep file.
+    pid : int or None
+        The process holding the lock, where the platform tells (Linux), else ``None``.
+    """
+
+    def __init__(self, message: str, path: str | None = None, pid: int | None = None):
+        super().__init__(message)
+        self.path = path
+        self.pid = pid

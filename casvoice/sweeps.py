@@ -11,28 +11,43 @@ once to a JSON Lines file, so
   same sweep again with the same file computes only what is missing.
 
 The file's first line names the sweep (``meta``: the task and its fixed settings); a rerun
-with different settings is refused rather than mixed in. Worker processes load the compiled
-functions from the on-disk cache (:mod:`casvoice.engines.compile`), so a sweep compiles once.
+with different settings is refused rather than mixed in. A sweep holds an exclusive lock on
+its file while it runs, so a second sweep on the same file stops at once with
+:class:`~casvoice.errors.StoreLockedError` instead of computing everything again (no lock
+where ``fcntl`` is missing, i.e. on Windows: run one sweep per file there). The workers of
+the local pool exit when the sweep's process dies (even by ``kill -9``) rather than finishing
+their queue as orphans. Worker processes load the compiled functions from the on-disk cache
+(:mod:`casvoice.engines.compile`), so a sweep compiles once.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import json
 import math
 import multiprocessing
 import os
+import signal
+import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import DataFileError, ParameterError, WorkerError
+from .errors import DataFileError, ParameterError, StoreLockedError, WorkerError
 from .progress import Progress
 
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks; the store is then not locked (documented)
+    fcntl = None
+
 FORMAT = "casvoice-sweep/1"
+_O_BINARY = getattr(os, "O_BINARY", 0)  # Windows: no newline translation on os.write
 
 
 @dataclass
@@ -51,8 +66,14 @@ class PointResult:
         return self.status == "ok"
 
     def to_json(self) -> dict:
-        return {"key": point_key(self.point), "point": self.point, "status": self.status,
-                "result": self.result, "error": self.error, "wall_s": self.wall_s}
+        return {
+            "key": point_key(self.point),
+            "point": self.point,
+            "status": self.status,
+            "result": self.result,
+            "error": self.error,
+            "wall_s": self.wall_s,
+        }
 
 
 @dataclass
@@ -81,69 +102,207 @@ def point_key(point: dict) -> str:
 class SweepStore:
     """An append-only JSON Lines file of :class:`PointResult` records after a header line.
 
-    Each record is written with one ``write`` and flushed to disk before the next point is
-    taken. A last line cut short by an interruption is dropped (with a warning) and its
-    point run again; any other malformed line is an error naming the line. One sweep at a
-    time per file: two processes appending to the same file are not coordinated.
+    Each record is appended with one ``write`` (repeated only for what the OS did not take)
+    and flushed to disk before the next point is taken; a write that fails midway is cut
+    back off, so the next record never joins a partial line. A last line cut short by an
+    interruption is dropped (with a warning) and its point run again: the file is truncated
+    in place to the end of its last complete line, never rewritten, so no finished point is
+    at risk during the repair. Any other malformed line is an error naming the line.
+
+    Opening a store takes an exclusive advisory lock (``flock``) on the file, held until
+    :meth:`close` or the end of a ``with`` block: a second store on the same file, in this
+    process or another, raises :class:`~casvoice.errors.StoreLockedError` at once (naming
+    the holder's pid on Linux). The lock also covers the repair, which must not cut the line
+    another sweep is writing. Where ``fcntl`` is missing (Windows), or the file system
+    refuses ``flock`` (a warning says so), the file is not locked and two sweeps on it are
+    not coordinated.
     """
 
     def __init__(self, path, meta: dict):
         self.path = Path(path)
         self.meta = json.loads(json.dumps(meta))  # as it will read back
         self.records: dict[str, PointResult] = {}
-        if self.path.exists() and self.path.stat().st_size > 0:
+        self._fd: int | None = None
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        created = not self.path.exists()
+        # O_APPEND: every write lands at the end, whatever the file offset; no O_TRUNC ever.
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_APPEND | _O_BINARY, 0o666)
+        try:
+            _lock(fd, self.path)  # before reading: the repair below must be ours alone
+            self._fd = fd
             self._read()
-        if not self.path.exists() or self.path.stat().st_size == 0:  # new, or a cut header
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._write_line({"format": FORMAT, "meta": self.meta})
+            if os.fstat(fd).st_size == 0:  # new, or a cut header
+                self._write_line(self._header())
+            if created:
+                _fsync_dir(self.path.parent)  # the new name survives a crash too
+        except BaseException:
+            self._fd = None
+            os.close(fd)
+            raise
+
+    def __enter__(self) -> SweepStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        self.close()
+
+    def close(self) -> None:
+        """Release the file and its lock (closing the descriptor drops the ``flock``)."""
+        fd, self._fd = getattr(self, "_fd", None), None
+        if fd is not None:
+            os.close(fd)
+
+    def _header(self) -> dict:
+        return {"format": FORMAT, "meta": self.meta}
 
     def _read(self) -> None:
-        lines = self.path.read_text().split("\n")
-        complete = lines[-1] == ""  # the file ends with a newline
+        with open(self._fd, "rb", closefd=False) as f:  # the locked file, not the name
+            f.seek(0)
+            data = f.read()
+        if not data:
+            return
+        lines = data.split(b"\n")
+        complete = lines[-1] == b""  # the file ends with a newline
         lines = lines[:-1] if complete else lines
+        header = json.dumps(self._header(), allow_nan=True).encode()
         for i, line in enumerate(lines):
             try:
                 rec = json.loads(line)
-            except json.JSONDecodeError:
-                if i == len(lines) - 1 and not complete:
-                    warnings.warn(f"{self.path}: ignoring the cut-off last line {i + 1} (an "
-                                  "interrupted write); that point is run again",
-                                  RuntimeWarning, stacklevel=3)
-                    self._truncate_last_line()
+            except ValueError:  # JSONDecodeError, or bytes that are not UTF-8
+                # Only the last line can be cut by an interrupted write. A cut first line is
+                # repaired only if it is the start of this sweep's header: a one-line file
+                # that is not a sweep file is refused, not emptied.
+                if i == len(lines) - 1 and not complete and (i > 0 or header.startswith(line)):
+                    warnings.warn(
+                        f"{self.path}: ignoring the cut-off last line {i + 1} (an "
+                        "interrupted write); that point is run again",
+                        RuntimeWarning,
+                        stacklevel=3,
+                    )
+                    self._truncate_to(len(data) - len(line))
                     return
-                raise DataFileError(f"{self.path}: line {i + 1} is not JSON; the sweep file "
-                                    "is damaged (delete it or pass another file)") from None
+                raise DataFileError(
+                    f"{self.path}: line {i + 1} is not JSON; the sweep file "
+                    "is damaged (delete it or pass another file)"
+                ) from None
             if i == 0:
-                if rec.get("format") != FORMAT:
-                    raise DataFileError(f"{self.path}: not a casvoice sweep file (its first "
-                                        f"line has no \"format\": \"{FORMAT}\")")
+                if not isinstance(rec, dict) or rec.get("format") != FORMAT:
+                    raise DataFileError(
+                        f"{self.path}: not a casvoice sweep file (its first "
+                        f'line has no "format": "{FORMAT}")'
+                    )
                 if rec.get("meta") != self.meta:
                     raise DataFileError(
                         f"{self.path} holds a different sweep ({rec.get('meta')}), not "
-                        f"{self.meta}; pass another file, or delete it to start again")
+                        f"{self.meta}; pass another file, or delete it to start again"
+                    )
                 continue
             try:
-                self.records[rec["key"]] = PointResult(rec["point"], rec["status"],
-                                                       rec.get("result"), rec.get("error"),
-                                                       rec.get("wall_s", 0.0))
+                self.records[rec["key"]] = PointResult(
+                    rec["point"],
+                    rec["status"],
+                    rec.get("result"),
+                    rec.get("error"),
+                    rec.get("wall_s", 0.0),
+                )
             except (KeyError, TypeError):
-                raise DataFileError(f"{self.path}: line {i + 1} is not a sweep record "
-                                    "(needs key, point, status)") from None
+                raise DataFileError(
+                    f"{self.path}: line {i + 1} is not a sweep record (needs key, point, status)"
+                ) from None
+        if not complete:
+            # The last line is whole JSON but lost its newline (a write cut just before it):
+            # keep the record, and end the line so the next record does not join it.
+            self._append(b"\n")
 
-    def _truncate_last_line(self) -> None:
-        data = self.path.read_bytes()
-        self.path.write_bytes(data[: data.rfind(b"\n") + 1])
+    def _truncate_to(self, size: int) -> None:
+        """Cut the file in place to ``size`` bytes (the end of its last complete line).
+
+        ``ftruncate`` only drops the tail: a kill at any moment leaves either the old file or
+        the repaired one, and every complete line stays where it is. (Rewriting the file
+        instead once left a 147 MB store empty after a SIGKILL mid-rewrite.)
+        """
+        os.ftruncate(self._fd, size)
+        os.fsync(self._fd)
+
+    def _append(self, data: bytes) -> None:
+        end = os.fstat(self._fd).st_size
+        try:
+            view = memoryview(data)
+            while view:  # os.write may write less than asked (signals, full disk)
+                view = view[os.write(self._fd, view) :]
+            os.fsync(self._fd)
+        except BaseException:
+            # A half-written line would be glued to the next record; drop it (only it: the
+            # file is locked, so everything before ``end`` is ours and complete).
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, end)
+            raise
 
     def _write_line(self, obj: dict) -> None:
-        line = json.dumps(obj, allow_nan=True) + "\n"
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(line)
-            f.flush()
-            os.fsync(f.fileno())
+        self._append((json.dumps(obj, allow_nan=True) + "\n").encode())
 
     def append(self, rec: PointResult) -> None:
         self._write_line(rec.to_json())
         self.records[point_key(rec.point)] = rec
+
+
+def _lock(fd: int, path: Path) -> None:
+    """Take the sweep file's exclusive lock, or raise :class:`StoreLockedError` at once."""
+    if fcntl is None:
+        return
+    try:
+        # flock, not fcntl/lockf: a POSIX lock would be dropped when any descriptor of the
+        # file in this process is closed; flock belongs to this open file only.
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        pid = _lock_holder(fd)
+        who = f"another sweep (pid {pid})" if pid is not None else "another sweep"
+        raise StoreLockedError(
+            f"{path} is locked: {who} is writing it. Wait for that sweep to finish, or pass "
+            "another file",
+            path=str(path),
+            pid=pid,
+        ) from None
+    except OSError as exc:  # e.g. a network or FUSE file system without flock
+        warnings.warn(
+            f"{path}: cannot lock the sweep file ({exc}); running unlocked, so do not start "
+            "a second sweep on it",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+
+
+def _lock_holder(fd: int) -> int | None:
+    """The pid holding the ``flock`` of ``fd``'s file, from Linux's /proc/locks; else None."""
+    try:
+        st = os.fstat(fd)
+        ident = (os.major(st.st_dev), os.minor(st.st_dev), st.st_ino)
+        with open("/proc/locks") as f:
+            for line in f:
+                # "1: FLOCK  ADVISORY  WRITE 5083 fe:00:2147495 0 EOF" ("->" marks waiters)
+                fields = line.split()
+                if len(fields) < 6 or fields[1] != "FLOCK":
+                    continue
+                maj, mnr, ino = fields[5].split(":")
+                if (int(maj, 16), int(mnr, 16), int(ino)) == ident and int(fields[4]) > 0:
+                    return int(fields[4])
+    except (OSError, ValueError, AttributeError):
+        pass
+    return None
+
+
+def _fsync_dir(path: Path) -> None:
+    if os.name != "posix":
+        return
+    with contextlib.suppress(OSError):
+        dfd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
 
 
 def _run_point(task: Callable[..., dict], point: dict) -> PointResult:
@@ -156,9 +315,54 @@ def _run_point(task: Callable[..., dict], point: dict) -> PointResult:
         json.dumps(result, allow_nan=True)  # fail here, not when writing the store
         return PointResult(point, "ok", result=result, wall_s=time.perf_counter() - t0)
     except Exception as exc:  # noqa: BLE001 - a failed point is data, not a crash
-        return PointResult(point, "failed", error={"type": type(exc).__name__,
-                                                   "message": str(exc)},
-                           wall_s=time.perf_counter() - t0)
+        return PointResult(
+            point,
+            "failed",
+            error={"type": type(exc).__name__, "message": str(exc)},
+            wall_s=time.perf_counter() - t0,
+        )
+
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+_PARENT_POLL_S = 0.5
+
+
+def _parent_gone(parent_pid: int) -> bool:
+    if os.name == "posix":
+        # an orphan is re-parented (to init or a subreaper), so its ppid changes
+        return os.getppid() != parent_pid
+    parent = multiprocessing.parent_process()  # Windows: a handle on the parent process
+    return parent is not None and not parent.is_alive()
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while not _parent_gone(parent_pid):
+        time.sleep(_PARENT_POLL_S)
+    os._exit(1)  # nobody is left to take the result; skip the pool's shutdown handshake
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of the local pool's workers: exit when the sweep's process dies.
+
+    A worker whose parent is killed (``kill -9``, the OOM killer, a cluster's job limit)
+    would otherwise run the task it holds to the end and then wait forever on its queue.
+    On Linux the kernel sends SIGTERM at the parent's death (``PR_SET_PDEATHSIG``), which
+    also stops a task stuck in C code that never releases the GIL. Everywhere, a daemon
+    thread polls for the parent every 0.5 s, which covers other platforms and the race of a
+    parent dying before ``prctl`` ran. (The death signal fires when the parent *thread*
+    that spawned the worker ends; that is the thread in :func:`run_sweep`, which outlives
+    the pool except after an interruption, when the workers are not wanted anyway.) The
+    multiprocessing resource tracker needs nothing: it exits when the last process holding
+    its pipe (parent and workers) is gone.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):  # no libc symbol: the thread still watches
+            ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if _parent_gone(parent_pid):
+        os._exit(1)
+    threading.Thread(
+        target=_watch_parent, args=(parent_pid,), name="casvoice-watch-parent", daemon=True
+    ).start()
 
 
 # Thread pools of the numerical libraries, set to one thread in the workers: each worker
@@ -219,10 +423,24 @@ def run_sweep(
             point_key(p)
         except TypeError as exc:
             raise ParameterError(f"sweep point {p!r} is not JSON-serialisable: {exc}") from None
+    n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    if n_workers < 1:  # checked before the store is opened: a refused call leaves no file
+        raise ParameterError(f"workers = {workers} must be at least 1")
     if meta is None:
         fn = getattr(task, "func", task)  # functools.partial: name the function
         meta = {"task": f"{fn.__module__}.{fn.__qualname__}"}
-    st = SweepStore(store, meta) if store is not None else None
+    # The store (and its lock) is held for the whole sweep and released however it ends:
+    # normally, on an error, or on Ctrl-C.
+    with SweepStore(store, meta) if store is not None else contextlib.nullcontext() as st:
+        results, computed = _sweep(
+            task, points, st, n_workers, executor, retry_failed, progress, label
+        )
+    return SweepResult([results[point_key(p)] for p in points], computed=computed, meta=meta)
+
+
+def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label):
+    """The body of :func:`run_sweep` with the store open: returns (results by key, number
+    of points computed now)."""
     known = st.records if st is not None else {}
     todo, seen = [], set()
     for p in points:
@@ -240,9 +458,6 @@ def run_sweep(
         if st is not None:
             st.append(rec)
 
-    n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
-    if n_workers < 1:
-        raise ParameterError(f"workers = {workers} must be at least 1")
     with Progress(len(todo), label, enabled=progress) as bar:
         if executor is None and (n_workers == 1 or len(todo) <= 1):
             for i, p in enumerate(todo):
@@ -254,6 +469,9 @@ def run_sweep(
                 max_workers=min(n_workers, len(todo)),
                 # spawn: workers start clean (no inherited CasADi state), as on every platform
                 mp_context=multiprocessing.get_context("spawn"),
+                # workers exit when this process dies, instead of living on as orphans
+                initializer=_worker_init,
+                initargs=(os.getpid(),),
             )
             with _single_threaded_children():  # workers start at submit
                 futures = [ex.submit(_run_point, task, p) for p in todo]
@@ -265,15 +483,23 @@ def run_sweep(
                     except cf.process.BrokenProcessPool as exc:
                         # keep whatever else finished before the pool broke, then report
                         for f in futures:
-                            if (f not in kept and f.done() and not f.cancelled()
-                                    and f.exception() is None):
+                            if (
+                                f not in kept
+                                and f.done()
+                                and not f.cancelled()
+                                and f.exception() is None
+                            ):
                                 keep(f.result())
                                 kept.add(f)
                         raise WorkerError(
                             f"a worker process of the sweep died ({exc}); {len(kept)} "
                             f"points of {len(todo)} finished"
-                            + (f" and are kept in {store}: run the same sweep again to "
-                               "continue" if store else "")) from None
+                            + (
+                                f" and are kept in {st.path}: run the same sweep again to continue"
+                                if st is not None
+                                else ""
+                            )
+                        ) from None
                     keep(rec)
                     kept.add(fut)
                     bar.update(i + 1, f"{i + 1}/{len(todo)}")
@@ -285,4 +511,4 @@ def run_sweep(
                 raise
             if own:
                 ex.shutdown()
-    return SweepResult([results[point_key(p)] for p in points], computed=len(todo), meta=meta)
+    return results, len(todo)

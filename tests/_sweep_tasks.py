@@ -1,6 +1,8 @@
 """Module-level tasks for the sweep-runner tests (worker processes import them by name)."""
 
 import os
+import time
+from pathlib import Path
 
 from casvoice.errors import ParameterError
 
@@ -28,3 +30,23 @@ def crash_at(x, stop=2):
 
 def not_a_dict(x):
     return x
+
+
+def note_pid_and_sleep(x, pid_dir, seconds=30.0):
+    """Write this worker's pid to ``pid_dir/<pid>``, then sleep (a slow point)."""
+    Path(pid_dir, str(os.getpid())).write_text(str(x))
+    time.sleep(seconds)
+    return {"y": x}
+
+
+def store_is_locked(x, path):
+    """Whether the sweep file ``path`` is locked while this point runs (the sweep's lock)."""
+    import fcntl
+
+    with open(path, "rb") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return {"locked": True}
+        fcntl.flock(f, fcntl.LOCK_UN)
+    return {"locked": False}

@@ -1,14 +1,32 @@
-"""The sweep runner: failures recorded, resume after interruption, the store's checks."""
+"""The sweep runner: failures recorded, resume after interruption, the store's checks, its
+in-place repair and lock, and workers that exit when the sweep's process is killed."""
 
+import builtins
 import functools
 import json
 import os
+import pathlib
+import subprocess
+import sys
+import textwrap
+import time
 
 import pytest
-from _sweep_tasks import crash_at, interrupt_at, not_a_dict, square
+from _sweep_tasks import (
+    crash_at,
+    interrupt_at,
+    not_a_dict,
+    square,
+    store_is_locked,
+)
 
-from casvoice.errors import DataFileError, ParameterError, WorkerError
+from casvoice import sweeps
+from casvoice.errors import DataFileError, ParameterError, StoreLockedError, WorkerError
 from casvoice.sweeps import SweepStore, point_key, run_sweep
+
+TESTS = pathlib.Path(__file__).resolve().parent
+on_linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+needs_flock = pytest.mark.skipif(sweeps.fcntl is None, reason="no fcntl: stores are not locked")
 
 
 def pts(*xs):
@@ -39,12 +57,16 @@ def test_resume_runs_only_what_is_missing(tmp_path):
 def test_interrupted_sweep_keeps_what_it_finished(tmp_path):
     store = tmp_path / "s.jsonl"
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(interrupt_at, pts(1, 2, 3, 4), store, workers=1,
-                  meta={"task": "squares"})
+        run_sweep(interrupt_at, pts(1, 2, 3, 4), store, workers=1, meta={"task": "squares"})
     kept = SweepStore(store, {"task": "squares"}).records
     assert set(kept) == {point_key({"x": 1}), point_key({"x": 2})}
-    res = run_sweep(functools.partial(interrupt_at, stop=None), pts(1, 2, 3, 4), store,
-                    workers=1, meta={"task": "squares"})
+    res = run_sweep(
+        functools.partial(interrupt_at, stop=None),
+        pts(1, 2, 3, 4),
+        store,
+        workers=1,
+        meta={"task": "squares"},
+    )
     assert res.computed == 2 and res.column("y") == [1, 4, 9, 16]
 
 
@@ -93,8 +115,9 @@ def test_a_dying_worker_is_reported_and_finished_points_kept(tmp_path):
     store = tmp_path / "c.jsonl"
     with pytest.raises(WorkerError, match="run the same sweep again"):
         run_sweep(crash_at, pts(1, 2), store, workers=2, meta={"task": "crash"})
-    res = run_sweep(functools.partial(crash_at, stop=None), pts(1, 2), store, workers=1,
-                    meta={"task": "crash"})
+    res = run_sweep(
+        functools.partial(crash_at, stop=None), pts(1, 2), store, workers=1, meta={"task": "crash"}
+    )
     assert res.column("y") == [1, 4]
 
 
@@ -102,11 +125,13 @@ def test_a_dask_executor_runs_the_sweep(tmp_path):
     """Any concurrent.futures executor serves; dask's (extra [dask]) is checked when
     installed."""
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
-        res = run_sweep(square, pts(1, 2, -1), tmp_path / "d.jsonl",
-                        executor=client.get_executor())
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        res = run_sweep(square, pts(1, 2, -1), tmp_path / "d.jsonl", executor=client.get_executor())
     assert res.column("y")[:2] == [1, 4] and res.points[2].error["type"] == "ParameterError"
 
 
@@ -122,4 +147,263 @@ def test_a_header_cut_short_is_written_again(tmp_path):
 def test_default_meta_names_the_function_of_a_partial(tmp_path):
     store = tmp_path / "s.jsonl"
     run_sweep(functools.partial(interrupt_at, stop=None), pts(1), store, workers=1)
-    assert json.loads(store.read_text().splitlines()[0])["meta"] == {"task": "_sweep_tasks.interrupt_at"}
+    assert json.loads(store.read_text().splitlines()[0])["meta"] == {
+        "task": "_sweep_tasks.interrupt_at"
+    }
+
+
+# -- repair of a cut store: in place, never a rewrite ---------------------------------------
+
+
+def _refuse_rewrites(monkeypatch):
+    """Make every way of opening a file from scratch (mode "w"/"x", O_TRUNC, Path.write_*)
+    fail, so a repair that rewrites the store cannot pass."""
+    real_open, real_os_open = builtins.open, os.open
+
+    def guarded_open(file, mode="r", *args, **kwargs):
+        if "w" in mode or "x" in mode:
+            raise AssertionError(f"{file} opened with mode {mode!r}")
+        return real_open(file, mode, *args, **kwargs)
+
+    def guarded_os_open(path, flags, *args, **kwargs):
+        if flags & os.O_TRUNC:
+            raise AssertionError(f"{path} opened with O_TRUNC")
+        return real_os_open(path, flags, *args, **kwargs)
+
+    def refused(self, *args, **kwargs):
+        raise AssertionError(f"{self} rewritten")
+
+    monkeypatch.setattr(builtins, "open", guarded_open)
+    monkeypatch.setattr(os, "open", guarded_os_open)
+    monkeypatch.setattr(pathlib.Path, "write_bytes", refused)
+    monkeypatch.setattr(pathlib.Path, "write_text", refused)
+    real_path_open = pathlib.Path.open
+    monkeypatch.setattr(
+        pathlib.Path,
+        "open",
+        lambda self, mode="r", *a, **k: (
+            guarded_open(self, mode)
+            if "w" in mode or "x" in mode
+            else real_path_open(self, mode, *a, **k)
+        ),
+    )
+
+
+def test_a_cut_store_is_repaired_in_place_keeping_every_complete_record(tmp_path, monkeypatch):
+    store = tmp_path / "s.jsonl"
+    run_sweep(square, pts(1, 2, -1), store, workers=1)
+    whole = store.read_bytes()
+    with open(store, "ab") as f:
+        f.write(b'{"key": "{\\"x\\": 3}", "point": {"x": 3}, "sta')  # killed mid-write
+    inode = store.stat().st_ino
+    _refuse_rewrites(monkeypatch)
+    with pytest.warns(RuntimeWarning, match="cut-off last line 5"):
+        with SweepStore(store, {"task": "_sweep_tasks.square"}) as st:
+            assert set(st.records) == {point_key({"x": x}) for x in (1, 2, -1)}
+    assert store.read_bytes() == whole  # only the cut tail is gone
+    assert store.stat().st_ino == inode  # the same file, cut in place
+    res = run_sweep(square, pts(1, 2, -1, 3), store, workers=1)  # still no rewrite
+    assert res.computed == 1 and res.column("y")[3] == 9
+
+
+def test_a_last_record_that_lost_only_its_newline_is_kept(tmp_path):
+    store = tmp_path / "s.jsonl"
+    run_sweep(square, pts(1, 2), store, workers=1)
+    store.write_bytes(store.read_bytes()[:-1])  # cut just before the final newline
+    res = run_sweep(square, pts(1, 2, 3), store, workers=1)
+    assert res.computed == 1 and res.column("y") == [1, 4, 9]
+    assert len([json.loads(line) for line in store.read_text().splitlines()]) == 4
+
+
+def test_a_one_line_file_that_is_not_a_sweep_is_refused_not_emptied(tmp_path):
+    other = tmp_path / "notes.txt"
+    other.write_text("x, y")  # one line, no newline: looks cut, but is no sweep header
+    with pytest.raises(DataFileError, match="line 1"):
+        run_sweep(square, pts(1), other, workers=1)
+    assert other.read_text() == "x, y"
+
+
+# -- the store's lock: one sweep per file ---------------------------------------------------
+
+HOLD_LOCK = """
+import fcntl, sys
+f = open(sys.argv[1], "rb")
+fcntl.flock(f, fcntl.LOCK_EX)
+print("locked", flush=True)
+sys.stdin.read()  # hold it until the test closes our stdin
+"""
+
+
+@needs_flock
+def test_a_store_locked_by_another_process_is_refused_at_once(tmp_path):
+    store = tmp_path / "s.jsonl"
+    run_sweep(square, pts(1, 2), store, workers=1)
+    before = store.read_bytes()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(store)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline() == "locked\n"
+        t0 = time.monotonic()
+        with pytest.raises(StoreLockedError, match="another sweep") as info:
+            run_sweep(square, pts(1, 2, 3, 4), store, workers=2)
+        assert time.monotonic() - t0 < 1.0  # refused, not waiting
+        assert str(store) in str(info.value) and "another file" in str(info.value)
+        if os.path.exists("/proc/locks"):
+            assert info.value.pid == holder.pid and f"pid {holder.pid}" in str(info.value)
+        assert store.read_bytes() == before  # nothing written
+    finally:
+        holder.stdin.close()
+        holder.wait(10)
+    res = run_sweep(square, pts(1, 2, 3, 4), store, workers=1)
+    assert res.computed == 2
+
+
+@needs_flock
+def test_the_lock_is_held_while_the_sweep_runs_and_released_however_it_ends(tmp_path):
+    store = tmp_path / "s.jsonl"
+    res = run_sweep(
+        store_is_locked,
+        [{"x": 1, "path": str(store)}, {"x": 2, "path": str(store)}],
+        store,
+        workers=2,
+    )
+    assert res.column("locked") == [True, True]  # seen from the worker processes
+    with SweepStore(store, {"task": "_sweep_tasks.store_is_locked"}):  # this process too
+        with pytest.raises(StoreLockedError):
+            run_sweep(store_is_locked, [{"x": 3, "path": str(store)}], store, workers=1)
+    cut, crashed = tmp_path / "i.jsonl", tmp_path / "c.jsonl"
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(interrupt_at, pts(1, 2, 3), cut, workers=1, meta={"task": "i"})
+    with pytest.raises(WorkerError):
+        run_sweep(crash_at, pts(1, 2), crashed, workers=2, meta={"task": "c"})
+    assert not store_is_locked(0, cut)["locked"] and not store_is_locked(0, crashed)["locked"]
+    done = run_sweep(
+        functools.partial(crash_at, stop=None), pts(1, 2), crashed, workers=1, meta={"task": "c"}
+    )  # the next sweep on the file takes the lock
+    assert done.column("y") == [1, 4]
+
+
+# -- orphaned workers: they exit when the sweep's process dies ------------------------------
+
+
+def _stat(pid):
+    """(state, ppid) of a process from /proc, or None once it is gone."""
+    try:
+        text = pathlib.Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    state, ppid = text[text.rindex(")") + 2 :].split()[:2]
+    return state, int(ppid)
+
+
+def _alive(pid):
+    st = _stat(pid)
+    return st is not None and st[0] not in "ZX"  # a zombie has exited, only not reaped
+
+
+def _children(ppid):
+    return {
+        int(p.name)
+        for p in pathlib.Path("/proc").iterdir()
+        if p.name.isdigit() and (st := _stat(p.name)) is not None and st[1] == ppid
+    }
+
+
+def _wait_gone(pids, timeout):
+    deadline = time.monotonic() + timeout
+    while (alive := {p for p in pids if _alive(p)}) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return alive
+
+
+def _reap(pids):
+    """Kill what a failed test left behind (by pid: processes this test started)."""
+    for pid in pids:
+        if _alive(pid):
+            os.kill(pid, 9)
+
+
+@on_linux
+def test_workers_and_the_resource_tracker_exit_when_the_sweep_process_is_killed(tmp_path):
+    pid_dir = tmp_path / "pids"
+    pid_dir.mkdir()
+    script = tmp_path / "parent.py"
+    script.write_text(
+        textwrap.dedent(f"""
+            from _sweep_tasks import note_pid_and_sleep
+            from casvoice.sweeps import run_sweep
+
+            if __name__ == "__main__":
+                run_sweep(note_pid_and_sleep,
+                          [{{"x": i, "pid_dir": {str(pid_dir)!r}}} for i in range(2)],
+                          workers=2)
+        """)
+    )
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])
+    )
+    parent = subprocess.Popen([sys.executable, str(script)], env=env)
+    children = set()
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(pid_dir.iterdir())) < 2:  # both workers are running a 30 s point
+            assert parent.poll() is None, "the sweep process ended early"
+            assert time.monotonic() < deadline, "the workers did not start"
+            time.sleep(0.05)
+        workers = {int(p.name) for p in pid_dir.iterdir()}
+        children = _children(parent.pid)
+        assert workers <= children
+        tracker = {
+            c
+            for c in children
+            if b"resource_tracker" in pathlib.Path(f"/proc/{c}/cmdline").read_bytes()
+        }
+        assert len(tracker) == 1
+        parent.kill()  # SIGKILL: no cleanup in the parent at all
+        parent.wait()
+        left = _wait_gone(children, 5.0)
+        assert not left, f"processes outlived the killed sweep: {sorted(left)}"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+        _reap(children)
+
+
+WATCHED = """
+import os, pathlib, sys
+from casvoice.sweeps import _watch_parent
+pathlib.Path(sys.argv[1]).write_text(str(os.getpid()))
+_watch_parent(os.getppid())
+"""
+MIDDLE = """
+import subprocess, sys, time
+subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]])
+time.sleep(60)
+"""
+
+
+@on_linux
+def test_the_portable_watch_alone_ends_an_orphan(tmp_path):
+    """The polling thread by itself (no PR_SET_PDEATHSIG) notices the parent's death."""
+    note = tmp_path / "pid"
+    middle = subprocess.Popen([sys.executable, "-c", MIDDLE, WATCHED, str(note)])
+    watched = set()
+    try:
+        deadline = time.monotonic() + 30
+        while not (note.exists() and note.read_text()):
+            assert time.monotonic() < deadline, "the watched process did not start"
+            time.sleep(0.05)
+        watched = {int(note.read_text())}
+        middle.kill()
+        middle.wait()
+        assert not _wait_gone(watched, 2.0)
+    finally:
+        if middle.poll() is None:
+            middle.kill()
+            middle.wait()
+        _reap(watched)
