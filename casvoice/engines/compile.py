@@ -4,19 +4,35 @@
 and iterates it with ``mapaccum`` (a few hundred graph nodes per chunk, not one per step, so
 build and compile times stay small). ``compile_function`` writes C
 with CasADi's code generator, compiles it with the system C compiler (``cc``/``gcc``,
-``-O3``) into a shared library named by the SHA-256 of the C source, and loads it with
-``casadi.external``. A second run with the same model structure loads the cached library
-without recompiling. Without a C compiler (or with ``CASVOICE_NO_COMPILE=1``) the
+``-O3``) into a shared library named by the SHA-256 of the C source, flags and CPU, and loads
+it with ``casadi.external``. A second run with the same model structure loads the cached
+library without recompiling. Without a C compiler (or with ``CASVOICE_NO_COMPILE=1``) the
 interpreted CasADi function is returned, with a warning.
 
-Cache folder: ``$CASVOICE_CACHE`` or ``~/.cache/casvoice``.
+Cache folder: ``$CASVOICE_CACHE`` or ``~/.cache/casvoice`` (created with mode 0700).
+
+Every run loads native code from the cache, so nothing is loaded from it unchecked:
+
+* trust: the folder, the library and its digest file must be owned by the current user and
+  not writable by group or others (as ssh treats private keys); otherwise a warning names
+  the path and the fix, and the library is compiled into a private folder of this process;
+* integrity: each library ``NAME.so`` is published (atomically) with ``NAME.so.sha256``, the
+  SHA-256 of its bytes (``sha256sum -c`` format); a library whose bytes do not match, or
+  that has no digest file, is never loaded but rebuilt and republished, with a warning (a
+  truncated library would otherwise kill the process with SIGBUS);
+* faults: a cache path that is a file, a folder that cannot be created or written, or one
+  deleted during the run, gives a warning and a private folder, never a traceback; the
+  interpreted function is the last resort.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import warnings
@@ -50,8 +66,10 @@ def cpu_tag() -> str:
 
 
 def cache_dir() -> Path:
+    """The cache folder, ``$CASVOICE_CACHE`` or ``~/.cache/casvoice``, created with mode 0700
+    if missing (raises OSError if it cannot be; compile_function checks it before use)."""
     d = Path(os.environ.get("CASVOICE_CACHE", Path.home() / ".cache" / "casvoice"))
-    d.mkdir(parents=True, exist_ok=True)
+    d.mkdir(mode=0o700, parents=True, exist_ok=True)
     return d
 
 
@@ -63,8 +81,9 @@ def c_compiler() -> str | None:
     return None
 
 
-def unrolled_chunk(step: ca.Function, n_inner: int, n_outer: int, name: str,
-                   snapshots: bool = False) -> ca.Function:
+def unrolled_chunk(
+    step: ca.Function, n_inner: int, n_outer: int, name: str, snapshots: bool = False
+) -> ca.Function:
     """``F(z0, *inputs) -> (z_end, Y[, Z])`` running ``n_inner * n_outer`` steps of an MX
     ``step(z, *inputs) -> (z, y)``.
 
@@ -86,19 +105,211 @@ def unrolled_chunk(step: ca.Function, n_inner: int, n_outer: int, name: str,
     return ca.Function(name, [z, *ins], outs)
 
 
+# One phrase for every fallback to the interpreted engine. Measured with `casvoice bench`
+# (glottis alone, dt = 2e-5 s): thesis 0.335 vs 6.17 us/step (18x), accurate 0.317 vs 7.30
+# (23x, README table); `casvoice bench --quick` on a 2-core Xeon: 20x and 14x.
+SLOWER = "roughly 10-25x slower (measured: casvoice bench)"
+
+# Warnings already given in this process (a sweep calls compile_function many times).
+_WARNED: set[str] = set()
+# Per-process fallback folders, keyed by pid: a forked worker makes its own.
+_PRIVATE: dict[int, Path] = {}
+
+
+def _warn_once(key: str, message: str) -> None:
+    """Warn (RuntimeWarning, pointing at the caller of compile_function) once per key."""
+    if key in _WARNED:
+        return
+    _WARNED.add(key)
+    warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+def _untrusted(st: os.stat_result) -> str | None:
+    """Why a file or folder with status ``st`` must not be trusted with native code, or None.
+
+    It must be owned by the current user and not writable by group or others: anyone who
+    can write it can make every later run execute their code. POSIX only (on Windows the
+    mode bits say nothing about other users).
+    """
+    if os.name != "posix":
+        return None
+    if st.st_uid != os.geteuid():
+        return f"is owned by uid {st.st_uid}, not by you (uid {os.geteuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by group/others (mode {stat.S_IMODE(st.st_mode):03o})"
+    return None
+
+
+def _fix(path: Path) -> str:
+    return (
+        f"native code must be writable only by you: run `chmod go-w {path}` (and check its "
+        "owner), or set CASVOICE_CACHE to a private folder"
+    )
+
+
+def _shared_cache() -> tuple[Path | None, bool, str]:
+    """``(folder, writable, why)``: the cache folder if it can be trusted (else None and why
+    not), and whether this process can add libraries to it."""
+    d = Path(os.environ.get("CASVOICE_CACHE", Path.home() / ".cache" / "casvoice"))
+    try:
+        d = cache_dir()
+        st = os.stat(d)
+    except FileExistsError:
+        return None, False, f"casvoice cache path {d} is not a folder"
+    except OSError as exc:
+        return None, False, f"casvoice cache folder {d} cannot be created ({exc.strerror or exc})"
+    if not stat.S_ISDIR(st.st_mode):
+        return None, False, f"casvoice cache path {d} is not a folder"
+    why = _untrusted(st)
+    if why is not None:
+        return None, False, f"refusing the casvoice cache folder {d}: it {why}; {_fix(d)}"
+    # os.access, not the mode bits: it also sees read-only mounts (and root's exemption).
+    return d, os.access(d, os.W_OK | os.X_OK), ""
+
+
+def _sidecar(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _read_trusted(path: Path) -> tuple[str, bytes | str]:
+    """``("ok", bytes)``, ``("missing", "")``, ``("untrusted", why)`` or ``("bad", why)``.
+
+    The trust check uses fstat of the descriptor that is read, so the bytes checked are the
+    bytes of the file that was vetted.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        return "missing", ""
+    except OSError as exc:
+        return "bad", f"cannot be opened ({exc.strerror or exc})"
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            return "bad", "is not a regular file"
+        why = _untrusted(st)
+        if why is not None:
+            return "untrusted", why
+        try:
+            return "ok", fh.read()
+        except OSError as exc:
+            return "bad", f"cannot be read ({exc.strerror or exc})"
+
+
+def _inspect(lib: Path) -> tuple[str, str]:
+    """``(state, why)``: may ``lib`` be loaded? state is "ok", "missing" (no library),
+    "untrusted" (it or its digest file fails the trust check) or "corrupt" (no digest file,
+    or the SHA-256 of its bytes differs from the digest file's)."""
+    state, data = _read_trusted(lib)
+    if state == "missing":
+        return "missing", ""
+    if state != "ok":
+        return ("untrusted" if state == "untrusted" else "corrupt"), f"{lib} {data}"
+    side = _sidecar(lib)
+    s_state, s_data = _read_trusted(side)
+    if s_state == "missing":
+        return "corrupt", f"{lib} has no digest file {side.name} (made by an older casvoice?)"
+    if s_state != "ok":
+        return ("untrusted" if s_state == "untrusted" else "corrupt"), f"{side} {s_data}"
+    fields = s_data.decode("ascii", "replace").split()
+    expected = fields[0].lower() if fields else ""
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != expected:
+        return "corrupt", (
+            f"{lib} ({len(data)} bytes) does not match its digest file {side.name} "
+            "(truncated or overwritten?)"
+        )
+    return "ok", ""
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write ``path`` through a temporary file in the same folder and ``os.replace``, so
+    concurrent processes (sweeps) never see a half-written file. Mode 0600 (mkstemp). No
+    fsync: a file left short by a crash fails the digest check and is rebuilt."""
+    fd, part = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(part, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(part)
+        raise
+
+
+def _publish(built: Path, lib: Path) -> None:
+    """Install ``built`` as ``lib``, then its digest file (raises OSError)."""
+    data = built.read_bytes()
+    _atomic_write(lib, data)
+    # The digest goes second: a reader that sees the new library before its digest file
+    # rebuilds it (same bytes: the compile is deterministic) instead of loading it unchecked.
+    _atomic_write(_sidecar(lib), f"{hashlib.sha256(data).hexdigest()}  {lib.name}\n".encode())
+
+
+def _private_dir() -> Path:
+    """A fresh folder of this process only (``tempfile.mkdtemp``: mode 0700), removed at
+    exit; made again if it was deleted meanwhile (raises OSError)."""
+    pid = os.getpid()
+    d = _PRIVATE.get(pid)
+    if d is None or not d.is_dir():
+        d = Path(tempfile.mkdtemp(prefix="casvoice-"))
+        _PRIVATE[pid] = d
+        atexit.register(_remove_private, pid, d)
+    return d
+
+
+def _remove_private(pid: int, d: Path) -> None:
+    if os.getpid() == pid:  # not in a forked child: the parent still uses it
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _load(name: str, lib: Path) -> ca.Function | str:
+    """``casadi.external`` of a library that passed ``_inspect``, or the error text.
+
+    Between the check and dlopen only the owner can change the file (the trust check), and
+    our own writes replace files atomically, never in place.
+    """
+    try:
+        return ca.external(name, str(lib))
+    except (RuntimeError, OSError) as exc:
+        return str(exc).strip().splitlines()[-1][:300] if str(exc).strip() else repr(exc)
+
+
+def _build(cc: str, src: Path, out: Path) -> str | None:
+    """Compile ``src`` into ``out``; None, or the failing command and its stderr."""
+    cmd = [cc, *CFLAGS, str(src), "-o", str(out), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        cmd = [cc, *PORTABLE_CFLAGS, str(src), "-o", str(out), "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        return f"{' '.join(cmd)}: {res.stderr[:500]}"
+    return None
+
+
 def compile_function(fun: ca.Function, *, compile: bool | None = None) -> tuple[ca.Function, bool]:
-    """Compile ``fun`` to a cached shared library; returns ``(function, compiled?)``."""
+    """Compile ``fun`` to a cached shared library; returns ``(function, compiled?)``.
+
+    ``compile=None`` compiles unless ``CASVOICE_NO_COMPILE`` is 1/true/yes. The cached
+    library is loaded only after the trust and digest checks of the module docstring; a
+    library failing them is rebuilt (corrupt) or built in a private folder (untrusted cache,
+    unusable cache), each with a RuntimeWarning.
+    """
     if compile is None:
         compile = os.environ.get("CASVOICE_NO_COMPILE", "") not in ("1", "true", "yes")
+        if not compile:
+            _warn_once(
+                "no-compile",
+                f"CASVOICE_NO_COMPILE is set: running the interpreted CasADi functions, {SLOWER}",
+            )
     if not compile:
         return fun, False
     cc = c_compiler()
     if cc is None:
-        warnings.warn(
+        _warn_once(
+            "no-cc",
             "no C compiler found (set $CC or install gcc): running the interpreted CasADi "
-            "function, about 4x slower",
-            RuntimeWarning,
-            stacklevel=2,
+            f"functions, {SLOWER}",
         )
         return fun, False
     name = fun.name()
@@ -107,26 +318,83 @@ def compile_function(fun: ca.Function, *, compile: bool | None = None) -> tuple[
         cgen.add(fun)
         src_path = Path(cgen.generate(tmp + os.sep))
         source = src_path.read_bytes()
-        digest = hashlib.sha256(source + " ".join([cc, *CFLAGS, cpu_tag()]).encode()).hexdigest()[:20]
-        lib = cache_dir() / f"{name}_{digest}.so"
-        if not lib.exists():
-            tmp_lib = Path(tmp) / lib.name
-            cmd = [cc, *CFLAGS, str(src_path), "-o", str(tmp_lib), "-lm"]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                cmd = [cc, *PORTABLE_CFLAGS, str(src_path), "-o", str(tmp_lib), "-lm"]
-                res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                warnings.warn(
-                    f"C compilation failed ({' '.join(cmd)}): {res.stderr[:500]}; "
-                    "running the interpreted CasADi function",
-                    RuntimeWarning,
-                    stacklevel=2,
+        key = source + " ".join([cc, *CFLAGS, cpu_tag()]).encode()
+        digest = hashlib.sha256(key).hexdigest()[:20]
+        fname = f"{name}_{digest}.so"
+        private = "; compiling into a private temporary folder of this process instead"
+
+        shared, writable, why = _shared_cache()
+        lib = None
+        if shared is None:
+            _warn_once(f"cache:{why}", why + private)
+        else:
+            lib = shared / fname
+            state, why = _inspect(lib)
+            if state == "ok":
+                loaded = _load(name, lib)
+                if isinstance(loaded, ca.Function):
+                    return loaded, True
+                _warn_once(
+                    f"load:{lib}", f"cannot load the cached library {lib} ({loaded})" + private
                 )
-                return fun, False
-            # Atomic publish, so concurrent processes (sweeps) never load a half-written file.
-            fd, part = tempfile.mkstemp(dir=cache_dir(), suffix=".part")
-            os.close(fd)
-            shutil.copyfile(tmp_lib, part)
-            os.replace(part, lib)
-    return ca.external(name, str(lib)), True
+                lib = None
+            elif state == "untrusted":
+                _warn_once(
+                    f"trust:{lib}",
+                    f"refusing to load the cached library: {why}; {_fix(lib)}" + private,
+                )
+                lib = None
+            elif state == "corrupt":
+                _warn_once(
+                    f"corrupt:{lib}",
+                    f"cached library failed its integrity check: {why}; rebuilding it",
+                )
+            if lib is not None and not writable:
+                _warn_once(
+                    f"readonly:{shared}",
+                    f"casvoice cache folder {shared} is not writable" + private,
+                )
+                lib = None
+
+        tmp_lib = Path(tmp) / fname
+        err = _build(cc, src_path, tmp_lib)
+        if err is not None:
+            _warn_once(
+                f"cc:{err}",
+                f"C compilation failed ({err}); running the interpreted CasADi function, {SLOWER}",
+            )
+            return fun, False
+
+        if lib is not None:
+            try:
+                try:
+                    _publish(tmp_lib, lib)
+                except FileNotFoundError:  # the cache folder was deleted: make it again
+                    cache_dir()
+                    _publish(tmp_lib, lib)
+                state, why = _inspect(lib)
+                if state == "missing":  # the folder was deleted between publish and load
+                    why = f"{lib} vanished after it was written (cache folder deleted?)"
+                loaded = _load(name, lib) if state == "ok" else why
+            except OSError as exc:
+                loaded = f"cannot write {lib}: {exc.strerror or exc}"
+            if isinstance(loaded, ca.Function):
+                return loaded, True
+            _warn_once(f"publish:{lib}", f"casvoice cache: {loaded}" + private)
+
+        try:
+            plib = _private_dir() / fname
+            if _inspect(plib)[0] != "ok":
+                _publish(tmp_lib, plib)
+            state, why = _inspect(plib)
+            loaded = _load(name, plib) if state == "ok" else why
+        except OSError as exc:
+            loaded = f"no private folder ({exc.strerror or exc})"
+        if isinstance(loaded, ca.Function):
+            return loaded, True
+        _warn_once(
+            f"private:{loaded}",
+            f"cannot load the compiled library ({loaded}); running the interpreted CasADi "
+            f"function, {SLOWER}",
+        )
+        return fun, False
