@@ -196,11 +196,11 @@ def test_casadi_step_mapaccum_energy():
 def test_outputs_and_simulate_shapes():
     system = fem.tract_system(uniform(0.17, 3e-4), 20)
     out = fem.simulate(system, np.ones(50), 2e-5, energy_every=10)
-    assert out["p_c"].shape == (50,) and np.isnan(out["energy"][1])
-    o = fem.outputs(out["xi"], out["mu"], system.arrays)
-    assert o["p_mouth"] == out["p_mouth"][-1]
+    assert out.p_c.shape == (50,) and np.isnan(out.energy[1])
+    o = fem.outputs(out.xi, out.mu, system.arrays)
+    assert o["p_mouth"] == out.p_mouth[-1]
     # A steady inflow raises the supraglottal pressure (p_c > 0 after the onset).
-    assert out["p_c"][5] > 0
+    assert out.p_c[5] > 0
 
 
 @settings(max_examples=25, deadline=None, derandomize=True)

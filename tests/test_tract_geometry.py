@@ -17,9 +17,9 @@ from casvoice.tract.geometry import (
     from_centerline,
     load,
     oe,
+    read_csv,
     uniform,
 )
-from casvoice.tract.tables import read_csv
 
 RHO, MU = 1.2, 18.7e-6
 
@@ -29,30 +29,46 @@ def test_uniform_lumped_constants_closed_form():
     g = uniform(L, A)
     assert g.length == L and g.A_o == A and g.A_m == A
     assert g.inertance(RHO) == pytest.approx(RHO * L / A, rel=1e-14)
-    # Circular: r_h = √(A/π), spec's C_VT = (8 μ A_o/π) L/(A r_h²) = 8 μ L/A.
+    # Circular: r_h = √(A/π); Hagen–Poiseuille C_VT = 8 μ A_o L/(A r_h²) = 8 π μ L/A (2.8).
     assert g.hydraulic_radius == pytest.approx(math.sqrt(A / math.pi))
-    assert g.viscous_loss(MU) == pytest.approx(8 * MU * L / A, rel=1e-12)
+    assert g.viscous_loss(MU) == pytest.approx(8 * math.pi * MU * L / A, rel=1e-12)
     assert g.lumped(RHO, MU)["C_iner"] == pytest.approx(RHO * L / A)
+    # the trapezoid rule over the FEM nodes is exact for constant integrands
+    nodes = g.lumped(RHO, MU, nodes=100)
+    assert nodes["C_iner"] == pytest.approx(RHO * L / A, rel=1e-13)
+    assert nodes["C_VT"] == pytest.approx(8 * math.pi * MU * L / A, rel=1e-13)
+
+
+def test_node_trapezoid_lumped_constants():
+    """The reference code's rule: C_iner = ρ Σ trapezoid(1/A) over the FEM nodes, converging
+    to the exact integral as h² (a linear-area tube)."""
+    g = TractGeometry([0, 0.2], [1e-5, 3e-4])
+    exact = g.inertance(RHO)
+    err = [abs(g.lumped(RHO, MU, nodes=n)["C_iner"] / exact - 1) for n in (200, 400)]
+    assert err[0] > 1e-6 and err[0] / err[1] == pytest.approx(4, rel=0.02)
 
 
 def test_linear_area_inertance_is_exact():
     """A linear from A0 to A1: ∫ds/A = L ln(A1/A0)/(A1 − A0), also for nearly equal areas."""
     for a0, a1 in ((1e-5, 3e-4), (2e-4, 2e-4 * (1 + 1e-9))):
         g = TractGeometry([0, 0.2], [a0, a1])
-        exact = RHO * 0.2 * (math.log(a1 / a0) / (a1 - a0) if a1 != a0 * (1 + 1e-9)
-                             else 1 / a0 * (1 - 0.5e-9))
+        exact = (
+            RHO
+            * 0.2
+            * (math.log(a1 / a0) / (a1 - a0) if a1 != a0 * (1 + 1e-9) else 1 / a0 * (1 - 0.5e-9))
+        )
         assert g.inertance(RHO) == pytest.approx(exact, rel=1e-12)
 
 
 def test_viscous_loss_of_cone_closed_form():
-    """Radius linear r = r0 + k s (many samples, A and r_h interpolated linearly): the spec's
-    C_VT = (8 μ A_o/π) ∫ ds/(π r⁴) → 8 μ A_o (r0⁻³ − r1⁻³)/(3π² k)."""
+    """Radius linear r = r0 + k s (many samples, A and r_h interpolated linearly):
+    Hagen–Poiseuille C_VT = (8 μ A_o/π) ∫ ds/r⁴ → 8 μ A_o (r0⁻³ − r1⁻³)/(3π k)."""
     r0, r1, L = 2e-3, 8e-3, 0.15
     s = np.linspace(0, L, 4001)
     r = r0 + (r1 - r0) * s / L
     g = TractGeometry(s, np.pi * r**2)
     k = (r1 - r0) / L
-    exact = 8 * MU * g.A_o * (r0**-3 - r1**-3) / (3 * np.pi * k) / np.pi
+    exact = 8 * MU * g.A_o * (r0**-3 - r1**-3) / (3 * np.pi * k)
     assert g.viscous_loss(MU) == pytest.approx(exact, rel=1e-5)
 
 
@@ -71,10 +87,14 @@ def test_curvature_ratio_and_sigma():
         (dict(s=[0, 0.1, 0.2], area=[1e-4, -1e-4, 1e-4]), r"area = -0.0001 m\^2 .* s = 0.1 m"),
         (dict(s=[0, 0.1, 0.1], area=[1e-4] * 3), r"not increasing at sample 2.*s = 0.1 m"),
         (dict(s=[0, 0.1, 0.2], area=[1e-4, np.nan, 1e-4]), r"area is nan at s = 0.1 m"),
-        (dict(s=[0, 0.1, 0.2], area=[1e-4] * 3, curvature=[0, 200, 0]),
-         r"eta = .* >= 1 at s = 0.1 m"),
-        (dict(s=[0, 0.1, 0.2], area=[1e-4] * 3, circumference=[0.01, 0.02, 0.04]),
-         r"circumference C = 0.01 m at s = 0 m is below the isoperimetric"),
+        (
+            dict(s=[0, 0.1, 0.2], area=[1e-4] * 3, curvature=[0, 200, 0]),
+            r"eta = .* >= 1 at s = 0.1 m",
+        ),
+        (
+            dict(s=[0, 0.1, 0.2], area=[1e-4] * 3, circumference=[0.01, 0.02, 0.04]),
+            r"circumference C = 0.01 m at s = 0 m is below the isoperimetric",
+        ),
         (dict(s=[0], area=[1e-4]), "at least 2 samples"),
         (dict(s=[0, 0.1], area=[1e-4, 1e-4, 1e-4]), "area has 3 samples"),
     ],
@@ -223,3 +243,26 @@ def test_vtl_oe_shape():
     assert g.centerline.shape == (len(g.s), 2)
     with pytest.raises(GeometryError, match="no tract shape"):
         from_vocaltractlab("not-a-vowel")
+
+
+def test_vtl_missing_extra_names_the_platform(monkeypatch):
+    """Without the extra the error names the machine; on aarch64 it says that no wheel exists
+    (and the source build fails), so the pip hint alone would not help."""
+    import platform
+
+    real_import = builtins.__import__
+
+    def fake(name, *args, **kw):
+        if name.startswith("vocaltractlab_cython"):
+            raise ImportError("no vtl")
+        return real_import(name, *args, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+    from casvoice.tract.vtl import from_vocaltractlab
+
+    monkeypatch.setattr(platform, "machine", lambda: "aarch64")
+    with pytest.raises(MissingExtraError, match=r"aarch64.*no wheel.*source build fails"):
+        from_vocaltractlab("2")
+    monkeypatch.setattr(platform, "machine", lambda: "x86_64")
+    with pytest.raises(MissingExtraError, match=r"this machine: x86_64\)$"):
+        from_vocaltractlab("2")

@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 
 from casvoice.tract import fem
 from casvoice.tract.geometry import TractGeometry, expansion, oe, uniform
-from casvoice.tract.resonances import quarter_wave, resonances
+from casvoice.tract.resonances import quarter_wave, refine_pole, resonances
 
 C = 343.0
 
@@ -34,8 +34,12 @@ def _orders(errors):
 
 def test_eigenvalue_convergence_order_two_uniform():
     ns = (20, 40, 80, 160)
-    errs = [np.abs(resonances(uniform(0.17, 3e-4), n, count=3).frequencies_hz
-                   / quarter_wave(0.17, 3) - 1) for n in ns]
+    errs = [
+        np.abs(
+            resonances(uniform(0.17, 3e-4), n, count=3).frequencies_hz / quarter_wave(0.17, 3) - 1
+        )
+        for n in ns
+    ]
     orders = _orders(errs)  # per formant
     assert np.all(np.abs(orders - 2) < 0.05), orders
 
@@ -99,11 +103,42 @@ def test_resistive_uniform_tube_matches_closed_form(theta):
 
 
 def test_resistive_bandwidth_converges_order_two():
+    """The second bandwidth of the uniform resistive tube converges at order 2 (N = 20, 40, 80).
+
+    Why this holds on any platform (x86_64, aarch64, any LAPACK): the relative errors measured,
+    4.6e-3, 1.15e-3, 2.9e-4, are the discretisation's, and rounding is ≥ 10⁹ times smaller.
+    :func:`~casvoice.tract.resonances.resistive` solves a balanced pencil and refines every pole
+    on the tridiagonal problem (Rayleigh functional, μᵀKμ from differences), which agrees with
+    a 40-digit solve of the same matrices to ~1e-16; the assembled matrices' own rounding moves
+    B by ~1e-14 (relative) at these N. (The old unbalanced pencil left a LAPACK-dependent error
+    of up to ~1e-5, which at N = 100 was an eighth of the discretisation error on aarch64 and bent
+    the measured order to 1.80.) The margin is checked where the test runs: M, K and R are
+    proportional to A, so a tube of a third (and a seventh) of the area has exactly the same
+    poles while every rounding differs; that spread must stay below 1e-6 of the error.
+    """
     L, theta = 0.17, 0.06
     bw = C / (2 * np.pi * L) * np.log((1 + theta) / (1 - theta))
-    errs = [abs(resonances(uniform(L, 3e-4), n, count=2, mouth="resistive").bandwidths_hz[1]
-                / bw - 1) for n in (25, 50, 100)]
-    assert np.all(np.abs(_orders(errs) - 2) < 0.15), _orders(errs)
+    errs, floors = [], []
+    for n in (20, 40, 80):
+        b = [
+            resonances(uniform(L, a), n, count=2, mouth="resistive", theta=theta).bandwidths_hz[1]
+            for a in (3e-4, 1e-4, 3e-4 / 7)
+        ]
+        errs.append(abs(b[0] / bw - 1))
+        floors.append(max(abs(x - b[0]) for x in b[1:]) / bw)
+    assert np.all(np.array(floors) < 1e-6 * np.array(errs)), (errs, floors)
+    assert np.all(np.abs(_orders(errs) - 2) < 0.05), _orders(errs)
+
+
+def test_resistive_poles_are_refined_to_rounding():
+    """The refined poles satisfy the quadratic problem to rounding: refining them once more
+    (from the returned modes) moves them by at most a few ulps."""
+    system = fem.tract_system(oe(), 100)
+    r = resonances(oe(), 100, count=4, mouth="resistive")
+    for pole, mode in zip(r.poles, r.modes.T, strict=True):
+        again, _ = refine_pole(system.arrays, pole, mode)
+        assert abs(again - pole) <= 1e-13 * abs(pole)
+        assert abs(again.real - pole.real) <= 1e-11 * abs(pole.real)
 
 
 def test_impulse_response_peaks_at_resistive_resonances():
@@ -117,12 +152,14 @@ def test_impulse_response_peaks_at_resistive_resonances():
     steps = int(round(T / dt))
     vo = np.zeros(steps)
     vo[1] = 1.0
-    p = fem.simulate(system, vo, dt, energy_every=steps)["p_mouth"]
+    p = fem.simulate(system, vo, dt, energy_every=steps).p_mouth
     spec = np.abs(np.fft.rfft(p))
     freqs = np.fft.rfftfreq(steps, dt)
     bin_hz = freqs[1]
-    warp = np.abs(2 / dt * np.arctan(2 * np.pi * res.frequencies_hz * dt / 2)
-                  / (2 * np.pi) - res.frequencies_hz)
+    warp = np.abs(
+        2 / dt * np.arctan(2 * np.pi * res.frequencies_hz * dt / 2) / (2 * np.pi)
+        - res.frequencies_hz
+    )
     assert np.all(warp < bin_hz / 2)
     for f, b in zip(res.frequencies_hz, res.bandwidths_hz, strict=True):
         window = (freqs > f - max(b, 3 * bin_hz)) & (freqs < f + max(b, 3 * bin_hz))

@@ -1,13 +1,18 @@
 """The vocal tract (spec §5): geometry, Webster FEM with curvature, resonances, plots.
 
-Pipeline: :mod:`.geometry` (TractGeometry + constructors; CSV in :mod:`.tables`, imaging
-slices in :mod:`.slices`, VocalTractLab in :mod:`.vtl`) → :mod:`.fem` (assembly (3.18),
-Crank–Nicolson (3.19)) → :mod:`.resonances` (formants, pressure modes) → :mod:`.plots`.
+Pipeline: :mod:`.geometry` (constructors and name lookup of a TractGeometry; the class and
+its CSV conversion in :mod:`.tube`, the CSV text format in :mod:`.tables`, imaging slices in
+:mod:`.slices`, VocalTractLab in :mod:`.vtl`) → :mod:`.fem` (assembly (3.18), Crank–Nicolson
+(3.19)) → :mod:`.resonances` (formants, pressure modes) → :mod:`.plots`.
+
+Imports inside the package point one way (no cycles): tables ← tube ← {slices, vtl} ←
+geometry; fem ← resonances ← plots (fem takes any object with ``nodal()``).
 """
 
 from .fem import (
     CNStepper,
     TractArrays,
+    TractResponse,
     TractSystem,
     assemble,
     casadi_assembly,
@@ -30,19 +35,49 @@ from .geometry import (
     from_centerline,
     load,
     oe,
+    read_csv,
     three_point_curvature,
     uniform,
+    write_csv,
 )
 from .resonances import Resonances, formants, quarter_wave, resonances
 from .slices import SliceResult, from_slices, process_slices
-from .tables import read_csv, write_csv
 from .vtl import from_vocaltractlab
 
 __all__ = [
-    "CNStepper", "NodalGeometry", "Resonances", "SliceResult", "THESIS_INERTANCE",
-    "THESIS_INLET_AREA", "TractArrays", "TractGeometry", "TractSystem", "assemble",
-    "casadi_assembly", "casadi_cn_step", "cn_step", "energy", "expansion", "formants",
-    "from_centerline", "from_slices", "from_vocaltractlab", "ldl_factor", "ldl_solve", "load",
-    "oe", "outputs", "process_slices", "quarter_wave", "read_csv", "resonances", "simulate",
-    "step_work", "three_point_curvature", "tract_system", "uniform", "write_csv",
+    "CNStepper",
+    "NodalGeometry",
+    "Resonances",
+    "SliceResult",
+    "THESIS_INERTANCE",
+    "THESIS_INLET_AREA",
+    "TractArrays",
+    "TractGeometry",
+    "TractSystem",
+    "assemble",
+    "casadi_assembly",
+    "casadi_cn_step",
+    "cn_step",
+    "energy",
+    "expansion",
+    "formants",
+    "from_centerline",
+    "from_slices",
+    "from_vocaltractlab",
+    "ldl_factor",
+    "ldl_solve",
+    "load",
+    "oe",
+    "outputs",
+    "process_slices",
+    "quarter_wave",
+    "read_csv",
+    "resonances",
+    "TractResponse",
+    "simulate",
+    "step_work",
+    "three_point_curvature",
+    "tract_system",
+    "uniform",
+    "write_csv",
 ]

@@ -27,10 +27,10 @@ from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sps
 from scipy.linalg import lapack
 
 from .._generated import webster as W
+from ..constants import C_AIR, RHO_AIR
 
 _CA = (ca.SX, ca.MX, ca.DM)
 
@@ -96,6 +96,12 @@ def assemble(s, area, sigma_inv2, theta, rho, c) -> TractArrays:
         r_last = W.mouth_resistance(area[n - 1], theta, rho, c)
     r_diag = _cat([np.zeros(n - 1), r_last], cas)
     return TractArrays(m_diag, m01, k_diag, k01, r_diag, area[0], rho, ds[n - 2])
+
+
+def mouth_velocity(xi_before, xi_mouth, ds_last):
+    """Particle velocity at the mouth (m/s): −∂ξ/∂s of the P1 field on the last element,
+    (ξ_N − ξ_{N+1})/Δs_N. The one definition used by the tract engines and the coupled one."""
+    return (xi_before - xi_mouth) / ds_last
 
 
 def tri_matvec(d, e, x):
@@ -178,9 +184,8 @@ def cn_step(xi, mu, vo_prev, vo_new, dt, arrays: TractArrays, factor=None):
 
 def energy(xi, mu, arrays: TractArrays):
     """Discrete acoustic energy E = μᵀMμ + ρ ξᵀKξ (J), conserved by CN when R = 0, b = 0."""
-    return (
-        _dot(mu, tri_matvec(arrays.m_diag, arrays.m_off, mu))
-        + arrays.rho * _dot(xi, tri_matvec(arrays.k_diag, arrays.k_off, xi))
+    return _dot(mu, tri_matvec(arrays.m_diag, arrays.m_off, mu)) + arrays.rho * _dot(
+        xi, tri_matvec(arrays.k_diag, arrays.k_off, xi)
     )
 
 
@@ -204,7 +209,7 @@ def outputs(xi, mu, arrays: TractArrays) -> dict:
     return {
         "p_c": mu[0],
         "p_mouth": mu[-1],
-        "v_mouth": -(xi[-1] - xi[-2]) / arrays.ds_last,
+        "v_mouth": mouth_velocity(xi[-2], xi[-1], arrays.ds_last),
     }
 
 
@@ -230,6 +235,8 @@ class TractSystem:
 
     def sparse(self):
         """(M, K, R) as scipy.sparse CSR matrices."""
+        import scipy.sparse as sps  # on demand: ~0.2 s of import the engines never need
+
         a = self.arrays
 
         def tri(d, e):
@@ -239,17 +246,30 @@ class TractSystem:
 
     def dense(self):
         """(M, K, R) as dense arrays."""
-        return tuple(x.toarray() for x in self.sparse())
+        a = self.arrays
+
+        def tri(d, e):
+            return np.diag(d) + np.diag(e, 1) + np.diag(e, -1)
+
+        return tri(a.m_diag, a.m_off), tri(a.k_diag, a.k_off), np.diag(a.r_diag)
 
     def banded(self, which: str = "M") -> np.ndarray:
         """Upper banded storage (2, N+1) of M or K, as for ``scipy.linalg.eig_banded``."""
-        d, e = {"M": (self.arrays.m_diag, self.arrays.m_off),
-                "K": (self.arrays.k_diag, self.arrays.k_off)}[which]
+        d, e = {
+            "M": (self.arrays.m_diag, self.arrays.m_off),
+            "K": (self.arrays.k_diag, self.arrays.k_off),
+        }[which]
         return np.vstack([np.concatenate([[0.0], e]), d])
 
 
-def tract_system(geometry, n_elements: int = 100, theta: float = 0.06, rho: float = 1.2,
-                 c: float = 343.0, curved: bool = True) -> TractSystem:
+def tract_system(
+    geometry,
+    n_elements: int = 100,
+    theta: float = 0.06,
+    rho: float = RHO_AIR,
+    c: float = C_AIR,
+    curved: bool = True,
+) -> TractSystem:
     """Assemble the Webster FEM of a :class:`~casvoice.tract.TractGeometry` on N equal elements.
 
     The geometry is interpolated linearly onto the nodes (A, r_h, Σ⁻², spec §5 step 5);
@@ -270,7 +290,8 @@ def casadi_assembly(n_elements: int, kind=ca.SX) -> ca.Function:
     theta, rho, c = kind.sym("theta"), kind.sym("rho"), kind.sym("c")
     a = assemble(s, A, sig, theta, rho, c)
     return ca.Function(
-        "webster_assembly", [s, A, sig, theta, rho, c],
+        "webster_assembly",
+        [s, A, sig, theta, rho, c],
         [a.m_diag, a.m_off, a.k_diag, a.k_off, a.r_diag],
         ["s", "A", "sigma_inv2", "theta", "rho", "c"],
         ["m_diag", "m_off", "k_diag", "k_off", "r_diag"],
@@ -284,13 +305,25 @@ def casadi_cn_step(n_elements: int, kind=ca.SX) -> ca.Function:
     n = n_elements + 1
     xi, mu = kind.sym("xi", n), kind.sym("mu", n)
     vo_prev, vo_new, dt = kind.sym("vo_prev"), kind.sym("vo_new"), kind.sym("dt")
-    arr = TractArrays(kind.sym("m_diag", n), kind.sym("m_off", n - 1), kind.sym("k_diag", n),
-                      kind.sym("k_off", n - 1), kind.sym("r_diag", n), kind.sym("a_inlet"),
-                      kind.sym("rho"), kind.sym("ds_last"))
+    arr = TractArrays(
+        kind.sym("m_diag", n),
+        kind.sym("m_off", n - 1),
+        kind.sym("k_diag", n),
+        kind.sym("k_off", n - 1),
+        kind.sym("r_diag", n),
+        kind.sym("a_inlet"),
+        kind.sym("rho"),
+        kind.sym("ds_last"),
+    )
     xn, mn = cn_step(xi, mu, vo_prev, vo_new, dt, arr)
     names = ["xi", "mu", "vo_prev", "vo_new", "dt", *TractArrays._fields]
-    return ca.Function("webster_cn_step", [xi, mu, vo_prev, vo_new, dt, *arr], [xn, mn],
-                       names, ["xi_new", "mu_new"])
+    return ca.Function(
+        "webster_cn_step",
+        [xi, mu, vo_prev, vo_new, dt, *arr],
+        [xn, mn],
+        names,
+        ["xi_new", "mu_new"],
+    )
 
 
 class CNStepper:
@@ -317,14 +350,28 @@ class CNStepper:
         return xi_new, self.c_mu * (xi_new - xi) - mu
 
 
+@dataclass
+class TractResponse:
+    """The tract driven by a glottal velocity: signals at every time level (SI units).
+
+    t : time (s), ``t[0] = 0``; p_c : pressure μ_1 at the glottis end (Pa); p_mouth : μ_{N+1}
+    (Pa); v_mouth : mouth particle velocity (m/s); energy : the discrete energy (J) every
+    ``energy_every`` levels, NaN elsewhere; xi, mu : the final state at the nodes.
+    """
+
+    t: np.ndarray
+    p_c: np.ndarray
+    p_mouth: np.ndarray
+    v_mouth: np.ndarray
+    energy: np.ndarray
+    xi: np.ndarray
+    mu: np.ndarray
+
+
 def simulate(system: TractSystem, vo, dt: float, xi0=None, mu0=None,
-             energy_every: int = 1) -> dict:
+             energy_every: int = 1) -> TractResponse:
     """Drive the tract with a glottal velocity sequence ``vo`` (m/s, one value per time level,
     ``vo[0]`` at t = 0) with fixed step ``dt`` (s); NumPy reference loop.
-
-    Returns arrays ``t`` (s), ``p_c``, ``p_mouth`` (Pa), ``v_mouth`` (m/s) at every time
-    level, ``energy`` (J) every ``energy_every`` levels (NaN elsewhere), and the final
-    ``xi``, ``mu``.
     """
     a = system.arrays
     n = system.n_elements + 1
@@ -338,8 +385,7 @@ def simulate(system: TractSystem, vo, dt: float, xi0=None, mu0=None,
     for k in range(steps):
         if k:
             xi, mu = step(xi, mu, vo[k - 1], vo[k])
-        p_c[k], p_m[k], v_m[k] = mu[0], mu[-1], (xi[-2] - xi[-1]) / a.ds_last
+        p_c[k], p_m[k], v_m[k] = mu[0], mu[-1], mouth_velocity(xi[-2], xi[-1], a.ds_last)
         if k % energy_every == 0:
             en[k] = energy(xi, mu, a)
-    return {"t": dt * np.arange(steps), "p_c": p_c, "p_mouth": p_m, "v_mouth": v_m,
-            "energy": en, "xi": xi, "mu": mu}
+    return TractResponse(dt * np.arange(steps), p_c, p_m, v_m, en, xi, mu)

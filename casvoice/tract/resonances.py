@@ -11,6 +11,18 @@
 
 The uniform tube has the closed forms F_n = (2n − 1)c/4L (Dirichlet) and, for the resistive
 mouth, the same F_n with B = (c/2πL) ln((1 + θ)/(1 − θ)) (θ < 1); the tests use both.
+
+**Accuracy of the resistive poles.** ρM is ~10⁻¹² of K in SI units, so the textbook
+linearisation ``[[0, I], [−K, −ρR]] z = s [[I, 0], [0, ρM]] z`` is badly scaled: QZ's
+backward error (relative to the unit blocks) is a relative perturbation of ρM of ~10⁻⁴, and
+the bandwidths came out with relative errors of 10⁻⁶–10⁻⁴ (uniform tube, N = 10–400) that
+depend on the LAPACK build. :func:`resistive` therefore solves the *balanced* pencil
+(s = γλ with γ² = ‖K‖/‖ρM‖, every block O(1); relative errors of Re s ~10⁻¹³ against a
+40-digit solve of the same matrices) and then refines each wanted pole by Rayleigh-functional
+iteration on the tridiagonal ``T(s) = s²ρM + sρR + K`` itself (complex symmetric, so the left
+eigenvector is the right one transposed and the functional is stationary: its error is the
+square of the eigenvector's), with ``μᵀKμ`` summed from differences of μ, free of the
+cancellation of a smooth mode: Re s and Im s then agree with the 40-digit solve to ~10⁻¹⁶.
 """
 
 from __future__ import annotations
@@ -20,7 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from .fem import TractSystem, tract_system
+from ..constants import C_AIR, RHO_AIR
+from ..errors import ParameterError
+from .fem import TractArrays, TractSystem, tract_system
 
 
 @dataclass(frozen=True)
@@ -65,48 +79,124 @@ def dirichlet(system: TractSystem, count: int = 4) -> Resonances:
 def resistive(system: TractSystem, count: int = 4) -> Resonances:
     """Complex resonances with the resistive mouth: ``(s² ρM + s ρR + K) μ = 0``.
 
-    Solved as the linear pencil ``[[0, I], [−K, −ρR]] z = s [[I, 0], [0, ρM]] z`` with
-    ``z = (μ, sμ)``. Frequencies Im(s)/2π and bandwidths −Re(s)/π (Hz), sorted by frequency.
+    Solved as the balanced linear pencil ``[[0, I], [−K/k, −γρR/k]] z = λ [[I, 0], [0,
+    γ²ρM/k]] z`` with ``z = (μ, λμ)``, ``s = γλ``, ``k = max|K|``, ``γ² = k/max|ρM|``; each
+    wanted pole is then refined on the tridiagonal problem (:func:`refine_pole`).
+    Frequencies Im(s)/2π and bandwidths −Re(s)/π (Hz), sorted by frequency.
     """
     M, K, R = system.dense()
     n = M.shape[0]
     rho = system.rho
+    k = np.max(np.abs(K))
+    m = rho * np.max(np.abs(M))
+    gamma = np.sqrt(k / m)
     eye, zero = np.eye(n), np.zeros((n, n))
-    A = np.block([[zero, eye], [-K, -rho * R]])
-    Bm = np.block([[eye, zero], [zero, rho * M]])
+    A = np.block([[zero, eye], [-K / k, -(gamma * rho / k) * R]])
+    Bm = np.block([[eye, zero], [zero, (rho / m) * M]])
     vals, vecs = sla.eig(A, Bm)
+    vals = gamma * vals
     scale = np.max(np.abs(vals[np.isfinite(vals)]))
     keep = np.isfinite(vals) & (vals.imag > 1e-9 * scale)
     vals, vecs = vals[keep], vecs[:n, keep]
     order = np.argsort(vals.imag)[: int(count)]
-    poles = vals[order]
-    return Resonances(poles.imag / (2 * np.pi), -poles.real / np.pi, _normalise(vecs[:, order]),
-                      system.s, "resistive", poles)
+    pairs = [refine_pole(system.arrays, vals[j], vecs[:, j]) for j in order]
+    poles = np.array([p for p, _ in pairs])
+    modes = np.column_stack([v for _, v in pairs])
+    return Resonances(
+        poles.imag / (2 * np.pi),
+        -poles.real / np.pi,
+        _normalise(modes),
+        system.s,
+        "resistive",
+        poles,
+    )
 
 
-def resonances(geometry, n_elements: int = 100, count: int = 4, mouth: str = "dirichlet",
-               curved: bool = True, theta: float = 0.06, rho: float = 1.2,
-               c: float = 343.0) -> Resonances:
+def _rayleigh_functional(a: TractArrays, v, near):
+    """The root nearest ``near`` of vᵀT(z)v = 0 (unconjugated), T(z) = z²ρM + zρR + K.
+
+    vᵀKv is summed as Σ_i (row sum of K)_i v_i² − Σ_i K_{i,i+1} (v_i − v_{i+1})², exact
+    algebra for a symmetric tridiagonal K; the row sums of the Webster K vanish (constants
+    are in its kernel), so no cancellation between the diagonal and off-diagonal terms.
+    """
+    vv = v * v
+    qa = a.rho * (a.m_diag @ vv + 2 * (a.m_off @ (v[:-1] * v[1:])))
+    qb = a.rho * (a.r_diag @ vv)
+    row = a.k_diag + np.concatenate([a.k_off, [0.0]]) + np.concatenate([[0.0], a.k_off])
+    qc = row @ vv - a.k_off @ (np.diff(v) ** 2)
+    disc = np.sqrt(qb * qb - 4 * qa * qc + 0j)
+    q = -(qb + disc) / 2 if abs(qb + disc) >= abs(qb - disc) else -(qb - disc) / 2
+    roots = (q / qa, qc / q)
+    return min(roots, key=lambda z: abs(z - near))
+
+
+def refine_pole(arrays: TractArrays, pole, vector, iterations: int = 2):
+    """Refine an eigenpair (s, μ) of ``(s²ρM + sρR + K) μ = 0`` (tridiagonal, from
+    :class:`~casvoice.tract.fem.TractArrays`): Rayleigh functional, then ``iterations``
+    steps of μ ← T(s)⁻¹ T'(s) μ, s ← Rayleigh functional (O(N) each).
+
+    Returns ``(s, μ)`` with μ scaled to max |μ_i| = 1. The functional's error is quadratic in
+    the eigenvector's, so one step from the pencil's pair already reaches rounding.
+    """
+    a = arrays
+    v = np.asarray(vector, dtype=complex)
+    v = v / v[np.argmax(np.abs(v))]
+    s = complex(_rayleigh_functional(a, v, complex(pole)))
+    for _ in range(int(iterations)):
+        s2 = s * s
+        off = s2 * a.rho * a.m_off + a.k_off
+        band = np.zeros((3, len(v)), dtype=complex)
+        band[0, 1:] = off
+        band[1] = s2 * a.rho * a.m_diag + s * a.rho * a.r_diag + a.k_diag
+        band[2, :-1] = off
+        dv = 2 * s * a.rho * (a.m_diag * v) + a.rho * (a.r_diag * v)
+        dv[:-1] += 2 * s * a.rho * (a.m_off * v[1:])
+        dv[1:] += 2 * s * a.rho * (a.m_off * v[:-1])
+        try:
+            y = sla.solve_banded((1, 1), band, dv)
+        except np.linalg.LinAlgError:  # T(s) exactly singular: s, v are already exact
+            break
+        if not np.all(np.isfinite(y)):
+            break
+        v = y / y[np.argmax(np.abs(y))]
+        s = complex(_rayleigh_functional(a, v, s))
+    return s, v
+
+
+def resonances(
+    geometry,
+    n_elements: int = 100,
+    count: int = 4,
+    mouth: str = "dirichlet",
+    curved: bool = True,
+    theta: float = 0.06,
+    rho: float = RHO_AIR,
+    c: float = C_AIR,
+) -> Resonances:
     """Resonances of a :class:`~casvoice.tract.TractGeometry` (N equal elements).
 
     ``mouth`` is ``"dirichlet"`` (π = 0) or ``"resistive"`` (p = θρcv, (3.11));
     ``curved=False`` ignores the curvature (Σ ≡ 1).
     """
     if mouth not in ("dirichlet", "resistive"):
-        from ..errors import ParameterError
-
         raise ParameterError(f"mouth must be 'dirichlet' or 'resistive', got {mouth!r}")
     system = tract_system(geometry, n_elements, theta=theta, rho=rho, c=c, curved=curved)
     return dirichlet(system, count) if mouth == "dirichlet" else resistive(system, count)
 
 
-def formants(geometry, n_elements: int = 100, count: int = 4, mouth: str = "dirichlet",
-             curved: bool = True, **air) -> np.ndarray:
+def formants(
+    geometry,
+    n_elements: int = 100,
+    count: int = 4,
+    mouth: str = "dirichlet",
+    curved: bool = True,
+    **air,
+) -> np.ndarray:
     """The first ``count`` formant frequencies (Hz); see :func:`resonances`."""
     return resonances(geometry, n_elements, count, mouth, curved, **air).frequencies_hz
 
 
-def quarter_wave(length: float, count: int = 4, c: float = 343.0) -> np.ndarray:
+def quarter_wave(length: float, count: int = 4, c: float = C_AIR) -> np.ndarray:
     """(2n − 1) c / 4L (Hz), n = 1 … count: the uniform closed–open tube."""
     n = np.arange(1, count + 1)
     return (2 * n - 1) * c / (4 * length)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GeometryError
-from .geometry import TractGeometry, three_point_curvature
+from .tube import TractGeometry, three_point_curvature
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,10 @@ def tangents(points) -> np.ndarray:
     L = np.linalg.norm(d, axis=1)
     if np.any(L <= 0):
         i = int(np.flatnonzero(L <= 0)[0])
-        raise GeometryError(f"slices {i} and {i + 1} have the same centre: arc length s does "
-                            f"not increase at s = {L[:i].sum():.6g} m")
+        raise GeometryError(
+            f"slices {i} and {i + 1} have the same centre: arc length s does "
+            f"not increase at s = {L[:i].sum():.6g} m"
+        )
     if len(p) == 2:
         return np.repeat(_unit(d), 2, axis=0)
     inner = d[1:] * (L[:-1] / L[1:])[:, None] + d[:-1] * (L[1:] / L[:-1])[:, None]
@@ -124,8 +126,10 @@ def process_slices(slices, iterations: int = 50, tol: float = 1e-12) -> SliceRes
     for i, sl in enumerate(slices):
         a = np.asarray(sl, dtype=float)
         if a.ndim != 2 or a.shape[1] != 3 or len(a) < 3:
-            raise GeometryError(f"slice {i}: expected an (m, 3) array of m >= 3 boundary "
-                                f"points, got shape {a.shape}")
+            raise GeometryError(
+                f"slice {i}: expected an (m, 3) array of m >= 3 boundary "
+                f"points, got shape {a.shape}"
+            )
         if not np.all(np.isfinite(a)):
             raise GeometryError(f"slice {i}: boundary points contain NaN or inf")
         polys.append(a)
@@ -151,10 +155,17 @@ def process_slices(slices, iterations: int = 50, tol: float = 1e-12) -> SliceRes
     return SliceResult(centers, tangents(centers), s, area, perim, kappa, tuple(proj), passes)
 
 
-def from_slices(slices, name: str = "slices", iterations: int = 50,
-                tol: float = 1e-12) -> TractGeometry:
+def from_slices(
+    slices, name: str = "slices", iterations: int = 50, tol: float = 1e-12
+) -> TractGeometry:
     """A :class:`TractGeometry` from imaging slices (spec §5 pipeline, steps 1–4)."""
     r = process_slices(slices, iterations, tol)
-    return TractGeometry(r.s, r.area, r.perimeter, r.curvature, name=name,
-                         centerline=r.centers,
-                         source=f"{len(r.s)} slices, {r.iterations} pass(es)")
+    return TractGeometry(
+        r.s,
+        r.area,
+        r.perimeter,
+        r.curvature,
+        name=name,
+        centerline=r.centers,
+        source=f"{len(r.s)} slices, {r.iterations} pass(es)",
+    )

@@ -10,31 +10,50 @@ three-point curvature with circular radii √(A/π) exceeds η = 1, so by defaul
 is taken from a smoothing spline of the centerline (``smoothing`` = the ``lam`` of
 :func:`scipy.interpolate.make_smoothing_spline`, arc length in m; ``None`` gives the raw
 three-point curvature of spec §5, which fails validation for several shapes).
+
+Linux aarch64 has no wheel of vocaltractlab-cython and its source build fails there; the
+error raised without the extra (:class:`~casvoice.errors.MissingExtraError`) names the
+machine (``platform.machine()``) and says so.
 """
 
 from __future__ import annotations
 
+import platform
+
 import numpy as np
 
 from ..errors import GeometryError, MissingExtraError
-from .geometry import TractGeometry, three_point_curvature
+from .tube import TractGeometry, three_point_curvature
 
 VOWELS = ("a", "e", "i", "o", "u", "2", "y", "E", "I", "O", "U", "Y", "9", "@", "6")
 
 
+def _missing_message(machine: str) -> str:
+    """Why the extra is missing and what to do, for the CPU architecture ``machine``."""
+    msg = (
+        "VocalTractLab shapes need the optional package vocaltractlab-cython: "
+        f"pip install 'casvoice[vtl]' (this machine: {machine or 'unknown platform'})"
+    )
+    if machine.lower() == "aarch64":
+        msg += (
+            f". On {machine} vocaltractlab-cython has no wheel and its source build fails, so "
+            "the extra cannot be installed here (0.0.17 has wheels for Linux x86_64 and macOS "
+            "arm64): use a CSV table (casvoice.tract.read_csv) or the built-in geometries"
+        )
+    return msg
+
+
 def _vtl():
     try:
-        import vocaltractlab_cython as vtl
+        import vocaltractlab_cython as vtl  # the optional extra, imported on first use
     except ImportError:
-        raise MissingExtraError(
-            "VocalTractLab shapes need the optional package vocaltractlab-cython: "
-            "pip install 'casvoice[vtl]'") from None
+        raise MissingExtraError(_missing_message(platform.machine())) from None
     return vtl
 
 
 def spline_curvature(s, points, lam) -> np.ndarray:
     """|κ| (1/m) of smoothing splines x(s), y(s) through planar ``points`` (m) at ``s`` (m)."""
-    from scipy.interpolate import make_smoothing_spline
+    from scipy.interpolate import make_smoothing_spline  # lazily: only VocalTractLab needs it
 
     sx = make_smoothing_spline(s, points[:, 0], lam=lam)
     sy = make_smoothing_spline(s, points[:, 1], lam=lam)
@@ -56,15 +75,25 @@ def from_vocaltractlab(shape: str = "2", smoothing: float | None = 1e-6) -> Trac
     try:
         state = vtl.get_shape(shape, "tract")
     except Exception as exc:  # VtlApiError
-        raise GeometryError(f"VocalTractLab has no tract shape {shape!r} "
-                            f"(speaker JD3 vowels: {' '.join(VOWELS)})") from exc
+        raise GeometryError(
+            f"VocalTractLab has no tract shape {shape!r} (speaker JD3 vowels: {' '.join(VOWELS)})"
+        ) from exc
     cross = vtl.get_cross_sections(state)
     line = vtl.get_centerline(state)
     s = np.asarray(cross["positions"], float) * 1e-2
     area = np.asarray(cross["areas"], float) * 1e-4
     points = np.asarray(line[:, :2], float) * 1e-2
-    kappa = (three_point_curvature(points) if smoothing is None
-             else spline_curvature(s, points, smoothing))
-    return TractGeometry(s, area, curvature=kappa, name=f"vtl:{shape}", centerline=points,
-                         source=f"VocalTractLab (vocaltractlab-cython), speaker JD3, "
-                                f"shape {shape!r}, smoothing={smoothing}")
+    kappa = (
+        three_point_curvature(points)
+        if smoothing is None
+        else spline_curvature(s, points, smoothing)
+    )
+    return TractGeometry(
+        s,
+        area,
+        curvature=kappa,
+        name=f"vtl:{shape}",
+        centerline=points,
+        source=f"VocalTractLab (vocaltractlab-cython), speaker JD3, "
+        f"shape {shape!r}, smoothing={smoothing}",
+    )
