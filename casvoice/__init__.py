@@ -3,32 +3,43 @@
 The public API, re-exported here; each object lives in the module its name suggests.
 """
 
-from . import continuation, errors, plots, sweeps, tract
-from .analysis.metrics import PulseMetrics, pulse_metrics
-from .analysis.mode_plots import plot_fold_modes
-from .analysis.modes import fold_modes
-from .continuation import periodic_orbit
-from .coupled import CoupledModel, coupled_presets
-from .engines import SCHEMES, Simulation, simulate
-from .engines.coupled import CoupledSimulation, simulate_coupled
-from .engines.reference import simulate_reference
-from .inverse import fit_pulse, invert_stiffness
-from .parameters import (
-    PRESETS,
-    STATE_NAMES,
-    THESIS_INITIAL_STATE,
-    GlottisParameters,
-    Preset,
-    get_preset,
-)
-from .sweeps import run_sweep
+from . import errors
 
 __version__ = "0.1.0"
 
-# Loaded on first use: they pull in scipy.signal / scipy.optimize (~1 s of import), which the
-# command line and the sweep workers should not pay for unless they need them.
+# Every public name is loaded on first use (PEP 562): ``import casvoice`` (and so the command
+# line and the sweep workers) pays only for what it touches. scipy.signal / scipy.optimize /
+# matplotlib alone are ~1 s of import.
 _LAZY = {
+    "continuation": ("casvoice.continuation", None),
+    "plots": ("casvoice.plots", None),
+    "sweeps": ("casvoice.sweeps", None),
+    "tract": ("casvoice.tract", None),
     "experiments": ("casvoice.experiments", None),
+    "PulseMetrics": ("casvoice.analysis.metrics", "PulseMetrics"),
+    "pulse_metrics": ("casvoice.analysis.metrics", "pulse_metrics"),
+    "plot_fold_modes": ("casvoice.analysis.mode_plots", "plot_fold_modes"),
+    "fold_modes": ("casvoice.analysis.modes", "fold_modes"),
+    "periodic_orbit": ("casvoice.continuation", "periodic_orbit"),
+    "CoupledModel": ("casvoice.coupled", "CoupledModel"),
+    "SCHEMES": ("casvoice.engines", "SCHEMES"),
+    "Simulation": ("casvoice.engines", "Simulation"),
+    "simulate": ("casvoice.engines", "simulate"),
+    "CoupledSimulation": ("casvoice.engines.coupled", "CoupledSimulation"),
+    "simulate_coupled": ("casvoice.engines.coupled", "simulate_coupled"),
+    "simulate_reference": ("casvoice.engines.reference", "simulate_reference"),
+    "fit_pulse": ("casvoice.inverse", "fit_pulse"),
+    "invert_stiffness": ("casvoice.inverse", "invert_stiffness"),
+    "PRESETS": ("casvoice.presets", "PRESETS"),
+    "STATE_NAMES": ("casvoice.parameters", "STATE_NAMES"),
+    "THESIS_INITIAL_STATE": ("casvoice.parameters", "THESIS_INITIAL_STATE"),
+    "GlottisParameters": ("casvoice.parameters", "GlottisParameters"),
+    "Preset": ("casvoice.parameters", "Preset"),
+    "get_preset": ("casvoice.presets", "get_preset"),
+    "get_scheme": ("casvoice.engines", "get_scheme"),
+    "simulate_glottis": ("casvoice.engines", "simulate_glottis"),
+    "Layout": ("casvoice.layout", "Layout"),
+    "run_sweep": ("casvoice.sweeps", "run_sweep"),
     "straight_tube_sweep": ("casvoice.experiments", "straight_tube_sweep"),
     "iaif": ("casvoice.analysis.iaif", "iaif"),
     "simulation_iaif": ("casvoice.analysis.iaif", "simulation_iaif"),
@@ -44,8 +55,15 @@ def __getattr__(name):
 
         module, attr = _LAZY[name]
         obj = importlib.import_module(module)
-        return obj if attr is None else getattr(obj, attr)
+        obj = obj if attr is None else getattr(obj, attr)
+        globals()[name] = obj  # later look-ups skip __getattr__
+        return obj
     raise AttributeError(f"module 'casvoice' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "PRESETS",
@@ -56,18 +74,19 @@ __all__ = [
     "CoupledSimulation",
     "FantPulse",
     "GlottisParameters",
+    "Layout",
     "LFPulse",
     "Preset",
     "PulseMetrics",
     "Simulation",
     "continuation",
-    "coupled_presets",
     "errors",
     "experiments",
     "fant_fit",
     "fit_pulse",
     "fold_modes",
     "get_preset",
+    "get_scheme",
     "iaif",
     "invert_stiffness",
     "periodic_orbit",
@@ -77,6 +96,7 @@ __all__ = [
     "run_sweep",
     "simulate",
     "simulate_coupled",
+    "simulate_glottis",
     "simulate_reference",
     "simulation_iaif",
     "straight_tube_sweep",

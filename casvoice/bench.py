@@ -2,11 +2,14 @@
 
 ``casvoice bench`` prints them; ``benchmarks/bench_glottis.py`` runs the same function.
 Each figure is the best of ``repeats`` warm runs (compilation and caching excluded; the
-one-off build time is reported separately).
+one-off build time is reported separately). :func:`bench_shell` adds what a user at the
+shell pays: whole ``casvoice`` commands in fresh processes (start-up, the engine's own
+``wall_s``, analysis and output), beside the engine's figure.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
@@ -15,7 +18,7 @@ import casadi as ca
 
 from .engines import simulate
 from .engines.reference import simulate_reference
-from .parameters import get_preset
+from .presets import get_preset
 
 
 def machine() -> dict:
@@ -76,7 +79,8 @@ def bench_glottis(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
     walls = []
     for _ in range(1 if quick else 2):
         t0 = time.perf_counter()
-        t, _, _ = simulate_reference(preset.parameters, d, dt)
+        ref = simulate_reference(preset.parameters, d, dt)
+        t = ref.t if hasattr(ref, "t") else ref[0]  # a Simulation, or (t, x, mode)
         walls.append(time.perf_counter() - t0)
     rows.append(_row("thesis, NumPy oracle", len(t) - 1, min(walls), t[-1]))
     oracle = rows[-1]["us_per_step"]
@@ -87,10 +91,10 @@ def bench_glottis(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
 
 _PEAK_SCRIPT = """
 import resource, sys, time
-from casvoice.coupled import coupled_presets
+from casvoice.presets import get_preset
 from casvoice.engines.coupled import simulate_coupled
 t = time.perf_counter()
-sim = simulate_coupled(coupled_presets()["feedback"], duration=float(sys.argv[1]))
+sim = simulate_coupled(get_preset("feedback"), duration=float(sys.argv[1]))
 print(time.perf_counter() - t, sim.steps, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
@@ -104,24 +108,102 @@ def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
     import subprocess
     import sys
 
-    from .coupled import coupled_presets
     from .engines.coupled import simulate_coupled
 
-    model = coupled_presets()["feedback"]
+    model = get_preset("feedback")
     rows = []
     d = 0.2 if quick else 1.0
     for scheme in ("thesis", "accurate"):
         simulate_coupled(model, duration=0.01, dt=dt, scheme=scheme)  # build/compile or load
-        best = min((simulate_coupled(model, duration=d, dt=dt, scheme=scheme) for _ in range(repeats)),
-                   key=lambda s: s.wall_s)
-        rows.append(_row(f"coupled {scheme}, compiled C, N = {model.n_elements}", best.steps,
-                         best.wall_s, best.duration))
+        best = min(
+            (simulate_coupled(model, duration=d, dt=dt, scheme=scheme) for _ in range(repeats)),
+            key=lambda s: s.wall_s,
+        )
+        rows.append(
+            _row(
+                f"coupled {scheme}, compiled C, N = {model.n_elements}",
+                best.steps,
+                best.wall_s,
+                best.duration,
+            )
+        )
     long = 1.0 if quick else 10.0
-    out = subprocess.run([sys.executable, "-c", _PEAK_SCRIPT, str(long)], capture_output=True,
-                         text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", _PEAK_SCRIPT, str(long)], capture_output=True, text=True, check=True
+    ).stdout.split()
     wall, steps, rss_kb = float(out[0]), int(out[1]), int(out[2])
-    return {"rows": rows, "long_run": {"duration_s": long, "wall_s": wall, "steps": steps,
-                                       "peak_rss_mb": rss_kb / 1024}}
+    return {
+        "rows": rows,
+        "long_run": {
+            "duration_s": long,
+            "wall_s": wall,
+            "steps": steps,
+            "peak_rss_mb": rss_kb / 1024,
+        },
+    }
+
+
+#: The floor of every command's start-up: the interpreter and the numerical libraries.
+FLOOR_ARGV = ("-c", "import casadi, numpy, scipy.linalg")
+
+
+def _time_process(argv, repeats: int) -> tuple[float, str]:
+    """Best wall time (s) of ``python *argv`` in a fresh process, and its last stdout."""
+    import subprocess
+    import sys
+
+    best, out = math.inf, ""
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True, check=True)
+        best = min(best, time.perf_counter() - t0)
+        out = proc.stdout
+    return best, out
+
+
+def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
+    """End-to-end cost of commands run from the shell, each in a fresh process.
+
+    ``simulate``: ``casvoice simulate --preset glottis --duration 10 --json`` (1 s with
+    ``quick``) after one warm-up run (compiled function cached), its best wall time beside
+    the ``wall_s`` the engine reports in that same run; ``startup``: ``presets --json``,
+    ``--help`` and ``stiffness --f1 100 --f2 105`` against the floor
+    ``python -c "import casadi, numpy, scipy.linalg"``.
+    """
+    import json
+
+    repeats = 1 if quick else repeats
+    duration = 1.0 if quick else 10.0
+    sim_argv = [
+        "-m",
+        "casvoice",
+        "simulate",
+        "--preset",
+        "glottis",
+        "--duration",
+        f"{duration:g}",
+        "--json",
+    ]
+    _time_process(sim_argv, 1)  # warm-up: build/compile or load the cached function
+    shell_s, out = float("inf"), None
+    for _ in range(repeats):
+        s, text = _time_process(sim_argv, 1)
+        if s < shell_s:
+            shell_s, out = s, json.loads(text)
+    simulate_row = {
+        "command": "casvoice " + " ".join(sim_argv[2:]),
+        "duration_s": duration,
+        "shell_s": shell_s,
+        "wall_s": out["wall_s"],
+        "overhead_s": shell_s - out["wall_s"],
+        "ratio": shell_s / out["wall_s"],
+    }
+    floor, _ = _time_process(FLOOR_ARGV, repeats + 1)
+    startup = []
+    for args in (["presets", "--json"], ["--help"], ["stiffness", "--f1", "100", "--f2", "105"]):
+        s, _ = _time_process(["-m", "casvoice", *args], repeats + 1)
+        startup.append({"command": "casvoice " + " ".join(args), "wall_s": s, "x_floor": s / floor})
+    return {"simulate": simulate_row, "floor_s": floor, "startup": startup}
 
 
 def format_table(result: dict) -> str:
@@ -153,4 +235,21 @@ def format_table(result: dict) -> str:
             f"  a {lr['duration_s']:g} s run in a fresh process: {lr['wall_s']:.2f} s (incl. start-up), "
             f"peak memory {lr['peak_rss_mb']:.0f} MB"
         )
+    if "shell" in result:
+        sh = result["shell"]
+        r = sh["simulate"]
+        lines.append("from the shell (fresh processes, best of the runs)")
+        lines.append(
+            f"  {r['command']}: {r['shell_s']:.2f} s end to end, engine wall_s "
+            f"{r['wall_s']:.2f} s ({r['ratio']:.1f}x; start-up, analysis and output "
+            f"{r['overhead_s']:.2f} s)"
+        )
+        lines.append(
+            f"  start-up floor (python -c 'import casadi, numpy, scipy.linalg'): "
+            f"{sh['floor_s']:.2f} s"
+        )
+        for row in sh["startup"]:
+            lines.append(
+                f"  {row['command']:42s} {row['wall_s']:6.2f} s  ({row['x_floor']:.2f}x the floor)"
+            )
     return "\n".join(lines)

@@ -106,8 +106,19 @@ def test_coupled_main_job_writes_wav_and_figure(capsys, tmp_path):
     from scipy.io import wavfile
 
     wav, png = tmp_path / "voice.wav", tmp_path / "voice.png"
-    code, out, _ = run(capsys, "simulate", "--preset", "feedback", "--duration", "0.2", "--json",
-                       "--wav", str(wav), "--plot", str(png))
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "--preset",
+        "feedback",
+        "--duration",
+        "0.2",
+        "--json",
+        "--wav",
+        str(wav),
+        "--plot",
+        str(png),
+    )
     assert code == 0
     res = json.loads(out)
     assert KEYS <= set(res) and res["feedback"] is True and res["geometry"] == "oe"
@@ -118,9 +129,22 @@ def test_coupled_main_job_writes_wav_and_figure(capsys, tmp_path):
 
 
 def test_coupled_geometry_option_and_errors(capsys, tmp_path):
-    code, out, err = run(capsys, "simulate", "--preset", "feedback", "--geometry", "uniform",
-                         "--length", "0.17", "--area", "3e-4", "--duration", "0.05",
-                         "--wav", str(tmp_path / "v.wav"))
+    code, out, err = run(
+        capsys,
+        "simulate",
+        "--preset",
+        "feedback",
+        "--geometry",
+        "uniform",
+        "--length",
+        "0.17",
+        "--area",
+        "3e-4",
+        "--duration",
+        "0.05",
+        "--wav",
+        str(tmp_path / "v.wav"),
+    )
     assert code == 2 and "step condition" in err and "accurate" in err
     assert not list(tmp_path.iterdir())
     code, _, err = run(capsys, "simulate", "--preset", "glottis", "--geometry", "oe")

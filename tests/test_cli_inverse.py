@@ -26,8 +26,22 @@ def test_stiffness_json(capsys):
 
 
 def test_stiffness_other_branch_and_fold(capsys):
-    args = ["stiffness", "--f1", "100", "--f2", "105", "--l", "0.35", "--branch", "other",
-            "--preset", "glottis-asym", "--fold", "2", "--json"]
+    args = [
+        "stiffness",
+        "--f1",
+        "100",
+        "--f2",
+        "105",
+        "--l",
+        "0.35",
+        "--branch",
+        "other",
+        "--preset",
+        "glottis-asym",
+        "--fold",
+        "2",
+        "--json",
+    ]
     assert main(args) == 0
     out = _json(capsys)
     assert out["branch"] == "other" and out["fold"] == 2

@@ -59,42 +59,67 @@ def positive_time(t: np.ndarray, y: np.ndarray) -> float:
 def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
     """Metrics of ``sim`` (a :class:`casvoice.engines.Simulation`) after ``skip`` seconds.
 
-    ``skip`` defaults to half the run, discarding the initial transient.
+    ``skip`` defaults to half the run, discarding the initial transient. Linear in the run
+    length: the windows are index ranges of the (increasing) time grid found by bisection,
+    and the per-period peaks one ``reduceat`` over them.
     """
     t = sim.t
     start = t[0] + (0.5 * (t[-1] - t[0]) if skip is None else skip)
-    opens = sim.switch_times[sim.switch_to_open & (sim.switch_times >= start)]
-    closes = sim.switch_times[~sim.switch_to_open & (sim.switch_times >= start)]
-    win = t >= start
-    max_area = float(np.max(sim.glottal_area[win]) * 1e6) if win.any() else math.nan
+    late = sim.switch_times >= start
+    opens = sim.switch_times[sim.switch_to_open & late]
+    closes = sim.switch_times[~sim.switch_to_open & late]
+    i_win = int(np.searchsorted(t, start, side="left"))  # t[i_win:] is t >= start
+    max_area = float(np.max(sim.glottal_area[i_win:]) * 1e6) if i_win < len(t) else math.nan
     nan = math.nan
     if len(opens) < 2:
         return PulseMetrics(nan, nan, nan, nan, nan, max_area, 0, (float(start), float(t[-1])))
     T0, T1 = opens[0], opens[-1]
     periods = np.diff(opens)
-    sel = (t >= T0) & (t <= T1)
-    ts, dW1, flow = t[sel], sim.dW1[sel], sim.flow[sel]
-    open_q = positive_time(ts, dW1) / (T1 - T0)
-    mean_flow = np.trapezoid(flow, ts) / (T1 - T0)
-    skews, peaks = [], []
-    for a, b in zip(opens[:-1], opens[1:]):
-        c = closes[(closes > a) & (closes < b)]
-        if len(c) == 0:
-            continue
-        seg = (t >= a) & (t <= c[0])
-        if seg.sum() < 2:
-            continue
-        k = int(np.argmax(sim.flow[seg]))
-        tmax = t[seg][k]
-        skews.append((tmax - a) / (c[0] - a))
-        peaks.append(sim.flow[seg][k])
+    lo = int(np.searchsorted(t, T0, side="left"))  # t[lo:hi] is T0 <= t <= T1
+    hi = int(np.searchsorted(t, T1, side="right"))
+    flow = sim.flow
+    ts = t[lo:hi]
+    open_q = positive_time(ts, sim.dW1[lo:hi]) / (T1 - T0)
+    mean_flow = np.trapezoid(flow[lo:hi], ts) / (T1 - T0)
+    skews, peaks = _opening_phases(t, flow, opens, closes)
     return PulseMetrics(
         f0_hz=float(1.0 / np.mean(periods)),
         open_quotient=float(open_q),
         mean_flow_lps=float(mean_flow * 1e3),
-        peak_flow_lps=float(np.mean(peaks) * 1e3) if peaks else nan,
-        pulse_skew=float(np.mean(skews)) if skews else nan,
+        peak_flow_lps=float(np.mean(peaks) * 1e3) if len(peaks) else nan,
+        pulse_skew=float(np.mean(skews)) if len(skews) else nan,
         max_area_mm2=max_area,
         periods=int(len(periods)),
         window_s=(float(T0), float(T1)),
     )
+
+
+def _opening_phases(t, flow, opens, closes):
+    """Per period [a, b) of consecutive openings with a closing c in (a, b) (the first), the
+    flow peak over t in [a, c] and its skew (t_max − a)/(c − a), the first maximum taken;
+    periods whose opening phase holds fewer than two samples are left out."""
+    a, b = opens[:-1], opens[1:]
+    j = np.searchsorted(closes, a, side="right")  # first closing after each opening
+    has = j < len(closes)
+    c = np.where(has, closes[np.minimum(j, len(closes) - 1)] if len(closes) else 0.0, np.inf)
+    keep = has & (c < b)
+    a, c = a[keep], c[keep]
+    s = np.searchsorted(t, a, side="left")  # samples t[s:e] are a <= t <= c
+    e = np.searchsorted(t, c, side="right")
+    keep = e - s >= 2
+    a, c, s, e = a[keep], c[keep], s[keep], e[keep]
+    if len(s) == 0:
+        return np.empty(0), np.empty(0)
+    # [s_k, e_k) are ordered and disjoint (c_k < a_{k+1}); reduce over s_0, e_0, s_1, e_1, ...
+    # and keep the even entries. An end index may be len(flow): pad one sample.
+    padded = np.append(flow, flow[-1])
+    bounds = np.column_stack([s, e]).ravel()
+    peak = np.maximum.reduceat(padded, bounds)[::2]
+    # first index of the maximum in each range (NaN: the first NaN, as np.argmax)
+    n = e - s
+    idx = np.repeat(s - np.cumsum(n) + n, n) + np.arange(n.sum())
+    seg_peak = np.repeat(peak, n)
+    hit = (flow[idx] == seg_peak) | (np.isnan(seg_peak) & np.isnan(flow[idx]))
+    first = np.minimum.reduceat(np.where(hit, idx, len(flow)), np.cumsum(n) - n)
+    skews = (t[first] - a) / (c - a)
+    return skews, flow[first]

@@ -1,4 +1,17 @@
-"""Helpers shared by the subcommand modules: JSON output and KEY=VALUE parsing."""
+"""Helpers shared by the subcommand modules: JSON output, KEY=VALUE parsing, lazy parser
+pieces and the output files of a command.
+
+Start-up: building the parser must stay cheap (no matplotlib, scipy.signal, scipy.optimize,
+experiments), so whatever needs a heavy import to be *listed* (the tube sets, the coupled
+presets) is filled in only when help is printed (:func:`defer_help`) or an argument checked
+(:class:`LazyChoices`).
+
+Output files (:class:`Outputs`): every path is checked before any work (known extension,
+a folder that exists or can be created, and really is writable: ``os.access`` and a probe
+file, since ``os.access`` says yes to root everywhere); the files are rendered to
+temporaries beside their targets and renamed into place together at the end, so a failed
+or interrupted command writes none of them.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +19,15 @@ import json
 import os
 import sys
 import tempfile
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ParameterError
+
+#: Figure formats (matplotlib writes all three with its default backend).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def _default(o):
@@ -46,26 +63,194 @@ def parse_assignments(items: list[str] | None) -> dict[str, float]:
     return out
 
 
-def atomic_path(path: Path) -> tuple[int, str]:
-    """A temporary file beside ``path`` with the permissions a plain ``open`` would give."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".part")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    return fd, tmp
+# --- lazy parser pieces ---------------------------------------------------------------
 
 
-def save_figure(fig, path: Path) -> None:
-    """Save ``fig`` atomically (no half-written image is ever left) and close it."""
-    import matplotlib.pyplot as plt
+class LazyChoices:
+    """``choices`` of an argument computed on first use (a membership test or help).
 
-    fd, tmp = atomic_path(path)
-    os.close(fd)
+    Assign it to the action *after* ``add_argument`` (``action.choices = LazyChoices(f)``):
+    ``add_argument`` itself formats the choices, which would load them at once.
+    """
+
+    def __init__(self, load: Callable[[], Iterable]):
+        self._load = load
+        self._items: tuple | None = None
+
+    def _get(self) -> tuple:
+        if self._items is None:
+            self._items = tuple(self._load())
+        return self._items
+
+    def __contains__(self, value) -> bool:
+        return value in self._get()
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+
+def defer_help(parser, fill: Callable[[object], None]) -> None:
+    """Run ``fill(parser)`` just before ``parser``'s help is first formatted.
+
+    For descriptions and help strings that need a heavy import to be written (``--help`` of
+    that one subcommand pays for it; building the parser does not).
+    """
+    original = parser.format_help
+    pending = [fill]
+
+    def format_help():
+        while pending:
+            pending.pop()(parser)
+        return original()
+
+    parser.format_help = format_help
+
+
+# --- output files -----------------------------------------------------------------------
+
+
+def _or(suffixes) -> str:
+    items = list(suffixes)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
+def check_output_path(path: Path, option: str, suffixes: Iterable[str]) -> Path:
+    """Raise :class:`ParameterError` unless a ``suffixes`` file can be written at ``path``.
+
+    The folder must exist, or its nearest existing ancestor must be a folder in which files
+    can be created (probed: ``os.access`` alone says yes to root on /proc and the like).
+    Nothing is left behind.
+    """
+    path = Path(path)
+    suffixes = tuple(suffixes)
+    if path.suffix.lower() not in suffixes:
+        raise ParameterError(f"{option} must name a {_or(suffixes)} file, got {path}")
+    if path.is_dir():
+        raise ParameterError(f"{option} {path} is a folder, not a {_or(suffixes)} file")
+    folder = Path(os.path.abspath(path)).parent
+    while not os.path.lexists(folder):
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ParameterError(f"{option} {path}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ParameterError(f"{option} {path}: the folder {folder} is not writable")
     try:
-        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
-        os.replace(tmp, path)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".casvoice-probe-")
+    except OSError as exc:
+        raise ParameterError(
+            f"{option} {path}: cannot create files in {folder} ({exc.strerror})"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
+
+
+class Outputs:
+    """The output files of one command, checked before the work and written all or none.
+
+    ::
+
+        outputs = Outputs()
+        outputs.add(args.plot, "--plot", PLOT_SUFFIXES)  # checked now: ParameterError
+        with outputs:                                    # renamed into place on success
+            result = work()
+            if args.plot is not None:
+                outputs.write(args.plot, lambda tmp: save_figure(make_figure(result), tmp))
+
+    ``write`` renders a file into a temporary beside its target (same suffix, so writers
+    that check it are content); leaving the ``with`` block normally renames them all into
+    place (each rename atomic); an exception (or Ctrl-C) deletes them, and any folder
+    created for them, and propagates.
+    """
+
+    def __init__(self):
+        self._targets: dict[str, str] = {}
+        self._pending: list[tuple[str, Path]] = []
+        self._made: list[Path] = []
+
+    def add(self, path, option: str, suffixes: Iterable[str]) -> Path | None:
+        """Check the output ``path`` of ``option`` (``None``: not requested) now."""
+        if path is None:
+            return None
+        path = check_output_path(Path(path), option, suffixes)
+        key = os.path.abspath(path)
+        if key in self._targets:
+            raise ParameterError(f"{self._targets[key]} and {option} both name {path}")
+        self._targets[key] = option
+        return path
+
+    def write(self, path, writer: Callable[[str], object]) -> Path:
+        """Render ``path`` with ``writer(temporary_path)``; it appears when the block ends."""
+        path = Path(path)
+        self._mkdirs(path.parent)
+        fd, tmp = tempfile.mkstemp(
+            dir=path.parent or ".", prefix=f".{path.name}.", suffix=".part" + path.suffix
+        )
+        os.close(fd)
+        self._pending.append((tmp, path))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # what a plain open() would give
+        writer(tmp)
+        return path
+
+    def _mkdirs(self, folder: Path) -> None:
+        missing = []
+        while not os.path.lexists(folder):
+            missing.append(folder)
+            folder = folder.parent
+        for d in reversed(missing):
+            d.mkdir()
+            self._made.append(d)
+
+    def commit(self) -> None:
+        """Rename every rendered file into place."""
+        try:
+            while self._pending:
+                tmp, path = self._pending[0]
+                try:
+                    os.replace(tmp, path)
+                except OSError as exc:
+                    raise ParameterError(f"cannot write {path}: {exc.strerror}") from None
+                self._pending.pop(0)
+            self._made.clear()
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        """Delete the rendered files not yet in place, and the folders made for them."""
+        for tmp, _ in self._pending:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+        self._pending.clear()
+        for d in reversed(self._made):
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        self._made.clear()
+
+    def __enter__(self) -> Outputs:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+        return False
+
+
+def save_figure(fig, path, format: str | None = None, dpi: float = 110) -> None:
+    """Save ``fig`` to ``path`` (format from ``format`` or the suffix) and close it."""
+    fmt = format or Path(path).suffix.lstrip(".").lower() or "png"
+    try:
+        fig.savefig(path, dpi=dpi, format=fmt)
     finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if "matplotlib.pyplot" in sys.modules:
+            sys.modules["matplotlib.pyplot"].close(fig)

@@ -1,4 +1,13 @@
-"""``casvoice bench``: per-step cost and real-time factor of every engine."""
+"""``casvoice bench``: per-step cost and real-time factor of every engine, and the
+end-to-end cost of commands run from the shell (start-up included).
+
+JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine": str,
+"steps": int, "wall_s": s, "us_per_step": µs, "realtime_factor": 1, "speedup_vs_numpy": 1},
+...], "first_run_s": {label: s}, "coupled": {"rows": [...], "long_run": {...}}, "shell":
+{"simulate": {"command": str, "duration_s": s, "shell_s": s, "wall_s": s, "overhead_s": s,
+"ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...]}}``
+(``shell`` absent with ``--no-shell``).
+"""
 
 from __future__ import annotations
 
@@ -11,14 +20,21 @@ def register(sub) -> None:
         "--quick", action="store_true", help="short runs (a smoke test, noisier numbers)"
     )
     p.add_argument("--dt", type=float, default=2e-5, help="time step (s) [2e-5]")
+    p.add_argument(
+        "--no-shell",
+        action="store_true",
+        help="skip the end-to-end timings of commands in fresh processes",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_bench)
 
 
 def _bench(args) -> int:
-    from ..bench import bench_coupled, bench_glottis, format_table
+    from ..bench import bench_coupled, bench_glottis, bench_shell, format_table
 
     result = bench_glottis(quick=args.quick, dt=args.dt)
     result["coupled"] = bench_coupled(quick=args.quick, dt=args.dt)
+    if not args.no_shell:
+        result["shell"] = bench_shell(quick=args.quick)
     emit(result, args.json, format_table(result))
     return 0

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ..parameters import get_preset
-from ._common import emit
+from ..presets import get_preset
+from ._common import PLOT_SUFFIXES, Outputs, emit, save_figure
 
 
 def register(subparsers) -> None:
@@ -15,12 +15,22 @@ def register(subparsers) -> None:
     )
     p.add_argument("--f1", type=float, required=True, metavar="HZ", help="lower target (Hz)")
     p.add_argument("--f2", type=float, required=True, metavar="HZ", help="upper target (Hz)")
-    p.add_argument("--l", type=float, default=0.35, metavar="FRACTION_OF_L", dest="l_ratio",
-                   help="spring offset l as a fraction of L (default 0.35)")
+    p.add_argument(
+        "--l",
+        type=float,
+        default=0.35,
+        metavar="FRACTION_OF_L",
+        dest="l_ratio",
+        help="spring offset l as a fraction of L (default 0.35)",
+    )
     p.add_argument("--preset", default="glottis", help="masses from this preset (default glottis)")
     p.add_argument("--fold", type=int, default=1, choices=(1, 2), help="fold whose masses to use")
-    p.add_argument("--branch", default="thesis", choices=("thesis", "other"),
-                   help="which real branch to report as k1, k2 (default thesis: smaller k1)")
+    p.add_argument(
+        "--branch",
+        default="thesis",
+        choices=("thesis", "other"),
+        help="which real branch to report as k1, k2 (default thesis: smaller k1)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_stiffness)
 
@@ -29,7 +39,9 @@ def register(subparsers) -> None:
         help="in-vacuo eigenfrequencies (Hz) and mode shapes of each fold (Fig. 2.3)",
     )
     p.add_argument("--preset", default="glottis", help="parameter preset (default glottis)")
-    p.add_argument("--plot", metavar="FILE.png", help="write the mode figure to this file")
+    p.add_argument(
+        "--plot", metavar="FILE.png", help="write the mode figure to this file (.png, .pdf, .svg)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_modes)
 
@@ -69,6 +81,8 @@ def _stiffness(args) -> int:
 def _modes(args) -> int:
     from ..analysis.modes import all_fold_modes
 
+    outputs = Outputs()
+    outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
     preset = get_preset(args.preset)
     modes = all_fold_modes(preset.parameters)
     result = {
@@ -80,14 +94,17 @@ def _modes(args) -> int:
     if args.plot:
         from ..analysis.mode_plots import plot_fold_modes
 
-        plot_fold_modes(preset.parameters).savefig(args.plot, dpi=150)
+        with outputs:
+            fig = plot_fold_modes(preset.parameters)
+            outputs.write(args.plot, lambda tmp: save_figure(fig, tmp, dpi=150))
         result["plot"] = args.plot
     lines = [f"preset {preset.name}: in-vacuo fold modes (shapes as [w_j1 at x=L, w_j2 at x=0])"]
     for k, m in modes.items():
         for n in range(2):
             w1, w2 = m.shapes[:, n]
-            lines.append(f"  {k} mode {n + 1}: {m.frequencies_hz[n]:.4f} Hz, "
-                         f"shape [{w1:+.4f}, {w2:+.4f}]")
+            lines.append(
+                f"  {k} mode {n + 1}: {m.frequencies_hz[n]:.4f} Hz, shape [{w1:+.4f}, {w2:+.4f}]"
+            )
     if args.plot:
         lines.append(f"figure written to {args.plot}")
     emit(result, args.json, "\n".join(lines))

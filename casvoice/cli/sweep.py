@@ -18,42 +18,101 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import ParameterError
-from ._common import emit, save_figure
+from ._common import (
+    PLOT_SUFFIXES,
+    LazyChoices,
+    Outputs,
+    check_output_path,
+    defer_help,
+    emit,
+    save_figure,
+)
+
+
+def _tube_sets() -> dict:
+    from ..experiments.straight_tube import TUBE_SETS
+
+    return TUBE_SETS
+
+
+def _schemes():
+    from ..engines import SCHEMES
+
+    return SCHEMES
 
 
 def register(sub) -> None:
-    from ..engines import SCHEMES
-    from ..experiments.straight_tube import TUBE_SETS
-
-    sets = "; ".join(f"{k}: {v.description}" for k, v in TUBE_SETS.items())
+    # the tube sets live with the experiment (scipy.signal, the tract): listed on demand only
     p = sub.add_parser(
         "sweep",
         help="straight-tube F0-F1 sweep (spec §6), on a process pool, resumable",
         description="F0 against the tube resonance F1: one coupled simulation per tube "
-                    f"length, feedback on. Sets: {sets}.",
+        "length, feedback on.",
     )
-    p.add_argument("--set", dest="set_name", default="set1", choices=sorted(TUBE_SETS),
-                   help="glottis and length range (default set1)")
-    p.add_argument("--lengths", metavar="START:STOP:COUNT", default=None,
-                   help="tube lengths in m (default: the set's range, 1 cm apart)")
-    p.add_argument("--duration", type=float, default=0.6,
-                   help="simulated time per point in s; the first half is discarded (0.6)")
+
+    def describe_sets(parser):
+        sets = "; ".join(f"{k}: {v.description}" for k, v in _tube_sets().items())
+        parser.description += f" Sets: {sets}."
+
+    defer_help(p, describe_sets)
+    tube_set = p.add_argument(
+        "--set", dest="set_name", default="set1", help="glottis and length range (default set1)"
+    )
+    tube_set.choices = LazyChoices(lambda: sorted(_tube_sets()))
+    p.add_argument(
+        "--lengths",
+        metavar="START:STOP:COUNT",
+        default=None,
+        help="tube lengths in m (default: the set's range, 1 cm apart)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=0.6,
+        help="simulated time per point in s; the first half is discarded (0.6)",
+    )
     p.add_argument("--dt", type=float, default=2e-5, help="time step in s (2e-5)")
-    p.add_argument("--scheme", choices=SCHEMES, default="accurate",
-                   help="engine (default accurate: these tubes close the glottis faster "
-                        "than the thesis scheme's step condition allows at 2e-5 s)")
+    scheme = p.add_argument(
+        "--scheme",
+        default="accurate",
+        help="engine (default accurate: these tubes close the glottis faster than the thesis "
+        "scheme's step condition allows at 2e-5 s)",
+    )
+    scheme.choices = LazyChoices(_schemes)
     p.add_argument("--elements", type=int, default=100, help="FEM elements N (100)")
-    p.add_argument("--no-feedback", action="store_true",
-                   help="feed-forward: the tube cannot act on the folds (a control run)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: the CPU count; 1: this process)")
-    p.add_argument("--out", type=Path, default=None, metavar="FILE.jsonl",
-                   help="keep every finished point here; rerunning resumes from it")
+    p.add_argument(
+        "--no-feedback",
+        action="store_true",
+        help="feed-forward: the tube cannot act on the folds (a control run)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: the CPU count; 1: this process)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FILE.jsonl",
+        help="keep every finished point here; rerunning resumes from it",
+    )
     p.add_argument("--retry-failed", action="store_true", help="rerun failed points")
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
-                   help="F0 against F1 with F0 = F1, 2F0 = F1, 3F0 = F1 (Figs. 4.5, 4.7)")
-    p.add_argument("--spectrum-plot", type=Path, default=None, metavar="FILE.png",
-                   help="mouth-pressure spectrum against F1 (Fig. 4.6)")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE.png",
+        help="F0 against F1 with F0 = F1, 2F0 = F1, 3F0 = F1 (Figs. 4.5, 4.7)",
+    )
+    p.add_argument(
+        "--spectrum-plot",
+        type=Path,
+        default=None,
+        metavar="FILE.png",
+        help="mouth-pressure spectrum against F1 (Fig. 4.6)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_sweep)
 
@@ -72,27 +131,33 @@ def _parse_lengths(text: str | None):
             return np.round(np.linspace(start, stop, count), 6)
         return np.array([float(v) for v in text.split(",")])
     except ValueError:
-        raise ParameterError(f"--lengths expects START:STOP:COUNT (COUNT >= 1) or a comma "
-                             f"list of lengths in m, got {text!r}") from None
+        raise ParameterError(
+            f"--lengths expects START:STOP:COUNT (COUNT >= 1) or a comma "
+            f"list of lengths in m, got {text!r}"
+        ) from None
 
 
 def _sweep(args) -> int:
-    from .. import plots
     from ..experiments.straight_tube import straight_tube_sweep
 
-    if args.out is not None and args.out.suffix != ".jsonl":
-        raise ParameterError(f"--out must name a .jsonl file, got {args.out}")
-    for name in ("plot", "spectrum_plot"):
-        path = getattr(args, name)
-        if path is not None and path.suffix.lower() not in (".png", ".pdf", ".svg"):
-            raise ParameterError(f"--{name.replace('_', '-')} must be a .png, .pdf or .svg "
-                                 f"file, got {path}")
+    if args.out is not None:  # append-only: every finished point is kept, not renamed at the end
+        check_output_path(args.out, "--out", (".jsonl",))
+    outputs = Outputs()
+    outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
+    outputs.add(args.spectrum_plot, "--spectrum-plot", PLOT_SUFFIXES)
     if args.elements < 2:
         raise ParameterError(f"--elements must be >= 2, got {args.elements}")
     res = straight_tube_sweep(
-        args.set_name, _parse_lengths(args.lengths), args.out, duration=args.duration,
-        dt=args.dt, scheme=args.scheme, n_elements=args.elements,
-        feedback=not args.no_feedback, workers=args.workers, retry_failed=args.retry_failed,
+        args.set_name,
+        _parse_lengths(args.lengths),
+        args.out,
+        duration=args.duration,
+        dt=args.dt,
+        scheme=args.scheme,
+        n_elements=args.elements,
+        feedback=not args.no_feedback,
+        workers=args.workers,
+        retry_failed=args.retry_failed,
     )
     ok = sorted((p.result for p in res.points if p.ok), key=lambda r: r["length"])
     out = {
@@ -103,17 +168,29 @@ def _sweep(args) -> int:
         "points": [{k: v for k, v in r.items() if k != "spectrum_db"} for r in ok],
     }
     title = f"straight tube, {args.set_name}" + (" (feed-forward)" if args.no_feedback else "")
-    if ok and args.plot is not None:
-        save_figure(plots.f0_vs_f1(ok, title), args.plot)
-        out["plot"] = str(args.plot)
-    if ok and args.spectrum_plot is not None:
-        save_figure(plots.spectrum_vs_f1(ok, title=title), args.spectrum_plot)
-        out["spectrum_plot"] = str(args.spectrum_plot)
-    lines = [f"{title}: {len(res.points)} lengths, {res.computed} computed now, "
-             f"{len(res.failed)} failed" + (f", kept in {args.out}" if args.out else "")]
+    with outputs:
+        if ok and args.plot is not None:
+            from .. import plots
+
+            fig = plots.f0_vs_f1(ok, title)
+            outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
+            out["plot"] = str(args.plot)
+        if ok and args.spectrum_plot is not None:
+            from .. import plots
+
+            spec = plots.spectrum_vs_f1(ok, title=title)
+            outputs.write(args.spectrum_plot, lambda tmp: save_figure(spec, tmp))
+            out["spectrum_plot"] = str(args.spectrum_plot)
+    lines = [
+        f"{title}: {len(res.points)} lengths, {res.computed} computed now, "
+        f"{len(res.failed)} failed" + (f", kept in {args.out}" if args.out else "")
+    ]
     lines.append(f"  {'length (m)':>10s} {'F1 (Hz)':>8s} {'F0 (Hz)':>8s} {'OQ':>6s} {'skew':>6s}")
-    lines += [f"  {r['length']:10.3f} {r['F1']:8.1f} {r['f0_hz']:8.2f} "
-              f"{r['open_quotient']:6.3f} {r['pulse_skew']:6.3f}" for r in ok]
+    lines += [
+        f"  {r['length']:10.3f} {r['F1']:8.1f} {r['f0_hz']:8.2f} "
+        f"{r['open_quotient']:6.3f} {r['pulse_skew']:6.3f}"
+        for r in ok
+    ]
     lines += [f"  {f['length']:10.3f} failed: {f['type']}: {f['message']}" for f in out["failed"]]
     lines += [f"wrote {out[k]}" for k in ("plot", "spectrum_plot") if k in out]
     emit(out, args.json, "\n".join(lines))
