@@ -12,15 +12,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ._generated import aerodynamics as aero
 from .errors import ParameterError
 from .parameters import THESIS_INITIAL_STATE, GlottisParameters
-from .tract.fem import TractSystem, cn_matrices, ldl_factor, tract_system
+from .tract.fem import TractSystem, tract_system
 from .tract.geometry import TractGeometry, load
 
 # The reference MATLAB code's p_c coupling: p_c scaled by 0.0817 and c_p replaced by
 # Y² h/(2L) with Y = 5.4e-3 m (spec §6).
 REFERENCE_PC_GAIN = 0.0817
 REFERENCE_Y = 5.4e-3
+CONVENTIONS = ("spec", "reference")
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,10 +35,14 @@ class CoupledModel:
     n_elements : FEM elements N (100 in the thesis)
     theta : normalized mouth resistance θ (1)
     curved : use the curvature correction Σ (False: Σ ≡ 1)
-    C_VT : tract viscous loss (kg/(m² s)); ``None`` takes the geometry's value. The thesis
-        found it negligible (spec §8) and the default is 0.
+    C_VT : tract viscous loss (kg/(m² s)); ``None`` (default) takes the geometry's
+        Hagen–Poiseuille value (2.8), as the thesis' code does in its coupled runs; 0 turns
+        it off (the thesis found it negligible, spec §8)
     pc_coupling : ``"spec"`` (c_p from the equations) or ``"reference"`` (the MATLAB code's
         0.0817 · Y² h/(2L) in place of c_p)
+    conventions : ``"spec"`` or ``"reference"``: the thesis' MATLAB code's conventions at
+        once: its p_c coupling, the flow stopped only where ΔW1 ≤ 0 (``flow_cutoff="zero"``)
+        and C_iner, C_VT by the trapezoid rule over the FEM nodes
     initial_state : 9 glottis states (m, m/s); the tract starts at rest
     """
 
@@ -46,8 +52,9 @@ class CoupledModel:
     n_elements: int = 100
     theta: float = 0.06
     curved: bool = True
-    C_VT: float | None = 0.0
+    C_VT: float | None = None
     pc_coupling: str = "spec"
+    conventions: str = "spec"
     initial_state: np.ndarray = field(default_factory=lambda: THESIS_INITIAL_STATE.copy())
     name: str = "coupled"
 
@@ -55,6 +62,10 @@ class CoupledModel:
         if self.pc_coupling not in ("spec", "reference"):
             raise ParameterError(
                 f"pc_coupling must be 'spec' or 'reference', got {self.pc_coupling!r}"
+            )
+        if self.conventions not in CONVENTIONS:
+            raise ParameterError(
+                f"conventions must be one of {CONVENTIONS}, got {self.conventions!r}"
             )
         if int(self.n_elements) < 2:
             raise ParameterError(f"n_elements = {self.n_elements} must be at least 2")
@@ -71,9 +82,31 @@ class CoupledModel:
         return replace(self, glottis=g, **own)
 
     @property
+    def description(self) -> str:
+        """One line: the tract, the feedback, the damping and the conventions."""
+        return (
+            f"Glottis + {self.geometry.name} tract ({self.n_elements} elements, theta = "
+            f"{self.theta}), {'feedback' if self.feedback else 'feed-forward (p_c not fed back)'}"
+            f", b = {self.glottis.b11} N s/m"
+            + (", the reference code's conventions" if self.reference else "")
+        )
+
+    @property
+    def reference(self) -> bool:
+        """True with the reference code's conventions."""
+        return self.conventions == "reference"
+
+    @property
+    def flow_cutoff(self) -> str:
+        """Where the flow stops: ``"eps"`` (spec, ΔW1 ≤ ε) or ``"zero"`` (reference code)."""
+        return "zero" if self.reference else "eps"
+
+    @property
     def parameters(self) -> GlottisParameters:
-        """Glottis parameters with the flow's lumped constants from the geometry (spec §2)."""
-        lump = self.geometry.lumped(self.glottis.rho, self.glottis.mu)
+        """Glottis parameters with the flow's lumped constants from the geometry (spec §2):
+        exact integrals, or the trapezoid over the FEM nodes with the reference conventions."""
+        lump = self.geometry.lumped(self.glottis.rho, self.glottis.mu,
+                                    nodes=self.n_elements if self.reference else None)
         c_vt = lump["C_VT"] if self.C_VT is None else self.C_VT
         return self.glottis.with_(
             A_o=lump["A_o"], A_m=lump["A_m"], C_iner=lump["C_iner"], C_VT=c_vt
@@ -93,69 +126,11 @@ class CoupledModel:
         """Factor on μ_1 so that c_p · (gain μ_1) is the force per the chosen convention."""
         if not self.feedback:
             return 0.0
-        if self.pc_coupling == "spec":
+        if self.pc_coupling == "spec" and not self.reference:
             return 1.0
         p = self.parameters
-        cp = p.H1 * (p.H0 - p.H1) * p.h / (4 * p.L)
+        cp = aero.pc_coefficient(p.H1, p.H0, p.h, p.L)
         return REFERENCE_PC_GAIN * (REFERENCE_Y**2 * p.h / (2 * p.L)) / cp
-
-
-def tract_inputs(system: TractSystem, dt: float) -> np.ndarray:
-    """The tract input vector of the compiled coupled step (layout: :func:`tract_layout`).
-
-    Holds 2M, K, R, the scalars (A(0), ρ, last element length), the LDLᵀ factors of the
-    full-step left-hand matrix of (3.19) with D inverted (a full step needs no division;
-    shortened steps refactorise inside the graph) and c = 2ρ/Δt of the carried variable
-    σ = μ + c ξ (see :mod:`casvoice.engines.coupled`).
-    """
-    a = system.arrays
-    lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
-    D, l = ldl_factor(lhs_d, lhs_o)
-    g_fwd, g_bwd = block_gains(l, SOLVE_BLOCK)
-    return np.concatenate([
-        2 * a.m_diag, 2 * a.m_off, a.k_diag, a.k_off, a.r_diag,
-        [a.a_inlet, a.rho, a.ds_last],
-        1.0 / D, l, [2 * a.rho / dt], g_fwd, g_bwd,
-    ])  # fmt: skip
-
-
-# Block length of the full-step tridiagonal solve (see casvoice.engines.coupled._block_solve).
-SOLVE_BLOCK = 4
-
-
-def block_gains(l: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
-    """Products of −l over the blocks of the blocked LDLᵀ substitution (length n each).
-
-    Forward, node i in the block based at j = b⌊(i−1)/b⌋: g_fwd[i] = Π_{k=j}^{i−1} (−l_k), so
-    y_i = s_i + g_fwd[i] y_j with s the block's own sweep from zero. Backward, node i in the
-    block topped by T (T ≡ n−1 mod b, T > i): g_bwd[i] = Π_{k=i}^{T−1} (−l_k).
-    """
-    n = len(l) + 1
-    g_fwd, g_bwd = np.ones(n), np.ones(n)
-    g_fwd[1:] = _blocked_cumprod(-np.asarray(l, float), b)
-    g_bwd[:-1] = _blocked_cumprod(-np.asarray(l, float)[::-1], b)[::-1]
-    return g_fwd, g_bwd
-
-
-def _blocked_cumprod(a: np.ndarray, b: int) -> np.ndarray:
-    """Cumulative products of ``a`` restarted every ``b`` entries."""
-    m = len(a)
-    pad = np.ones(-(-m // b) * b)
-    pad[:m] = a
-    return np.cumprod(pad.reshape(-1, b), axis=1).reshape(-1)[:m]
-
-
-def tract_layout(n_nodes: int) -> dict[str, slice]:
-    """Slices of :func:`tract_inputs` by name for N+1 = ``n_nodes`` nodes."""
-    sizes = [("m2_diag", n_nodes), ("m2_off", n_nodes - 1), ("k_diag", n_nodes),
-             ("k_off", n_nodes - 1), ("r_diag", n_nodes), ("scalars", 3), ("D_inv", n_nodes),
-             ("l", n_nodes - 1), ("c_sigma", 1), ("g_fwd", n_nodes), ("g_bwd", n_nodes)]
-    out, k = {}, 0
-    for name, n in sizes:
-        out[name] = slice(k, k + n)
-        k += n
-    out["size"] = k
-    return out
 
 
 def coupled_presets() -> dict[str, CoupledModel]:

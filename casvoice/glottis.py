@@ -9,16 +9,29 @@ State order (9): ``(w11, w12, w21, w22, dw11, dw12, dw21, dw22, v_o)``; the mode
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import casadi as ca
+import numpy as np
 
 from ._backend import CASADI as B
+from ._backend import pick
 from ._generated import aerodynamics as aero
 from ._generated import mechanics as mech
-from .parameters import GlottisParameters
+from .errors import ParameterError
+from .layout import Layout
+from .parameters import (
+    STATE_NAMES,
+    GlottisParameters,
+    glottal_loss_coefficient,
+    supraglottal_height,
+)
 
-N_STATE = 9
+#: The 9 glottis states by name: positions (m), velocities (m/s), flow velocity v_o (m/s).
+X = Layout(*STATE_NAMES)
+N_STATE = X.size
+V_O = X["v_o"]
 OPEN, CLOSED = 1.0, 0.0
 
 
@@ -29,25 +42,59 @@ def unpack(pvec) -> SimpleNamespace:
     """
     names = GlottisParameters.names()
     P = SimpleNamespace(**{n: pvec[i] for i, n in enumerate(names)})
-    P.H1 = P.A_o / P.h
-    P.C_g = 12 * P.mu * P.A_o * P.L2 / P.h
+    P.H1 = supraglottal_height(P.A_o, P.h)
+    P.C_g = glottal_loss_coefficient(P.mu, P.A_o, P.L2, P.h)
     return P
 
 
+def narrow_opening(w11, w21, g):
+    """ΔW1 = g − w11 + w21 (m): the channel height at the narrow end x = L, spec §1.
+
+    Elementwise on numbers, NumPy arrays or CasADi expressions: the one definition that the
+    step, the results and the checks all use."""
+    return g - w11 + w21
+
+
+def wide_opening(w12, w22, H0):
+    """ΔW2 = H0 − w12 + w22 (m): the channel height at the wide end x = 0, spec §1."""
+    return H0 - w12 + w22
+
+
 def fold_matrices(P, j: int):
-    """(M_j, K_j, B_j) of fold j ∈ {1, 2} as CasADi matrices (kg, N/m, N s/m), (2.5)."""
+    """(M_j, K_j, B_j) of fold j ∈ {1, 2} (kg, N/m, N s/m), (2.5).
+
+    ``P`` is a :class:`GlottisParameters` (NumPy 2×2 arrays) or the namespace of
+    :func:`unpack` (CasADi matrices)."""
+    if j not in (1, 2):
+        raise ParameterError(f"fold = {j!r} is not a fold index: use 1 (lower) or 2 (upper)")
     m = [getattr(P, f"m{j}{i}") for i in (1, 2, 3)]
-    M = ca.vertcat(*[ca.horzcat(*row) for row in mech.mass_matrix(*m, B=B)])
-    K = ca.vertcat(
-        *[
-            ca.horzcat(*row)
-            for row in mech.stiffness_matrix(
-                getattr(P, f"k{j}1"), getattr(P, f"k{j}2"), P.L, P.l, B=B
-            )
-        ]
-    )
-    Bd = ca.diag(ca.vertcat(getattr(P, f"b{j}1"), getattr(P, f"b{j}2")))
-    return M, K, Bd
+    k = (getattr(P, f"k{j}1"), getattr(P, f"k{j}2"))
+    b = (getattr(P, f"b{j}1"), getattr(P, f"b{j}2"))
+    be = pick(*m, *k, *b, P.L, P.l)
+    M = mech.mass_matrix(*m, B=be)
+    K = mech.stiffness_matrix(*k, P.L, P.l, B=be)
+    if be is not B:
+        return np.array(M, dtype=float), np.array(K, dtype=float), np.diag(np.array(b, float))
+    M = ca.vertcat(*[ca.horzcat(*row) for row in M])
+    K = ca.vertcat(*[ca.horzcat(*row) for row in K])
+    return M, K, ca.diag(ca.vertcat(*b))
+
+
+def natural_frequencies(
+    params: GlottisParameters | None = None, fold: int = 1
+) -> tuple[float, float]:
+    """In-vacuo natural frequencies (Hz), ascending, of one fold: ``ω² ∈ eig(K_j, M_j)`` (2.5)."""
+    import scipy.linalg  # on demand: the engines need it only for the accurate step guard
+
+    params = GlottisParameters() if params is None else params
+    M, K, _ = fold_matrices(params, fold)
+    lam = scipy.linalg.eigh(K, M, eigvals_only=True)
+    if np.any(lam <= 0):
+        raise ParameterError(
+            f"fold {fold} stiffness matrix is not positive definite (eigenvalues {lam} 1/s²): "
+            "need k_j1, k_j2 > 0 and 0 < l < L/2"
+        )
+    return tuple(float(v) for v in np.sqrt(lam) / (2 * math.pi))
 
 
 def fold_operators(P, j: int):
@@ -59,8 +106,9 @@ def fold_operators(P, j: int):
 
 
 def openings(x, P):
-    """Channel heights (ΔW1, ΔW2) at the narrow and wide ends (m), spec §1."""
-    return P.g - x[0] + x[2], P.H0 - x[1] + x[3]
+    """Channel heights (ΔW1, ΔW2) at the narrow and wide ends (m) of a state vector, spec §1."""
+    return (narrow_opening(x[X["w11"]], x[X["w21"]], P.g),
+            wide_opening(x[X["w12"]], x[X["w22"]], P.H0))
 
 
 def guard(x, P):
@@ -89,8 +137,9 @@ def pc_force(p_c, P):
 def aero_force(dW1, dW2, v, p_c, P):
     """Open-glottis load (F_A1, F_A2) (N), (2.19)–(2.21) in the φ form of derivations/aerodynamics.py.
 
-    F_A1 = (c/ΔW1²) φ(ΔW2/ΔW1 − 1) − c_p p_c and F_A2 = −c/(ΔW1 ΔW2) − F_A1 (2.19): one
-    logarithm per evaluation instead of two. The subtraction loses at most one digit for
+    F_A1 = (c/ΔW1²) φ(ΔW2/ΔW1 − 1) − c_p p_c and F_A2 = (F_A1 + F_A2) − F_A1, the sum
+    −c/(ΔW1 ΔW2) being (2.19) as derived (``force_sum``): one logarithm per evaluation
+    instead of two. The subtraction loses at most one digit for
     ΔW2/ΔW1 in the physical range (≈ 3 … 30); the swap symmetry then holds to rounding
     (tests/test_forces.py). The openings are floored at 1e-3 ε so that a state on the
     wrong side of the guard (allowed inside a thesis-scheme step) never produces NaN; a
@@ -102,10 +151,9 @@ def aero_force(dW1, dW2, v, p_c, P):
     r1 = 1 / d1  # one division; the rest are products
     c = aero.bernoulli_coefficient(P.rho, v, P.h, P.L, P.H1, B=B)
     f1p, f2p = pc_force(p_c, P)
-    cr1 = c * r1
-    F1a = cr1 * r1 * phi(d2 * r1 - 1)
+    F1a = c * r1 * r1 * phi(d2 * r1 - 1)
     F1 = F1a + f1p
-    F2 = -cr1 / d2 - F1a + f2p
+    F2 = aero.force_sum(d1, d2, P.rho, v, P.h, P.L, P.H1, B=B) - F1a + f2p
     return F1, F2
 
 
@@ -127,8 +175,8 @@ def load_force(x, mode, p_c, P):
     """
     dW1, dW2 = openings(x, P)
     if isinstance(mode, (int, float)):
-        return aero_force(dW1, dW2, x[8], p_c, P) if mode > 0.5 else contact_force(dW1, p_c, P)
-    Fo = aero_force(dW1, dW2, x[8], p_c, P)
+        return aero_force(dW1, dW2, x[V_O], p_c, P) if mode > 0.5 else contact_force(dW1, p_c, P)
+    Fo = aero_force(dW1, dW2, x[V_O], p_c, P)
     Fc = contact_force(dW1, p_c, P)
     return ca.if_else(mode > 0.5, Fo[0], Fc[0]), ca.if_else(mode > 0.5, Fo[1], Fc[1])
 
@@ -143,8 +191,8 @@ def mechanics_rhs(x, F, P):
     acc = []
     for j, sign in ((1, -1.0), (2, 1.0)):
         Minv, K, Bd = fold_operators(P, j)
-        W = x[2 * (j - 1) : 2 * j]
-        dW = x[4 + 2 * (j - 1) : 4 + 2 * j]
+        W = ca.vertcat(x[X[f"w{j}1"]], x[X[f"w{j}2"]])
+        dW = ca.vertcat(x[X[f"dw{j}1"]], x[X[f"dw{j}2"]])
         acc.append(Minv @ (-Bd @ dW - K @ W + sign * Fv))
         out.append(dW)
     return ca.vertcat(out[0], out[1], acc[0], acc[1])

@@ -14,7 +14,31 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
+from .constants import C_AIR, MU_AIR, RHO_AIR
 from .errors import ParameterError
+
+
+def supraglottal_height(A_o, h):
+    """H1 = A_o/h (m), the channel height of the supraglottal inlet, (2.13)."""
+    return A_o / h
+
+
+def glottal_loss_coefficient(mu, A_o, L2, h):
+    """C_g = 12 μ A_o L2/h (N s), the glottal viscous loss of (2.10)."""
+    return 12 * mu * A_o * L2 / h
+
+
+def inlet_area_for_loss(C_g, mu, L2, h):
+    """A_o from C_g: the inverse of :func:`glottal_loss_coefficient` in A_o (m²)."""
+    return C_g * h / (12 * mu * L2)
+
+
+#: The thesis' published glottal loss C_g (N s), spec §8; its A_o is the lumped default.
+THESIS_C_G = 8.22e-11
+#: A_o of the thesis' lumped constants (m²), from C_g with the default μ, L2 and h.
+THESIS_INLET_AREA = inlet_area_for_loss(THESIS_C_G, MU_AIR, 0.8e-3, 18e-3)
+#: The thesis' lumped inertance ρ ∫ ds/A (kg/m⁴), spec §8.
+THESIS_INERTANCE = 3.30e3
 
 
 def _f(default: float, doc: str, lo: float | None = None, hi: float | None = None, strict=True):
@@ -30,9 +54,9 @@ class GlottisParameters:
     (outlet, x = L) end, ``i = 2`` the wide (inlet, x = 0) end, ``i = 3`` the midpoint mass.
     """
 
-    rho: float = _f(1.2, "air density (kg/m^3)", 0.0)
-    c: float = _f(343.0, "speed of sound (m/s)", 0.0)
-    mu: float = _f(18.7e-6, "dynamic viscosity of air (Pa s)", 0.0)
+    rho: float = _f(RHO_AIR, "air density (kg/m^3)", 0.0)
+    c: float = _f(C_AIR, "speed of sound (m/s)", 0.0)
+    mu: float = _f(MU_AIR, "dynamic viscosity of air (Pa s)", 0.0)
     rho_h: float = _f(1020.0, "fold tissue density (kg/m^3)", 0.0)
     L: float = _f(6.8e-3, "fold thickness along the flow (m)", 0.0)
     h: float = _f(18e-3, "channel width (m)", 0.0)
@@ -58,17 +82,21 @@ class GlottisParameters:
     b12: float = _f(0.1, "lower fold damper, wide end (N s/m)", 0.0, strict=False)
     b21: float = _f(0.1, "upper fold damper, narrow end (N s/m)", 0.0, strict=False)
     b22: float = _f(0.1, "upper fold damper, wide end (N s/m)", 0.0, strict=False)
-    k_H: float = _f(730.0, "Hertz contact stiffness (N/m^1.5)", 0.0, strict=False)
+    # The thesis' value, kept (issue 8 §4.2). It is weak: with feedback through a wide
+    # uniform tube (3 cm²) the folds overlap by up to ≈ H0 in a violent but bounded
+    # oscillation, a limit of the model (the engines declare divergence only beyond 2 H0).
+    k_H: float = _f(730.0, "Hertz contact stiffness (N/m^1.5); the thesis' value", 0.0,
+                    strict=False)
     p_sub: float = _f(800.0, "subglottal pressure above ambient (Pa)", 0.0, strict=False)
     L2: float = _f(0.8e-3, "glottal viscous-loss length in C_g (m), (2.10)", 0.0, strict=False)
     eps: float = _f(2.5e-5, "flow/force switching threshold on the opening dW1 (m)", 0.0)
     A_o: float = _f(
-        8.22e-11 * 18e-3 / (12 * 18.7e-6 * 0.8e-3),
+        THESIS_INLET_AREA,
         "vocal-tract inlet area A(0) (m^2); lumped default from C_g = 8.22e-11 N s",
         0.0,
     )
     A_m: float = _f(3e-4, "mouth area A(L_VT) (m^2)", 0.0)
-    C_iner: float = _f(3.30e3, "inertance rho * int ds/A (kg/m^4), (2.11)", 0.0)
+    C_iner: float = _f(THESIS_INERTANCE, "inertance rho * int ds/A (kg/m^4), (2.11)", 0.0)
     C_VT: float = _f(
         0.0, "vocal-tract viscous loss coefficient (kg/(m^2 s)), (2.8)", 0.0, strict=False
     )
@@ -77,12 +105,12 @@ class GlottisParameters:
     @property
     def H1(self) -> float:
         """Supraglottal channel height A_o/h (m), (2.13)."""
-        return self.A_o / self.h
+        return supraglottal_height(self.A_o, self.h)
 
     @property
     def C_g(self) -> float:
         """Glottal loss coefficient 12 μ A_o L2/h (N s), (2.10)."""
-        return 12 * self.mu * self.A_o * self.L2 / self.h
+        return glottal_loss_coefficient(self.mu, self.A_o, self.L2, self.h)
 
     # ---- packing ------------------------------------------------------------------
     @classmethod
@@ -101,6 +129,9 @@ class GlottisParameters:
             raise ParameterError(
                 f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(self.names())}"
             )
+        for k, v in changes.items():
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+                raise ParameterError(f"parameter {k} = {v!r} is not a number ({self.doc(k)})")
         return replace(self, **{k: float(v) for k, v in changes.items()}).validated()
 
     def to_dict(self) -> dict:
@@ -120,7 +151,7 @@ class GlottisParameters:
         """Return self, or raise :class:`ParameterError` naming the non-physical quantity."""
         for f in fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(
                     f"parameter {f.name} = {v!r} is not a finite number ({f.metadata['doc']})"
                 )
@@ -134,6 +165,12 @@ class GlottisParameters:
             raise ParameterError(
                 f"spring offset l = {self.l:g} m must be below L/2 = {self.L / 2:g} m "
                 "(the springs sit at L/2 ± l on the fold)"
+            )
+        if self.g >= self.H0:
+            raise ParameterError(
+                f"glottal gap g = {self.g:g} m must be below H0 = {self.H0:g} m: the channel "
+                "narrows from H0 at the inlet to g at the outlet (the force law (2.19) assumes "
+                "ΔW2 > ΔW1)"
             )
         if self.eps >= self.H0:
             raise ParameterError(
@@ -160,6 +197,10 @@ class Preset:
     parameters: GlottisParameters
     initial_state: np.ndarray = field(default_factory=lambda: THESIS_INITIAL_STATE.copy())
 
+    def with_parameters(self, **changes) -> Preset:
+        """The same preset with some parameters changed (validated)."""
+        return replace(self, parameters=self.parameters.with_(**changes)) if changes else self
+
 
 def _presets() -> dict[str, Preset]:
     base = GlottisParameters()
@@ -182,12 +223,5 @@ def _presets() -> dict[str, Preset]:
     }
 
 
-PRESETS: dict[str, Preset] = _presets()
-
-
-def get_preset(name: str) -> Preset:
-    """Look up a preset by name, with the list of names in the error."""
-    try:
-        return PRESETS[name]
-    except KeyError:
-        raise ParameterError(f"unknown preset {name!r}; available: {', '.join(PRESETS)}") from None
+#: The glottis-alone presets; :data:`casvoice.presets.PRESETS` is the registry of all presets.
+GLOTTIS_PRESETS: dict[str, Preset] = _presets()

@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import solve_banded
 
-from casvoice.coupled import block_gains, coupled_presets
-from casvoice.engines.coupled import _block_solve
+from casvoice.engines.tract_step import block_gains, block_solve
+from casvoice.presets import get_preset
 from casvoice.tract.fem import cn_matrices, ldl_factor
 
 
@@ -22,7 +22,7 @@ def _solve(d, e, r, b):
     g_fwd, g_bwd = block_gains(l, b)
     n = len(d)
     R = ca.SX.sym("r", n)
-    x = _block_solve([R[i] for i in range(n)], 1 / D, l, g_fwd, g_bwd, b)
+    x = block_solve([R[i] for i in range(n)], 1 / D, l, g_fwd, g_bwd, b)
     return np.array(ca.Function("f", [R], [ca.vertcat(*x)])(r)).ravel()
 
 
@@ -49,7 +49,7 @@ def test_block_solve_on_the_tract_matrix(b):
     """The full-step matrix of (3.19) for oe, N = 100, Δt = 2e-5: |l| close to 1, the case
     with |l| up to 0.88, so that
     products of −l over a block decay slowly."""
-    a = coupled_presets()["feedback"].system().arrays
+    a = get_preset("feedback").system().arrays
     d, e, _, _ = cn_matrices(2e-5, a)
     r = np.random.default_rng(1).normal(size=len(d))
     x = _solve(d, e, r, b)

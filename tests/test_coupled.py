@@ -5,16 +5,14 @@ import pytest
 
 from casvoice.analysis.metrics import pulse_metrics
 from casvoice.analysis.spectra import spectrum
-from casvoice.coupled import coupled_presets
 from casvoice.engines import simulate
 from casvoice.engines.coupled import simulate_coupled
 from casvoice.engines.reference import simulate_reference
-from casvoice.errors import DivergenceError, StepSizeError
+from casvoice.errors import DivergenceError, ParameterError, StepSizeError
+from casvoice.presets import PRESETS
 from casvoice.tract.fem import energy
 from casvoice.tract.geometry import load
 from casvoice.tract.resonances import resistive
-
-PRESETS = coupled_presets()
 
 
 @pytest.mark.parametrize("name", ["feedforward", "feedback"])
@@ -22,8 +20,9 @@ def test_compiled_coupled_thesis_matches_numpy_oracle(name):
     """Same algorithm; the oracle solves (3.19) with dense LU, the engine with banded LDLᵀ."""
     m = PRESETS[name]
     sim = simulate_coupled(m, duration=0.1)
-    t, x, mode, sig = simulate_reference(m.parameters, 0.1, 2e-5, m.initial_state,
-                                         tract=m.system(), pc_gain=m.pc_gain())
+    ref = simulate_reference(m.parameters, 0.1, 2e-5, m.initial_state,
+                             tract=m.system(), pc_gain=m.pc_gain())
+    t, x, mode, sig = ref.t, ref.x, ref.mode, {"p_c": ref.p_c, "p_mouth": ref.p_mouth}
     assert sim.t.shape == t.shape
     np.testing.assert_array_equal(sim.mode, mode)
     assert np.max(np.abs(sim.x - x) / np.max(np.abs(x), axis=0)) < 1e-9
@@ -106,10 +105,15 @@ def test_fast_closure_thesis_says_so_accurate_simulates():
 
 
 def test_nan_in_a_coupled_run_is_reported():
+    """A finite start whose first step overflows (inf, then NaN) is a divergence; a NaN in
+    the initial state itself is a bad argument, named as such."""
     m = PRESETS["feedback"]
     x0 = m.initial_state.copy()
-    x0[5] = np.nan
+    x0[5] = 1e300
     with pytest.raises(DivergenceError, match="diverged"):
+        simulate_coupled(m.with_(initial_state=x0), duration=0.01)
+    x0[5] = np.nan
+    with pytest.raises(ParameterError, match="dw12"):
         simulate_coupled(m.with_(initial_state=x0), duration=0.01)
 
 

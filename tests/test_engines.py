@@ -7,7 +7,7 @@ from casvoice.analysis.metrics import pulse_metrics
 from casvoice.engines import simulate
 from casvoice.engines.reference import simulate_reference
 from casvoice.glottis import N_STATE
-from casvoice.parameters import get_preset
+from casvoice.presets import get_preset
 
 
 @pytest.mark.parametrize("preset", ["glottis", "glottis-asym"])
@@ -15,7 +15,8 @@ def test_thesis_engine_matches_numpy_oracle(preset):
     """Same algorithm, independent implementations: agreement to rounding over 0.5 s."""
     pr = get_preset(preset)
     sim = simulate(pr, duration=0.5, scheme="thesis")
-    t, x, mode = simulate_reference(pr.parameters, 0.5, 2e-5, pr.initial_state)
+    ref = simulate_reference(pr.parameters, 0.5, 2e-5, pr.initial_state)
+    t, x, mode = ref.t, ref.x, ref.mode
     assert sim.t.shape == t.shape
     np.testing.assert_array_equal(sim.mode, mode)
     np.testing.assert_allclose(sim.t, t, rtol=0, atol=1e-15)
@@ -27,7 +28,7 @@ def test_thesis_engine_matches_numpy_oracle(preset):
 def test_reference_code_flow_cutoff_matches_oracle():
     pr = get_preset("glottis")
     sim = simulate(pr, duration=0.2, flow_cutoff="zero")
-    t, x, _ = simulate_reference(pr.parameters, 0.2, 2e-5, pr.initial_state, flow_cutoff="zero")
+    x = simulate_reference(pr.parameters, 0.2, 2e-5, pr.initial_state, flow_cutoff="zero").x
     np.testing.assert_allclose(sim.x, x, rtol=0, atol=1e-11 * np.max(np.abs(x)))
 
 

@@ -5,9 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from casvoice.analysis.metrics import pulse_metrics
 from casvoice.engines import simulate
 from casvoice.errors import DivergenceError, ParameterError, StepSizeError
-from casvoice.parameters import GlottisParameters, get_preset
+from casvoice.parameters import GlottisParameters
+from casvoice.presets import get_preset
 
 
 @pytest.mark.parametrize(
@@ -55,10 +57,13 @@ def test_accurate_scheme_needs_no_step_condition():
 def test_nan_in_a_run_is_reported_with_its_time():
     pr = get_preset("glottis")
     x0 = pr.initial_state.copy()
-    x0[4] = np.inf
+    x0[4] = 1e300  # finite, but the first step overflows
     with pytest.raises(DivergenceError, match="diverged") as exc:
         simulate(pr, duration=0.01, x0=x0)
     assert exc.value.time is not None
+    x0[4] = np.inf  # not a run's divergence: a bad initial state, named
+    with pytest.raises(ParameterError, match="dw11"):
+        simulate(pr, duration=0.01, x0=x0)
 
 
 def test_runaway_folds_are_stopped():
@@ -80,3 +85,82 @@ def test_runaway_folds_are_stopped():
 def test_bad_run_arguments(kw, word):
     with pytest.raises(ParameterError, match=word):
         simulate("glottis", **kw)
+
+
+def _converged_f0(model):
+    return pulse_metrics(simulate(model, duration=0.5, dt=2e-6, scheme="accurate")).f0_hz
+
+
+@pytest.mark.parametrize("preset", ["glottis", "glottis-stiff", "feedback"])
+def test_accurate_step_guard(preset):
+    """The accurate scheme's guard (40 steps per period of the fastest linear oscillation:
+    the folds' in-vacuo frequencies, the tract's F1) accepts only steps that keep F0 within
+    1 % of the converged value (Δt = 2e-6 s), and refuses 1e-3 s with the step to use."""
+    from casvoice.engines.accurate import max_step
+    from casvoice.presets import get_preset
+
+    model = get_preset(preset)
+    f1 = None
+    if preset == "feedback":
+        from casvoice.tract.resonances import dirichlet
+
+        f1 = dirichlet(model.system(), 1).frequencies_hz[0]
+    limit = max_step(model.parameters, f1)
+    assert 4e-5 < limit < 3e-4  # the bound is not vacuous: it admits the usual 2e-5 s and more
+    ref = _converged_f0(model)
+    for frac in (1.0, 0.7, 0.45, 0.2):
+        dt = limit * frac
+        f0 = pulse_metrics(simulate(model, duration=0.5, dt=dt, scheme="accurate")).f0_hz
+        assert abs(f0 / ref - 1) < 0.01, (dt, f0, ref)
+    with pytest.raises(StepSizeError, match="too long for the accurate scheme") as exc:
+        simulate(model, duration=0.5, dt=1e-3, scheme="accurate")
+    assert exc.value.suggested_dt == pytest.approx(limit)
+    with pytest.raises(StepSizeError):
+        simulate(model, duration=0.5, dt=limit * 1.01, scheme="accurate")
+
+
+@pytest.mark.parametrize(
+    "changes,word",
+    [({"p_sub": True}, "p_sub"), ({"g": 11.2e-3}, "glottal gap g"), ({"k11": "100"}, "k11")],
+)
+def test_parameter_edges(changes, word):
+    """A bool is not a pressure, a string not a stiffness, and the gap must stay below H0."""
+    with pytest.raises(ParameterError, match=word):
+        GlottisParameters().with_(**changes)
+
+
+def test_run_shorter_than_a_step_is_refused():
+    with pytest.raises(ParameterError, match="shorter than one step"):
+        simulate("glottis", duration=1e-5, dt=2e-5)
+    with pytest.raises(ParameterError, match="shorter than one step"):
+        simulate("glottis", duration=0.2, dt=1.0)
+
+
+def test_coupled_engine_takes_a_preset_name_and_refuses_other_types():
+    from casvoice.engines import simulate_coupled
+
+    sim = simulate_coupled("feedback", duration=0.01)
+    assert sim.p_mouth.shape == sim.t.shape and sim.model.name == "feedback"
+    for bad in (None, 3.0, GlottisParameters()):
+        with pytest.raises(ParameterError, match="CoupledModel"):
+            simulate_coupled(bad, duration=0.01)
+    with pytest.raises(ParameterError, match="unknown preset"):
+        simulate_coupled("feedbak", duration=0.01)
+    with pytest.raises(ParameterError, match="simulate takes"):
+        simulate(None, duration=0.01)
+
+
+def test_huge_runs_are_refused_up_front():
+    with pytest.raises(ParameterError, match="GiB"):
+        simulate("glottis", duration=1e9)
+    with pytest.raises(ParameterError, match="GiB"):
+        simulate("glottis", duration=1.0, dt=1e-12)
+
+
+def test_initial_mode_is_explicit_or_from_the_state():
+    sim = simulate("glottis", duration=0.001)
+    assert sim.mode[0] == 0.0  # the spec's initial state is closed
+    sim = simulate("glottis", duration=0.001, initial_mode="open")
+    assert sim.mode[0] == 1.0
+    with pytest.raises(ParameterError, match="initial_mode"):
+        simulate("glottis", duration=0.001, initial_mode="ajar")

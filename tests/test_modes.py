@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from casvoice.analysis.mode_plots import plot_fold_modes
 from casvoice.analysis.modes import all_fold_modes, fold_modes
 from casvoice.inverse import invert_stiffness, natural_frequencies
-from casvoice.parameters import GlottisParameters, get_preset
+from casvoice.parameters import GlottisParameters
+from casvoice.presets import get_preset
 
 P0 = GlottisParameters()
 

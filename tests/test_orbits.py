@@ -39,15 +39,24 @@ def test_monodromy_by_ad_equals_finite_differences(orbit):
     assert np.max(np.abs(fd - M)) < 1e-6 * np.max(np.abs(M))
 
 
-def test_dominant_multiplier_is_the_decay_of_a_perturbation(orbit):
+@pytest.mark.parametrize("compiled", [True, False])
+def test_dominant_multiplier_is_the_decay_of_a_perturbation(orbit, compiled):
     """Start on the orbit, displaced along the dominant Floquet direction, and simulate with
-    a 10× finer step: the deviation of successive periods shrinks by |λ_1| per period."""
+    a 10× finer step: the deviation of successive periods shrinks by |λ_1| per period.
+
+    The start lies on the opening section, ΔW1 = ε up to rounding, so the sign of the
+    computed ΔW1 − ε is rounding's choice: it differs between compiled and interpreted
+    functions and between CPUs (−4.4e-20 compiled, +1.0e-20 interpreted on aarch64). The
+    run therefore says that it starts open, as the Poincaré map does; a start taken from the
+    sign would register a spurious opening at t ≈ 1e-19 s and a wrong first period. It is
+    run both compiled and interpreted, the two roundings at hand on one machine."""
     w, V = np.linalg.eig(orbit.monodromy)
     k = int(np.argmax(np.abs(w)))
     assert abs(w[k].imag) < 1e-12  # real, so the decay is monotone
     v = np.real(V[:, k]) / np.linalg.norm(np.real(V[:, k]))
     x = orbit.x0 + 1e-3 * np.linalg.norm(orbit.x0) * v
-    sim = simulate(orbit.params, duration=0.15, scheme="accurate", dt=2e-6, x0=x)
+    sim = simulate(orbit.params, duration=0.15, scheme="accurate", dt=2e-6, x0=x,
+                   initial_mode="open", compile=compiled)
     per = np.diff(sim.switch_times[sim.switch_to_open])
     dev = per[:-1] - per[-1]
     ratios = dev[1:6] / dev[:5]

@@ -41,7 +41,7 @@ def test_fit_recovers_the_parameters_that_made_the_target():
     base = GlottisParameters()
     true = base.with_(C_iner=2000.0, L2=1.5 * base.L2, C_VT=0.5)
     _, target = pulse_flow(true, A, T)
-    fit = fit_pulse(target, A, T, base=base, regularization=0.0)
+    fit = fit_pulse(target, A, T, params=base, regularization=0.0)
     assert fit.success and fit.rms_rel < 1e-9 and fit.rms_rel_start > 0.05
     assert fit.parameters["C_iner"] == pytest.approx(2000.0, rel=1e-6)
     assert fit.parameters["C_g"] == pytest.approx(1.5 * 8.2215e-11, rel=1e-3)

@@ -13,7 +13,8 @@ from casvoice._generated import stiffness as gen
 from casvoice.errors import NoRealSolutionError, ParameterError
 from casvoice.inverse import admissible_ranges, invert_stiffness, natural_frequencies
 from casvoice.inverse.stiffness import stiffness_rootfinder
-from casvoice.parameters import GlottisParameters, get_preset
+from casvoice.parameters import GlottisParameters
+from casvoice.presets import get_preset
 
 P0 = GlottisParameters()
 MASSES = (P0.m11, P0.m12, P0.m13)

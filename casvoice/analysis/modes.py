@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import ParameterError
-from ..inverse.stiffness import fold_matrices
+from ..glottis import fold_matrices
 from ..parameters import GlottisParameters
 
 
@@ -83,7 +83,7 @@ class FoldModes:
 def fold_modes(params: GlottisParameters | None = None, fold: int = 1) -> FoldModes:
     """Eigenfrequencies (Hz) and mode shapes of fold ``fold`` in vacuo (no flow, no damping)."""
     params = GlottisParameters() if params is None else params
-    M, K = fold_matrices(params, fold)
+    M, K, _ = fold_matrices(params, fold)
     lam, phi = scipy.linalg.eigh(K, M)  # φᵀ M φ = I
     if np.any(lam <= 0):
         raise ParameterError(

@@ -23,8 +23,11 @@ import numpy as np
 from .. import glottis as G
 from ..engines import accurate
 from ..engines.run import step_function
+from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
+
+Z, Y = accurate.Z, STEP_OUTPUTS
 
 _CACHE: dict = {}
 
@@ -33,15 +36,14 @@ def _functions():
     """``(step_jac, cross)``: the accurate step with its Jacobian w.r.t. the carried state,
     and the opening point of a step from the closed mode (τ, x_sw, ∂x_sw/∂z); built once."""
     if "f" not in _CACHE:
-        step = step_function("accurate")
-        npar = len(GlottisParameters.names())
-        z = ca.SX.sym("z", accurate.NZ)
-        p = ca.SX.sym("p", npar + 1)
-        P = G.unpack(p[:npar])
-        x = z[: G.N_STATE]
+        step = step_function(accurate.ACCURATE)
+        z = ca.SX.sym("z", Z.size)
+        p = ca.SX.sym("p", STEP_INPUTS.size)
+        P, dt = G.unpack(p[STEP_INPUTS["params"]]), p[STEP_INPUTS["dt"]]
+        x = z[Z["x"]]
         # the step that opens the glottis: from the closed mode
-        x_full = accurate.imex_step(x, G.CLOSED, p[npar], 0.0, P)
-        tau, x_sw = accurate.switch_point(x, x_full, G.CLOSED, P, p[npar])
+        x_full = accurate.imex_step(x, G.CLOSED, dt, 0.0, P)
+        tau, x_sw = accurate.switch_point(x, x_full, G.CLOSED, P, dt)
         cross = ca.Function("opening_point", [z, p], [tau, x_sw, ca.jacobian(x_sw, z)])
         z_next, y = step(z, p)
         # one evaluation gives the step and its Jacobian
@@ -58,18 +60,20 @@ def poincare_map(x0, params: GlottisParameters, dt: float = 2e-5, max_period: fl
     seconds (F0 below 20 Hz by default)."""
     step_jac, cross = _functions()
     max_steps = int(max_period / dt) + 1
-    p = np.concatenate([params.validated().vector(), [dt]])
+    p = STEP_INPUTS.pack(params=params.validated().vector(), dt=dt)
+    # On the section ΔW1 = ε exactly: the mode is open by definition (the map starts there).
     z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
-    J = np.eye(accurate.NZ)
+    J = np.eye(Z.size)
     closed_seen = False
     for _ in range(max_steps):
         z_next, y, Jk = step_jac(z, p)
         z_next, y = np.array(z_next).ravel(), np.array(y).ravel()
-        if closed_seen and y[12] >= 0 and z_next[-1] > 0.5:  # this step opens the glottis
+        switched, open_after = y[Y["t_switch"]] >= 0, z_next[Z["mode"]] > 0.5
+        if closed_seen and switched and open_after:  # this step opens the glottis
             tau, x_sw, dx = cross(z, p)  # dx = ∂x_sw/∂z (9 × 11)
-            M = (np.array(dx) @ J)[:, : G.N_STATE]
-            return np.array(x_sw).ravel(), float(z[G.N_STATE] + float(tau)), M
-        if y[12] >= 0 and z_next[-1] < 0.5:
+            M = (np.array(dx) @ J)[:, Z["x"]]
+            return np.array(x_sw).ravel(), float(z[Z["t"]] + float(tau)), M
+        if switched and not open_after:
             closed_seen = True
         J = np.array(Jk) @ J
         z = z_next
@@ -112,11 +116,12 @@ def periodic_orbit(params: GlottisParameters | None = None, x_guess=None, dt: fl
     x_guess : a state at an opening; default: the opening state after ``settle`` seconds of
         simulation from the spec §8 initial state (the attracting orbit)
     """
-    from ..engines import simulate
+    from ..engines.run import simulate_glottis
 
     params = (params or GlottisParameters()).validated()
     if x_guess is None:
-        sim = simulate(params, duration=settle, scheme="accurate", dt=dt, progress=False)
+        sim = simulate_glottis(params, duration=settle, scheme="accurate", dt=dt,
+                               progress=False)
         opens = sim.switch_times[sim.switch_to_open]
         if len(opens) < 2:
             raise CasvoiceError(f"the glottis does not oscillate within {settle} s; no "
@@ -146,7 +151,7 @@ def _state_at(sim, t):
     """The simulated state at time ``t`` by linear interpolation between steps, with the
     flow from rest (at an opening)."""
     x = np.array([np.interp(t, sim.t, sim.x[:, i]) for i in range(G.N_STATE)])
-    x[8] = 0.0
+    x[G.V_O] = 0.0
     return x
 
 

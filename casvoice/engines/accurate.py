@@ -24,9 +24,16 @@ import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from .thesis import Y_NAMES, _safe, _select  # noqa: F401  (Y_NAMES: same output layout)
+from ..errors import StepSizeError
+from ..layout import Layout
+from ..parameters import STATE_NAMES
+from .scheme import STEP_OUTPUTS, Scheme, register
+from .sx import is_constant, safe, select
 
-NZ = G.N_STATE + 2
+#: Carried state: the 9 glottis states, the time and the mode.
+Z = Layout(("x", STATE_NAMES), "t", "mode")
+NZ = Z.size
+Y = STEP_OUTPUTS
 
 # ARS(4,4,3) tableaux (explicit AE, implicit AI; both stiffly accurate, same c).
 AE = np.array(
@@ -46,6 +53,10 @@ AI = np.array(
 
 ROOT_ITERATIONS = 8
 
+#: The step guard: at least this many steps per period of the fastest linear oscillation
+#: that the run must follow (see :func:`max_step`).
+STEPS_PER_FASTEST_PERIOD = 40
+
 
 # Stage times of ARS(4,4,3) as fractions of the step (row sums of AE).
 C_STAGE = AE.sum(axis=1)
@@ -63,7 +74,7 @@ def imex_step(x, mode, h, p_c, P, t0=0.0):
 
     ``mode`` may be symbolic or a Python constant (then only that mode's terms are built).
     """
-    const = isinstance(mode, (int, float))
+    const = is_constant(mode)
     open_ = mode > 0.5
 
     def sel(a, b):
@@ -74,7 +85,7 @@ def imex_step(x, mode, h, p_c, P, t0=0.0):
     def f_explicit(X, pc):
         F = G.load_force(X, mode, pc, P)
         mech = G.mechanics_rhs(X, F, P)
-        return ca.vertcat(mech, sel(G.flow_source(X[8], P), 0))
+        return ca.vertcat(mech, sel(G.flow_source(X[G.V_O], P), 0))
 
     def loss_rate(X):
         return sel(G.flow_loss_rate(G.openings(X, P)[0], P), 0)
@@ -90,7 +101,7 @@ def imex_step(x, mode, h, p_c, P, t0=0.0):
                 acc = acc + h * AI[i, j] * ca.vertcat(ca.DM.zeros(8), fI[j])
         # implicit stage: v_i (1 + h a_ii λ(ΔW1_i)) = acc_v, with ΔW1_i from the explicit part
         lam = loss_rate(acc)
-        v_i = acc[8] / (1 + h * AI[i, i] * lam)
+        v_i = acc[G.V_O] / (1 + h * AI[i, i] * lam)
         X = ca.vertcat(acc[:8], v_i)
         fE.append(f_explicit(X, _pc_at(p_c, t0 + C_STAGE[i] * h)))
         fI.append(-lam * v_i)
@@ -101,9 +112,8 @@ def full_step(z, P, dt, p_c=0.0, mode=None):
     """The step in the current mode; returns ``(x_full, crossing)``, ``crossing`` true where
     the guard changed sign against the mode. ``mode`` None reads it from ``z``; 0 or 1
     specialises to that mode."""
-    n = G.N_STATE
-    x = z[:n]
-    m = z[n + 1] if mode is None else mode
+    x = z[Z["x"]]
+    m = z[Z["mode"]] if mode is None else mode
     x_full = imex_step(x, m, dt, p_c, P)
     g1 = G.guard(x_full, P)
     if mode is None:
@@ -126,7 +136,7 @@ def switch_point(x, x_full, mode, P, dt, p_c=0.0, iterations: int = ROOT_ITERATI
     ta, ga, tb, gb = 0, g0, dt, g1
     side = 0
     for _ in range(iterations):
-        tc = (ta * gb - tb * ga) / _safe(gb - ga)
+        tc = (ta * gb - tb * ga) / safe(gb - ga)
         tc = ca.fmin(ca.fmax(tc, 0), dt)
         gc = G.guard(imex_step(x, mode, tc, p_c, P), P)
         same_as_a = gc * ga > 0
@@ -136,7 +146,7 @@ def switch_point(x, x_full, mode, P, dt, p_c=0.0, iterations: int = ROOT_ITERATI
         ta, tb = ca.if_else(same_as_a, tc, ta), ca.if_else(same_as_a, tb, tc)
         side = ca.if_else(same_as_a, 1, -1)
         ga, gb = ga_new, gb_new
-    tau = (ta * gb - tb * ga) / _safe(gb - ga)
+    tau = (ta * gb - tb * ga) / safe(gb - ga)
     tau = ca.fmin(ca.fmax(tau, 0), dt)
     return tau, imex_step(x, mode, tau, p_c, P)
 
@@ -148,9 +158,8 @@ def finish_step(z, x_full, crossing, P, dt, p_c=0.0, mode=None,
     ``crossing`` may be symbolic or a Python bool, ``mode`` symbolic (None: from ``z``) or
     a Python constant: the branch-specialised pieces of :func:`branched_step`.
     """
-    n = G.N_STATE
-    x, t = z[:n], z[n]
-    m = z[n + 1] if mode is None else mode
+    x, t = z[Z["x"]], z[Z["t"]]
+    m = z[Z["mode"]] if mode is None else mode
     if crossing is False:
         x_next, mode_next, tau = x_full, m, None
     else:
@@ -158,18 +167,18 @@ def finish_step(z, x_full, crossing, P, dt, p_c=0.0, mode=None,
         new_mode = 1 - m
         # Reset: the flow stops on closing; on opening it starts from rest (it was zero).
         if mode is None:
-            v_sw = ca.if_else(new_mode > 0.5, x_sw[8], 0)
+            v_sw = ca.if_else(new_mode > 0.5, x_sw[G.V_O], 0)
         else:
-            v_sw = x_sw[8] if new_mode > 0.5 else 0
+            v_sw = x_sw[G.V_O] if new_mode > 0.5 else 0
         x_sw = ca.vertcat(x_sw[:8], v_sw)
         x_after = imex_step(x_sw, new_mode, dt - tau, p_c, P, t0=tau)
-        x_next = _select(crossing, x_after, x_full)
-        mode_next = _select(crossing, new_mode, m)
+        x_next = select(crossing, x_after, x_full)
+        mode_next = select(crossing, new_mode, m)
     t_next = t + dt
-    z_next = ca.vertcat(x_next, t_next, mode_next)
+    z_next = ca.vertcat(x_next, t_next, mode_next)  # in the order of Z
     ddW1 = G.openings(x_next, P)[0] - G.openings(x, P)[0]
-    t_switch = -1 if tau is None else _select(crossing, t + tau, -1)
-    y = ca.vertcat(t_next, x_next, mode_next, ddW1, t_switch)
+    t_switch = -1 if tau is None else select(crossing, t + tau, -1)
+    y = ca.vertcat(t_next, x_next, mode_next, ddW1, t_switch)  # in the order of Y
     return z_next, y
 
 
@@ -192,7 +201,7 @@ def branched_step(z, ps, P, dt, p_c=0.0, prefix: str = "glottis"):
     Illinois sub-steps and the rest of the step in the new mode, ten IMEX steps) only on
     the ~0.5 % of steps where the guard changed sign.
     """
-    zg = z[:NZ]
+    zg = z[:NZ]  # the glottis' carried state leads the coupled one
     full = []
     for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
         xf, cr = full_step(zg, P, dt, p_c, mode=mode)
@@ -209,7 +218,7 @@ def branched_step(z, ps, P, dt, p_c=0.0, prefix: str = "glottis"):
                                      fin["from_open"])
 
     def call(zm, pm):
-        open_ = zm[G.N_STATE + 1] > 0.5
+        open_ = zm[Z["mode"]] > 0.5
         xf, cr = full_fn(open_, zm, pm)
         zg_n, y = fin_fn(cr * (1 + open_), zm, pm, xf)
         return zg_n, y, cr
@@ -218,4 +227,88 @@ def branched_step(z, ps, P, dt, p_c=0.0, prefix: str = "glottis"):
 
 
 def initial_z(x0, t0: float, mode0: float):
-    return np.concatenate([x0, [t0, mode0]])
+    """Carried state at the start."""
+    return Z.pack(x=x0, t=t0, mode=mode0)
+
+
+def fastest_frequency(params, tract_f1_hz: float | None = None) -> tuple[float, str]:
+    """``(f, what)``: the fastest linear oscillation a run must resolve (Hz), and its name.
+
+    Candidates: the higher in-vacuo natural frequency of each fold, (2.5), and in a coupled
+    run the tract's lowest resonance F1. The flow's loss (C_g/ΔW1³) needs no step limit, since
+    it is implicit (L-stable); the Hertz contact adds a stiffness 1.5 k_H |ΔW1|^½ that stays
+    far below the springs' for overlaps of the physical range (≈ 11 N/m at 0.1 mm, against
+    k ≈ 100 N/m); the tract's higher modes are only dispersed by Crank–Nicolson, which is
+    unconditionally stable, and couple back weakly.
+    """
+    cands = [(G.natural_frequencies(params, j)[-1], f"the fold-{j} natural frequency")
+             for j in (1, 2)]
+    if tract_f1_hz is not None:
+        cands.append((float(tract_f1_hz), "the tract's first resonance F1"))
+    return max(cands, key=lambda c: c[0])  # the first of equals: fold 1 for symmetric folds
+
+
+def max_step(params, tract_f1_hz: float | None = None) -> float:
+    """The longest step (s) the guard accepts: 1/(40 f) for the fastest frequency f of
+    :func:`fastest_frequency`.
+
+    Why 40: the error of the simulated oscillation is set by how finely the glottal cycle
+    is resolved, and the fastest linear time scale bounds the cycle's. Measured against
+    Δt = 1e-6 s runs (F0, 0.5 s, second half): at 40 steps per fastest period F0 is within
+    0.1 % and the mean flow within 1 % for the reference glottis (Δt = 2.4e-4 s), the stiff
+    one (1.0e-4 s) and the feedback preset (oe tract, F1 = 411 Hz, 6.1e-5 s); at 1e-3 s the
+    feedback preset's F0 is half the converged one and the stiff glottis' a third.
+    tests/test_errors.py checks F0 within 1 % at every fraction of the bound it tries.
+    """
+    f, _ = fastest_frequency(params, tract_f1_hz)
+    return 1.0 / (STEPS_PER_FASTEST_PERIOD * f)
+
+
+class AccurateScheme(Scheme):
+    """ARS(4,4,3) IMEX Runge–Kutta with the switch located inside the step. In a coupled
+    step p_c is extrapolated linearly from this and the previous step's μ_1, which keeps
+    the coupling second order (holding it makes the whole scheme first order)."""
+
+    name = "accurate"
+    summary = "3rd-order IMEX Runge-Kutta, switches located inside the step"
+    z = Z
+    coupled_carry = ("mu1_prev", "t_prev")
+    flow_cutoffs = ("eps",)
+
+    def initial_z(self, x0, t0, mode0):
+        return initial_z(x0, t0, mode0)
+
+    def build_step(self, P, dt, p_c=0.0, flow_cutoff="eps"):
+        self.check_flow_cutoff(flow_cutoff)
+        return build_step(P, dt, p_c)
+
+    def branched_step(self, z, ps, P, dt, p_c=0.0, flow_cutoff="eps", prefix="glottis"):
+        self.check_flow_cutoff(flow_cutoff)
+        return branched_step(z, ps, P, dt, p_c, prefix)
+
+    def check_step_size(self, dt, params, tract_f1_hz=None):
+        limit = max_step(params, tract_f1_hz)
+        if dt > limit * (1 + 1e-9):
+            f, what = fastest_frequency(params, tract_f1_hz)
+            raise StepSizeError(
+                f"step dt = {dt:g} s is too long for the accurate scheme: {what} is {f:.4g} Hz, "
+                f"and the scheme needs at least {STEPS_PER_FASTEST_PERIOD} steps per period of "
+                f"it to resolve the glottal cycle. Use dt <= {limit:.2g} s",
+                dt=dt,
+                suggested_dt=limit,
+            )
+
+    def coupled_pc(self, gain, mu1, z, layout):
+        slope = (mu1 - z[layout["mu1_prev"]]) / (z[layout["t"]] - z[layout["t_prev"]])
+        return lambda tau: gain * (mu1 + tau * slope)
+
+    def coupled_carry_next(self, mu1, z, layout):
+        # this step's (μ_1, t) become the previous point of the next step
+        return [mu1, z[layout["t"]]]
+
+    def coupled_carry_initial(self, zg):
+        # a previous point with the same μ_1 (zero, the tract at rest): no extrapolated trend
+        return [0.0, zg[Z["t"]] - 1.0]
+
+
+ACCURATE = register(AccurateScheme())

@@ -9,10 +9,14 @@ is the flat reference model every compiled engine is tested against.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
 from ..parameters import THESIS_INITIAL_STATE, GlottisParameters
+from ..tract.fem import mouth_velocity
+from .coupled import CoupledSimulation
+from .run import Simulation
 
 
 def _matrices(p: GlottisParameters, j: int):
@@ -45,7 +49,7 @@ def force(p: GlottisParameters, x8, v: float, mode_open: bool, p_c: float = 0.0)
 
 
 def simulate_reference(
-    p: GlottisParameters,
+    params: GlottisParameters,
     duration: float,
     dt: float = 2e-5,
     x0=None,
@@ -53,25 +57,30 @@ def simulate_reference(
     tract=None,
     pc_gain: float = 1.0,
 ):
-    """Run the thesis algorithm; returns ``(t, x, mode)`` with the initial point first.
+    """Run the thesis algorithm; returns a :class:`~.run.Simulation` (scheme ``"reference"``)
+    with the initial point first, the same fields as the compiled engines'.
 
     With ``tract`` (a :class:`~casvoice.tract.fem.TractSystem`) the Webster tract is advanced
     with the same steps by Crank–Nicolson as printed in (3.19), solved with dense LU
     factorisations of M, K, R (the full-step factorisation reused, shortened steps
     refactorised), the load trapezoidal, and p_c = pc_gain · μ_1 fed into the force; then
-    the return value is ``(t, x, mode, tract_signals)`` with ``p_c``, ``p_mouth`` arrays.
+    the result is a :class:`~.coupled.CoupledSimulation` with ``p_c``, ``p_mouth`` and
+    ``v_mouth`` as well.
     """
+    wall0 = time.perf_counter()
+    p = params
     ops = [_matrices(p, 1), _matrices(p, 2)]
     x = np.array(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
     t = 0.0
     mode_open = (p.g - x[0] + x[2]) > p.eps
     prev = None  # (t_prev, x_prev)
     ts, xs, modes = [t], [x.copy()], [float(mode_open)]
+    switches = []  # (time, to_open)
     C_g = 12 * p.mu * p.A_o * p.L2 / p.h
 
     cn = _DenseCN(tract, p.rho) if tract is not None else None
     p_c = 0.0
-    pcs, pms = [0.0], [0.0]
+    pcs, pms, vms = [0.0], [0.0], [0.0]
 
     def rhs(x8, v):
         F = np.array(force(p, x8, v, mode_open, pc_gain * p_c))
@@ -113,19 +122,29 @@ def simulate_reference(
             p_c = cn.mu[0]
             pcs.append(cn.mu[0])
             pms.append(cn.mu[-1])
+            vms.append(mouth_velocity(cn.xi[-2], cn.xi[-1], tract.arrays.ds_last))
         prev = (t, x.copy())
         x = np.concatenate([x8n, [vn]])
         t = t + hstep
+        if switched:
+            switches.append((t, new_open))
         mode_open = new_open
         ts.append(t)
         xs.append(x.copy())
         modes.append(float(mode_open))
     ts, xs, modes = np.array(ts), np.array(xs), np.array(modes)
-    keep = ts <= duration * (1 + 1e-12)  # same end rule as casvoice.engines.run.simulate
+    keep = ts <= duration * (1 + 1e-12)  # the compiled engines' end rule
+    sw = [(ts_, o) for ts_, o in switches if ts_ <= duration * (1 + 1e-12)]
+    common = dict(
+        t=ts[keep], x=xs[keep], mode=modes[keep],
+        switch_times=np.array([a for a, _ in sw]), switch_to_open=np.array([o for _, o in sw], bool),
+        params=p, dt=dt, scheme="reference", wall_s=time.perf_counter() - wall0, compiled=False,
+        flow_cutoff=flow_cutoff,
+    )
     if cn is None:
-        return ts[keep], xs[keep], modes[keep]
-    sig = {"p_c": np.array(pcs)[keep], "p_mouth": np.array(pms)[keep]}
-    return ts[keep], xs[keep], modes[keep], sig
+        return Simulation(**common)
+    return CoupledSimulation(**common, p_c=np.array(pcs)[keep], p_mouth=np.array(pms)[keep],
+                             v_mouth=np.array(vms)[keep], system=tract)
 
 
 class _DenseCN:

@@ -1,15 +1,19 @@
-"""``simulate()``: run the glottis with a chosen engine, compiled and chunked.
+"""The glottis engine and the chunk driver that every engine runs on.
 
-The engines (:mod:`.thesis`, :mod:`.accurate`) define one step as SX expressions of the
-carried state ``z`` and the input vector ``p = (parameters, Δt)``; this module freezes it into
-a ``casadi.Function``, iterates it in chunks of steps, compiles it once per model structure
-(cached on disk), and checks each chunk for divergence and for the thesis scheme's step
-condition before continuing, so a bad run stops early with a specific error.
+The schemes (:mod:`.thesis`, :mod:`.accurate`, found by name with
+:func:`~.scheme.get_scheme`) define one step as SX expressions of the carried state ``z`` and
+the inputs ``p = (parameters, Δt)`` (layout :data:`~.scheme.STEP_INPUTS`); this module
+freezes it into a ``casadi.Function`` with named slots, iterates it in chunks of steps,
+compiles it once per model structure (cached on disk), and checks each chunk for divergence
+and for the scheme's step condition before continuing, so a bad run stops early with a
+specific error. :func:`simulate_glottis` runs the glottis alone; the coupled engine
+(:mod:`.coupled`) reuses the driver (:func:`run_chunks`, :func:`simulation_from`).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -17,13 +21,16 @@ import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from ..errors import DivergenceError, ParameterError, StepSizeError
+from ..errors import DivergenceError, ParameterError
 from ..parameters import STATE_NAMES, THESIS_INITIAL_STATE, GlottisParameters, Preset
 from ..progress import Progress
-from . import accurate, thesis
+from . import accurate, thesis  # noqa: F401  (registers the schemes)
 from .compile import compile_function, unrolled_chunk
+from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme, scheme_names
 
-SCHEMES = ("thesis", "accurate")
+#: The registered scheme names.
+SCHEMES = scheme_names()
+Y = STEP_OUTPUTS
 # Steps per compiled call = STEPS_INNER * N_OUTER: STEPS_INNER branched steps inlined into one
 # MX graph, iterated N_OUTER times by mapaccum. Branched, because an SX if_else evaluates
 # both sides: both force laws, and the switch search, on every step (thesis 0.46 → 0.33
@@ -67,19 +74,18 @@ class Simulation:
         return float(self.t[-1] - self.t[0])
 
     def state(self, name: str) -> np.ndarray:
-        return self.x[:, STATE_NAMES.index(name)]
+        """One state's time series by name (:data:`~casvoice.parameters.STATE_NAMES`)."""
+        return self.x[:, G.X[name]]
 
     @property
     def dW1(self) -> np.ndarray:
         """Opening at the narrow end ΔW1 (m)."""
-        p = self.params
-        return p.g - self.x[:, 0] + self.x[:, 2]
+        return G.narrow_opening(self.state("w11"), self.state("w21"), self.params.g)
 
     @property
     def dW2(self) -> np.ndarray:
         """Opening at the wide end ΔW2 (m)."""
-        p = self.params
-        return p.H0 - self.x[:, 1] + self.x[:, 3]
+        return G.wide_opening(self.state("w12"), self.state("w22"), self.params.H0)
 
     @property
     def glottal_area(self) -> np.ndarray:
@@ -89,67 +95,57 @@ class Simulation:
     @property
     def flow(self) -> np.ndarray:
         """Glottal volume flow A_o v_o (m³/s)."""
-        return self.params.A_o * self.x[:, 8]
+        return self.params.A_o * self.state("v_o")
 
 
 _FUNCTION_CACHE: dict = {}
 
 
 def _parameter_symbols():
-    npar = len(GlottisParameters.names())
-    p = ca.SX.sym("p", npar + 1)
-    return p, G.unpack(p[:npar]), p[npar]
+    p = ca.SX.sym("p", STEP_INPUTS.size)
+    return p, G.unpack(p[STEP_INPUTS["params"]]), p[STEP_INPUTS["dt"]]
 
 
-def step_function(scheme: str, flow_cutoff: str = "eps") -> ca.Function:
-    """The frozen one-step SX function ``step(z, p) -> (z_next, y)`` of an engine."""
-    key = ("step", scheme, flow_cutoff)
+def step_function(scheme: str | Scheme, flow_cutoff: str = "eps") -> ca.Function:
+    """The frozen one-step SX function ``step(z, p) -> (z_next, y)`` of a scheme: ``z`` in
+    the scheme's layout ``scheme.z``, ``p`` in :data:`~.scheme.STEP_INPUTS`, ``y`` in
+    :data:`~.scheme.STEP_OUTPUTS`."""
+    sch = get_scheme(scheme)
+    key = ("step", sch.name, flow_cutoff)
     if key not in _FUNCTION_CACHE:
         p, P, dt = _parameter_symbols()
-        if scheme == "thesis":
-            z, z_next, y = thesis.build_step(P, dt, flow_cutoff=flow_cutoff)
-        elif scheme == "accurate":
-            if flow_cutoff != "eps":
-                raise ParameterError(
-                    "flow_cutoff='zero' (the reference code's convention) is implemented in the "
-                    "thesis scheme only; use scheme='thesis' or flow_cutoff='eps'"
-                )
-            z, z_next, y = accurate.build_step(P, dt)
-        else:
-            raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+        z, z_next, y = sch.build_step(P, dt, flow_cutoff=flow_cutoff)
         # cse: the RK stages rebuild identical subexpressions (M, K, coefficients); CSE halves
         # the instruction count.
         _FUNCTION_CACHE[key] = ca.Function(
-            f"glottis_{scheme}_{flow_cutoff}_step", [z, p], [z_next, y], {"cse": True}
+            f"glottis_{sch.name}_{flow_cutoff}_step", [z, p], [z_next, y],
+            ["z", "p"], ["z_next", "y"], {"cse": True}
         )
     return _FUNCTION_CACHE[key]
 
 
-def branched_step_function(scheme: str = "thesis", flow_cutoff: str = "eps") -> ca.Function:
-    """The step as an MX function over CasADi conditionals (:func:`.thesis.branched_step`,
-    :func:`.accurate.branched_step`): only the taken branch runs, same results as
-    :func:`step_function`."""
-    step_function(scheme, flow_cutoff)  # validates the arguments
-    key = ("branched", scheme, flow_cutoff)
+def branched_step_function(scheme: str | Scheme = "thesis", flow_cutoff: str = "eps") -> ca.Function:
+    """The step as an MX function over CasADi conditionals (``scheme.branched_step``): only
+    the taken branch runs; same slots and results as :func:`step_function`."""
+    sch = get_scheme(scheme)
+    sch.check_flow_cutoff(flow_cutoff)
+    key = ("branched", sch.name, flow_cutoff)
     if key not in _FUNCTION_CACHE:
         p, P, dt = _parameter_symbols()
-        eng = thesis if scheme == "thesis" else accurate
-        z = ca.SX.sym("z", eng.NZ)
-        if scheme == "thesis":
-            call = thesis.branched_step(z, p, P, dt, flow_cutoff=flow_cutoff,
-                                        prefix=f"glottis_{flow_cutoff}")
-        else:
-            call = accurate.branched_step(z, p, P, dt, prefix="glottis_accurate")
-        zm, pm = ca.MX.sym("z", eng.NZ), ca.MX.sym("p", p.shape[0])
+        z = ca.SX.sym("z", sch.z.size)
+        call = sch.branched_step(z, p, P, dt, flow_cutoff=flow_cutoff,
+                                 prefix=f"glottis_{sch.name}_{flow_cutoff}")
+        zm, pm = ca.MX.sym("z", sch.z.size), ca.MX.sym("p", p.shape[0])
         z_next, y, _ = call(zm, pm)
-        _FUNCTION_CACHE[key] = ca.Function(f"glottis_{scheme}_{flow_cutoff}_branched",
-                                           [zm, pm], [z_next, y])
+        _FUNCTION_CACHE[key] = ca.Function(f"glottis_{sch.name}_{flow_cutoff}_branched",
+                                           [zm, pm], [z_next, y], ["z", "p"], ["z_next", "y"])
     return _FUNCTION_CACHE[key]
 
 
-def chunk_function(scheme: str, flow_cutoff: str = "eps", compile: bool | None = None):
+def chunk_function(scheme: str | Scheme, flow_cutoff: str = "eps", compile: bool | None = None):
     """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs one chunk of ``STEPS_INNER * N_OUTER``
     steps of the branched step, ``STEPS_INNER`` calls inlined, iterated by ``mapaccum``."""
+    scheme = get_scheme(scheme).name
     key = ("chunk", scheme, flow_cutoff, compile)
     if key not in _FUNCTION_CACHE:
         step = branched_step_function(scheme, flow_cutoff)
@@ -193,7 +189,9 @@ class ChunkRunner:
     def run(self) -> np.ndarray:
         """Advance one chunk; returns a view of its (stacked) outputs, ``(rows, cols)``."""
         if self.used + self.block_size > self.flat.shape[0]:
-            grown = np.empty(self.head + 2 * (self.flat.shape[0] - self.head))
+            # a quarter more: the estimate is off by a chunk or two at most (rounding of t)
+            grown = np.empty(self.flat.shape[0] + max(self.block_size,
+                                                      (self.flat.shape[0] - self.head) // 4))
             grown[: self.used] = self.flat[: self.used]
             self.flat = grown
         block = self.flat[self.used : self.used + self.block_size]
@@ -215,20 +213,62 @@ def unstack(Y: np.ndarray, ny: int) -> np.ndarray:
     return np.asarray(Y).reshape(ny, -1, order="F")
 
 
-def _initial_mode(x0, params: GlottisParameters) -> float:
-    """Mode from the *initial state* (the reference code wrongly used the rest position)."""
-    dW1 = params.g - x0[0] + x0[2]
-    return G.OPEN if dW1 > params.eps else G.CLOSED
+def resolve_initial_mode(x0, params: GlottisParameters, mode=None) -> float:
+    """The mode at the start: ``"open"``/``"closed"`` (or 1/0) as given, or, with ``None``,
+    from the *initial state* (open where ΔW1 > ε; the reference code wrongly used the rest
+    position).
+
+    A state exactly on the switching surface ΔW1 = ε is legitimately either, and rounding
+    decides which side a computed ΔW1 − ε falls on (it differs between compiled and
+    interpreted functions, and between CPUs): a run started there, such as the Poincaré map's
+    from the opening section, must say which mode it starts in.
+    """
+    if mode is None:
+        dW1 = G.narrow_opening(x0[G.X["w11"]], x0[G.X["w21"]], params.g)
+        return G.OPEN if dW1 > params.eps else G.CLOSED
+    named = {"open": G.OPEN, "closed": G.CLOSED}
+    if isinstance(mode, str):
+        if mode not in named:
+            raise ParameterError(f"initial_mode = {mode!r}: use 'open', 'closed' or None "
+                                 "(from the state)")
+        return named[mode]
+    if isinstance(mode, (bool, np.bool_)) or mode not in (0, 1):
+        raise ParameterError(f"initial_mode = {mode!r}: use 'open', 'closed' or None "
+                             "(from the state)")
+    return float(mode)
 
 
-def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: bool, t_end: float):
+# Memory a run may take for its result arrays before it is refused up front: this share of
+# the memory available now (the rest is the interpreter, the libraries and the analysis).
+MEMORY_SHARE = 0.5
+
+
+def check_memory(steps: int, rows: int, label: str, dt: float, duration: float) -> None:
+    """Refuse a run whose per-step outputs would not fit in memory, before allocating."""
+    need = 8.0 * rows * (steps + 1)
+    try:
+        avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on every platform
+        return
+    if need > MEMORY_SHARE * avail:
+        raise ParameterError(
+            f"{label}: {steps:.3g} steps of dt = {dt:g} s over {duration:g} s need "
+            f"{need / 2**30:.3g} GiB for the per-step results, more than "
+            f"{MEMORY_SHARE:.0%} of the {avail / 2**30:.3g} GiB available; shorten the run or "
+            "lengthen dt"
+        )
+
+
+def _check_chunk(Yk, params: GlottisParameters, dt: float, scheme: Scheme, strict: bool,
+                 t_end: float):
     # Only the steps up to t_end count: the last chunk runs past the requested duration.
-    Y = Y[:, : max(int(np.searchsorted(Y[0], t_end * (1 + 1e-12), side="right")), 1)]
-    t = Y[0]
+    t = Yk[Y["t"]]
+    Yk = Yk[:, : max(int(np.searchsorted(t, t_end * (1 + 1e-12), side="right")), 1)]
+    t = Yk[Y["t"]]
     # One sum is the cheap test: any NaN/inf makes it non-finite (an overflowing sum of
     # finite values would only trigger the exact check below).
-    if not math.isfinite(float(Y.sum())) and not np.isfinite(Y).all():
-        bad = ~np.all(np.isfinite(Y), axis=0)
+    if not math.isfinite(float(Yk.sum())) and not np.isfinite(Yk).all():
+        bad = ~np.all(np.isfinite(Yk), axis=0)
         k = int(np.argmax(bad))
         t_bad = float(t[k - 1] if k else t[0])
         raise DivergenceError(
@@ -236,26 +276,13 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
             "parameters (e.g. p_sub, stiffnesses, masses) or reduce dt",
             time=t_bad,
         )
-    if scheme == "thesis" and strict:
-        ddW1 = Y[11]
-        if max(float(ddW1.max()), -float(ddW1.min())) >= params.eps:
-            change = np.abs(ddW1)
-            k = int(np.argmax(change))
-            suggested = 0.5 * dt * params.eps / change[k]
-            raise StepSizeError(
-                f"step condition of the thesis scheme violated at t = {t[k]:.6g} s: the opening "
-                f"dW1 changed by {change[k]:.3g} m in one step of dt = {dt:g} s, more than the "
-                f"switching threshold eps = {params.eps:g} m. Use dt <= {suggested:.2g} s, or the "
-                "'accurate' scheme, which locates switches inside a step",
-                dt=dt,
-                suggested_dt=suggested,
-            )
-    # ΔW1 = g − w11 + w21 below −bound (interpenetration), or ΔW2 = H0 − w12 + w22 ≤ 0 (closed
-    # inlet): tested on the differences alone, the index searched only on failure.
+    if strict:
+        scheme.check_outputs(Yk, params, dt)
+    # ΔW1 below −bound (interpenetration), or ΔW2 ≤ 0 (a closed inlet).
     bound = MAX_INTERPENETRATION_H0 * params.H0
-    d1, d2 = Y[3] - Y[1], Y[4] - Y[2]
-    if float(d1.min()) < -bound - params.g or float(d2.min()) <= -params.H0:
-        dW1, dW2 = params.g + d1, params.H0 + d2
+    dW1 = G.narrow_opening(Yk[Y["w11"]], Yk[Y["w21"]], params.g)
+    dW2 = G.wide_opening(Yk[Y["w12"]], Yk[Y["w22"]], params.H0)
+    if float(dW1.min()) < -bound or float(dW2.min()) <= 0:
         k = int(np.argmax((dW1 < -bound) | (dW2 <= 0)))
         raise DivergenceError(
             f"the folds left the physical range at t = {t[k]:.6g} s (dW1 = {dW1[k]:.3g} m, "
@@ -265,13 +292,14 @@ def _check_chunk(Y, params: GlottisParameters, dt: float, scheme: str, strict: b
         )
 
 
-def simulate(
-    model: GlottisParameters | Preset | str = "glottis",
+def simulate_glottis(
+    params: GlottisParameters | Preset | str = "glottis",
     duration: float = 0.5,
     dt: float = 2e-5,
-    scheme: str = "thesis",
+    scheme: str | Scheme = "thesis",
     x0=None,
     *,
+    initial_mode: str | None = None,
     flow_cutoff: str = "eps",
     compile: bool | None = None,
     strict: bool = True,
@@ -281,58 +309,78 @@ def simulate(
 
     Parameters
     ----------
-    model : GlottisParameters, Preset or preset name
-    duration : simulated time (s)
-    dt : time step (s); the thesis scheme needs ΔW1 to change by less than ε per step
-    scheme : ``"thesis"`` (spec §4) or ``"accurate"`` (switch located inside the step)
-    x0 : initial 9-state (m, m/s); default the spec §8 closed-glottis state
+    params : GlottisParameters, a glottis Preset or its name
+    duration : simulated time (s), at least one step
+    dt : time step (s); each scheme refuses a step too long for it (``StepSizeError``)
+    scheme : ``"thesis"`` (spec §4) or ``"accurate"`` (switch located inside the step), or a
+        scheme object
+    x0 : initial 9-state (m, m/s); default the preset's, or the spec §8 closed-glottis state
+    initial_mode : ``"open"``, ``"closed"``, or None to take it from ``x0`` (ΔW1 > ε)
     flow_cutoff : ``"eps"`` (flow zero while ΔW1 ≤ ε) or ``"zero"`` (reference code: while ΔW1 ≤ 0)
     compile : force (True) or forbid (False) C compilation; default: compile when possible
-    strict : raise :class:`StepSizeError` when the thesis step condition is violated
+    strict : raise :class:`StepSizeError` when the step is too long for the scheme: the
+        thesis scheme's condition on ΔW1 (checked as the run goes), the accurate scheme's
+        resolution of the fastest linear oscillation (checked before it starts)
     progress : show a progress bar (default: on a terminal, for runs longer than 2 s)
     """
-    from ..parameters import get_preset
+    from ..presets import get_preset
 
-    if isinstance(model, str):
-        model = get_preset(model)
-    if isinstance(model, Preset):
-        params = model.parameters
-        x0 = model.initial_state if x0 is None else x0
-    else:
-        params = model
+    if isinstance(params, str):
+        params = get_preset(params)
+    if isinstance(params, Preset):
+        params, x0 = params.parameters, (params.initial_state if x0 is None else x0)
+    if not isinstance(params, GlottisParameters):
+        raise ParameterError(f"simulate_glottis needs GlottisParameters, a glottis preset or its "
+                             f"name, got {type(params).__name__}")
     params = params.validated()
+    sch = get_scheme(scheme)
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
-    check_run_arguments(x0, dt, duration, scheme)
+    check_run_arguments(x0, dt, duration, sch, flow_cutoff)
+    check_memory(int(duration / dt), Y.size, "simulate", dt, duration)
+    if strict:
+        sch.check_step_size(dt, params)
 
     t_start = time.perf_counter()
-    F, compiled = chunk_function(scheme, flow_cutoff, compile)
-    mode0 = _initial_mode(x0, params)
-    eng = thesis if scheme == "thesis" else accurate
-    z = eng.initial_z(x0, 0.0, mode0)
-    p = np.concatenate([params.vector(), [dt]])
-    Y, n, _, _ = run_chunks(F, z, [p], initial_outputs(x0, mode0), duration, dt, params, scheme,
-                            strict, progress)
-    return simulation_from(Y[:, : n + 1], params, dt, scheme, time.perf_counter() - t_start,
+    F, compiled = chunk_function(sch, flow_cutoff, compile)
+    mode0 = resolve_initial_mode(x0, params, initial_mode)
+    z = sch.initial_z(x0, 0.0, mode0)
+    p = STEP_INPUTS.pack(params=params.vector(), dt=dt)
+    Yall, n, _, _ = run_chunks(F, z, [p], initial_outputs(x0, mode0), duration, dt, params, sch,
+                               strict, progress)
+    return simulation_from(Yall[:, : n + 1], params, dt, sch, time.perf_counter() - t_start,
                            compiled, flow_cutoff)
 
 
 def initial_outputs(x0, mode0: float, t0: float = 0.0) -> np.ndarray:
-    """The per-step outputs (:data:`.thesis.Y_NAMES`) of the initial point: no switch, ddW1 0."""
-    return np.concatenate([[t0], x0, [mode0, 0.0, -1.0]])
+    """The per-step outputs (:data:`~.scheme.STEP_OUTPUTS`) of the initial point: no switch,
+    ddW1 0."""
+    return Y.pack(t=t0, x=x0, mode=mode0, ddW1=0.0, t_switch=-1.0)
 
 
-def check_run_arguments(x0, dt: float, duration: float, scheme: str) -> None:
+def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
+                        flow_cutoff: str = "eps") -> None:
+    """Named errors for a run that cannot start: the initial state, Δt, the duration and the
+    flow convention."""
     if x0.shape != (G.N_STATE,):
         raise ParameterError(f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        bad = [n for n, v in zip(STATE_NAMES, x0) if not math.isfinite(v)]
+        raise ParameterError(f"initial state x0 is not finite in {bad}; give finite positions "
+                             "(m), velocities (m/s) and flow velocity (m/s)")
+    for name, v in (("time step dt", dt), ("duration", duration)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+            raise ParameterError(f"{name} = {v!r} must be a number of seconds")
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"time step dt = {dt!r} s must be positive")
     if not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f"duration = {duration!r} s must be positive")
-    if scheme not in SCHEMES:
-        raise ParameterError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+    if duration < dt * (1 - 1e-12):
+        raise ParameterError(f"duration = {duration:g} s is shorter than one step dt = {dt:g} s; "
+                             "lengthen the run or shorten the step")
+    scheme.check_flow_cutoff(flow_cutoff)
 
 
-def run_chunks(F, z, inputs, y0, duration, dt, params, scheme, strict, progress,
+def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, progress,
                label="simulate"):
     """Call the chunk function until ``duration``, checking every chunk.
 
@@ -346,32 +394,38 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme, strict, progress,
     ny = len(y0)
     t_now = 0.0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
-    chunk = ChunkRunner(F, z, inputs, math.ceil(duration / dt / steps_per_chunk) + 1, head=y0)
-    with Progress(duration, f"{label}[{scheme}]", enabled=progress) as bar:
+    # Room for 1 % more steps, and two chunks: the thesis scheme's shortened switching steps
+    # (two a glottal period) and the rounding of the summed step times make a run take a
+    # little more than duration/dt steps, and a run that outgrows its buffer copies it.
+    chunks = math.ceil(1.01 * duration / dt / steps_per_chunk) + 2
+    chunk = ChunkRunner(F, z, inputs, chunks, head=y0)
+    with Progress(duration, f"{label}[{scheme.name}]", enabled=progress) as bar:
         while t_now < duration - 1e-12 * duration:
-            Y = unstack(chunk.run(), ny)
-            _check_chunk(Y, params, dt, scheme, strict, duration)
-            t_now = float(Y[0, -1])
+            Yk = unstack(chunk.run(), ny)
+            _check_chunk(Yk, params, dt, scheme, strict, duration)
+            t_now = float(Yk[Y["t"], -1])
             bar.update(t_now, f"t = {t_now:.3f} s")
-    Y = unstack(chunk.result(), ny)
-    n = int(np.searchsorted(Y[0, 1:], duration * (1 + 1e-12), side="right"))
+    Yall = unstack(chunk.result(), ny)
+    n = int(np.searchsorted(Yall[Y["t"], 1:], duration * (1 + 1e-12), side="right"))
     extras = [np.concatenate(c, axis=1) for c in chunk.extra_chunks]
-    return Y, n, chunk.z, extras
+    return Yall, n, chunk.z, extras
 
 
-def simulation_from(Y, params, dt, scheme, wall, compiled, flow_cutoff, cls=None, **extra):
-    """Assemble a :class:`Simulation` (or ``cls``) from the outputs ``Y`` (ny, 1 + steps),
-    initial point first; the arrays are views of ``Y``."""
-    sw = Y[12, 1:] >= 0
+def simulation_from(Yr, params, dt, scheme: Scheme, wall, compiled, flow_cutoff, cls=None,
+                    **extra):
+    """Assemble a :class:`Simulation` (or ``cls``) from the outputs ``Yr`` (ny, 1 + steps;
+    :data:`~.scheme.STEP_OUTPUTS` rows first), initial point first; the arrays are views."""
+    t_switch, mode = Yr[Y["t_switch"], 1:], Yr[Y["mode"]]
+    sw = t_switch >= 0
     return (cls or Simulation)(
-        t=Y[0],
-        x=Y[1:10].T,
-        mode=Y[10],
-        switch_times=Y[12, 1:][sw],
-        switch_to_open=Y[10, 1:][sw] > 0.5,
+        t=Yr[Y["t"]],
+        x=Yr[Y["x"]].T,
+        mode=mode,
+        switch_times=t_switch[sw],
+        switch_to_open=mode[1:][sw] > 0.5,
         params=params,
         dt=dt,
-        scheme=scheme,
+        scheme=scheme.name,
         wall_s=wall,
         compiled=compiled,
         flow_cutoff=flow_cutoff,

@@ -20,12 +20,20 @@ has no point k−1 and interpolates linearly.
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from .. import glottis as G
+from ..errors import StepSizeError
+from ..layout import Layout
 from ..parameters import STATE_NAMES
+from .scheme import STEP_OUTPUTS, Scheme, register
+from .sx import safe, select
 
-NZ = 2 * G.N_STATE + 4
-Y_NAMES = ("t", *STATE_NAMES, "mode", "ddW1", "t_switch")  # per-step outputs of every engine
+#: Carried state: the state x at t, the previous point (x_prev at t_prev) for the switch
+#: quadratic, the mode, and whether a previous point exists yet.
+Z = Layout(("x", STATE_NAMES), ("x_prev", G.N_STATE), "t", "t_prev", "mode", "have_prev")
+NZ = Z.size
+Y = STEP_OUTPUTS
 
 
 def rk4(f, x, h):
@@ -37,27 +45,22 @@ def rk4(f, x, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def _safe(den, tiny=1e-300):
-    """A denominator that is never exactly zero (keeps unused if_else branches NaN-free)."""
-    return ca.if_else(ca.fabs(den) > tiny, den, tiny)
-
-
 def switch_time_quadratic(tau_p, g_p, g0, g1, dt, have_prev):
     """Root in (0, dt] of the quadratic through (tau_p, g_p), (0, g0), (dt, g1); tau_p < 0.
 
     Falls back to the secant root when there is no previous point or the quadratic term is
     negligible. Returns (tau, weights (w_p, w_0, w_1) of the Lagrange interpolant at tau).
     """
-    tau_lin = dt * g0 / _safe(g0 - g1)
+    tau_lin = dt * g0 / safe(g0 - g1)
     s1 = (g1 - g0) / dt
-    s0 = (g0 - g_p) / _safe(-tau_p)
-    a = (s1 - s0) / _safe(dt - tau_p)
+    s0 = (g0 - g_p) / safe(-tau_p)
+    a = (s1 - s0) / safe(dt - tau_p)
     b = s1 - a * dt
     c = g0
     disc = ca.fmax(b * b - 4 * a * c, 0)
     q = -0.5 * (b + ca.if_else(b >= 0, 1, -1) * ca.sqrt(disc))
-    r1 = q / _safe(a)
-    r2 = c / _safe(q)
+    r1 = q / safe(a)
+    r2 = c / safe(q)
     in1 = ca.logic_and(r1 > 0, r1 <= dt)
     in2 = ca.logic_and(r2 > 0, r2 <= dt)
     tau_q = ca.if_else(in2, ca.if_else(in1, ca.fmin(r1, r2), r2), ca.if_else(in1, r1, tau_lin))
@@ -74,18 +77,6 @@ def switch_time_quadratic(tau_p, g_p, g0, g1, dt, have_prev):
     return tau, (w_p, w_0, w_1)
 
 
-def _select(cond, a, b):
-    """``if_else`` that folds a Python-constant condition away (branch-specialised steps)."""
-    if isinstance(cond, bool):
-        return a if cond else b
-    return ca.if_else(cond, a, b)
-
-
-def _check_cutoff(flow_cutoff: str) -> None:
-    if flow_cutoff not in ("eps", "zero"):
-        raise ValueError(f"flow_cutoff must be 'eps' or 'zero', got {flow_cutoff!r}")
-
-
 def mechanics_step(z, P, dt, p_c=0.0, mode=None):
     """Step 1: RK4 of the 8 mechanical states with the mode and v_o frozen.
 
@@ -93,10 +84,9 @@ def mechanics_step(z, P, dt, p_c=0.0, mode=None):
     specialises the step to the closed or open force law. Returns ``(x8_new, switched)``,
     ``switched`` true where the guard changed sign against the mode.
     """
-    n = G.N_STATE
-    x = z[:n]
-    v = x[8]
-    m = z[2 * n + 2] if mode is None else mode
+    x = z[Z["x"]]
+    v = x[Z["v_o"]]
+    m = z[Z["mode"]] if mode is None else mode
 
     def f(x8):
         xx = ca.vertcat(x8, v)
@@ -117,11 +107,9 @@ def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str = "eps"):
     ``switched`` may be symbolic or a Python bool (the branch-specialised step of the
     coupled engine, which skips the switch-time root on the ~99.5 % of steps without one).
     """
-    _check_cutoff(flow_cutoff)
-    n = G.N_STATE
-    x, xp = z[:n], z[n : 2 * n]
-    t, tprev, mode, have_prev = z[2 * n], z[2 * n + 1], z[2 * n + 2], z[2 * n + 3]
-    v = x[8]
+    x, xp = z[Z["x"]], z[Z["x_prev"]]
+    t, tprev, mode, have_prev = z[Z["t"]], z[Z["t_prev"]], z[Z["mode"]], z[Z["have_prev"]]
+    v = x[Z["v_o"]]
     if switched is False:
         x8_next, hstep, mode_next = x8_new, dt, mode
     else:
@@ -130,9 +118,9 @@ def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str = "eps"):
         g_p = G.guard(xp, P)
         tau, (w_p, w_0, w_1) = switch_time_quadratic(tprev - t, g_p, g_old, g_new, dt, have_prev)
         x8_sw = w_p * xp[:8] + w_0 * x[:8] + w_1 * x8_new
-        hstep = _select(switched, tau, dt)
-        x8_next = _select(switched, x8_sw, x8_new)
-        mode_next = _select(switched, 1 - mode, mode)
+        hstep = select(switched, tau, dt)
+        x8_next = select(switched, x8_sw, x8_new)
+        mode_next = select(switched, 1 - mode, mode)
 
     dW1_next = G.openings(x8_next, P)[0]
     v_semi = G.flow_semi_implicit(v, dW1_next, hstep, P)
@@ -144,9 +132,9 @@ def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str = "eps"):
 
     x_next = ca.vertcat(x8_next, v_next)
     t_next = t + hstep
-    z_next = ca.vertcat(x_next, x, t_next, t, mode_next, 1)
+    z_next = ca.vertcat(x_next, x, t_next, t, mode_next, 1)  # in the order of Z
     ddW1 = G.openings(x8_new, P)[0] - G.openings(x, P)[0]
-    y = ca.vertcat(t_next, x_next, mode_next, ddW1, _select(switched, t_next, -1))
+    y = ca.vertcat(t_next, x_next, mode_next, ddW1, select(switched, t_next, -1))  # order of Y
     return z_next, y
 
 
@@ -156,7 +144,6 @@ def build_step(P, dt, p_c=0.0, flow_cutoff: str = "eps"):
     ``P`` is the parameter namespace of :func:`casvoice.glottis.unpack`, ``dt`` the step (s),
     ``p_c`` the supraglottal pressure (Pa) held over the step.
     """
-    _check_cutoff(flow_cutoff)
     z = ca.SX.sym("z", NZ)
     x8_new, switched = mechanics_step(z, P, dt, p_c)
     z_next, y = finish_step(z, x8_new, switched, P, dt, flow_cutoff)
@@ -175,7 +162,7 @@ def branched_step(z, ps, P, dt, p_c=0.0, flow_cutoff: str = "eps", prefix: str =
     ``if_else`` would evaluate both sides; this is ~20 % faster than :func:`build_step`, with
     the same operations and results equal to rounding.
     """
-    zg = z[:NZ]
+    zg = z[:NZ]  # the glottis' carried state leads the coupled one
     rk = []
     for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
         x8, sw = mechanics_step(zg, P, dt, p_c, mode=mode)
@@ -190,7 +177,7 @@ def branched_step(z, ps, P, dt, p_c=0.0, flow_cutoff: str = "eps", prefix: str =
     fin_fn = ca.Function.if_else(f"{prefix}_finish", fin[0], fin[1])  # condition: switched
 
     def call(zm, pm):
-        x8, sw = rk_fn(zm[2 * G.N_STATE + 2] > 0.5, zm, pm)
+        x8, sw = rk_fn(zm[Z["mode"]] > 0.5, zm, pm)
         zg_n, y = fin_fn(sw, zm, pm, x8)
         return zg_n, y, sw
 
@@ -199,6 +186,53 @@ def branched_step(z, ps, P, dt, p_c=0.0, flow_cutoff: str = "eps", prefix: str =
 
 def initial_z(x0, t0: float, mode0: float):
     """Carried state at the start: no previous point yet."""
-    import numpy as np
+    return Z.pack(x=x0, x_prev=x0, t=t0, t_prev=t0, mode=mode0, have_prev=0.0)
 
-    return np.concatenate([x0, x0, [t0, t0, mode0, 0.0]])
+
+def check_step_condition(Yk: np.ndarray, params, dt: float) -> None:
+    """The thesis scheme's step condition (spec §4): ΔW1 must change by less than ε per step,
+    or a switch can be missed between two steps. Raises :class:`StepSizeError` with a step
+    that satisfies it for the fastest change seen."""
+    ddW1 = Yk[Y["ddW1"]]
+    if max(float(ddW1.max()), -float(ddW1.min())) < params.eps:
+        return
+    change = np.abs(ddW1)
+    k = int(np.argmax(change))
+    suggested = 0.5 * dt * params.eps / change[k]
+    raise StepSizeError(
+        f"step condition of the thesis scheme violated at t = {Yk[Y['t'], k]:.6g} s: the "
+        f"opening dW1 changed by {change[k]:.3g} m in one step of dt = {dt:g} s, more than the "
+        f"switching threshold eps = {params.eps:g} m. Use dt <= {suggested:.2g} s, or the "
+        "'accurate' scheme, which locates switches inside a step",
+        dt=dt,
+        suggested_dt=suggested,
+    )
+
+
+class ThesisScheme(Scheme):
+    """RK4 with the mode frozen over a step, quadratic switch interpolation, semi-implicit
+    Euler flow (spec §4). p_c is held over a coupled step, as the reference algorithm does."""
+
+    name = "thesis"
+    summary = "RK4, mode frozen per step, quadratic switch interpolation (spec §4)"
+    z = Z
+
+    def initial_z(self, x0, t0, mode0):
+        return initial_z(x0, t0, mode0)
+
+    def build_step(self, P, dt, p_c=0.0, flow_cutoff="eps"):
+        self.check_flow_cutoff(flow_cutoff)
+        return build_step(P, dt, p_c, flow_cutoff)
+
+    def branched_step(self, z, ps, P, dt, p_c=0.0, flow_cutoff="eps", prefix="glottis"):
+        self.check_flow_cutoff(flow_cutoff)
+        return branched_step(z, ps, P, dt, p_c, flow_cutoff, prefix)
+
+    def coupled_pc(self, gain, mu1, z, layout):
+        return gain * mu1
+
+    def check_outputs(self, Yk, params, dt):
+        check_step_condition(Yk, params, dt)
+
+
+THESIS = register(ThesisScheme())

@@ -18,10 +18,11 @@ import numpy as np
 
 from ..analysis.metrics import pulse_metrics
 from ..analysis.spectra import spectrum
-from ..coupled import CoupledModel, coupled_presets
+from ..coupled import CoupledModel
 from ..engines.coupled import simulate_coupled
 from ..errors import ParameterError
-from ..parameters import GlottisParameters, get_preset
+from ..parameters import GlottisParameters
+from ..presets import get_preset
 from ..sweeps import SweepResult, run_sweep
 from ..tract.geometry import expansion
 from ..tract.resonances import formants, resistive
@@ -40,7 +41,7 @@ class TubeSet:
 
 
 def _sets() -> dict[str, TubeSet]:
-    fb = coupled_presets()["feedback"].glottis  # b = 0.065 N s/m: the value with feedback (§8)
+    fb = get_preset("feedback").glottis  # b = 0.065 N s/m: the value with feedback (§8)
     damped = {k: fb.b11 for k in ("b11", "b12", "b21", "b22")}
     stiff = get_preset("glottis-stiff").parameters.with_(**damped)
     return {

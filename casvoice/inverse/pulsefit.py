@@ -134,7 +134,7 @@ class PulseFit:
 
 def fit_pulse(target, amplitude: float, duration: float, *,
               free: tuple[str, ...] = ("C_iner", "C_g", "C_VT"),
-              base: GlottisParameters | None = None, n: int = 2000,
+              params: GlottisParameters | None = None, n: int = 2000,
               c_vt_scale: float = 1.0, regularization: float = 1e-8,
               print_level: int = 0) -> PulseFit:
     """Fit the ``free`` flow constants so that the sine-driven pulse matches ``target``.
@@ -143,13 +143,13 @@ def fit_pulse(target, amplitude: float, duration: float, *,
         :class:`~casvoice.analysis.pulses.LFPulse`'s ``flow``), or an array at the
         :func:`sine_driven_pulse` sample times
     amplitude : peak opening A (m); duration : open time T (s)
-    free : any of ``C_iner``, ``C_g``, ``C_VT``, ``p_sub``; the rest stay at ``base``
+    free : any of ``C_iner``, ``C_g``, ``C_VT``, ``p_sub``; the rest stay at ``params``
     c_vt_scale : scale of C_VT (kg/(m² s)), which may be 0 and is fitted linearly, ≥ 0
     regularization : weight of Σ (log θ/θ_base)² added to the objective. Where the optimum
-        is a curve (see the module docstring), this picks its point nearest ``base`` instead
+        is a curve (see the module docstring), this picks its point nearest ``params`` instead
         of letting the solver drift along it; small enough not to move a unique optimum.
     """
-    base = (base or GlottisParameters()).validated()
+    base = (params or GlottisParameters()).validated()
     free = tuple(free)
     bad = [f for f in free if f not in FITTABLE]
     if bad or not free or len(set(free)) != len(free):

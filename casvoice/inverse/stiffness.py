@@ -23,11 +23,11 @@ from dataclasses import asdict, dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from .._generated import mechanics as _mech
 from .._generated import stiffness as _stiff
 from ..errors import CasvoiceError, NoRealSolutionError, ParameterError
+from ..glottis import fold_matrices, natural_frequencies  # noqa: F401  (re-exported)
 from ..parameters import GlottisParameters
 
 BRANCHES = ("thesis", "other")
@@ -55,29 +55,6 @@ def fold_stiffnesses(params: GlottisParameters, fold: int) -> tuple[float, float
     if fold == 2:
         return params.k21, params.k22
     raise ParameterError(f"fold = {fold!r} is not a fold index: use 1 (lower) or 2 (upper)")
-
-
-def fold_matrices(params: GlottisParameters, fold: int) -> tuple[np.ndarray, np.ndarray]:
-    """Mass (kg) and stiffness (N/m) matrices ``M_j``, ``K_j`` of (2.5) as 2×2 arrays."""
-    M = np.array(_mech.mass_matrix(*fold_masses(params, fold)), dtype=float)
-    K = np.array(_mech.stiffness_matrix(*fold_stiffnesses(params, fold), params.L, params.l),
-                 dtype=float)
-    return M, K
-
-
-def natural_frequencies(
-    params: GlottisParameters | None = None, fold: int = 1
-) -> tuple[float, float]:
-    """In-vacuo natural frequencies (Hz), ascending, of one fold: ``ω² ∈ eig(K_j, M_j)`` (2.5)."""
-    params = GlottisParameters() if params is None else params
-    M, K = fold_matrices(params, fold)
-    lam = scipy.linalg.eigh(K, M, eigvals_only=True)
-    if np.any(lam <= 0):
-        raise ParameterError(
-            f"fold {fold} stiffness matrix is not positive definite (eigenvalues {lam} 1/s²): "
-            "need k_j1, k_j2 > 0 and 0 < l < L/2"
-        )
-    return tuple(float(v) for v in np.sqrt(lam) / (2 * math.pi))
 
 
 # ---------------------------------------------------------------------------------------

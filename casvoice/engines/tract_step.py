@@ -1,0 +1,135 @@
+"""The Crank–Nicolson tract step (3.19) as the coupled engine compiles it.
+
+The tract's constant data (its matrices, the LDLᵀ factors of the full step, the block
+gains) enter the compiled step as one input vector ``q``, whose layout :func:`tract_layout`
+names; :func:`tract_inputs` packs it for a :class:`~casvoice.tract.fem.TractSystem` and Δt.
+:func:`tract_step` is the step on the carried pair (ξ, σ = μ + (2ρ/Δt) ξ), with the full step's
+blocked substitution (:func:`block_solve`).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .._generated import webster as W
+from ..layout import Layout
+from ..tract.fem import TractArrays, TractSystem, cn_matrices, cn_step, ldl_factor, tri_matvec
+
+# Block length of the full-step tridiagonal solve (see block_solve).
+SOLVE_BLOCK = 4
+
+
+def tract_layout(n_nodes: int) -> Layout:
+    """Layout of :func:`tract_inputs` for N+1 = ``n_nodes`` nodes."""
+    return Layout(("m2_diag", n_nodes), ("m2_off", n_nodes - 1), ("k_diag", n_nodes),
+                  ("k_off", n_nodes - 1), ("r_diag", n_nodes),
+                  ("scalars", ("a_inlet", "rho", "ds_last")), ("D_inv", n_nodes),
+                  ("l", n_nodes - 1), "c_sigma", ("g_fwd", n_nodes), ("g_bwd", n_nodes))
+
+
+def tract_inputs(system: TractSystem, dt: float) -> np.ndarray:
+    """The tract input vector of the compiled coupled step (layout: :func:`tract_layout`).
+
+    Holds 2M, K, R, the scalars (A(0), ρ, last element length), the LDLᵀ factors of the
+    full-step left-hand matrix of (3.19) with D inverted (a full step needs no division;
+    shortened steps refactorise inside the graph) and c = 2ρ/Δt of the carried variable
+    σ = μ + c ξ (see :mod:`casvoice.engines.coupled`).
+    """
+    a = system.arrays
+    lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
+    D, l = ldl_factor(lhs_d, lhs_o)
+    g_fwd, g_bwd = block_gains(l, SOLVE_BLOCK)
+    return tract_layout(len(a.m_diag)).pack(
+        m2_diag=2 * a.m_diag, m2_off=2 * a.m_off, k_diag=a.k_diag, k_off=a.k_off,
+        r_diag=a.r_diag, scalars=[a.a_inlet, a.rho, a.ds_last], D_inv=1.0 / D, l=l,
+        c_sigma=2 * a.rho / dt, g_fwd=g_fwd, g_bwd=g_bwd,
+    )
+
+
+def block_gains(l: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Products of −l over the blocks of the blocked LDLᵀ substitution (length n each).
+
+    Forward, node i in the block based at j = b⌊(i−1)/b⌋: g_fwd[i] = Π_{k=j}^{i−1} (−l_k), so
+    y_i = s_i + g_fwd[i] y_j with s the block's own sweep from zero. Backward, node i in the
+    block topped by T (T ≡ n−1 mod b, T > i): g_bwd[i] = Π_{k=i}^{T−1} (−l_k).
+    """
+    n = len(l) + 1
+    g_fwd, g_bwd = np.ones(n), np.ones(n)
+    g_fwd[1:] = _blocked_cumprod(-np.asarray(l, float), b)
+    g_bwd[:-1] = _blocked_cumprod(-np.asarray(l, float)[::-1], b)[::-1]
+    return g_fwd, g_bwd
+
+
+def _blocked_cumprod(a: np.ndarray, b: int) -> np.ndarray:
+    """Cumulative products of ``a`` restarted every ``b`` entries."""
+    m = len(a)
+    pad = np.ones(-(-m // b) * b)
+    pad[:m] = a
+    return np.cumprod(pad.reshape(-1, b), axis=1).reshape(-1)[:m]
+
+
+def _arrays(q, n: int) -> TractArrays:
+    L = tract_layout(n)
+    return TractArrays(q[L["m2_diag"]] / 2, q[L["m2_off"]] / 2, q[L["k_diag"]], q[L["k_off"]],
+                       q[L["r_diag"]], q[L["a_inlet"]], q[L["rho"]], q[L["ds_last"]])
+
+
+def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
+    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt; returns (ξ', σ', μ'_ends)
+    with μ'_ends = (μ'_1, μ'_{N+1}).
+
+    With A = h/2 K + cM + ρR, (3.19) becomes ξ' = −ξ + A⁻¹(2Mσ + 2ρRξ + h b̄),
+    μ' = c ξ' − σ, σ' = 2c ξ' − σ: one tridiagonal product instead of two, ~13 operations a
+    node. A full step uses the factors precomputed for Δt (no division); a shortened step
+    (h < Δt) goes back to μ and takes the general step of :func:`casvoice.tract.fem.cn_step`.
+    """
+    L = tract_layout(n)
+    c = q[L["c_sigma"]]
+    if not factored:
+        xi_n, mu_n = cn_step(xi, sigma - c * xi, v0, v1, h, _arrays(q, n))
+        return xi_n, mu_n + c * xi_n, ca.vertcat(mu_n[0], mu_n[n - 1])
+    a_inlet, rho = q[L["a_inlet"]], q[L["rho"]]
+    rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], sigma)
+    rhs0 = rhs[0] + h * W.inlet_load(a_inlet, (v0 + v1) / 2)
+    rhsN = rhs[n - 1] + 2 * rho * q[L["r_diag"]][n - 1] * xi[n - 1]
+    r = [rhs0] + [rhs[i] for i in range(1, n - 1)] + [rhsN]
+    x = block_solve(r, q[L["D_inv"]], q[L["l"]], q[L["g_fwd"]], q[L["g_bwd"]], SOLVE_BLOCK)
+    xi_n = ca.vertcat(*x) - xi
+    # σ' = 2c ξ' − σ for the state; μ' = c ξ' − σ only where it is an output (glottis, mouth).
+    sigma_n = (2 * c) * xi_n - sigma
+    mu_ends = c * ca.vertcat(xi_n[0], xi_n[n - 1]) - ca.vertcat(sigma[0], sigma[n - 1])
+    return xi_n, sigma_n, mu_ends
+
+
+def block_solve(r, Dinv, l, g_fwd, g_bwd, b: int):
+    """Solve (L D Lᵀ) x = r, blocked so that the serial dependency chain is n/b long, not n.
+
+    The substitutions y_i = r_i − l_{i−1} y_{i−1} and x_i = y_i/D_i − l_i x_{i+1} are latency
+    bound: each node waits for its neighbour. Each block of b nodes first sweeps from zero
+    (independent of the other blocks), then adds its base value times the precomputed
+    product of −l (:func:`block_gains`): one multiply-add a node more, a
+    chain b times shorter. Same result up to rounding: the CN matrix is diagonally dominant,
+    so |l| < 1 (≤ 0.88 for oe at Δt = 2e-5 s) and the products do not grow.
+    """
+    n = len(r)
+    y = [r[0]] + [None] * (n - 1)
+    for j in range(0, n - 1, b):
+        s = 0
+        for i in range(j + 1, min(j + b, n - 1) + 1):
+            s = r[i] if i == j + 1 else r[i] - l[i - 1] * s
+            y[i] = s  # local sweep; corrected below once y_j is known
+        for i in range(j + 1, min(j + b, n - 1) + 1):
+            y[i] = y[i] + g_fwd[i] * y[j]
+    u = [y[i] * Dinv[i] for i in range(n)]
+    x = [None] * (n - 1) + [u[n - 1]]
+    for top in range(n - 1, 0, -b):
+        t = 0
+        for i in range(top - 1, max(top - b, 0) - 1, -1):
+            t = u[i] if i == top - 1 else u[i] - l[i] * t
+            x[i] = t
+        for i in range(top - 1, max(top - b, 0) - 1, -1):
+            x[i] = x[i] + g_bwd[i] * x[top]
+    return x
+
+
