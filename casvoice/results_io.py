@@ -21,6 +21,8 @@ field              shape        meaning
                                 --show NAME``); for a coupled run the lumped flow constants
                                 taken from the tract geometry
 ``dt``             ()           time step (s)
+``every``          ()           the samples are every ``every``-th step (1: all of them);
+                                ``switch_times`` are complete either way
 ``scheme``         ()           engine: ``"thesis"`` or ``"accurate"`` (str)
 =================  ===========  ==========================================================
 
@@ -54,6 +56,7 @@ FIELDS = (
     "parameter_names",
     "parameters",
     "dt",
+    "every",
     "scheme",
 )
 #: The fields a coupled run adds.
@@ -76,6 +79,7 @@ def save_npz(sim, path) -> Path:
         "parameter_names": np.array(GlottisParameters.names()),
         "parameters": sim.params.vector(),
         "dt": sim.dt,
+        "every": getattr(sim, "every", 1),
         "scheme": sim.scheme,
     }
     if getattr(sim, "p_mouth", None) is not None:
@@ -101,6 +105,7 @@ def load_npz(path) -> dict:
         out = {k: f[k] for k in f.files}
     if "dt" in out:
         out["dt"] = float(out["dt"])
+    out["every"] = int(out["every"]) if "every" in out else 1  # archives before `every`
     if "scheme" in out:
         out["scheme"] = str(out["scheme"])
     for k in ("state_names", "parameter_names"):

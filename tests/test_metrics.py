@@ -9,6 +9,7 @@ import pytest
 
 import casvoice
 from casvoice.analysis.metrics import PulseMetrics, positive_time, pulse_metrics
+from casvoice.errors import ParameterError
 
 
 def reference_pulse_metrics(sim, skip=None) -> PulseMetrics:
@@ -158,3 +159,60 @@ def test_a_long_run():
     assert m.periods == n_per - 1 and m.f0_hz == pytest.approx(100.0)
     assert m.peak_flow_lps == pytest.approx(1e3)
     assert m.pulse_skew == pytest.approx(30e-4 / (60e-4 - 1e-6))
+
+
+# ---- decimated runs: the metrics come from every step all the same (issue 8 §5.6) ----------
+@pytest.mark.parametrize("model,scheme,skip", [("glottis", "thesis", None),
+                                               ("glottis-asym", "accurate", 0.13),
+                                               ("feedback", "thesis", None),
+                                               ("feedback", "accurate", 0.21)])
+def test_observed_metrics_equal_the_full_rate_ones(model, scheme, skip):
+    """PulseMetricsObserver, fed chunk by chunk, gives pulse_metrics of the same run kept in
+    full (rounding of running sums aside), and a decimated run (every = 7) gives the same."""
+    from casvoice.analysis.metrics import PulseMetricsObserver
+    from casvoice.engines import simulate
+    from casvoice.presets import get_preset
+
+    params = get_preset(model).parameters
+    full_obs = PulseMetricsObserver(params, 0.5, skip)
+    full = simulate(model, duration=0.5, scheme=scheme, observe=full_obs)
+    ref = pulse_metrics(full, skip=skip).to_dict()
+    dec_obs = PulseMetricsObserver(params, 0.5, skip)
+    dec = simulate(model, duration=0.5, scheme=scheme, every=7, observe=dec_obs)
+    for got in (full_obs.result().to_dict(), dec_obs.result().to_dict()):
+        assert got["periods"] == ref["periods"] > 10 and got["window_s"] == ref["window_s"]
+        for k, v in ref.items():
+            if isinstance(v, float):
+                assert got[k] == pytest.approx(v, rel=1e-12), k
+    # the decimated results are the full ones' every 7th sample; the switches are all there
+    np.testing.assert_array_equal(dec.t, full.t[::7])
+    np.testing.assert_array_equal(dec.x, full.x[::7])
+    np.testing.assert_array_equal(dec.switch_times, full.switch_times)
+    assert dec.steps == full.steps and dec.every == 7
+    if model == "feedback":
+        np.testing.assert_array_equal(dec.p_mouth, full.p_mouth[::7])
+        assert dec.end["work_supplied"] == pytest.approx(full.end["work_supplied"], rel=1e-12)
+    with pytest.raises(ParameterError, match="every 7th step"):
+        pulse_metrics(dec)
+
+
+def test_every_on_the_command_line(tmp_path, capsys):
+    import json
+
+    from casvoice.cli import main
+    from casvoice.results_io import load_npz
+
+    assert main(["simulate", "--duration", "0.3", "--json"]) == 0
+    full = json.loads(capsys.readouterr().out)
+    npz = tmp_path / "d.npz"
+    assert main(["simulate", "--duration", "0.3", "--every", "10", "--out", str(npz),
+                 "--json"]) == 0
+    dec = json.loads(capsys.readouterr().out)
+    for k in ("f0_hz", "open_quotient", "mean_flow_lps", "peak_flow_lps", "pulse_skew"):
+        assert dec[k] == pytest.approx(full[k], rel=1e-12)
+    assert dec["every"] == 10 and dec["steps"] == full["steps"]
+    d = load_npz(npz)
+    assert d["every"] == 10 and len(d["t"]) == full["steps"] // 10 + 1
+    assert main(["simulate", "--preset", "feedback", "--every", "5", "--wav",
+                 str(tmp_path / "v.wav")]) == 2
+    assert "anti-alias" in capsys.readouterr().err and not (tmp_path / "v.wav").exists()

@@ -11,6 +11,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
+from ..glottis import narrow_opening
+
 
 @dataclass(frozen=True)
 class PulseMetrics:
@@ -42,8 +45,9 @@ class PulseMetrics:
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
 
-def positive_time(t: np.ndarray, y: np.ndarray) -> float:
-    """Time during which the sampled signal y(t) > 0, with linear interpolation at crossings (s)."""
+def positive_intervals(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Per sample interval, the time during which y(t) > 0 (s), with linear interpolation at
+    crossings."""
     t, y = np.asarray(t), np.asarray(y)
     y0, y1, dt = y[:-1], y[1:], np.diff(t)
     both = (y0 > 0) & (y1 > 0)
@@ -53,7 +57,17 @@ def positive_time(t: np.ndarray, y: np.ndarray) -> float:
         f_cross = np.where(y0 > 0, y0 / (y0 - y1), y1 / (y1 - y0))
     frac[both] = 1.0
     frac[cross] = f_cross[cross]
-    return float(np.sum(frac * dt))
+    return frac * dt
+
+
+def positive_time(t: np.ndarray, y: np.ndarray) -> float:
+    """Time during which the sampled signal y(t) > 0, with linear interpolation at crossings (s)."""
+    return float(np.sum(positive_intervals(t, y)))
+
+
+def trapezoid_intervals(t: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Per sample interval, the trapezoid rule's share of ∫ f dt (as ``np.trapezoid``)."""
+    return np.diff(t) * (f[1:] + f[:-1]) / 2.0
 
 
 def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
@@ -63,6 +77,12 @@ def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
     length: the windows are index ranges of the (increasing) time grid found by bisection,
     and the per-period peaks one ``reduceat`` over them.
     """
+    if getattr(sim, "every", 1) > 1:
+        raise ParameterError(
+            f"this run kept every {sim.every}th step only, and pulse metrics need every step: "
+            "pass observe=PulseMetricsObserver(params, duration) to simulate and read its "
+            "result(), or simulate with every=1"
+        )
     t = sim.t
     start = t[0] + (0.5 * (t[-1] - t[0]) if skip is None else skip)
     late = sim.switch_times >= start
@@ -74,14 +94,19 @@ def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
     if len(opens) < 2:
         return PulseMetrics(nan, nan, nan, nan, nan, max_area, 0, (float(start), float(t[-1])))
     T0, T1 = opens[0], opens[-1]
-    periods = np.diff(opens)
     lo = int(np.searchsorted(t, T0, side="left"))  # t[lo:hi] is T0 <= t <= T1
     hi = int(np.searchsorted(t, T1, side="right"))
     flow = sim.flow
     ts = t[lo:hi]
     open_q = positive_time(ts, sim.dW1[lo:hi]) / (T1 - T0)
-    mean_flow = np.trapezoid(flow[lo:hi], ts) / (T1 - T0)
+    mean_flow = np.sum(trapezoid_intervals(ts, flow[lo:hi])) / (T1 - T0)
     skews, peaks = _opening_phases(t, flow, opens, closes)
+    return _metrics(opens, open_q, mean_flow, peaks, skews, max_area)
+
+
+def _metrics(opens, open_q, mean_flow, peaks, skews, max_area) -> PulseMetrics:
+    nan = math.nan
+    periods = np.diff(opens)
     return PulseMetrics(
         f0_hz=float(1.0 / np.mean(periods)),
         open_quotient=float(open_q),
@@ -90,7 +115,7 @@ def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
         pulse_skew=float(np.mean(skews)) if len(skews) else nan,
         max_area_mm2=max_area,
         periods=int(len(periods)),
-        window_s=(float(T0), float(T1)),
+        window_s=(float(opens[0]), float(opens[-1])),
     )
 
 
@@ -123,3 +148,134 @@ def _opening_phases(t, flow, opens, closes):
     first = np.minimum.reduceat(np.where(hit, idx, len(flow)), np.cumsum(n) - n)
     skews = (t[first] - a) / (c - a)
     return skews, flow[first]
+
+
+class PulseMetricsObserver:
+    """:func:`pulse_metrics` computed as the run goes, from every step: for decimated runs
+    (``simulate(..., every=K, observe=observer)``), whose results no longer hold every step.
+
+    Pass it as ``observe``; afterwards :meth:`result` gives the metrics that
+    :func:`pulse_metrics` gives for the same run kept in full, with the same definitions
+    (the same per-interval rules, :func:`positive_intervals` and :func:`trapezoid_intervals`)
+    and up to rounding: the window's integrals are differences of running sums, the peaks
+    the same first maxima. Memory: a few numbers per glottal period, and the steps near the
+    window's start (whose exact place is known only at the end).
+
+    params : the run's glottis parameters (g, A_o, h); duration : the run's duration (s);
+    skip : as in :func:`pulse_metrics` (default half the run)
+    """
+
+    def __init__(self, params, duration: float, skip: float | None = None):
+        from ..engines.scheme import STEP_OUTPUTS
+
+        self.rows = STEP_OUTPUTS
+        self.g, self.A_o, self.h = params.g, params.A_o, params.h
+        self.skip = skip
+        self.duration = float(duration)
+        self.t0 = None
+        self.last = None  # (t, dW1, flow) of the last sample seen
+        self.S = (0.0, 0.0)  # running ∫(ΔW1 > 0) dt and ∫ flow dt at the last sample
+        self.switches: list[tuple[float, bool]] = []
+        self.opens: list[float] = []
+        self.at_left: dict[int, tuple] = {}  # opening k → running sums at its first t ≥ T
+        self.at_right: dict[int, tuple] = {}  # … at its last t ≤ T
+        self.pending: list[int] = []
+        self.phase = None  # [a, c, peak, t_peak, count] of the opening phase under way
+        self.phases: list[list] = []
+        self.chunk_max: list[tuple] = []  # (t_first, t_last, max area) of every chunk
+        self.near_start: list[tuple] = []  # (t, area) of the chunks around the window start
+
+    def __call__(self, Yk) -> None:
+        R = self.rows
+        t = Yk[R["t"]]
+        if not len(t):
+            return
+        d = narrow_opening(Yk[R["w11"]], Yk[R["w21"]], self.g)
+        f = self.A_o * Yk[R["v_o"]]
+        # Running sums at every sample of the chunk; te starts with the last sample before it.
+        if self.last is None:
+            self.t0 = float(t[0])
+            te, de, fe, S0 = t, d, f, (0.0, 0.0)
+        else:
+            te, de, fe = (np.concatenate([[a], b]) for a, b in zip(self.last, (t, d, f)))
+            S0 = self.S
+        Sp = S0[0] + np.concatenate([[0.0], np.cumsum(positive_intervals(te, de))])
+        Sq = S0[1] + np.concatenate([[0.0], np.cumsum(trapezoid_intervals(te, fe))])
+        self.last = (float(t[-1]), float(d[-1]), float(f[-1]))
+        self.S = (float(Sp[-1]), float(Sq[-1]))
+        # the switches of this chunk, in time order
+        sw = Yk[R["t_switch"]] >= 0
+        touched = [self.phase] if self.phase is not None else []
+        for T, to_open in zip(Yk[R["t_switch"], sw].tolist(), (Yk[R["mode"], sw] > 0.5).tolist()):
+            self.switches.append((T, to_open))
+            if to_open:
+                self.pending.append(len(self.opens))
+                self.opens.append(T)
+                if self.phase is not None and self.phase[1] is None:  # no closing: dropped
+                    touched = [p for p in touched if p is not self.phase]
+                self.phase = [T, None, -math.inf, math.nan, 0]
+                touched.append(self.phase)
+            elif self.phase is not None and self.phase[1] is None:
+                self.phase[1] = T
+        # the running sums where each pending opening's window edges fall: its first sample
+        # with t ≥ T (as the start of a window) and its last with t ≤ T (as the end)
+        for k in list(self.pending):
+            T = self.opens[k]
+            if k not in self.at_left:
+                i = int(np.searchsorted(te, T, side="left"))
+                if i < len(te):
+                    self.at_left[k] = (Sp[i], Sq[i])
+            if k not in self.at_right and T <= te[-1]:
+                i = int(np.searchsorted(te, T, side="right")) - 1
+                self.at_right[k] = (Sp[i], Sq[i])
+            if k in self.at_left and k in self.at_right:
+                self.pending.remove(k)
+        # the opening phases: flow peak (first maximum) and sample count over a ≤ t ≤ c
+        for ph in touched:
+            a, c = ph[0], ph[1]
+            i0 = int(np.searchsorted(t, a, side="left"))
+            i1 = int(np.searchsorted(t, c, side="right")) if c is not None else len(t)
+            if i1 > i0:
+                j = i0 + int(np.argmax(f[i0:i1]))
+                if f[j] > ph[2]:
+                    ph[2], ph[3] = float(f[j]), float(t[j])
+                ph[4] += i1 - i0
+            if c is not None and t[-1] >= c:  # every sample up to the closing is in
+                self.phases.append(ph)
+                if ph is self.phase:
+                    self.phase = None
+        # the largest area: per chunk, and every sample near where the window may start
+        area = self.h * np.maximum(d, 0.0)
+        self.chunk_max.append((float(t[0]), float(t[-1]), float(np.max(area))))
+        centre = self.t0 + (0.5 * self.duration if self.skip is None else self.skip)
+        margin = 0.01 * self.duration
+        if t[-1] >= centre - margin and t[0] <= centre + margin:
+            self.near_start.append((t.copy(), area))
+
+    def result(self) -> PulseMetrics:
+        """The metrics of the run observed (call after it ends)."""
+        nan = math.nan
+        if self.last is None:
+            raise ValueError("PulseMetricsObserver saw no step: pass it to simulate(observe=)")
+        t_end = self.last[0]
+        start = self.t0 + (0.5 * (t_end - self.t0) if self.skip is None else self.skip)
+        cands = [m for t0, _, m in self.chunk_max if t0 >= start]
+        for t, area in self.near_start:
+            sel = area[t >= start]
+            if len(sel):
+                cands.append(float(np.max(sel)))
+        max_area = max(cands) * 1e6 if cands and start <= t_end else nan
+        ks = [k for k, T in enumerate(self.opens) if T >= start]
+        opens = np.array([self.opens[k] for k in ks])
+        if len(opens) < 2:
+            return PulseMetrics(nan, nan, nan, nan, nan, max_area, 0, (float(start), t_end))
+        T0, T1 = opens[0], opens[-1]
+        end = (self.S[0], self.S[1])
+        lo = self.at_left.get(ks[0], end)
+        hi = self.at_right.get(ks[-1], end)
+        open_q = (hi[0] - lo[0]) / (T1 - T0)
+        mean_flow = (hi[1] - lo[1]) / (T1 - T0)
+        done = [p for p in self.phases if T0 <= p[0] < T1 and p[4] >= 2]
+        peaks = np.array([p[2] for p in done])
+        skews = np.array([(p[3] - p[0]) / (p[1] - p[0]) for p in done])
+        return _metrics(opens, open_q, mean_flow, peaks, skews, max_area)

@@ -54,6 +54,14 @@ def register(sub) -> None:
     scheme.choices = LazyChoices(_schemes)
     p.add_argument("--dt", type=float, default=2e-5, help="time step (s) [2e-5]")
     p.add_argument(
+        "--every",
+        type=int,
+        default=1,
+        metavar="K",
+        help="keep every K-th step in --out/--plot/--wav (long runs: memory); the metrics are "
+        "computed on every step all the same [1]",
+    )
+    p.add_argument(
         "--skip",
         type=float,
         default=None,
@@ -107,6 +115,13 @@ def _simulate(args) -> int:
             f"({', '.join(n for n in PRESETS if is_coupled(n))}); {args.preset!r} is the "
             "glottis alone"
         )
+    if args.every < 1:
+        raise ParameterError(f"--every {args.every}: keep every K-th step with K >= 1")
+    if args.every > 1 and args.wav is not None:
+        raise ParameterError(
+            "--wav needs every step (--every 1): keeping every K-th step subsamples the "
+            "sound without an anti-alias filter"
+        )
     outputs = Outputs()
     outputs.add(args.out, "--out", (".npz",))
     outputs.add(args.wav, "--wav", (".wav",))
@@ -125,9 +140,15 @@ def _simulate(args) -> int:
         name = model.name
     from ..engines import simulate
 
+    observer = None
+    if args.every != 1:
+        from ..analysis.metrics import PulseMetricsObserver
+
+        observer = PulseMetricsObserver(model.parameters, args.duration, args.skip)
     sim = simulate(model, args.duration, args.dt, args.scheme, flow_cutoff=args.flow_cutoff,
-                   compile=False if args.no_compile else None)
-    m = pulse_metrics(sim, skip=args.skip)
+                   compile=False if args.no_compile else None, every=args.every,
+                   observe=observer)
+    m = pulse_metrics(sim, skip=args.skip) if observer is None else observer.result()
     result = {
         "preset": args.preset,
         "scheme": sim.scheme,
@@ -138,6 +159,7 @@ def _simulate(args) -> int:
         "wall_s": sim.wall_s,
         "compiled": sim.compiled,
         "switches": int(len(sim.switch_times)),
+        "every": sim.every,
     }
     if coupled:
         result.update(

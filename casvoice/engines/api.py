@@ -32,6 +32,8 @@ def simulate(
     compile: bool | None = None,
     strict: bool = True,
     progress: bool | None = None,
+    every: int = 1,
+    observe=None,
 ) -> Simulation | CoupledSimulation:
     """Simulate a model for ``duration`` seconds with steps of ``dt`` seconds.
 
@@ -40,13 +42,15 @@ def simulate(
     x0 : initial 9-state of the glottis (m, m/s); default the model's. For a coupled model,
         pass ``model.with_(initial_state=...)`` instead.
     initial_mode : ``"open"``, ``"closed"``, or None to take it from the state (ΔW1 > ε)
+    every : keep every ``every``-th step (long runs); ``observe``: full-rate analysis of
+        each chunk, e.g. :class:`casvoice.analysis.metrics.PulseMetricsObserver`
     flow_cutoff : ``"eps"`` or ``"zero"``; None: the model's (``"eps"`` but for a coupled model
         with the reference conventions)
 
     See :func:`~.run.simulate_glottis` for the other arguments.
     """
     kw = dict(initial_mode=initial_mode, flow_cutoff=flow_cutoff, compile=compile,
-              strict=strict, progress=progress)
+              strict=strict, progress=progress, every=every, observe=observe)
     if isinstance(model, str):
         from ..presets import get_preset
 

@@ -179,12 +179,16 @@ def simulate_coupled(
     compile: bool | None = None,
     strict: bool = True,
     progress: bool | None = None,
+    every: int = 1,
+    observe=None,
 ) -> CoupledSimulation:
     """Simulate glottis + tract from ``model.initial_state`` with the tract at rest.
 
     model : a :class:`~casvoice.coupled.CoupledModel` or the name of a coupled preset
     initial_mode : ``"open"``, ``"closed"``, or None to take it from the initial state
     flow_cutoff : None takes the model's (``"zero"`` with its reference conventions)
+    every, observe : decimated results and full-rate analysis, as in
+        :func:`~.run.simulate_glottis` (the rows of :data:`Y` start with the glottis')
     The other arguments are those of :func:`~.run.simulate_glottis`.
     """
     if isinstance(model, str):
@@ -201,7 +205,8 @@ def simulate_coupled(
     check_run_arguments(x0, dt, duration, sch, flow_cutoff)
     system = model.system()
     n = system.n_elements + 1
-    check_memory(int(duration / dt), Y.size, "simulate_coupled", dt, duration)
+    check_memory(int(duration / dt) // max(int(every), 1), Y.size, "simulate_coupled", dt,
+                 duration)
     if strict:
         sch.check_step_size(dt, params, tract_f1_hz=float(dirichlet(system, 1).frequencies_hz[0]))
     t0 = time.perf_counter()
@@ -212,12 +217,14 @@ def simulate_coupled(
     p = P_LAYOUT.pack(params=params.vector(), dt=dt, pc_gain=model.pc_gain())
     q = tract_inputs(system, dt)
     y0 = np.concatenate([initial_outputs(x0, mode0), [0.0, 0.0, 0.0]])  # tract at rest
-    Y_all, n_keep, z_end, (Z,) = run_chunks(
-        F, z, [p, q], y0, duration, dt, params, sch, strict, progress, label="coupled"
+    work = _TractWork(system)
+    Y_all, n_keep, z_end, (Z,), dec = run_chunks(
+        F, z, [p, q], y0, duration, dt, params, sch, strict, progress, label="coupled",
+        every=every, observe=observe, observe_all=work,
     )
     ZL = state_layout(sch, n)
     c_sigma = 2 * params.rho / dt
-    supplied, dissipated = _tract_work(Y_all, system)
+    supplied, dissipated = work.supplied, work.dissipated
     Yr = Y_all[:, : n_keep + 1]
     return simulation_from(
         Yr,
@@ -228,6 +235,8 @@ def simulate_coupled(
         compiled,
         flow_cutoff,
         cls=CoupledSimulation,
+        decimated=dec,
+        every=every,
         p_c=Yr[Y["p_c"]],
         p_mouth=Yr[Y["p_mouth"]],
         v_mouth=Yr[Y["v_mouth"]],
@@ -253,14 +262,23 @@ def _snapshots(Z, ZL: Layout, c: float, duration: float) -> dict:
     return {"t": t[keep], "xi": xi, "mu": Z[ZL["sigma"], keep].T - c * xi}
 
 
-def _tract_work(Yr, system: TractSystem):
-    """Acoustic work (J) over all steps of ``Yr`` (initial point first), from the outputs
+class _TractWork:
+    """Acoustic work (J) over every computed step, summed chunk by chunk from the outputs
     alone (see fem.step_work): supplied 2h μ̄_1 b̄_1 at the glottis end, dissipated
-    2h μ̄ᵀ R μ̄ at the mouth."""
-    h = np.diff(Yr[Y["t"]])
-    v, m1, mN = Yr[Y["v_o"]], Yr[Y["p_c"]], Yr[Y["p_mouth"]]
-    vbar = (v[1:] + v[:-1]) / 2
-    supplied = np.sum(h * (m1[1:] + m1[:-1]) * W.inlet_load(system.arrays.a_inlet, vbar))
-    r = system.arrays.r_diag[-1]
-    dissipated = np.sum(h * (r / 2) * (mN[1:] + mN[:-1]) ** 2)
-    return float(supplied), float(dissipated)
+    2h μ̄ᵀ R μ̄ at the mouth. Each chunk is joined to the last step of the one before."""
+
+    def __init__(self, system: TractSystem):
+        self.a_inlet, self.r = system.arrays.a_inlet, system.arrays.r_diag[-1]
+        self.supplied = self.dissipated = 0.0
+        self.last = None
+
+    def __call__(self, Yk):
+        rows = Yk[[Y["t"], Y["v_o"], Y["p_c"], Y["p_mouth"]]]
+        if self.last is not None:
+            rows = np.concatenate([self.last, rows], axis=1)
+        self.last = rows[:, -1:].copy()
+        t, v, m1, mN = rows
+        h = np.diff(t)
+        vbar = (v[1:] + v[:-1]) / 2
+        self.supplied += float(np.sum(h * (m1[1:] + m1[:-1]) * W.inlet_load(self.a_inlet, vbar)))
+        self.dissipated += float(np.sum(h * (self.r / 2) * (mN[1:] + mN[:-1]) ** 2))

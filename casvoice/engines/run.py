@@ -50,7 +50,8 @@ class Simulation:
 
     ``t`` (s) has the initial time first; ``x`` (m, m/s) the states in
     :data:`casvoice.parameters.STATE_NAMES` order; ``mode`` 1 open / 0 closed;
-    ``switch_times`` (s) and ``switch_to_open`` (bool) the located mode switches.
+    ``switch_times`` (s) and ``switch_to_open`` (bool) the located mode switches (all of
+    them, also in a decimated run); ``every``: the results hold every ``every``-th step.
     """
 
     t: np.ndarray
@@ -64,10 +65,12 @@ class Simulation:
     wall_s: float
     compiled: bool
     flow_cutoff: str = "eps"
+    every: int = 1
+    steps: int = -1  # steps taken up to the duration (set by the engines)
 
-    @property
-    def steps(self) -> int:
-        return len(self.t) - 1
+    def __post_init__(self):
+        if self.steps < 0:
+            self.steps = len(self.t) - 1
 
     @property
     def duration(self) -> float:
@@ -165,40 +168,62 @@ class ChunkRunner:
     are views, not copies.
     """
 
-    def __init__(self, F: ca.Function, z0, inputs, n_chunks: int, head=()):
+    def __init__(self, F: ca.Function, z0, inputs, n_chunks: int, head=(), every: int = 1):
         self.z = np.array(z0, dtype=float)
         self.inputs = [np.array(a, dtype=float) for a in inputs]
         self.z_out = np.zeros(F.size1_out(0))
         self.rows, self.cols = F.size_out(1)
         self.block_size = self.rows * self.cols
-        self.head = len(head)
-        self.flat = np.empty(self.head + self.block_size * max(n_chunks, 1))
+        self.head = len(head)  # the initial point: one column of outputs
+        self.every = int(every)
+        self.steps_done = 0
+        kept = self.block_size if self.every == 1 else -(-self.block_size // self.every) + self.head
+        self.flat = np.empty(self.head + kept * max(n_chunks, 1))
         self.flat[: self.head] = head
         self.used = self.head
+        # Decimated runs: the chunk goes to a scratch block, every K-th step on to the result.
+        self.scratch = np.empty(self.block_size) if self.every > 1 else None
         self._buf, self._eval = F.buffer()
         self._buf.set_arg(0, memoryview(self.z))
         for i, a in enumerate(self.inputs):
             self._buf.set_arg(i + 1, memoryview(a))
         self._buf.set_res(0, memoryview(self.z_out))
+        if self.scratch is not None:
+            self._buf.set_res(1, memoryview(self.scratch))
         # Further outputs (e.g. decimated state snapshots) are kept, one array per chunk.
         self.extra = [np.zeros(F.size_out(k), order="F") for k in range(2, F.n_out())]
         for k, a in enumerate(self.extra):
             self._buf.set_res(k + 2, memoryview(a.reshape(-1, order="F")))
         self.extra_chunks: list[list[np.ndarray]] = [[] for _ in self.extra]
 
-    def run(self) -> np.ndarray:
-        """Advance one chunk; returns a view of its (stacked) outputs, ``(rows, cols)``."""
-        if self.used + self.block_size > self.flat.shape[0]:
+    def _room(self, size: int) -> None:
+        if self.used + size > self.flat.shape[0]:
             # a quarter more: the estimate is off by a chunk or two at most (rounding of t)
-            grown = np.empty(self.flat.shape[0] + max(self.block_size,
-                                                      (self.flat.shape[0] - self.head) // 4))
+            grown = np.empty(self.flat.shape[0] + max(size, (self.flat.shape[0] - self.head) // 4))
             grown[: self.used] = self.flat[: self.used]
             self.flat = grown
-        block = self.flat[self.used : self.used + self.block_size]
-        self._buf.set_res(1, memoryview(block))
+
+    def run(self) -> np.ndarray:
+        """Advance one chunk; returns a view of its full-rate (stacked) outputs, ``(rows,
+        cols)``."""
+        if self.scratch is None:
+            self._room(self.block_size)
+            block = self.flat[self.used : self.used + self.block_size]
+            self._buf.set_res(1, memoryview(block))
+        else:
+            block = self.scratch
         self._eval()
         self.z[:] = self.z_out
-        self.used += self.block_size
+        if self.scratch is None:
+            self.used += self.block_size
+        else:
+            steps = block.reshape(-1, self.head)  # one row per step (ny outputs, as the head)
+            first = (-(self.steps_done + 1)) % self.every  # the next step index ≡ 0 mod K
+            kept = steps[first :: self.every].ravel()
+            self._room(kept.shape[0])
+            self.flat[self.used : self.used + kept.shape[0]] = kept
+            self.used += kept.shape[0]
+            self.steps_done += steps.shape[0]
         for k, a in enumerate(self.extra):
             self.extra_chunks[k].append(a.copy(order="F"))
         return block.reshape(self.rows, self.cols, order="F")
@@ -304,6 +329,8 @@ def simulate_glottis(
     compile: bool | None = None,
     strict: bool = True,
     progress: bool | None = None,
+    every: int = 1,
+    observe=None,
 ) -> Simulation:
     """Simulate the glottis alone (lumped flow constants) from ``x0``.
 
@@ -322,6 +349,11 @@ def simulate_glottis(
         thesis scheme's condition on ΔW1 (checked as the run goes), the accurate scheme's
         resolution of the fastest linear oscillation (checked before it starts)
     progress : show a progress bar (default: on a terminal, for runs longer than 2 s)
+    every : keep every ``every``-th step in the results (long runs: memory); the switch
+        times are kept in full. Analysis of every step goes through ``observe``.
+    observe : called with the full-rate outputs (rows :data:`~.scheme.STEP_OUTPUTS`) of the
+        initial point and of each chunk, e.g.
+        :class:`casvoice.analysis.metrics.PulseMetricsObserver`
     """
     from ..presets import get_preset
 
@@ -336,7 +368,7 @@ def simulate_glottis(
     sch = get_scheme(scheme)
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
     check_run_arguments(x0, dt, duration, sch, flow_cutoff)
-    check_memory(int(duration / dt), Y.size, "simulate", dt, duration)
+    check_memory(int(duration / dt) // every, Y.size, "simulate", dt, duration)
     if strict:
         sch.check_step_size(dt, params)
 
@@ -345,10 +377,10 @@ def simulate_glottis(
     mode0 = resolve_initial_mode(x0, params, initial_mode)
     z = sch.initial_z(x0, 0.0, mode0)
     p = STEP_INPUTS.pack(params=params.vector(), dt=dt)
-    Yall, n, _, _ = run_chunks(F, z, [p], initial_outputs(x0, mode0), duration, dt, params, sch,
-                               strict, progress)
+    Yall, n, _, _, dec = run_chunks(F, z, [p], initial_outputs(x0, mode0), duration, dt,
+                                    params, sch, strict, progress, every=every, observe=observe)
     return simulation_from(Yall[:, : n + 1], params, dt, sch, time.perf_counter() - t_start,
-                           compiled, flow_cutoff)
+                           compiled, flow_cutoff, decimated=dec, every=every)
 
 
 def initial_outputs(x0, mode0: float, t0: float = 0.0) -> np.ndarray:
@@ -381,16 +413,24 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
 
 
 def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, progress,
-               label="simulate"):
+               label="simulate", every: int = 1, observe=None, observe_all=None):
     """Call the chunk function until ``duration``, checking every chunk.
 
     ``y0`` are the outputs of the initial point (one per output row). Returns
-    ``(Y, n_kept, z_final, extras)``: ``Y`` (ny, 1 + steps) has ``y0`` first and every
-    computed step, including the last chunk's overshoot past ``duration`` (so that
-    ``z_final``, the carried state after the last chunk, matches its last column);
-    ``n_kept`` counts the steps up to ``duration``; ``extras`` are the chunk function's
-    further outputs, concatenated.
+    ``(Y, n_kept, z_final, extras, switches)``: ``Y`` (ny, 1 + steps) has ``y0`` first and
+    every computed step (every ``every``-th with decimation), including the last chunk's
+    overshoot past ``duration`` (so that ``z_final``, the carried state after the last chunk,
+    matches the last step); ``n_kept`` counts the columns up to ``duration``; ``extras`` are
+    the chunk function's further outputs, concatenated; ``decimated`` None, or with
+    ``every > 1`` a dict of the located switches ``(times, to_open)`` up to ``duration`` at full
+    rate and the number of ``steps`` taken up to then.
+    ``observe(Yk)`` is called with ``y0`` (one column) and then with each chunk's full-rate
+    outputs up to ``duration``: analysis that must see every step (pulse metrics of a
+    decimated run); ``observe_all(Yk)`` likewise but with every computed step, the last
+    chunk's overshoot included (sums that must end where the carried state ends).
     """
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise ParameterError(f"every = {every!r} must be a positive whole number of steps")
     ny = len(y0)
     t_now = 0.0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
@@ -398,36 +438,64 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     # (two a glottal period) and the rounding of the summed step times make a run take a
     # little more than duration/dt steps, and a run that outgrows its buffer copies it.
     chunks = math.ceil(1.01 * duration / dt / steps_per_chunk) + 2
-    chunk = ChunkRunner(F, z, inputs, chunks, head=y0)
+    chunk = ChunkRunner(F, z, inputs, chunks, head=y0, every=every)
+    t_end = duration * (1 + 1e-12)
+    sw_t, sw_open, steps = [], [], 0
+    for fn in (observe, observe_all):
+        if fn is not None:
+            fn(np.asarray(y0, float).reshape(ny, 1))
     with Progress(duration, f"{label}[{scheme.name}]", enabled=progress) as bar:
         while t_now < duration - 1e-12 * duration:
             Yk = unstack(chunk.run(), ny)
             _check_chunk(Yk, params, dt, scheme, strict, duration)
             t_now = float(Yk[Y["t"], -1])
+            if observe_all is not None:
+                observe_all(Yk)
+            if every > 1 or observe is not None:
+                inside = Yk[:, : int(np.searchsorted(Yk[Y["t"]], t_end, side="right"))]
+                if observe is not None and inside.shape[1]:
+                    observe(inside)
+                if every > 1:
+                    steps += inside.shape[1]
+                    sw = inside[Y["t_switch"]] >= 0
+                    sw_t.append(inside[Y["t_switch"], sw])
+                    sw_open.append(inside[Y["mode"], sw] > 0.5)
             bar.update(t_now, f"t = {t_now:.3f} s")
     Yall = unstack(chunk.result(), ny)
-    n = int(np.searchsorted(Yall[Y["t"], 1:], duration * (1 + 1e-12), side="right"))
+    n = int(np.searchsorted(Yall[Y["t"], 1:], t_end, side="right"))
     extras = [np.concatenate(c, axis=1) for c in chunk.extra_chunks]
-    return Yall, n, chunk.z, extras
+    decimated = None
+    if every > 1:
+        decimated = dict(switches=(np.concatenate(sw_t) if sw_t else np.empty(0),
+                                   np.concatenate(sw_open) if sw_open else np.empty(0, bool)),
+                         steps=steps)
+    return Yall, n, chunk.z, extras, decimated
 
 
 def simulation_from(Yr, params, dt, scheme: Scheme, wall, compiled, flow_cutoff, cls=None,
-                    **extra):
+                    decimated=None, every: int = 1, **extra):
     """Assemble a :class:`Simulation` (or ``cls``) from the outputs ``Yr`` (ny, 1 + steps;
-    :data:`~.scheme.STEP_OUTPUTS` rows first), initial point first; the arrays are views."""
+    :data:`~.scheme.STEP_OUTPUTS` rows first), initial point first; the arrays are views.
+    ``decimated`` (of :func:`run_chunks`) gives the full-rate switches and step count."""
     t_switch, mode = Yr[Y["t_switch"], 1:], Yr[Y["mode"]]
-    sw = t_switch >= 0
+    if decimated is None:
+        sw = t_switch >= 0
+        switches, steps = (t_switch[sw], mode[1:][sw] > 0.5), Yr.shape[1] - 1
+    else:
+        switches, steps = decimated["switches"], decimated["steps"]
     return (cls or Simulation)(
         t=Yr[Y["t"]],
         x=Yr[Y["x"]].T,
         mode=mode,
-        switch_times=t_switch[sw],
-        switch_to_open=mode[1:][sw] > 0.5,
+        switch_times=switches[0],
+        switch_to_open=switches[1],
         params=params,
         dt=dt,
         scheme=scheme.name,
         wall_s=wall,
         compiled=compiled,
         flow_cutoff=flow_cutoff,
+        every=every,
+        steps=steps,
         **extra,
     )

@@ -1,0 +1,317 @@
+"""F0 and the oscillation regime of a simulated glottis from ΔW1 itself (issue 9 §2).
+
+:func:`casvoice.analysis.metrics.pulse_metrics` delimits periods by the *opening* events
+(mode switches closed → open). With a narrow vocal tract the folds can oscillate without
+the glottis ever closing (ΔW1 stays above ε), so there are no openings, F0 is NaN and a
+sweep loses the point. :func:`analyse_oscillation` takes the periods from the signal ΔW1
+instead, valid whether or not the glottis closes, and says which regime the oscillation is
+in: periodic (with or without closure), period-k, quasi-periodic, irregular or steady.
+
+Method (all over the analysis window t ≥ start, start half the run by default as in
+``pulse_metrics``):
+
+* Cycles are delimited by the upward crossings of the window mean of ΔW1, the crossing
+  times linearly interpolated between samples. The vocal tract adds ripple (its formants)
+  to ΔW1, which would cross the mean several times per cycle; a Schmitt trigger rejects it:
+  a crossing counts only when ΔW1 goes from below mean − h to above mean + h, with
+  h = :data:`HYSTERESIS` × the half range of ΔW1, and the crossing taken is the last one of
+  the mean in that rise. Hysteresis rather than a low-pass filter: a filter would delay and
+  deform the signal and make the crossing times depend on its cut-off, while hysteresis
+  only decides which crossings count and leaves their times those of ΔW1 itself. In a
+  periodic orbit every cycle has the same crossing, so the periods are exact, and when the
+  glottis closes every cycle they agree with the periods between openings.
+* The autocorrelation of ΔW1 validates the crossing period: it must have a maximum of at
+  least :data:`ACF_CONFIRM` within ±:data:`ACF_TOLERANCE` of the mean crossing period (a
+  crossing count inflated by ripple gives a period at which the autocorrelation is low).
+  Confirmed, F0 is 1/(mean crossing period), exact to the interpolation error; otherwise
+  (ripple beyond the hysteresis) F0 is 1/(lag of the first autocorrelation maximum within
+  0.9 of the highest, if that is ≥ :data:`ACF_CONFIRM`; parabolically refined, good to a
+  fraction of a sample), or NaN if there is none (noise).
+* In a period-k orbit F0 is the frequency of the *basic cycle* (one crossing, i.e. one
+  pulse, per cycle; what ``pulse_metrics`` counts), taken over a whole number of repeats
+  so that the short and long cycles balance; the whole pattern repeats at F0/k.
+
+Linear in the run length (vectorised NumPy: one pass for the crossings, ``reduceat`` for
+the per-cycle extrema), apart from the two FFTs (autocorrelation, spectrum), n log n.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: The regimes :func:`analyse_oscillation` reports.
+REGIMES = (
+    "periodic",
+    "periodic-no-closure",
+    "period-k",
+    "quasi-periodic",
+    "irregular",
+    "steady",
+)
+
+#: Half width of the Schmitt trigger around the window mean, as a fraction of the half
+#: range (max − min)/2 of ΔW1: ripple smaller than this cannot make a spurious cycle.
+HYSTERESIS = 0.25
+#: Below this half range (m) ΔW1 counts as constant (no oscillation).
+MIN_AMPLITUDE = 1e-9
+#: Periods are "the same" (periodic, period-k) to this, relative to their mean.
+REPEAT_RTOL = 1e-4
+#: Per-cycle extrema of ΔW1 are "the same" to this, relative to its peak-to-peak range. Looser
+#: than REPEAT_RTOL: in the periodic "feedback" preset (thesis scheme, 0.5 s) they jitter
+#: by 1.0e-4 of the range from cycle to cycle while the periods do by 3.7e-5.
+EXTREMA_RTOL = 1e-3
+#: Longest repeat looked for (period-k, k = 2 … MAX_K).
+MAX_K = 8
+#: Largest denominator q of a rational multiple p/q of F0 (quasi-periodicity test).
+MAX_Q = 8
+#: The autocorrelation must reach this (of its value at lag 0) to confirm a period ...
+ACF_CONFIRM = 0.5
+#: ... within this relative distance of the mean crossing period.
+ACF_TOLERANCE = 0.15
+#: A spectral peak is "strong" above this fraction of the highest peak (amplitude).
+STRONG_PEAK = 0.1
+#: The spectrum is a line spectrum (needed for quasi-periodic) when the main lobes of its
+#: LINE_PEAKS highest peaks hold at least LINE_POWER of the power.
+LINE_PEAKS, LINE_POWER = 32, 0.9
+
+
+@dataclass(frozen=True)
+class Oscillation:
+    """F0 and regime of the oscillation of ΔW1 in the analysis window (issue 9 §2).
+
+    f0_hz: fundamental frequency, 1/(mean period of the basic cycle) (Hz); NaN if steady or
+        not confirmed by the autocorrelation (see the module docstring)
+    regime: one of :data:`REGIMES`
+    k: cycles after which the pattern repeats: 1 periodic, 2 … 8 period-k, 0 otherwise
+    closes: ΔW1 ≤ ε (params.eps, the flow cut-off) in every whole cycle of the window
+    min_dW1: smallest ΔW1 in the window (m)
+    amplitude_m: half range (max − min)/2 of ΔW1 in the window (m)
+    periods: the cycle lengths between successive upward crossings (s)
+    spread: relative spread of the periods, std/mean (1; NaN with fewer than two)
+    window_s: (start, end) of the analysed span (s)
+    """
+
+    f0_hz: float
+    regime: str
+    k: int
+    closes: bool
+    min_dW1: float
+    amplitude_m: float
+    periods: tuple
+    spread: float
+    window_s: tuple
+
+    @property
+    def no_oscillation(self) -> bool:
+        """ΔW1 is (nearly) constant in the window: regime "steady"."""
+        return self.regime == "steady"
+
+    def to_dict(self) -> dict:
+        """All fields as JSON values (lists for the tuples, None for NaN)."""
+        d = asdict(self)
+        d["periods"] = [float(p) for p in self.periods]
+        d["window_s"] = [float(v) for v in self.window_s]
+        d["no_oscillation"] = self.no_oscillation
+        # JSON has no NaN: report missing values as None.
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+
+
+def analyse_oscillation(sim, skip: float | None = None) -> Oscillation:
+    """F0 and regime of ``sim`` (a :class:`casvoice.engines.Simulation`, or anything with
+    ``t`` (s), ``dW1`` (m) and ``params.eps`` (m)) after ``skip`` seconds (default half the
+    run, as :func:`~casvoice.analysis.metrics.pulse_metrics`). See the module docstring for
+    the method."""
+    t = np.asarray(sim.t, dtype=float)
+    start = t[0] + (0.5 * (t[-1] - t[0]) if skip is None else skip)
+    i0 = int(np.searchsorted(t, start, side="left"))  # t[i0:] is t >= start
+    t, y = t[i0:], np.asarray(sim.dW1, dtype=float)[i0:]
+    window = (float(start), float(t[-1]) if len(t) else float(start))
+    nan = math.nan
+    if len(t) < 3:
+        return Oscillation(nan, "steady", 0, False, nan, nan, (), nan, window)
+    eps = float(sim.params.eps)
+    lo, hi = float(np.min(y)), float(np.max(y))
+    amp = 0.5 * (hi - lo)
+    steady = Oscillation(nan, "steady", 0, bool(lo <= eps), lo, amp, (), nan, window)
+    if not amp >= MIN_AMPLITUDE:  # also NaN
+        return steady
+    yc = y - np.mean(y)
+    k_up, times = _crossings(t, yc, HYSTERESIS * amp)
+    if len(times) < 3:
+        return steady
+    periods = np.diff(times)
+    spread = float(np.std(periods) / np.mean(periods))
+    # Per whole cycle (samples after one crossing up to the next): its extrema and whether
+    # it reaches ε.
+    starts = k_up + 1
+    cmax = _segment_extremum(y, starts, np.maximum)
+    cmin = _segment_extremum(y, starts, np.minimum)
+    closes = bool(np.all(cmin <= eps))
+    k = _repeat(periods, cmax, cmin, 2.0 * amp)
+    if k:
+        m = (len(periods) // k) * k  # a whole number of repeats: short and long cycles balance
+        T_c = (times[m] - times[0]) / m
+    else:
+        T_c = float(np.mean(periods))
+    acf = _autocorrelation(yc)
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    f0 = _confirmed_f0(acf, T_c / dt, dt)
+    if k == 1:
+        regime = "periodic" if closes else "periodic-no-closure"
+    elif k:
+        regime = "period-k"
+    elif _quasi_periodic(yc, dt, f0):
+        regime = "quasi-periodic"
+    else:
+        regime = "irregular"
+    return Oscillation(
+        f0_hz=float(f0),
+        regime=regime,
+        k=int(k),
+        closes=closes,
+        min_dW1=lo,
+        amplitude_m=amp,
+        periods=tuple(float(p) for p in periods),
+        spread=spread,
+        window_s=window,
+    )
+
+
+def _crossings(t, y, h):
+    """Upward crossings of 0 by ``y`` that rise from below −h to above h (Schmitt trigger).
+
+    Returns the sample indices k (y[k] ≤ 0 < y[k + 1]) and the interpolated times (s).
+    """
+    state = np.where(y > h, 1, np.where(y < -h, -1, 0))
+    nz = np.flatnonzero(state)
+    s = state[nz]
+    # first sample above +h after a sample below −h: a rise through the band
+    rise = nz[1:][(s[1:] == 1) & (s[:-1] == -1)]
+    up = np.flatnonzero((y[:-1] <= 0) & (y[1:] > 0))
+    # the last crossing of 0 before the rise ends (there is one: y goes from < −h to > h)
+    k = up[np.searchsorted(up, rise, side="left") - 1]
+    y0, y1 = y[k], y[k + 1]
+    return k, t[k] + (t[k + 1] - t[k]) * (-y0 / (y1 - y0))
+
+
+def _segment_extremum(y, starts, ufunc):
+    """The extremum (``np.maximum`` or ``np.minimum``) of y over each [starts[i],
+    starts[i + 1]), refined by the parabola through the extreme sample and its neighbours
+    (so that it does not jitter with the sampling phase)."""
+    n = np.diff(starts)
+    ext = ufunc.reduceat(y[: starts[-1]], starts[:-1])  # the last segment ends at starts[-1]
+    # first index of the extremum in each segment
+    idx = np.arange(starts[0], starts[-1])
+    hit = y[idx] == np.repeat(ext, n)
+    first = np.minimum.reduceat(np.where(hit, idx, len(y)), starts[:-1] - starts[0])
+    j = np.clip(first, 1, len(y) - 2)
+    a, b, c = y[j - 1], y[j], y[j + 1]
+    curv = a - 2.0 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = b - (c - a) ** 2 / (8.0 * curv)
+    # only a true interior extremum is refined (curvature of the right sign)
+    ok = (first == j) & ((curv < 0) if ufunc is np.maximum else (curv > 0))
+    return np.where(ok, vertex, ext)
+
+
+def _repeat(periods, cmax, cmin, p2p) -> int:
+    """The smallest k ≤ MAX_K such that, in every residue class of the cycles modulo k, the
+    periods are constant to REPEAT_RTOL of their mean and the per-cycle extrema to
+    EXTREMA_RTOL of the peak-to-peak range, seen over at least two repeats; 0 if none."""
+    T = np.mean(periods)
+    for k in range(1, MAX_K + 1):
+        if len(periods) < 2 * k:
+            break
+        if all(
+            np.ptp(periods[r::k]) <= REPEAT_RTOL * T
+            and np.ptp(cmax[r::k]) <= EXTREMA_RTOL * p2p
+            and np.ptp(cmin[r::k]) <= EXTREMA_RTOL * p2p
+            for r in range(k)
+        ):
+            return k
+    return 0
+
+
+def _autocorrelation(y):
+    """Normalised autocorrelation of y (mean removed) at lags 0 … n − 1 (samples), each lag
+    averaged over its own overlap (unbiased), so periodic peaks do not shrink with the lag."""
+    n = len(y)
+    size = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(y, size)
+    r = np.fft.irfft(f * np.conj(f), size)[:n]
+    r = r / (n - np.arange(n))
+    return r / r[0]
+
+
+def _confirmed_f0(acf, lag, dt) -> float:
+    """1/T from the crossing period ``lag`` (samples) if the autocorrelation confirms it,
+    else from the first autocorrelation peak ≥ 0.9 × the highest (if that is ≥ ACF_CONFIRM),
+    else NaN (Hz)."""
+    # interior local maxima, up to half the window (longer lags average too few samples)
+    half = len(acf) // 2
+    r = acf[:half]
+    peaks = np.flatnonzero((r[1:-1] > r[:-2]) & (r[1:-1] >= r[2:])) + 1
+    peaks = peaks[r[peaks] >= ACF_CONFIRM]
+    if len(peaks) == 0:
+        return math.nan
+    if np.any(np.abs(peaks - lag) <= ACF_TOLERANCE * lag):
+        return 1.0 / (lag * dt)
+    # the first nearly-highest peak: the period, not a ripple (lower) or a multiple of it
+    j = peaks[r[peaks] >= 0.9 * r[peaks].max()][0]
+    a, b, c = r[j - 1], r[j], r[j + 1]
+    curv = a - 2.0 * b + c
+    shift = 0.5 * (a - c) / curv if curv < 0 else 0.0
+    return 1.0 / ((j + shift) * dt)
+
+
+def _spectral_peaks(y, dt):
+    """Frequencies (Hz, parabolically refined on the log amplitude) and amplitudes of the
+    local maxima of the Hann-windowed spectrum of y, 8× zero-padded; and the bin width of
+    the unpadded spectrum (Hz)."""
+    n = len(y)
+    size = 1 << (8 * n - 1).bit_length()
+    a = np.abs(np.fft.rfft(y * np.hanning(n), size))
+    j = np.flatnonzero((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:])) + 1
+    la, lb, lc = (np.log(np.maximum(a[i], 1e-300)) for i in (j - 1, j, j + 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(la - 2 * lb + lc < 0, 0.5 * (la - lc) / (la - 2 * lb + lc), 0.0)
+    df = 1.0 / (size * dt)
+    return (j + shift) * df, a[j], a, 1.0 / (n * dt), df
+
+
+def _quasi_periodic(y, dt, f0) -> bool:
+    """A line spectrum with a strong peak not at a rational multiple p/q (q ≤ MAX_Q) of F0.
+
+    F0 is taken as the spectral peak nearest ``f0`` (or the highest peak if f0 is NaN), so
+    that both frequencies of the ratio carry the same (small) peak-location error. A ratio
+    counts as rational within half a bin of the unpadded spectrum (1/window length).
+    """
+    freqs, amps, spec, bin_hz, df = _spectral_peaks(y, dt)
+    if len(freqs) < 2:
+        return False
+    # line spectrum: the main lobes (±2 bins for Hann) of the highest peaks hold the power
+    top = np.argsort(amps)[::-1][:LINE_PEAKS]
+    lobe = int(round(2 * bin_hz / df))
+    centres = np.round(freqs[top] / df).astype(int)
+    edges = np.clip(np.stack([centres - lobe, centres + lobe + 1]), 0, len(spec))
+    marks = np.zeros(len(spec) + 1, dtype=int)
+    np.add.at(marks, edges[0], 1)
+    np.add.at(marks, edges[1], -1)
+    in_lobe = np.cumsum(marks)[:-1] > 0
+    power = spec**2
+    if power[in_lobe].sum() < LINE_POWER * power.sum():
+        return False
+    strong = amps >= STRONG_PEAK * amps.max()
+    fs, ref = freqs[strong], None
+    if math.isfinite(f0):
+        ref = freqs[strong][np.argmin(np.abs(fs - f0))]
+    else:
+        ref = freqs[np.argmax(amps)]
+    others = fs[np.abs(fs - ref) > 2 * bin_hz]
+    q = np.arange(1, MAX_Q + 1)
+    # distance (Hz) of each peak to the nearest p/q · ref: for each q, |f − round(f q/ref) ref/q|
+    dist = np.abs(others[:, None] - np.round(others[:, None] * q / ref) * ref / q)
+    return bool(np.any(dist.min(axis=1) > 0.5 * bin_hz))
