@@ -178,15 +178,33 @@ def _sweep_rows(result):
 def f0_vs_f1(result, title: str | None = None):
     """Figs. 4.5 and 4.7: F0 against the tube's F1, with the lines F0 = F1, 2F0 = F1, 3F0 = F1.
 
+    Filled circles: the glottis closes in every period (F0 from the openings); open circles:
+    it oscillates without closing every period (F0 from ΔW1), labelled with the regime where it
+    is not periodic; crosses: the same runs without feedback, where the tube acts only
+    through the lumped constants of the flow.
+
     ``result``: a :class:`casvoice.sweeps.SweepResult` of
     :func:`casvoice.experiments.straight_tube_sweep`, or its result dicts.
     """
     rows = _sweep_rows(result)
     f1 = np.array([r["F1"] for r in rows])
-    f0 = np.array([r["f0_hz"] for r in rows])
+    f0 = np.array([np.nan if r["f0_hz"] is None else r["f0_hz"] for r in rows], float)
+    closes = np.array([r.get("closes", True) for r in rows], bool)
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     # points only: independent runs, and F0 jumps where the oscillation locks onto F1
-    ax.plot(f1, f0, "o", ms=4, label="F0 (one run per tube)")
+    ax.plot(f1[closes], f0[closes], "o", color="C0", ms=4, label="F0, closing (one run a tube)")
+    if (~closes).any():
+        ax.plot(f1[~closes], f0[~closes], "o", mfc="none", color="C0", ms=5,
+                label="F0, not closing every period")
+    for r, x, y in zip(rows, f1, f0):
+        if r.get("regime") not in (None, "periodic", "periodic-no-closure") and np.isfinite(y):
+            ax.annotate(r["regime"], (x, y), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points", color="C3")
+    ff = [r.get("f0_feedforward_hz") for r in rows]
+    if any(v is not None for v in ff):
+        ffa = np.array([np.nan if v is None else v for v in ff], float)
+        ax.plot(f1, ffa, "x", color="C1", ms=4, label="F0 without feedback")
+        f0 = np.concatenate([f0, ffa])
     grid = np.linspace(0.9 * f1.min(), 1.1 * f1.max(), 200)
     for k, style in ((1, "-"), (2, "--"), (3, ":")):
         ax.plot(grid, grid / k, "k", ls=style, lw=0.8, label=f"{k if k > 1 else ''}F0 = F1")
@@ -212,7 +230,7 @@ def spectrum_vs_f1(result, step_hz: float = 10.0, title: str | None = None):
     im = ax.pcolormesh(f1, freq, np.clip(spec, -60, 0), shading="nearest", cmap="magma")
     fig.colorbar(im, ax=ax, label="mouth pressure (dB re max)")
     ax.plot(f1, f1, "c-", lw=1, label="F1")
-    f0 = np.array([r["f0_hz"] for r in rows])
+    f0 = np.array([np.nan if r["f0_hz"] is None else r["f0_hz"] for r in rows], float)
     for k in range(1, 4):
         ax.plot(f1, k * f0, "w:", lw=0.8, label="harmonics of F0" if k == 1 else None)
     ax.set_ylim(0, min(freq[-1], 1500))

@@ -31,19 +31,51 @@ def test_recorded_f1_is_the_tube_resonance(sweep):
         assert len(r["spectrum_db"]) == 401 and max(r["spectrum_db"]) == 0.0
 
 
-def test_the_resonance_pulls_f0_only_when_it_is_close(sweep):
-    """Far below F1 (F1 ≈ 3.6 F0) the tube moves F0 by a few per cent (3.3 %, against the
-    same run without feedback); with F1 just above F0 the oscillation locks onto the
-    resonance, 30 % away from its feed-forward F0 (thesis Fig. 4.5)."""
+def test_the_tube_is_the_spec_tube():
+    """Spec §6: the tube expands to the mouth area of the realistic tract (the bundled oe),
+    from its inlet area A(0); F1(length) within 2 % of the thesis' four anchor values."""
+    from casvoice.tract.geometry import SPEC_TUBE_MOUTH_AREA, load
+
+    oe = load("oe")
+    assert SPEC_TUBE_MOUTH_AREA == oe.A_m
+    for length, f1 in ((0.20, 438.8), (0.71, 123.2), (0.16, 560.0), (0.50, 175.0)):
+        g = expansion(length)
+        assert g.A_o == pytest.approx(oe.A_o, rel=1e-6) and g.A_m == oe.A_m
+        assert abs(formants(g, 100, count=1)[0] / f1 - 1) < 0.02
+
+
+def test_the_resonance_locks_f0_when_it_is_close(sweep):
+    """With F1 just above F0 (0.60 m) the oscillation locks onto the resonance, far from its
+    feed-forward F0 (thesis Fig. 4.5); far below F1 (0.20 m, F1 ≈ 3.8 F0) it does not.
+    Both runs are periodic after the transient and close the glottis."""
     res, _ = sweep
     far, near = (p.result for p in res.points)
-    far_ff = tube_point(0.2, duration=0.4, feedback=False)
-    assert abs(far["f0_hz"] - far_ff["f0_hz"]) < 0.05 * far_ff["f0_hz"]
-    near_ff = tube_point(0.6, duration=0.4, feedback=False)
     assert abs(near["f0_hz"] - near["F1"]) < 0.02 * near["F1"]
-    assert abs(near["f0_hz"] - near_ff["f0_hz"]) > 0.2 * near_ff["f0_hz"]
+    assert abs(near["f0_hz"] - near["f0_feedforward_hz"]) > 0.3 * near["f0_feedforward_hz"]
+    assert far["F1"] > 3 * far["f0_hz"]
     for r in (far, near):
-        assert r["periods"] > 15 and r["period_spread"] < 1e-3  # periodic after the transient
+        assert r["closes"] and r["f0_source"] == "openings" and r["regime"] == "periodic"
+        assert r["periods"] > 15 and r["period_spread"] < 1e-3
+
+
+def test_oscillation_without_closure_gets_its_f0_from_the_signal():
+    """Set 2 at 0.18 m: the folds oscillate without closing at ~450 Hz, as the thesis' own
+    code also finds there (../shared/NOTES-continuation.md); pulse metrics have no opening to
+    count, the signal still has its F0."""
+    r = tube_point(0.18, "set2", duration=0.6)
+    assert not r["closes"] and r["min_dW1"] > TUBE_SETS["set2"].glottis.eps
+    assert r["f0_source"] == "signal" and 430 < r["f0_hz"] < 470
+    assert r["open_quotient"] is None and r["regime"] != "steady"
+
+
+def test_a_store_of_another_tube_is_refused(sweep):
+    from casvoice.errors import DataFileError
+
+    _, store = sweep
+    with pytest.raises(DataFileError, match="different sweep"):
+        straight_tube_sweep("set1", [0.2], store, duration=0.4, workers=1, mouth_area=3e-4)
+    with pytest.raises(DataFileError, match="different sweep"):
+        straight_tube_sweep("set1", [0.2], store, duration=0.4, workers=1, inlet_length=0.01)
 
 
 def test_feed_forward_point_is_the_glottis_alone():
@@ -56,6 +88,7 @@ def test_feed_forward_point_is_the_glottis_alone():
     m = CoupledModel(glottis=TUBE_SETS["set1"].glottis, geometry=expansion(0.3))
     g = simulate(m.parameters, duration=0.4, scheme="accurate", x0=m.initial_state)
     assert r["f0_hz"] == pytest.approx(pulse_metrics(g, skip=0.2).f0_hz, rel=1e-9)
+    assert r["f0_feedforward_hz"] == pytest.approx(r["f0_hz"], rel=1e-9)
 
 
 def run(capsys, *argv):

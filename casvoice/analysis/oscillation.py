@@ -23,16 +23,32 @@ Method (all over the analysis window t ≥ start, start half the run by default 
 * The autocorrelation of ΔW1 validates the crossing period: it must have a maximum of at
   least :data:`ACF_CONFIRM` within ±:data:`ACF_TOLERANCE` of the mean crossing period (a
   crossing count inflated by ripple gives a period at which the autocorrelation is low).
-  Confirmed, F0 is 1/(mean crossing period), exact to the interpolation error; otherwise
-  (ripple beyond the hysteresis) F0 is 1/(lag of the first autocorrelation maximum within
-  0.9 of the highest, if that is ≥ :data:`ACF_CONFIRM`; parabolically refined, good to a
-  fraction of a sample), or NaN if there is none (noise).
+  Confirmed, F0 is 1/(mean crossing period), exact to the interpolation error. Otherwise
+  (ripple beyond the hysteresis) the autocorrelation period T_a is the lag of its first
+  maximum within 0.9 of the highest (if that is ≥ :data:`ACF_CONFIRM`; parabolically
+  refined): if T_a is a whole number m ≥ 2 of crossing periods, every m-th crossing is kept
+  and the cycles recounted; if the recount is still not within tolerance of T_a, F0 is
+  1/T_a (good to a fraction of a sample). No maximum ≥ ACF_CONFIRM (noise): F0 is NaN.
 * In a period-k orbit F0 is the frequency of the *basic cycle* (one crossing, i.e. one
   pulse, per cycle; what ``pulse_metrics`` counts), taken over a whole number of repeats
   so that the short and long cycles balance; the whole pattern repeats at F0/k.
 
+The regimes (:data:`REGIMES`), tested in this order:
+
+* ``steady``: half range of ΔW1 below :data:`MIN_AMPLITUDE` or fewer than 3 crossings;
+* ``periodic`` / ``periodic-no-closure``: the periods are constant to :data:`REPEAT_RTOL`
+  (or to :data:`GRID_FRACTION` of the run's step, the jitter of its fixed grid)
+  (and the per-cycle maximum and minimum of ΔW1 to :data:`EXTREMA_RTOL`), with / without
+  ΔW1 ≤ ε in every cycle; k = 1;
+* ``period-k``: the same holds, cycle by cycle, for the subsequence of every k-th cycle,
+  for some k = 2 … :data:`MAX_K` (the smallest is reported) but not for k = 1;
+* ``quasi-periodic``: a line spectrum of ΔW1 (Hann window) with a strong peak that is not
+  at a rational multiple p/q (q ≤ :data:`MAX_Q`) of F0: two incommensurate frequencies;
+* ``irregular``: anything else (chaos, noise, a transient still drifting).
+
 Linear in the run length (vectorised NumPy: one pass for the crossings, ``reduceat`` for
-the per-cycle extrema), apart from the two FFTs (autocorrelation, spectrum), n log n.
+the per-cycle extrema), apart from the FFTs of the autocorrelation and (only when the
+cycles do not repeat) the spectrum, n log n.
 """
 
 from __future__ import annotations
@@ -57,11 +73,21 @@ REGIMES = (
 HYSTERESIS = 0.25
 #: Below this half range (m) ΔW1 counts as constant (no oscillation).
 MIN_AMPLITUDE = 1e-9
-#: Periods are "the same" (periodic, period-k) to this, relative to their mean.
+#: Periods are "the same" (periodic, period-k) to this, relative to their mean, or to
+#: GRID_FRACTION of the time step, whichever is larger (see below).
 REPEAT_RTOL = 1e-4
-#: Per-cycle extrema of ΔW1 are "the same" to this, relative to its peak-to-peak range. Looser
-#: than REPEAT_RTOL: in the periodic "feedback" preset (thesis scheme, 0.5 s) they jitter
-#: by 1.0e-4 of the range from cycle to cycle while the periods do by 3.7e-5.
+#: The engines' fixed grid jitters the period of a periodic orbit by a fraction of a step:
+#: measured on set 2 of the straight tube (0.20 m, accurate scheme, feedback), the periods
+#: spread by 4.4e-4 of their mean peak to peak (1.0 µs, 0.05 Δt) at Δt = 2e-5 s, unchanged
+#: from 0.3 to 1.2 s (so not a transient), and by 9.0e-5 at Δt = 5e-6 s: numerical, not
+#: physical. So do the per-cycle extrema: at 0.24 m, by 1.2e-3 of the range at 2e-5 s and
+#: 2.8e-4 at 5e-6 s. A period repeats to GRID_FRACTION of a step, and the extrema to that
+#: share of the range, when these exceed REPEAT_RTOL and EXTREMA_RTOL.
+GRID_FRACTION = 0.25
+#: Per-cycle extrema of ΔW1 are "the same" to this, relative to its peak-to-peak range.
+#: Looser than REPEAT_RTOL because measured: over the last 30 cycles of the periodic
+#: "feedback" preset (thesis scheme, 0.5 s) the extrema spread by 1.0e-4 of the range
+#: (numerical jitter), the periods by only 3.7e-5 of their mean.
 EXTREMA_RTOL = 1e-3
 #: Longest repeat looked for (period-k, k = 2 … MAX_K).
 MAX_K = 8
@@ -84,9 +110,11 @@ class Oscillation:
 
     f0_hz: fundamental frequency, 1/(mean period of the basic cycle) (Hz); NaN if steady or
         not confirmed by the autocorrelation (see the module docstring)
-    regime: one of :data:`REGIMES`
+        (in period-k, the basic cycle: one crossing; the whole pattern repeats at F0/k)
+    regime: one of :data:`REGIMES` (module docstring)
     k: cycles after which the pattern repeats: 1 periodic, 2 … 8 period-k, 0 otherwise
-    closes: ΔW1 ≤ ε (params.eps, the flow cut-off) in every whole cycle of the window
+    closes: ΔW1 ≤ ε (params.eps, the flow cut-off) in every whole cycle of the window;
+        False when there are no cycles (steady)
     min_dW1: smallest ΔW1 in the window (m)
     amplitude_m: half range (max − min)/2 of ΔW1 in the window (m)
     periods: the cycle lengths between successive upward crossings (s)
@@ -123,7 +151,8 @@ def analyse_oscillation(sim, skip: float | None = None) -> Oscillation:
     """F0 and regime of ``sim`` (a :class:`casvoice.engines.Simulation`, or anything with
     ``t`` (s), ``dW1`` (m) and ``params.eps`` (m)) after ``skip`` seconds (default half the
     run, as :func:`~casvoice.analysis.metrics.pulse_metrics`). See the module docstring for
-    the method."""
+    the method. A decimated run (``simulate(every=K)``) is analysed on the samples it kept:
+    the crossing times then carry the interpolation error of that coarser grid."""
     t = np.asarray(sim.t, dtype=float)
     start = t[0] + (0.5 * (t[-1] - t[0]) if skip is None else skip)
     i0 = int(np.searchsorted(t, start, side="left"))  # t[i0:] is t >= start
@@ -135,49 +164,79 @@ def analyse_oscillation(sim, skip: float | None = None) -> Oscillation:
     eps = float(sim.params.eps)
     lo, hi = float(np.min(y)), float(np.max(y))
     amp = 0.5 * (hi - lo)
-    steady = Oscillation(nan, "steady", 0, bool(lo <= eps), lo, amp, (), nan, window)
+    steady = Oscillation(nan, "steady", 0, False, lo, amp, (), nan, window)
     if not amp >= MIN_AMPLITUDE:  # also NaN
         return steady
     yc = y - np.mean(y)
     k_up, times = _crossings(t, yc, HYSTERESIS * amp)
     if len(times) < 3:
         return steady
-    periods = np.diff(times)
-    spread = float(np.std(periods) / np.mean(periods))
-    # Per whole cycle (samples after one crossing up to the next): its extrema and whether
-    # it reaches ε.
-    starts = k_up + 1
-    cmax = _segment_extremum(y, starts, np.maximum)
-    cmin = _segment_extremum(y, starts, np.minimum)
-    closes = bool(np.all(cmin <= eps))
-    k = _repeat(periods, cmax, cmin, 2.0 * amp)
-    if k:
-        m = (len(periods) // k) * k  # a whole number of repeats: short and long cycles balance
-        T_c = (times[m] - times[0]) / m
+    # the run's step (s): the grid's jitter sets how well a period can repeat
+    step = float(getattr(sim, "dt", 0.0) or 0.0) * int(getattr(sim, "every", 1) or 1)
+    cyc = _cycles(y, k_up, times, eps, amp, step)
+    # The autocorrelation and the spectrum need a uniform grid: the thesis scheme shortens
+    # the steps at the mode switches. Linear interpolation onto the mean step.
+    n = len(t)
+    dt = (t[-1] - t[0]) / (n - 1)
+    yu = np.interp(t[0] + dt * np.arange(n), t, yc)
+    acf = _autocorrelation(yu)
+    lag = _acf_period(acf, cyc["T"] / dt)
+    if lag is None:  # the autocorrelation confirms the crossing period
+        f0 = 1.0 / cyc["T"]
+    elif math.isnan(lag):  # no periodicity at all (noise)
+        f0 = math.nan
     else:
-        T_c = float(np.mean(periods))
-    acf = _autocorrelation(yc)
-    dt = (t[-1] - t[0]) / (len(t) - 1)
-    f0 = _confirmed_f0(acf, T_c / dt, dt)
+        # Unconfirmed: ripple beyond the hysteresis makes m rises per true cycle. With a
+        # whole m, keep every m-th crossing and recount; otherwise F0 is the autocorrelation's.
+        T_a = lag * dt
+        m = int(round(T_a / cyc["T"]))
+        if m >= 2 and len(times) >= 3 * m and abs(T_a - m * cyc["T"]) <= ACF_TOLERANCE * T_a:
+            k_up, times = k_up[::m], times[::m]
+            cyc = _cycles(y, k_up, times, eps, amp, step)
+        confirmed = abs(cyc["T"] - T_a) <= ACF_TOLERANCE * T_a
+        f0 = 1.0 / cyc["T"] if confirmed else 1.0 / T_a
+    k = cyc["k"]
     if k == 1:
-        regime = "periodic" if closes else "periodic-no-closure"
+        regime = "periodic" if cyc["closes"] else "periodic-no-closure"
     elif k:
         regime = "period-k"
-    elif _quasi_periodic(yc, dt, f0):
+    elif _quasi_periodic(yu, dt, f0):
         regime = "quasi-periodic"
     else:
         regime = "irregular"
+    periods = cyc["periods"]
     return Oscillation(
         f0_hz=float(f0),
         regime=regime,
         k=int(k),
-        closes=closes,
+        closes=cyc["closes"],
         min_dW1=lo,
         amplitude_m=amp,
         periods=tuple(float(p) for p in periods),
-        spread=spread,
+        spread=float(np.std(periods) / np.mean(periods)),
         window_s=window,
     )
+
+
+def _cycles(y, k_up, times, eps, amp, step: float = 0.0) -> dict:
+    """The cycles between successive crossings: ``periods`` (s), ``closes`` (every cycle
+    reaches ε), the repeat ``k`` (:func:`_repeat`) and the mean basic period ``T`` (s), over
+    a whole number of repeats in a period-k orbit (so that short and long cycles balance)."""
+    periods = np.diff(times)
+    # a cycle's samples: after its opening crossing, up to and including the next one
+    starts = k_up + 1
+    cmax = _segment_extremum(y, starts, np.maximum)
+    cmin = _segment_extremum(y, starts, np.minimum)
+    T = float(np.mean(periods))
+    grid = GRID_FRACTION * step / T
+    k = _repeat(periods, cmax, cmin, 2.0 * amp, max(REPEAT_RTOL, grid), max(EXTREMA_RTOL, grid))
+    m = (len(periods) // k) * k if k else len(periods)
+    return {
+        "periods": periods,
+        "closes": bool(np.all(cmin <= eps)),
+        "k": k,
+        "T": float((times[m] - times[0]) / m),
+    }
 
 
 def _crossings(t, y, h):
@@ -217,18 +276,19 @@ def _segment_extremum(y, starts, ufunc):
     return np.where(ok, vertex, ext)
 
 
-def _repeat(periods, cmax, cmin, p2p) -> int:
+def _repeat(periods, cmax, cmin, p2p, rtol: float = REPEAT_RTOL,
+            etol: float = EXTREMA_RTOL) -> int:
     """The smallest k ≤ MAX_K such that, in every residue class of the cycles modulo k, the
-    periods are constant to REPEAT_RTOL of their mean and the per-cycle extrema to
-    EXTREMA_RTOL of the peak-to-peak range, seen over at least two repeats; 0 if none."""
+    periods are constant to ``rtol`` of their mean and the per-cycle extrema to ``etol``
+    of the peak-to-peak range, seen over at least two repeats; 0 if none."""
     T = np.mean(periods)
     for k in range(1, MAX_K + 1):
         if len(periods) < 2 * k:
             break
         if all(
-            np.ptp(periods[r::k]) <= REPEAT_RTOL * T
-            and np.ptp(cmax[r::k]) <= EXTREMA_RTOL * p2p
-            and np.ptp(cmin[r::k]) <= EXTREMA_RTOL * p2p
+            np.ptp(periods[r::k]) <= rtol * T
+            and np.ptp(cmax[r::k]) <= etol * p2p
+            and np.ptp(cmin[r::k]) <= etol * p2p
             for r in range(k)
         ):
             return k
@@ -246,25 +306,23 @@ def _autocorrelation(y):
     return r / r[0]
 
 
-def _confirmed_f0(acf, lag, dt) -> float:
-    """1/T from the crossing period ``lag`` (samples) if the autocorrelation confirms it,
-    else from the first autocorrelation peak ≥ 0.9 × the highest (if that is ≥ ACF_CONFIRM),
-    else NaN (Hz)."""
+def _acf_period(acf, lag):
+    """None if the autocorrelation has a maximum ≥ ACF_CONFIRM within ACF_TOLERANCE of the
+    crossing period ``lag`` (samples); else the lag (samples, parabolically refined) of its
+    first maximum within 0.9 of the highest, if that is ≥ ACF_CONFIRM; else NaN."""
     # interior local maxima, up to half the window (longer lags average too few samples)
-    half = len(acf) // 2
-    r = acf[:half]
+    r = acf[: len(acf) // 2]
     peaks = np.flatnonzero((r[1:-1] > r[:-2]) & (r[1:-1] >= r[2:])) + 1
     peaks = peaks[r[peaks] >= ACF_CONFIRM]
     if len(peaks) == 0:
         return math.nan
     if np.any(np.abs(peaks - lag) <= ACF_TOLERANCE * lag):
-        return 1.0 / (lag * dt)
+        return None
     # the first nearly-highest peak: the period, not a ripple (lower) or a multiple of it
     j = peaks[r[peaks] >= 0.9 * r[peaks].max()][0]
     a, b, c = r[j - 1], r[j], r[j + 1]
     curv = a - 2.0 * b + c
-    shift = 0.5 * (a - c) / curv if curv < 0 else 0.0
-    return 1.0 / ((j + shift) * dt)
+    return j + (0.5 * (a - c) / curv if curv < 0 else 0.0)
 
 
 def _spectral_peaks(y, dt):

@@ -9,8 +9,11 @@ JSON contract (``--json``): ``{"set": str, "store": path|null, "computed": int,
 "failed": [{"length": m, "type": str, "message": str}, ...], "points": [{"length": m,
 "F1": Hz, "F1_resistive": Hz, "B1_resistive": Hz, "f0_hz": Hz, "open_quotient": 1,
 "mean_flow_lps": L/s, "peak_flow_lps": L/s, "pulse_skew": 1, "periods": int,
-"period_spread": 1}, ...]}`` (points sorted by length; the spectra stay in the store) plus
-``"plot"`` / ``"spectrum_plot"`` paths when written.
+"period_spread": 1, "f0_source": "openings"|"signal", "closes": bool, "min_dW1": m,
+"regime": str, "regime_k": int, "f0_feedforward_hz": Hz, "mouth_area": m^2,
+"inlet_length": m}, ...]}`` (points sorted by length; the spectra stay in the store; the
+pulse metrics are null where the glottis does not close) plus ``"plot"`` /
+``"spectrum_plot"`` paths when written.
 """
 
 from __future__ import annotations
@@ -81,6 +84,21 @@ def register(sub) -> None:
     scheme.choices = LazyChoices(_schemes)
     p.add_argument("--elements", type=int, default=100, help="FEM elements N (100)")
     p.add_argument(
+        "--mouth-area",
+        type=float,
+        default=None,
+        metavar="M2",
+        help="the tube's area after the expansion in m^2 (default: the oe tract's mouth area "
+        "A_m = 3.5e-5, as spec §6 prescribes)",
+    )
+    p.add_argument(
+        "--inlet-length",
+        type=float,
+        default=None,
+        metavar="M",
+        help="length of the narrow inlet in m (default 0.006)",
+    )
+    p.add_argument(
         "--no-feedback",
         action="store_true",
         help="feed-forward: the tube cannot act on the folds (a control run)",
@@ -147,10 +165,13 @@ def _sweep(args) -> int:
     outputs.add(args.spectrum_plot, "--spectrum-plot", PLOT_SUFFIXES)
     if args.elements < 2:
         raise ParameterError(f"--elements must be >= 2, got {args.elements}")
+    tube = {k: v for k, v in (("mouth_area", args.mouth_area),
+                                ("inlet_length", args.inlet_length)) if v is not None}
     res = straight_tube_sweep(
         args.set_name,
         _parse_lengths(args.lengths),
         args.out,
+        **tube,
         duration=args.duration,
         dt=args.dt,
         scheme=args.scheme,
@@ -185,13 +206,22 @@ def _sweep(args) -> int:
         f"{title}: {len(res.points)} lengths, {res.computed} computed now, "
         f"{len(res.failed)} failed" + (f", kept in {args.out}" if args.out else "")
     ]
-    lines.append(f"  {'length (m)':>10s} {'F1 (Hz)':>8s} {'F0 (Hz)':>8s} {'OQ':>6s} {'skew':>6s}")
+    lines.append(f"  {'length (m)':>10s} {'F1 (Hz)':>8s} {'F0 (Hz)':>8s} {'F0 ff':>8s} "
+                 f"{'OQ':>6s} {'skew':>6s}  regime")
     lines += [
-        f"  {r['length']:10.3f} {r['F1']:8.1f} {r['f0_hz']:8.2f} "
-        f"{r['open_quotient']:6.3f} {r['pulse_skew']:6.3f}"
+        f"  {r['length']:10.3f} {r['F1']:8.1f} {_fmt(r['f0_hz'], '8.2f')} "
+        f"{_fmt(r.get('f0_feedforward_hz'), '8.2f')} {_fmt(r['open_quotient'], '6.3f')} "
+        f"{_fmt(r['pulse_skew'], '6.3f')}  {r.get('regime', '')}"
+        + ("" if r.get("closes", True) else " (no closure: F0 from the signal)")
         for r in ok
     ]
     lines += [f"  {f['length']:10.3f} failed: {f['type']}: {f['message']}" for f in out["failed"]]
     lines += [f"wrote {out[k]}" for k in ("plot", "spectrum_plot") if k in out]
     emit(out, args.json, "\n".join(lines))
     return 0
+
+
+def _fmt(v, spec: str) -> str:
+    """A number, or n/a for a missing one (None: e.g. no closure, so no open quotient)."""
+    width = int(spec.split(".")[0] or 0)
+    return f"{'n/a':>{width}s}" if v is None or v != v else format(v, spec)

@@ -1,11 +1,16 @@
 """The straight-tube resonator experiment (spec §6; thesis Figs. 4.5–4.7): F0 against F1.
 
 An uncurved tube whose inlet has the area A(0) of the realistic tract and which opens to
-the mouth area (:func:`casvoice.tract.expansion`) loads the glottis, with feedback. Its
-length tunes its lowest resonance F1. Each length is an independent simulation from the
-default initial state; the first half of the run (the transient) is discarded, and F0, the
-pulse shape and the mouth-pressure spectrum are recorded against F1. The question is what
-F0 does when F1 crosses F0, 2F0, 3F0.
+the realistic tract's mouth area A_m (:func:`casvoice.tract.expansion`; 3.5e-5 m² for the
+bundled ``oe``) loads the glottis, with feedback. Its length tunes its lowest resonance F1.
+Each length is an independent simulation from the default initial state; the first half of
+the run (the transient) is discarded, and F0, the pulse shape and the mouth-pressure
+spectrum are recorded against F1, with the same run's F0 without feedback beside it. The
+question is what F0 does when F1 crosses F0, 2F0, 3F0.
+
+F0 is taken from the opening events where the glottis closes in every period, and from the
+signal (ΔW1) where it oscillates without closing, which narrow tubes allow
+(:func:`casvoice.analysis.oscillation.analyse_oscillation`, which also labels the regime).
 """
 
 from __future__ import annotations
@@ -17,14 +22,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..analysis.metrics import pulse_metrics
+from ..analysis.oscillation import analyse_oscillation
 from ..analysis.spectra import spectrum
 from ..coupled import CoupledModel
 from ..engines.coupled import simulate_coupled
+from ..engines.run import simulate_glottis
 from ..errors import ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset
 from ..sweeps import SweepResult, run_sweep
-from ..tract.geometry import expansion
+from ..tract.geometry import EXPANSION_INLET_LENGTH, SPEC_TUBE_MOUTH_AREA, expansion
 from ..tract.resonances import formants, resistive
 
 
@@ -71,30 +78,42 @@ def tube_point(
     scheme: str = "accurate",
     n_elements: int = 100,
     feedback: bool = True,
+    mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+    inlet_length: float = EXPANSION_INLET_LENGTH,
     spectrum_max_hz: float = 4000.0,
     spectrum_step_hz: float = 10.0,
 ) -> dict:
-    """One run of the experiment: the tube of ``length`` (m) on the set's glottis.
+    """One run of the experiment: the tube of ``length`` (m), ``mouth_area`` (m²) and
+    ``inlet_length`` (m) on the set's glottis.
 
-    Returns (all JSON values): ``length`` (m); ``F1`` (Hz, Dirichlet mouth, as Table 3.1),
-    ``F1_resistive`` and ``B1_resistive`` (Hz, frequency and bandwidth with the resistive
-    mouth); the pulse metrics of the second half of the run (``f0_hz``, ``open_quotient``,
-    ``mean_flow_lps``, ``peak_flow_lps``, ``pulse_skew``, ``periods``); ``period_spread``,
-    the relative standard deviation of the periods (≈ 0 for a periodic oscillation); and
-    ``spectrum_db``, the mouth-pressure power spectrum of that half (dB re its maximum; the
-    maximum of the periodogram in each cell, −300 where a cell is empty or zero) at 0,
-    ``spectrum_step_hz``, … ``spectrum_max_hz``.
+    Returns (all JSON values): ``length``, ``mouth_area``, ``inlet_length``; ``F1`` (Hz,
+    Dirichlet mouth, as Table 3.1), ``F1_resistive`` and ``B1_resistive`` (Hz, frequency and
+    bandwidth with the resistive mouth); over the second half of the run: ``f0_hz`` (Hz;
+    ``f0_source`` says whether from the openings, or from the signal where the glottis does
+    not close in every period), ``closes``, ``min_dW1`` (m), ``regime`` and ``regime_k``
+    (:func:`~casvoice.analysis.oscillation.analyse_oscillation`), the pulse metrics
+    (``open_quotient``, ``mean_flow_lps``, ``peak_flow_lps``, ``pulse_skew``, ``periods``:
+    None without closure); ``period_spread``, the relative standard deviation of the
+    periods (≈ 0 for a periodic oscillation); ``f0_feedforward_hz``, F0 of the same
+    glottis and tube without feedback (the tube then enters only through the lumped
+    constants, so it is the glottis engine with them: it separates their effect from the
+    resonance's); and ``spectrum_db``, the mouth-pressure power spectrum of that half (dB
+    re its maximum; the maximum of the periodogram in each cell, −300 where a cell is empty
+    or zero) at 0, ``spectrum_step_hz``, … ``spectrum_max_hz``.
     """
     ts = tube_set(set_name)
-    geometry = expansion(length)
+    geometry = expansion(length, mouth_area=mouth_area, inlet_length=inlet_length)
     model = CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
                          n_elements=n_elements, name=f"{set_name}-{length:g}m")
     sim = simulate_coupled(model, duration=duration, dt=dt, scheme=scheme, progress=False)
     skip = duration / 2
-    m = pulse_metrics(sim, skip=skip)
-    opens = sim.switch_times[sim.switch_to_open & (sim.switch_times >= skip)]
-    periods = np.diff(opens)
-    spread = float(np.std(periods) / np.mean(periods)) if len(periods) > 1 else math.nan
+    m = pulse_metrics(sim, skip=skip).to_dict()
+    osc = analyse_oscillation(sim, skip=skip)
+    closing = osc.closes and m["f0_hz"] is not None
+    f0 = m["f0_hz"] if closing else osc.to_dict()["f0_hz"]
+    ff = simulate_glottis(model.parameters, duration=duration, dt=dt, scheme=scheme,
+                          x0=model.initial_state, progress=False)
+    f0_ff = _f0_of(ff, skip)
     f, level = spectrum(sim.t, sim.p_mouth, dt, skip=skip)
     grid = np.arange(0.0, spectrum_max_hz + spectrum_step_hz / 2, spectrum_step_hz)
     # the maximum of the periodogram over each grid cell: harmonics are never missed
@@ -104,16 +123,37 @@ def tube_point(
     inside = (cells >= 0) & (cells < len(grid))
     np.maximum.at(spec, cells[inside], level[inside])
     res = resistive(sim.system, count=1)
+    spread = osc.spread
     return {
         "length": float(length),
+        "mouth_area": float(mouth_area),
+        "inlet_length": float(inlet_length),
         "F1": float(formants(geometry, n_elements, count=1)[0]),
         "F1_resistive": float(res.frequencies_hz[0]),
         "B1_resistive": float(res.bandwidths_hz[0]),
-        **{k: m.to_dict()[k] for k in ("f0_hz", "open_quotient", "mean_flow_lps",
-                                       "peak_flow_lps", "pulse_skew", "periods")},
-        "period_spread": spread,
+        "f0_hz": f0,
+        "f0_source": "openings" if closing else "signal",
+        "closes": bool(osc.closes),
+        "min_dW1": float(osc.min_dW1),
+        "regime": osc.regime,
+        "regime_k": int(osc.k),
+        **{k: (m[k] if closing else None) for k in ("open_quotient", "mean_flow_lps",
+                                                      "peak_flow_lps", "pulse_skew")},
+        "periods": int(m["periods"]) if closing else len(osc.periods),
+        "period_spread": None if math.isnan(spread) else float(spread),
+        "f0_feedforward_hz": f0_ff,
         "spectrum_db": [round(float(v), 2) if np.isfinite(v) else -300.0 for v in spec],
     }
+
+
+def _f0_of(sim, skip: float) -> float | None:
+    """F0 from the openings where the glottis closes in every period, else from the signal;
+    None where it does not oscillate."""
+    osc = analyse_oscillation(sim, skip=skip)
+    f0 = pulse_metrics(sim, skip=skip).to_dict()["f0_hz"]
+    if osc.closes and f0 is not None:
+        return f0
+    return osc.to_dict()["f0_hz"]
 
 
 def lengths_for(set_name: str, count: int | None = None) -> np.ndarray:
@@ -135,6 +175,8 @@ def straight_tube_sweep(
     scheme: str = "accurate",
     n_elements: int = 100,
     feedback: bool = True,
+    mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+    inlet_length: float = EXPANSION_INLET_LENGTH,
     workers: int | None = None,
     executor=None,
     retry_failed: bool = False,
@@ -146,14 +188,16 @@ def straight_tube_sweep(
     The default scheme is ``accurate``: with these tubes the glottis closes by more than ε in
     one 20 µs step (the thesis scheme's step condition fails, e.g. at 0.30 m on set 1), and
     the accurate scheme, which locates the switch inside the step, costs the same.
-    The run settings go into the store's header, so a rerun with other settings is refused
-    instead of mixed in. The compiled step is built once here, before the workers start,
+    The run settings, the tube's ``mouth_area`` and ``inlet_length`` among them, go into the
+    store's header, so a rerun with other settings or another tube is refused instead of
+    mixed in. The compiled step is built once here, before the workers start,
     which then load it from the disk cache.
     """
     tube_set(set_name)
     lengths = lengths_for(set_name) if lengths is None else np.asarray(lengths, float)
     settings = dict(set_name=set_name, duration=float(duration), dt=float(dt), scheme=scheme,
-                    n_elements=int(n_elements), feedback=bool(feedback))
+                    n_elements=int(n_elements), feedback=bool(feedback),
+                    mouth_area=float(mouth_area), inlet_length=float(inlet_length))
     # Compile (or load) before forking out, so that workers never compile concurrently.
     from ..engines.coupled import chunk_function
 

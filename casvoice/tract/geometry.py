@@ -26,6 +26,7 @@ from .vtl import from_vocaltractlab
 __all__ = [
     "EXPANSION_INLET_LENGTH",
     "EXPANSION_TRANSITION_LENGTH",
+    "SPEC_TUBE_MOUTH_AREA",
     "THESIS_INERTANCE",
     "THESIS_INLET_AREA",
     "NodalGeometry",
@@ -60,6 +61,10 @@ def uniform(
 
 #: Inlet (epilarynx-like) length of :func:`expansion` (m); see its docstring.
 EXPANSION_INLET_LENGTH = 0.006
+#: Mouth area of :func:`expansion` (m²): the mouth area A_m of the bundled realistic ``oe``
+#: tract, as spec §6 prescribes (the tube's cross-section sets its impedance, and so how
+#: strongly it couples to the glottis; tests/test_straight_tube.py checks it is oe's).
+SPEC_TUBE_MOUTH_AREA = 3.5e-5
 #: Transition length of :func:`expansion` (m).
 EXPANSION_TRANSITION_LENGTH = 0.002
 
@@ -67,19 +72,23 @@ EXPANSION_TRANSITION_LENGTH = 0.002
 def expansion(
     length: float = 0.3,
     inlet_area: float = THESIS_INLET_AREA,
-    mouth_area: float = 3e-4,
+    mouth_area: float = SPEC_TUBE_MOUTH_AREA,
     inlet_length: float = EXPANSION_INLET_LENGTH,
     transition_length: float = EXPANSION_TRANSITION_LENGTH,
     name: str = "expansion",
 ) -> TractGeometry:
-    """The straight resonator tube of spec §6: ``inlet_area`` (m²) over ``inlet_length`` (m),
-    a transition (radius linear in s) over ``transition_length`` (m), then ``mouth_area``.
+    """The straight resonator tube of spec §6: ``inlet_area`` (m², A(0) of the realistic
+    tract) over ``inlet_length`` (m), a transition (radius linear in s) over
+    ``transition_length`` (m), then ``mouth_area`` (m², the realistic tract's A_m: 3.5e-5 m²
+    for the bundled ``oe``).
 
-    The thesis gives neither the inlet's length nor the mouth area. Its F1 values are 2–4.5 %
-    above c/4L; the defaults (a 6 mm inlet, 2 mm transition, 3 cm² tube) were chosen by a
-    grid search (inlet 2–20 mm, transition 1–10 mm) so that F1 at N = 100 matches the
-    thesis' four anchor values (0.20, 0.71 m of set 1; 0.16, 0.50 m of set 2) to
-    +1.2, −0.9, 0.0, −0.6 % (rms 0.8 %); notebook 02_vocal_tract shows the comparison.
+    The thesis does not give the inlet's length. Its F1 values are 2–4.5 % above c/4L; with
+    the spec's mouth area, the 6 mm inlet and 2 mm transition put F1 at N = 100 within
+    +0.4, −1.2, −1.0, −0.9 % of the thesis' four anchors (0.20, 0.71 m of set 1; 0.16,
+    0.50 m of set 2). A grid search (inlet 2–40 mm, transition 1–20 mm) finds no better
+    choice worth the change: its best, 7 mm and 2 mm, has an rms error of 0.77 % against
+    0.91 %. (With the 3 cm² tube of earlier versions the same inlet gave +1.2, −0.9, 0.0,
+    −0.6 %.)
     """
     for q, v, u in (
         ("length", length, "m"),
