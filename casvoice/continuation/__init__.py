@@ -7,6 +7,7 @@
   multipliers by AD through the located switches) and their natural-parameter continuation.
 """
 
+from .arclength import Branch as ArclengthBranch
 from .arclength import (
     ContinuationError,
     EventFunction,
@@ -16,7 +17,6 @@ from .arclength import (
     map_problem,
     switch_period_doubling,
 )
-from .arclength import Branch as ArclengthBranch
 from .orbits import Branch, PeriodicOrbit, continue_orbit, periodic_orbit, poincare_map
 
 __all__ = ["ArclengthBranch", "Branch", "ContinuationError", "EventFunction", "PeriodicOrbit",
