@@ -175,7 +175,7 @@ def _sweep_rows(result):
     return sorted(rows, key=lambda r: r["F1"])
 
 
-def f0_vs_f1(result, title: str | None = None):
+def f0_vs_f1(result, title: str | None = None, carried: dict | None = None):
     """Figs. 4.5 and 4.7: F0 against the tube's F1, with the lines F0 = F1, 2F0 = F1, 3F0 = F1.
 
     Filled circles: the glottis closes in every period (F0 from the openings); open circles:
@@ -184,13 +184,27 @@ def f0_vs_f1(result, title: str | None = None):
     through the lumped constants of the flow.
 
     ``result``: a :class:`casvoice.sweeps.SweepResult` of
-    :func:`casvoice.experiments.straight_tube_sweep`, or its result dicts.
+    :func:`casvoice.experiments.straight_tube_sweep`, or its result dicts (may be empty
+    when ``carried`` is given). ``carried``: name → the result dicts of a carried sweep
+    (``mode="carry"``), drawn as a line in their order: two directions over the independent
+    points show hysteresis directly.
     """
-    rows = _sweep_rows(result)
+    rows = _sweep_rows(result) if result else []
+    # a chain keeps the order it was run in (its direction)
+    chains = {k: [p.result for p in v.points if p.ok] if hasattr(v, "points") else list(v)
+              for k, v in (carried or {}).items()}
+    every = rows + [r for c in chains.values() for r in c]
+    f1_all = np.array([r["F1"] for r in every])
     f1 = np.array([r["F1"] for r in rows])
     f0 = np.array([np.nan if r["f0_hz"] is None else r["f0_hz"] for r in rows], float)
     closes = np.array([r.get("closes", True) for r in rows], bool)
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for i, (name, chain) in enumerate(chains.items()):
+        cf1 = np.array([r["F1"] for r in chain])
+        cf0 = np.array([np.nan if r["f0_hz"] is None else r["f0_hz"] for r in chain], float)
+        towards = "rising F1" if len(cf1) > 1 and cf1[-1] > cf1[0] else "falling F1"
+        ax.plot(cf1, cf0, "-", marker=">" if towards == "rising F1" else "<", ms=3, lw=1,
+                color=f"C{2 + i}", label=f"carried ({name}), towards {towards}")
     # points only: independent runs, and F0 jumps where the oscillation locks onto F1
     ax.plot(f1[closes], f0[closes], "o", color="C0", ms=4, label="F0, closing (one run a tube)")
     if (~closes).any():
@@ -205,7 +219,9 @@ def f0_vs_f1(result, title: str | None = None):
         ffa = np.array([np.nan if v is None else v for v in ff], float)
         ax.plot(f1, ffa, "x", color="C1", ms=4, label="F0 without feedback")
         f0 = np.concatenate([f0, ffa])
-    grid = np.linspace(0.9 * f1.min(), 1.1 * f1.max(), 200)
+    f0 = np.concatenate([f0] + [np.array([np.nan if r["f0_hz"] is None else r["f0_hz"]
+                                          for r in c], float) for c in chains.values()])
+    grid = np.linspace(0.9 * f1_all.min(), 1.1 * f1_all.max(), 200)
     for k, style in ((1, "-"), (2, "--"), (3, ":")):
         ax.plot(grid, grid / k, "k", ls=style, lw=0.8, label=f"{k if k > 1 else ''}F0 = F1")
     lo, hi = np.nanmin(f0), np.nanmax(f0)

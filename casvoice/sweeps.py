@@ -25,6 +25,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import ctypes
+import functools
 import json
 import math
 import multiprocessing
@@ -399,6 +400,7 @@ def run_sweep(
     retry_failed: bool = False,
     progress: bool | None = None,
     label: str = "sweep",
+    chain: bool = False,
 ) -> SweepResult:
     """Run ``task(**point)`` for every point; returns a :class:`SweepResult`.
 
@@ -413,6 +415,11 @@ def run_sweep(
     executor : a ``concurrent.futures.Executor`` to use instead of a local pool (e.g. dask's
         ``client.get_executor()``); the caller owns its lifetime
     progress : progress bar on stderr (default: on a terminal, for sweeps over 2 s)
+    chain : run the points one after the other, in the order given, in this process, and
+        call ``task(**point, previous=result)`` with the result of the last point that
+        succeeded before it (None for the first): a sweep that carries its state from point
+        to point. Resumed, it skips the stored points and hands the next one the last stored
+        result, so a chain interrupted anywhere continues where it stopped.
 
     Ctrl-C stops the sweep: finished points are in the store, pending ones are cancelled,
     and ``KeyboardInterrupt`` propagates.
@@ -431,11 +438,40 @@ def run_sweep(
         meta = {"task": f"{fn.__module__}.{fn.__qualname__}"}
     # The store (and its lock) is held for the whole sweep and released however it ends:
     # normally, on an error, or on Ctrl-C.
+    if chain and executor is not None:
+        raise ParameterError("a chained sweep runs its points in order in this process: "
+                             "it takes no executor")
     with SweepStore(store, meta) if store is not None else contextlib.nullcontext() as st:
-        results, computed = _sweep(
-            task, points, st, n_workers, executor, retry_failed, progress, label
-        )
+        if chain:
+            results, computed = _chain(task, points, st, retry_failed, progress, label)
+        else:
+            results, computed = _sweep(
+                task, points, st, n_workers, executor, retry_failed, progress, label
+            )
     return SweepResult([results[point_key(p)] for p in points], computed=computed, meta=meta)
+
+
+def _chain(task, points, st, retry_failed, progress, label):
+    """The body of a chained :func:`run_sweep`: the points in order, each handed the result
+    of the last one that succeeded before it."""
+    known = st.records if st is not None else {}
+    results, previous, computed = dict(known), None, 0
+    todo = sum(1 for p in points if not (point_key(p) in known
+                                         and (known[point_key(p)].ok or not retry_failed)))
+    with Progress(todo, label, enabled=progress) as bar:
+        for p in points:
+            k = point_key(p)
+            rec = known.get(k)
+            if rec is None or (not rec.ok and retry_failed):
+                rec = _run_point(functools.partial(task, previous=previous), p)
+                results[k] = rec
+                if st is not None:
+                    st.append(rec)
+                computed += 1
+                bar.update(computed, f"{computed}/{todo}")
+            if rec.ok:
+                previous = rec.result
+    return results, computed
 
 
 def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label):

@@ -50,3 +50,10 @@ def store_is_locked(x, path):
             return {"locked": True}
         fcntl.flock(f, fcntl.LOCK_UN)
     return {"locked": False}
+
+
+def accumulate(x, previous=None, fail_at=None):
+    """A chained point: the running sum of the x's so far (fails at ``fail_at``)."""
+    if x == fail_at:
+        raise ValueError(f"no point at {x}")
+    return {"sum": x + (0 if previous is None else previous["sum"])}

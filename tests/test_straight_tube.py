@@ -125,3 +125,42 @@ def test_sweep_command_errors(capsys, tmp_path, args, msg):
         assert code == 0 and msg in out
     else:
         assert code == 2 and msg in err
+
+
+def test_a_carried_sweep_starts_each_tube_where_the_last_ended(tmp_path):
+    """mode="carry": the second tube's run starts from the first's whole end state (the
+    time, the glottis and the tract go on), and a resumed chain starts from the stored end
+    state; the store records the order, so the reverse chain needs its own file."""
+    from casvoice.errors import DataFileError
+
+    store = tmp_path / "carry.jsonl"
+    res = straight_tube_sweep("set2", [0.30, 0.28], store, mode="carry", duration=0.2)
+    first, second = (p.result for p in res.points)
+    t_index = 9  # the accurate scheme's carried state: x (9 numbers), t, mode, ...
+    assert first["end_state"]["z"][t_index] == pytest.approx(0.2)
+    assert second["end_state"]["z"][t_index] == pytest.approx(0.4)  # the time went on
+    # interrupted after the first tube: the rerun starts the second from the stored state
+    lines = store.read_text().splitlines(keepends=True)
+    store.write_text("".join(lines[:2]))
+    again = straight_tube_sweep("set2", [0.30, 0.28], store, mode="carry", duration=0.2)
+    assert again.computed == 1
+    assert again.points[1].result["f0_hz"] == second["f0_hz"]
+    assert again.points[1].result["end_state"] == second["end_state"]
+    # the order is part of the chain: the reverse one is another sweep, refused here
+    with pytest.raises(DataFileError, match="different sweep"):
+        straight_tube_sweep("set2", [0.28, 0.30], store, mode="carry", duration=0.2)
+
+
+def test_hysteresis_command(capsys, tmp_path):
+    out = tmp_path / "h.jsonl"
+    code, text, _ = run(capsys, "sweep", "--set", "set2", "--lengths", "0.20,0.19",
+                        "--duration", "0.2", "--mode", "hysteresis", "--workers", "1",
+                        "--out", str(out), "--plot", str(tmp_path / "h.png"), "--json")
+    assert code == 0
+    res = json.loads(text)
+    assert res["mode"] == "hysteresis" and len(res["points"]) == 2
+    assert [p["length"] for p in res["forward"]] == [0.20, 0.19]
+    assert [p["length"] for p in res["backward"]] == [0.19, 0.20]
+    assert all("end_state" not in p and "spectrum_db" not in p for p in res["points"])
+    for name in ("h.jsonl", "h.forward.jsonl", "h.backward.jsonl", "h.png"):
+        assert (tmp_path / name).stat().st_size > 0

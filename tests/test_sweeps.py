@@ -13,6 +13,7 @@ import time
 
 import pytest
 from _sweep_tasks import (
+    accumulate,
     crash_at,
     interrupt_at,
     not_a_dict,
@@ -407,3 +408,20 @@ def test_the_portable_watch_alone_ends_an_orphan(tmp_path):
             middle.kill()
             middle.wait()
         _reap(watched)
+
+
+def test_a_chained_sweep_hands_each_point_the_previous_result(tmp_path):
+    """chain=True: in order, each task call gets the last successful result before it; a
+    failed point is recorded and skipped over; an interrupted chain resumes from the last
+    stored result."""
+    store = tmp_path / "chain.jsonl"
+    points = pts(1, 2, 3, 4)
+    res = run_sweep(functools.partial(accumulate, fail_at=3), points, store, chain=True)
+    assert [p.result["sum"] if p.ok else None for p in res.points] == [1, 3, None, 7]
+    assert res.failed[0].error["type"] == "ValueError"
+    # resume: only the points after the stored ones run, from the last stored result
+    more = [*points, {"x": 10}]
+    res2 = run_sweep(functools.partial(accumulate, fail_at=3), more, store, chain=True)
+    assert res2.computed == 1 and res2.points[-1].result["sum"] == 17
+    with pytest.raises(ParameterError, match="in order"):
+        run_sweep(accumulate, points, None, chain=True, executor=object())

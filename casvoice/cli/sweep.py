@@ -11,7 +11,8 @@ JSON contract (``--json``): ``{"set": str, "store": path|null, "computed": int,
 "mean_flow_lps": L/s, "peak_flow_lps": L/s, "pulse_skew": 1, "periods": int,
 "period_spread": 1, "f0_source": "openings"|"signal", "closes": bool, "min_dW1": m,
 "regime": str, "regime_k": int, "f0_feedforward_hz": Hz, "mouth_area": m^2,
-"inlet_length": m}, ...]}`` (points sorted by length; the spectra stay in the store; the
+"inlet_length": m}, ...], "lock_in": {"F1_low": Hz, "F1_high": Hz, "points": int,
+"f0_low": Hz, "f0_high": Hz}|null}`` (points sorted by length; the spectra stay in the store; the
 pulse metrics are null where the glottis does not close) plus ``"plot"`` /
 ``"spectrum_plot"`` paths when written.
 """
@@ -82,6 +83,16 @@ def register(sub) -> None:
         "scheme's step condition allows at 2e-5 s)",
     )
     scheme.choices = LazyChoices(_schemes)
+    p.add_argument(
+        "--mode",
+        choices=("independent", "carry", "hysteresis"),
+        default="independent",
+        help="independent: every tube from the default state (a process pool); carry: the "
+        "lengths in the order given (0.30:0.16:15 goes towards shorter tubes), each from the "
+        "previous tube's whole end state; hysteresis: both carried directions and the "
+        "independent runs, plotted together, in OUT and OUT.forward.jsonl / "
+        "OUT.backward.jsonl [independent]",
+    )
     p.add_argument("--elements", type=int, default=100, help="FEM elements N (100)")
     p.add_argument(
         "--mouth-area",
@@ -167,33 +178,47 @@ def _sweep(args) -> int:
         raise ParameterError(f"--elements must be >= 2, got {args.elements}")
     tube = {k: v for k, v in (("mouth_area", args.mouth_area),
                                 ("inlet_length", args.inlet_length)) if v is not None}
-    res = straight_tube_sweep(
-        args.set_name,
-        _parse_lengths(args.lengths),
-        args.out,
-        **tube,
-        duration=args.duration,
-        dt=args.dt,
-        scheme=args.scheme,
-        n_elements=args.elements,
-        feedback=not args.no_feedback,
-        workers=args.workers,
-        retry_failed=args.retry_failed,
-    )
+    lengths = _parse_lengths(args.lengths)
+    settings = dict(duration=args.duration, dt=args.dt, scheme=args.scheme,
+                    n_elements=args.elements, feedback=not args.no_feedback,
+                    retry_failed=args.retry_failed, **tube)
+    mode = "carry" if args.mode == "hysteresis" else args.mode
+    if args.mode == "hysteresis" and lengths is None:
+        from ..experiments.straight_tube import lengths_for
+
+        lengths = lengths_for(args.set_name)
+    res = straight_tube_sweep(args.set_name, lengths, args.out if mode == "independent" else
+                              _chain_store(args.out, "forward", args.mode), mode=mode,
+                              workers=args.workers, **settings)
+    chains = {}
+    if args.mode == "hysteresis":
+        chains["forward"] = res
+        chains["backward"] = straight_tube_sweep(
+            args.set_name, lengths[::-1], _chain_store(args.out, "backward", args.mode),
+            mode="carry", **settings)
+        res = straight_tube_sweep(args.set_name, lengths, args.out, workers=args.workers,
+                                  **settings)
+    elif mode == "carry":
+        chains["carried"] = res
     ok = sorted((p.result for p in res.points if p.ok), key=lambda r: r["length"])
     out = {
         "set": args.set_name,
+        "mode": args.mode,
         "store": None if args.out is None else str(args.out),
-        "computed": res.computed,
+        "computed": res.computed + sum(c.computed for c in chains.values() if c is not res),
         "failed": [{"length": p.point["length"], **p.error} for p in res.failed],
-        "points": [{k: v for k, v in r.items() if k != "spectrum_db"} for r in ok],
+        "points": [_public(r) for r in ok],
     }
+    for name, c in chains.items():
+        if c is not res:
+            out[name] = [_public(p.result) for p in c.points if p.ok]
     title = f"straight tube, {args.set_name}" + (" (feed-forward)" if args.no_feedback else "")
     with outputs:
         if ok and args.plot is not None:
             from .. import plots
 
-            fig = plots.f0_vs_f1(ok, title)
+            carried = {name: [p.result for p in c.points if p.ok] for name, c in chains.items()}
+            fig = plots.f0_vs_f1(ok if args.mode != "carry" else [], title, carried=carried)
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
         if ok and args.spectrum_plot is not None:
@@ -216,9 +241,29 @@ def _sweep(args) -> int:
         for r in ok
     ]
     lines += [f"  {f['length']:10.3f} failed: {f['type']}: {f['message']}" for f in out["failed"]]
+    from ..experiments.straight_tube import LOCK_RTOL, lock_in_range
+
+    lock = lock_in_range(ok)
+    out["lock_in"] = lock
+    if lock is not None:
+        lines.append(f"  F0 locked onto F1 (within {LOCK_RTOL:.0%}) from F1 = {lock['F1_low']:.1f} "
+                     f"to {lock['F1_high']:.1f} Hz ({lock['points']} tubes)")
     lines += [f"wrote {out[k]}" for k in ("plot", "spectrum_plot") if k in out]
     emit(out, args.json, "\n".join(lines))
     return 0
+
+
+def _public(r: dict) -> dict:
+    """A point for the JSON output: the spectrum and the end state stay in the store."""
+    return {k: v for k, v in r.items() if k not in ("spectrum_db", "end_state")}
+
+
+def _chain_store(out, direction: str, mode: str):
+    """Where a carried chain is kept: ``--out`` itself for ``--mode carry``, beside it for the
+    two chains of ``--mode hysteresis``."""
+    if out is None or mode == "carry":
+        return out
+    return out.with_name(f"{out.stem}.{direction}{out.suffix}")
 
 
 def _fmt(v, spec: str) -> str:

@@ -34,6 +34,7 @@ def simulate(
     progress: bool | None = None,
     every: int = 1,
     observe=None,
+    state=None,
 ) -> Simulation | CoupledSimulation:
     """Simulate a model for ``duration`` seconds with steps of ``dt`` seconds.
 
@@ -44,13 +45,15 @@ def simulate(
     initial_mode : ``"open"``, ``"closed"``, or None to take it from the state (ΔW1 > ε)
     every : keep every ``every``-th step (long runs); ``observe``: full-rate analysis of
         each chunk, e.g. :class:`casvoice.analysis.metrics.PulseMetricsObserver`
+    state : a :class:`~.run.RunState` to continue from (another run's ``final_state``): a
+        run split in two equals the unbroken one to rounding
     flow_cutoff : ``"eps"`` or ``"zero"``; None: the model's (``"eps"`` but for a coupled model
         with the reference conventions)
 
     See :func:`~.run.simulate_glottis` for the other arguments.
     """
     kw = dict(initial_mode=initial_mode, flow_cutoff=flow_cutoff, compile=compile,
-              strict=strict, progress=progress, every=every, observe=observe)
+              strict=strict, progress=progress, every=every, observe=observe, state=state)
     if isinstance(model, str):
         from ..presets import get_preset
 

@@ -33,6 +33,7 @@ from .compile import compile_function, unrolled_chunk
 from .run import (
     N_OUTER,
     STEPS_INNER,
+    RunState,
     Simulation,
     check_memory,
     check_run_arguments,
@@ -40,6 +41,7 @@ from .run import (
     resolve_initial_mode,
     run_chunks,
     simulation_from,
+    state_after,
 )
 from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme
 from .tract_step import tract_inputs, tract_layout, tract_step
@@ -150,8 +152,9 @@ class CoupledSimulation(Simulation):
 
     p_c : supraglottal pressure μ_1 (Pa); p_mouth : mouth pressure μ_{N+1} (Pa);
     v_mouth : mouth particle velocity (m/s); system : the assembled tract; ``end``: the
-    tract state (xi, mu) at time ``end["t"]`` (the last computed step, at or just after the
-    requested duration) with the acoustic work supplied/dissipated up to then (J).
+    tract state (xi, mu) at time ``end["t"]``, the last step of the run (at or just before the
+    requested end), with the acoustic work supplied/dissipated up to then (J);
+    ``final_state``: the whole carried state there, to continue the run (``state=``).
     """
 
     p_c: np.ndarray = None
@@ -181,6 +184,7 @@ def simulate_coupled(
     progress: bool | None = None,
     every: int = 1,
     observe=None,
+    state: RunState | None = None,
 ) -> CoupledSimulation:
     """Simulate glottis + tract from ``model.initial_state`` with the tract at rest.
 
@@ -189,6 +193,10 @@ def simulate_coupled(
     flow_cutoff : None takes the model's (``"zero"`` with its reference conventions)
     every, observe : decimated results and full-rate analysis, as in
         :func:`~.run.simulate_glottis` (the rows of :data:`Y` start with the glottis')
+    state : a :class:`~.run.RunState` to continue from, e.g. another run's ``final_state``
+        (of the same scheme; the tract's state is mapped through normalised arc length, so
+        a run on one tube can continue on another); default: ``model.initial_state`` with
+        the tract at rest
     The other arguments are those of :func:`~.run.simulate_glottis`.
     """
     if isinstance(model, str):
@@ -201,30 +209,46 @@ def simulate_coupled(
     params = model.parameters.validated()
     flow_cutoff = model.flow_cutoff if flow_cutoff is None else flow_cutoff
     sch = get_scheme(scheme)
-    x0 = np.asarray(model.initial_state, dtype=float)
-    check_run_arguments(x0, dt, duration, sch, flow_cutoff)
     system = model.system()
     n = system.n_elements + 1
+    if state is not None:
+        if initial_mode is not None:
+            raise ParameterError("give either a state to continue from, or initial_mode")
+        z = coupled_z_from(state, sch, system, dt, params.rho)
+        ZL = state_layout(sch, n)
+        x0, mode0, t_begin = z[ZL["x"]], float(z[ZL["mode"]]), float(z[ZL["t"]])
+    else:
+        x0, t_begin = np.asarray(model.initial_state, dtype=float), 0.0
+    check_run_arguments(x0, dt, duration, sch, flow_cutoff)
     check_memory(int(duration / dt) // max(int(every), 1), Y.size, "simulate_coupled", dt,
                  duration)
     if strict:
         sch.check_step_size(dt, params, tract_f1_hz=float(dirichlet(system, 1).frequencies_hz[0]))
     t0 = time.perf_counter()
     F, compiled = chunk_function(sch, n, flow_cutoff, compile)
-    mode0 = resolve_initial_mode(x0, params, initial_mode)
-    zg = sch.initial_z(x0, 0.0, mode0)
-    z = initial_state(sch, zg, n)
-    p = P_LAYOUT.pack(params=params.vector(), dt=dt, pc_gain=model.pc_gain())
-    q = tract_inputs(system, dt)
-    y0 = np.concatenate([initial_outputs(x0, mode0), [0.0, 0.0, 0.0]])  # tract at rest
-    work = _TractWork(system)
-    Y_all, n_keep, z_end, (Z,), dec = run_chunks(
-        F, z, [p, q], y0, duration, dt, params, sch, strict, progress, label="coupled",
-        every=every, observe=observe, observe_all=work,
-    )
+    if state is None:
+        mode0 = resolve_initial_mode(x0, params, initial_mode)
+        z = initial_state(sch, sch.initial_z(x0, 0.0, mode0), n)
     ZL = state_layout(sch, n)
     c_sigma = 2 * params.rho / dt
-    supplied, dissipated = work.supplied, work.dissipated
+    p = P_LAYOUT.pack(params=params.vector(), dt=dt, pc_gain=model.pc_gain())
+    q = tract_inputs(system, dt)
+    xi0, mu0 = z[ZL["xi"]], z[ZL["sigma"]] - c_sigma * z[ZL["xi"]]
+    y0 = np.concatenate([initial_outputs(x0, mode0, t_begin),
+                         [mu0[0], mu0[-1], mouth_velocity(xi0[-2], xi0[-1], system.arrays.ds_last)]])
+    work = _TractWork(system)
+
+    def observed(Yk):
+        work(Yk)
+        if observe is not None:
+            observe(Yk)
+
+    Y_all, n_keep, _, (Z,), dec = run_chunks(
+        F, z, [p, q], y0, duration, dt, params, sch, strict, progress, label="coupled",
+        every=every, observe=observed, t0=t_begin,
+    )
+    steps = n_keep if dec is None else dec["steps"]
+    z_end = state_after(steps, z, Z, STEPS_INNER, step_function(sch, n, flow_cutoff), [p, q])
     Yr = Y_all[:, : n_keep + 1]
     return simulation_from(
         Yr,
@@ -242,15 +266,44 @@ def simulate_coupled(
         v_mouth=Yr[Y["v_mouth"]],
         system=system,
         model=model,
-        snapshots=_snapshots(Z, ZL, c_sigma, duration),
+        snapshots=_snapshots(Z, ZL, c_sigma, t_begin + duration),
+        final_state=RunState(sch.name, z_end, float(dt), n, float(params.rho)),
         end=dict(
-            t=float(Y_all[Y["t"], -1]),
+            t=float(z_end[ZL["t"]]),
             xi=z_end[ZL["xi"]],
             mu=z_end[ZL["sigma"]] - c_sigma * z_end[ZL["xi"]],
-            work_supplied=supplied,
-            work_dissipated=dissipated,
+            work_supplied=work.supplied,
+            work_dissipated=work.dissipated,
         ),
     )
+
+
+def coupled_z_from(state: RunState, scheme: Scheme, system: TractSystem, dt: float,
+                   rho: float) -> np.ndarray:
+    """The coupled carried state to start a run from ``state``: its glottis part, and its
+    tract (ξ, μ) mapped to this tract's nodes through the normalised arc length s/L (the
+    identity with the same N; linear interpolation otherwise), σ rebuilt for this ``dt``. A
+    state of the glottis alone starts the tract at rest."""
+    n = system.n_elements + 1
+    zg = state.glottis_z(scheme)
+    if state.n_nodes is None:
+        return initial_state(scheme, zg, n)
+    SL = state_layout(scheme, state.n_nodes)
+    old = state.z
+    xi = old[SL["xi"]]
+    mu = old[SL["sigma"]] - 2 * state.rho / state.dt * xi
+    if state.n_nodes != n:
+        u_old, u_new = np.linspace(0, 1, state.n_nodes), np.linspace(0, 1, n)
+        xi, mu = np.interp(u_new, u_old, xi), np.interp(u_new, u_old, mu)
+    ZL = state_layout(scheme, n)
+    z = np.empty(ZL.size)
+    z[: scheme.z.size] = zg
+    z[ZL["xi"]] = xi
+    z[ZL["sigma"]] = mu + 2 * rho / dt * xi
+    carry = old[SL.size - len(scheme.coupled_carry): SL.size]
+    for name, v in zip(scheme.coupled_carry, carry):
+        z[ZL[name]] = v
+    return z
 
 
 def _snapshots(Z, ZL: Layout, c: float, duration: float) -> dict:

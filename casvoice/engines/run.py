@@ -67,6 +67,7 @@ class Simulation:
     flow_cutoff: str = "eps"
     every: int = 1
     steps: int = -1  # steps taken up to the duration (set by the engines)
+    final_state: RunState | None = None  # the carried state at the last step
 
     def __post_init__(self):
         if self.steps < 0:
@@ -146,15 +147,94 @@ def branched_step_function(scheme: str | Scheme = "thesis", flow_cutoff: str = "
 
 
 def chunk_function(scheme: str | Scheme, flow_cutoff: str = "eps", compile: bool | None = None):
-    """``(F, compiled)``: ``F(z, p) -> (z, Y)`` runs one chunk of ``STEPS_INNER * N_OUTER``
-    steps of the branched step, ``STEPS_INNER`` calls inlined, iterated by ``mapaccum``."""
+    """``(F, compiled)``: ``F(z, p) -> (z, Y, Z)`` runs one chunk of ``STEPS_INNER * N_OUTER``
+    steps of the branched step, ``STEPS_INNER`` calls inlined, iterated by ``mapaccum``;
+    ``Z`` holds the carried state every ``STEPS_INNER`` steps (to find the state at any
+    step: :func:`state_after`)."""
     scheme = get_scheme(scheme).name
     key = ("chunk", scheme, flow_cutoff, compile)
     if key not in _FUNCTION_CACHE:
         step = branched_step_function(scheme, flow_cutoff)
-        F = unrolled_chunk(step, STEPS_INNER, N_OUTER, f"{step.name()}_{STEPS_INNER}x{N_OUTER}")
+        F = unrolled_chunk(step, STEPS_INNER, N_OUTER, f"{step.name()}_{STEPS_INNER}x{N_OUTER}",
+                           snapshots=True)
         _FUNCTION_CACHE[key] = compile_function(F, compile=compile)
     return _FUNCTION_CACHE[key]
+
+
+@dataclass(frozen=True)
+class RunState:
+    """Everything a run carries at time ``t``, to continue it exactly where it stopped.
+
+    scheme : the scheme's name; z : the carried vector in the scheme's layout (the glottis
+    state of ``scheme.z``; in a coupled run followed by the tract's ξ and σ = μ + (2ρ/Δt) ξ at
+    its ``n_nodes`` nodes and the scheme's extra numbers, see
+    :func:`casvoice.engines.coupled.state_layout`); dt : the step it was taken with (s);
+    rho : the air density of the tract's σ (kg/m³); n_nodes : tract nodes, None for the
+    glottis alone. ``Simulation.final_state`` is one; ``simulate(..., state=...)`` starts
+    from one, and a run split in two this way equals the unbroken run to rounding.
+    """
+
+    scheme: str
+    z: np.ndarray
+    dt: float
+    n_nodes: int | None = None
+    rho: float | None = None
+
+    @property
+    def _glottis(self):
+        sch = get_scheme(self.scheme)
+        return sch.z, self.z[: sch.z.size]
+
+    @property
+    def t(self) -> float:
+        """Time (s)."""
+        lay, zg = self._glottis
+        return float(zg[lay["t"]])
+
+    @property
+    def x(self) -> np.ndarray:
+        """The 9 glottis states (m, m/s)."""
+        lay, zg = self._glottis
+        return zg[lay["x"]]
+
+    @property
+    def mode(self) -> float:
+        """1 open, 0 closed."""
+        lay, zg = self._glottis
+        return float(zg[lay["mode"]])
+
+    def to_json(self) -> dict:
+        return {"scheme": self.scheme, "z": [float(v) for v in self.z], "dt": self.dt,
+                "n_nodes": self.n_nodes, "rho": self.rho}
+
+    @classmethod
+    def from_json(cls, d: dict) -> RunState:
+        try:
+            return cls(str(d["scheme"]), np.array(d["z"], dtype=float), float(d["dt"]),
+                       None if d.get("n_nodes") is None else int(d["n_nodes"]),
+                       None if d.get("rho") is None else float(d["rho"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParameterError(f"not a run state ({exc}): it needs scheme, z and dt") from None
+
+    def glottis_z(self, scheme: Scheme) -> np.ndarray:
+        """The glottis part of the carried state, for ``scheme`` (it must be the same)."""
+        if scheme.name != self.scheme:
+            raise ParameterError(
+                f"a state of the {self.scheme} scheme cannot start a run of the {scheme.name} "
+                "scheme (they carry different numbers); use the same scheme"
+            )
+        return np.array(self.z[: scheme.z.size], dtype=float)
+
+
+def state_after(steps: int, z0, Z, steps_inner: int, step, inputs) -> np.ndarray:
+    """The carried state after ``steps`` steps of a run from ``z0``: the snapshot ``Z`` (one
+    column every ``steps_inner`` steps) at or before it, then single ``step`` calls (the
+    same step the chunks inline, interpreted: at most ``steps_inner`` − 1 of them)."""
+    j = steps // steps_inner
+    z = np.array(z0, dtype=float) if j == 0 else np.array(Z[:, j - 1], dtype=float)
+    for _ in range(steps - j * steps_inner):
+        z = np.array(step(z, *inputs)[0], dtype=float).ravel()
+    return z
 
 
 class ChunkRunner:
@@ -331,8 +411,9 @@ def simulate_glottis(
     progress: bool | None = None,
     every: int = 1,
     observe=None,
+    state: RunState | None = None,
 ) -> Simulation:
-    """Simulate the glottis alone (lumped flow constants) from ``x0``.
+    """Simulate the glottis alone (lumped flow constants) from ``x0``, or from a ``state``.
 
     Parameters
     ----------
@@ -354,18 +435,26 @@ def simulate_glottis(
     observe : called with the full-rate outputs (rows :data:`~.scheme.STEP_OUTPUTS`) of the
         initial point and of each chunk, e.g.
         :class:`casvoice.analysis.metrics.PulseMetricsObserver`
+    state : a :class:`RunState` to continue from (its time, state and mode; ``x0`` and
+        ``initial_mode`` must then be None); the run lasts ``duration`` from there
     """
     from ..presets import get_preset
 
     if isinstance(params, str):
         params = get_preset(params)
     if isinstance(params, Preset):
-        params, x0 = params.parameters, (params.initial_state if x0 is None else x0)
+        default = params.initial_state if state is None else None
+        params, x0 = params.parameters, (default if x0 is None else x0)
     if not isinstance(params, GlottisParameters):
         raise ParameterError(f"simulate_glottis needs GlottisParameters, a glottis preset or its "
                              f"name, got {type(params).__name__}")
     params = params.validated()
     sch = get_scheme(scheme)
+    if state is not None:
+        if x0 is not None or initial_mode is not None:
+            raise ParameterError("give either a state to continue from, or x0/initial_mode")
+        z = state.glottis_z(sch)
+        x0, mode0, t0 = z[sch.z["x"]], float(z[sch.z["mode"]]), float(z[sch.z["t"]])
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
     check_run_arguments(x0, dt, duration, sch, flow_cutoff)
     check_memory(int(duration / dt) // every, Y.size, "simulate", dt, duration)
@@ -374,13 +463,18 @@ def simulate_glottis(
 
     t_start = time.perf_counter()
     F, compiled = chunk_function(sch, flow_cutoff, compile)
-    mode0 = resolve_initial_mode(x0, params, initial_mode)
-    z = sch.initial_z(x0, 0.0, mode0)
+    if state is None:
+        mode0, t0 = resolve_initial_mode(x0, params, initial_mode), 0.0
+        z = sch.initial_z(x0, t0, mode0)
     p = STEP_INPUTS.pack(params=params.vector(), dt=dt)
-    Yall, n, _, _, dec = run_chunks(F, z, [p], initial_outputs(x0, mode0), duration, dt,
-                                    params, sch, strict, progress, every=every, observe=observe)
+    Yall, n, _, (Z,), dec = run_chunks(F, z, [p], initial_outputs(x0, mode0, t0), duration, dt,
+                                       params, sch, strict, progress, every=every,
+                                       observe=observe, t0=t0)
+    steps = n if dec is None else dec["steps"]
+    z_end = state_after(steps, z, Z, STEPS_INNER, branched_step_function(sch, flow_cutoff), [p])
     return simulation_from(Yall[:, : n + 1], params, dt, sch, time.perf_counter() - t_start,
-                           compiled, flow_cutoff, decimated=dec, every=every)
+                           compiled, flow_cutoff, decimated=dec, every=every,
+                           final_state=RunState(sch.name, z_end, float(dt)))
 
 
 def initial_outputs(x0, mode0: float, t0: float = 0.0) -> np.ndarray:
@@ -413,7 +507,7 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
 
 
 def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, progress,
-               label="simulate", every: int = 1, observe=None, observe_all=None):
+               label="simulate", every: int = 1, observe=None, t0: float = 0.0):
     """Call the chunk function until ``duration``, checking every chunk.
 
     ``y0`` are the outputs of the initial point (one per output row). Returns
@@ -426,31 +520,28 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     rate and the number of ``steps`` taken up to then.
     ``observe(Yk)`` is called with ``y0`` (one column) and then with each chunk's full-rate
     outputs up to ``duration``: analysis that must see every step (pulse metrics of a
-    decimated run); ``observe_all(Yk)`` likewise but with every computed step, the last
-    chunk's overshoot included (sums that must end where the carried state ends).
+    decimated run). The run starts at ``t0`` (s, the time in ``z``) and lasts ``duration``.
     """
     if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
         raise ParameterError(f"every = {every!r} must be a positive whole number of steps")
     ny = len(y0)
-    t_now = 0.0
+    t_now = t0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
     # Room for 1 % more steps, and two chunks: the thesis scheme's shortened switching steps
     # (two a glottal period) and the rounding of the summed step times make a run take a
     # little more than duration/dt steps, and a run that outgrows its buffer copies it.
     chunks = math.ceil(1.01 * duration / dt / steps_per_chunk) + 2
     chunk = ChunkRunner(F, z, inputs, chunks, head=y0, every=every)
-    t_end = duration * (1 + 1e-12)
+    t_stop = t0 + duration  # the run ends at the last step at or before t_stop
+    t_end = t_stop + 1e-12 * duration
     sw_t, sw_open, steps = [], [], 0
-    for fn in (observe, observe_all):
-        if fn is not None:
-            fn(np.asarray(y0, float).reshape(ny, 1))
+    if observe is not None:
+        observe(np.asarray(y0, float).reshape(ny, 1))
     with Progress(duration, f"{label}[{scheme.name}]", enabled=progress) as bar:
-        while t_now < duration - 1e-12 * duration:
+        while t_now < t_stop - 1e-12 * duration:
             Yk = unstack(chunk.run(), ny)
-            _check_chunk(Yk, params, dt, scheme, strict, duration)
+            _check_chunk(Yk, params, dt, scheme, strict, t_stop)
             t_now = float(Yk[Y["t"], -1])
-            if observe_all is not None:
-                observe_all(Yk)
             if every > 1 or observe is not None:
                 inside = Yk[:, : int(np.searchsorted(Yk[Y["t"]], t_end, side="right"))]
                 if observe is not None and inside.shape[1]:
@@ -460,7 +551,7 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
                     sw = inside[Y["t_switch"]] >= 0
                     sw_t.append(inside[Y["t_switch"], sw])
                     sw_open.append(inside[Y["mode"], sw] > 0.5)
-            bar.update(t_now, f"t = {t_now:.3f} s")
+            bar.update(t_now - t0, f"t = {t_now:.3f} s")
     Yall = unstack(chunk.result(), ny)
     n = int(np.searchsorted(Yall[Y["t"], 1:], t_end, side="right"))
     extras = [np.concatenate(c, axis=1) for c in chunk.extra_chunks]

@@ -1,6 +1,14 @@
 """Experiments of the thesis built from the engines: each defines its sweep points, the task
 run at every point (a picklable function of JSON values) and what is recorded."""
 
-from .straight_tube import TUBE_SETS, TubeSet, straight_tube_sweep, tube_point
+from .straight_tube import (
+    TUBE_SETS,
+    TubeSet,
+    carried_point,
+    lock_in_range,
+    straight_tube_sweep,
+    tube_point,
+)
 
-__all__ = ["TUBE_SETS", "TubeSet", "straight_tube_sweep", "tube_point"]
+__all__ = ["TUBE_SETS", "TubeSet", "carried_point", "lock_in_range", "straight_tube_sweep",
+           "tube_point"]

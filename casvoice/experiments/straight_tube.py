@@ -26,7 +26,7 @@ from ..analysis.oscillation import analyse_oscillation
 from ..analysis.spectra import spectrum
 from ..coupled import CoupledModel
 from ..engines.coupled import simulate_coupled
-from ..engines.run import simulate_glottis
+from ..engines.run import RunState, simulate_glottis
 from ..errors import ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset
@@ -82,9 +82,12 @@ def tube_point(
     inlet_length: float = EXPANSION_INLET_LENGTH,
     spectrum_max_hz: float = 4000.0,
     spectrum_step_hz: float = 10.0,
+    start: dict | None = None,
 ) -> dict:
     """One run of the experiment: the tube of ``length`` (m), ``mouth_area`` (m²) and
-    ``inlet_length`` (m) on the set's glottis.
+    ``inlet_length`` (m) on the set's glottis, from the default initial state with the tract
+    at rest, or from ``start`` (a :meth:`~casvoice.engines.run.RunState.to_json` dict: the
+    end of another run, whose tract state is mapped onto this tube).
 
     Returns (all JSON values): ``length``, ``mouth_area``, ``inlet_length``; ``F1`` (Hz,
     Dirichlet mouth, as Table 3.1), ``F1_resistive`` and ``B1_resistive`` (Hz, frequency and
@@ -99,14 +102,18 @@ def tube_point(
     constants, so it is the glottis engine with them: it separates their effect from the
     resonance's); and ``spectrum_db``, the mouth-pressure power spectrum of that half (dB
     re its maximum; the maximum of the periodogram in each cell, −300 where a cell is empty
-    or zero) at 0, ``spectrum_step_hz``, … ``spectrum_max_hz``.
+    or zero) at 0, ``spectrum_step_hz``, … ``spectrum_max_hz``; ``end_state``, the run's
+    whole carried state at its end (JSON), from which the next tube of a carried sweep starts.
     """
     ts = tube_set(set_name)
     geometry = expansion(length, mouth_area=mouth_area, inlet_length=inlet_length)
     model = CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
                          n_elements=n_elements, name=f"{set_name}-{length:g}m")
-    sim = simulate_coupled(model, duration=duration, dt=dt, scheme=scheme, progress=False)
-    skip = duration / 2
+    state = None if start is None else RunState.from_json(start)
+    sim = simulate_coupled(model, duration=duration, dt=dt, scheme=scheme, progress=False,
+                           state=state)
+    t0 = sim.t[0]
+    skip = duration / 2  # from the run's start
     m = pulse_metrics(sim, skip=skip).to_dict()
     osc = analyse_oscillation(sim, skip=skip)
     closing = osc.closes and m["f0_hz"] is not None
@@ -114,7 +121,7 @@ def tube_point(
     ff = simulate_glottis(model.parameters, duration=duration, dt=dt, scheme=scheme,
                           x0=model.initial_state, progress=False)
     f0_ff = _f0_of(ff, skip)
-    f, level = spectrum(sim.t, sim.p_mouth, dt, skip=skip)
+    f, level = spectrum(sim.t - t0, sim.p_mouth, dt, skip=skip)
     grid = np.arange(0.0, spectrum_max_hz + spectrum_step_hz / 2, spectrum_step_hz)
     # the maximum of the periodogram over each grid cell: harmonics are never missed
     edges = np.concatenate([grid - spectrum_step_hz / 2, [grid[-1] + spectrum_step_hz / 2]])
@@ -143,7 +150,15 @@ def tube_point(
         "period_spread": None if math.isnan(spread) else float(spread),
         "f0_feedforward_hz": f0_ff,
         "spectrum_db": [round(float(v), 2) if np.isfinite(v) else -300.0 for v in spec],
+        "end_state": sim.final_state.to_json(),
     }
+
+
+def carried_point(length: float, previous: dict | None = None, **settings) -> dict:
+    """:func:`tube_point` started from the end of the previous point of a chained sweep
+    (``previous``, its result), or from the default initial state for the first."""
+    start = None if previous is None else previous["end_state"]
+    return tube_point(length, start=start, **settings)
 
 
 def _f0_of(sim, skip: float) -> float | None:
@@ -177,6 +192,7 @@ def straight_tube_sweep(
     feedback: bool = True,
     mouth_area: float = SPEC_TUBE_MOUTH_AREA,
     inlet_length: float = EXPANSION_INLET_LENGTH,
+    mode: str = "independent",
     workers: int | None = None,
     executor=None,
     retry_failed: bool = False,
@@ -188,12 +204,20 @@ def straight_tube_sweep(
     The default scheme is ``accurate``: with these tubes the glottis closes by more than ε in
     one 20 µs step (the thesis scheme's step condition fails, e.g. at 0.30 m on set 1), and
     the accurate scheme, which locates the switch inside the step, costs the same.
+    mode : ``"independent"`` (every tube from the default initial state, on a process pool)
+        or ``"carry"`` (the tubes in the order given, each from the whole end state of the
+        one before: glottis, flow, mode and tract, so that hysteresis shows; resumable, a
+        resumed chain continues from the last stored point's end state). The order of a
+        carried sweep is part of its identity.
+
     The run settings, the tube's ``mouth_area`` and ``inlet_length`` among them, go into the
     store's header, so a rerun with other settings or another tube is refused instead of
     mixed in. The compiled step is built once here, before the workers start,
     which then load it from the disk cache.
     """
     tube_set(set_name)
+    if mode not in SWEEP_MODES:
+        raise ParameterError(f"mode = {mode!r}: choose one of {SWEEP_MODES}")
     lengths = lengths_for(set_name) if lengths is None else np.asarray(lengths, float)
     settings = dict(set_name=set_name, duration=float(duration), dt=float(dt), scheme=scheme,
                     n_elements=int(n_elements), feedback=bool(feedback),
@@ -202,8 +226,41 @@ def straight_tube_sweep(
     from ..engines.coupled import chunk_function
 
     chunk_function(scheme, n_elements + 1)
-    task = functools.partial(tube_point, **settings)
-    return run_sweep(task, [{"length": float(v)} for v in lengths], store,
-                     meta={"experiment": "straight_tube", **settings}, workers=workers,
-                     executor=executor, retry_failed=retry_failed, progress=progress,
-                     label=f"straight tube [{set_name}]")
+    points = [{"length": float(v)} for v in lengths]
+    meta = {"experiment": "straight_tube", **settings}
+    if mode == "carry":
+        meta.update(mode="carry", order=[p["length"] for p in points])
+        return run_sweep(functools.partial(carried_point, **settings), points, store,
+                         meta=meta, retry_failed=retry_failed, progress=progress,
+                         label=f"straight tube [{set_name}, carried]", chain=True)
+    return run_sweep(functools.partial(tube_point, **settings), points, store, meta=meta,
+                     workers=workers, executor=executor, retry_failed=retry_failed,
+                     progress=progress, label=f"straight tube [{set_name}]")
+
+
+#: How a sweep starts each tube: from the default state, or from the previous tube's end.
+SWEEP_MODES = ("independent", "carry")
+
+#: F0 counts as locked onto the tube's resonance within this of F1 (relative).
+LOCK_RTOL = 0.03
+
+
+def lock_in_range(result, rtol: float = LOCK_RTOL) -> dict | None:
+    """Where F0 is locked onto F1: the longest run of consecutive points (by F1) with
+    |F0/F1 − 1| < ``rtol``. Returns ``{"F1_low", "F1_high", "points", "f0_low", "f0_high"}``
+    (Hz; the F1 where the lock ends at either side, and F0 there), or None if no point is
+    locked. ``result``: a sweep result or its result dicts."""
+    rows = [p.result for p in result.points if p.ok] if hasattr(result, "points") else result
+    rows = sorted((r for r in rows if r.get("f0_hz") is not None), key=lambda r: r["F1"])
+    best, run = [], []
+    for r in rows:
+        if abs(r["f0_hz"] / r["F1"] - 1) < rtol:
+            run.append(r)
+            if len(run) > len(best):
+                best = list(run)
+        else:
+            run = []
+    if not best:
+        return None
+    return {"F1_low": best[0]["F1"], "F1_high": best[-1]["F1"], "points": len(best),
+            "f0_low": best[0]["f0_hz"], "f0_high": best[-1]["f0_hz"]}
