@@ -423,6 +423,9 @@ def run_sweep(
 
     Ctrl-C stops the sweep: finished points are in the store, pending ones are cancelled,
     and ``KeyboardInterrupt`` propagates.
+
+    The workers are spawned: a script that starts a sweep must do so under
+    ``if __name__ == "__main__":``, or every worker runs the script again.
     """
     points = [dict(p) for p in points]
     for p in points:

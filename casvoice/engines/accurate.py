@@ -123,14 +123,20 @@ def full_step(z, P, dt, p_c=0.0, mode=None):
     return x_full, crossing
 
 
-def switch_point(x, x_full, mode, P, dt, p_c=0.0, iterations: int = ROOT_ITERATIONS):
+def switch_point(x, x_full, mode, P, dt, p_c=0.0, iterations: int = ROOT_ITERATIONS,
+                 guard=None):
     """Where the guard ΔW1 − ε crosses zero inside the step from ``x`` (whose full step in
     ``mode`` is ``x_full``): ``(tau, x_sw)``, the time from the step's start (s) and the
     state there, before any reset. Illinois iterations on sub-steps from ``x``, so ``x_sw``
     is a smooth function of ``x`` and its derivative carries the saltation of the switch.
+    ``guard``: another scalar function of the state to locate the zero of (a Poincaré
+    section, e.g. ΔW1 − L); default the switching guard ΔW1 − ε.
     """
-    g0 = G.guard(x, P)
-    g1 = G.guard(x_full, P)
+    if guard is None:
+        def guard(X):
+            return G.guard(X, P)
+    g0 = guard(x)
+    g1 = guard(x_full)
     # Illinois iterations on τ ∈ [0, dt]; the bracket stays valid (and NaN-free) even when
     # no crossing happened, since then the result is discarded.
     ta, ga, tb, gb = 0, g0, dt, g1
@@ -138,7 +144,7 @@ def switch_point(x, x_full, mode, P, dt, p_c=0.0, iterations: int = ROOT_ITERATI
     for _ in range(iterations):
         tc = (ta * gb - tb * ga) / safe(gb - ga)
         tc = ca.fmin(ca.fmax(tc, 0), dt)
-        gc = G.guard(imex_step(x, mode, tc, p_c, P), P)
+        gc = guard(imex_step(x, mode, tc, p_c, P))
         same_as_a = gc * ga > 0
         # Illinois: halve the retained end's value when the same end is kept twice in a row.
         ga_new = ca.if_else(same_as_a, gc, ca.if_else(side < 0, ga * 0.5, ga))
