@@ -313,6 +313,10 @@ def _acf_period(acf, lag):
     # interior local maxima, up to half the window (longer lags average too few samples)
     r = acf[: len(acf) // 2]
     peaks = np.flatnonzero((r[1:-1] > r[:-2]) & (r[1:-1] >= r[2:])) + 1
+    # only after the first fall below ACF_CONFIRM: a wiggle of the central peak (a few
+    # samples from lag 0) is no period (it gave 88 kHz for a slow, ragged oscillation)
+    below = np.flatnonzero(r < ACF_CONFIRM)
+    peaks = peaks[peaks > (below[0] if len(below) else len(r))]
     peaks = peaks[r[peaks] >= ACF_CONFIRM]
     if len(peaks) == 0:
         return math.nan
