@@ -198,7 +198,7 @@ def f0_vs_f1(result, title: str | None = None, carried: dict | None = None):
     f1 = np.array([r["F1"] for r in rows])
     f0 = np.array([np.nan if r["f0_hz"] is None else r["f0_hz"] for r in rows], float)
     closes = np.array([r.get("closes", True) for r in rows], bool)
-    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
     for i, (name, chain) in enumerate(chains.items()):
         cf1 = np.array([r["F1"] for r in chain])
         cf0 = np.array([np.nan if r["f0_hz"] is None else r["f0_hz"] for r in chain], float)
@@ -231,7 +231,7 @@ def f0_vs_f1(result, title: str | None = None, carried: dict | None = None):
     ax.set_xlabel("F1 of the tube (Hz)")
     ax.set_ylabel("F0 (Hz)")
     ax.set_title(title or "F0 against the tube resonance F1")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the data
     return fig
 
 

@@ -118,7 +118,9 @@ def test_constructor_argument_errors():
 def test_expansion_shape():
     g = expansion(0.3)
     assert g.length == pytest.approx(0.3)
-    assert g.A_o == pytest.approx(G.THESIS_INLET_AREA) and g.A_m == pytest.approx(3e-4)
+    # spec §6: it opens to the mouth area of the realistic (oe) tract
+    assert g.A_o == pytest.approx(G.THESIS_INLET_AREA) and g.A_m == pytest.approx(G.oe().A_m)
+    assert expansion(0.3, mouth_area=3e-4).A_m == pytest.approx(3e-4)
     assert np.all(np.diff(g.area) >= 0)
     assert G.THESIS_INLET_AREA == pytest.approx(8.24e-6, rel=1e-3)
 

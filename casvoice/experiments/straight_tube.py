@@ -241,20 +241,23 @@ def straight_tube_sweep(
 #: How a sweep starts each tube: from the default state, or from the previous tube's end.
 SWEEP_MODES = ("independent", "carry")
 
-#: F0 counts as locked onto the tube's resonance within this of F1 (relative).
-LOCK_RTOL = 0.03
+#: F0 counts as locked onto the tube's resonance within this of F1 (relative) ...
+LOCK_RTOL = 0.05
 
 
 def lock_in_range(result, rtol: float = LOCK_RTOL) -> dict | None:
-    """Where F0 is locked onto F1: the longest run of consecutive points (by F1) with
-    |F0/F1 − 1| < ``rtol``. Returns ``{"F1_low", "F1_high", "points", "f0_low", "f0_high"}``
-    (Hz; the F1 where the lock ends at either side, and F0 there), or None if no point is
-    locked. ``result``: a sweep result or its result dicts."""
+    """Where F0 is locked onto F1: the longest run of consecutive points (by F1) where F0 is
+    within ``rtol`` of F1 and closer to F1 than to the same tube's F0 without feedback (so a
+    glottis whose own F0 happens to lie near F1 does not count). Returns ``{"F1_low",
+    "F1_high", "points", "f0_low", "f0_high"}`` (Hz; the F1 where the lock ends on either
+    side, and F0 there), or None if no point is locked. ``result``: a sweep result or its
+    result dicts."""
     rows = [p.result for p in result.points if p.ok] if hasattr(result, "points") else result
     rows = sorted((r for r in rows if r.get("f0_hz") is not None), key=lambda r: r["F1"])
     best, run = [], []
     for r in rows:
-        if abs(r["f0_hz"] / r["F1"] - 1) < rtol:
+        f0, f1, ff = r["f0_hz"], r["F1"], r.get("f0_feedforward_hz")
+        if abs(f0 / f1 - 1) < rtol and (ff is None or abs(f0 - f1) < abs(f0 - ff)):
             run.append(r)
             if len(run) > len(best):
                 best = list(run)

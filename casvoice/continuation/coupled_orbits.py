@@ -1,0 +1,364 @@
+"""Periodic orbits of the coupled glottis + tract model and their Floquet multipliers
+(issue 9 §4): a Poincaré map of the whole state, Newton's method, and the monodromy matrix
+by AD through the located switches, with the tract's structure.
+
+The section is the level Σ_L = {ΔW1 = L, rising} of :mod:`.level_section`: it exists whether
+or not the glottis closes. On it the state is s = (x, ξ, μ): the 9 glottis states and the
+tract's velocity potential and pressure at its N + 1 nodes (211 numbers at N = 100). The map
+runs the accurate scheme's coupled step (:mod:`casvoice.engines.coupled`) from s (t = 0, open;
+p_c held over the first step, which has no previous point to extrapolate from) to the next
+upward crossing of ΔW1 = L, where a shortened step of the glottis (Illinois iterations on
+sub-steps) and of the tract (the general Crank–Nicolson step over the part of the step
+taken) lands on the section, as the thesis scheme's switching steps do.
+
+The monodromy ∂P/∂s is the product of the step Jacobians, propagated as a tangent matrix V
+(one column per direction of s) and never assembled per step:
+
+* the glottis block (11 carried numbers) depends on the tract only through μ_1 and the
+  extrapolation's previous point; its Jacobian, 11 × the whole state, comes by AD from the
+  same SX expressions the engine compiles (the plain step in the current mode, or the step
+  with its located switch and saltation when the guard changes sign);
+* the tract's full step is linear with constant matrices: V_ξ' = A⁻¹(2M V_σ + 2ρR V_ξ +
+  Δt ∂b̄/∂v (V_v + V_v')) − V_ξ, V_σ' = 2c V_ξ' − V_σ, with A's LDLᵀ factors computed once,
+  so a step costs one tridiagonal solve with 211 right-hand sides;
+* the last, shortened step to the section is differentiated whole, by AD.
+
+The step values are computed the same way, in NumPy, from the same formulas as the compiled
+engine (equal to rounding; tests/test_coupled_orbits.py compares them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import lapack
+
+from .. import glottis as G
+from .._generated import webster as W
+from ..coupled import CoupledModel
+from ..engines import accurate
+from ..engines.coupled import P_LAYOUT, state_layout
+from ..engines.tract_step import tract_layout
+from ..errors import CasvoiceError, ParameterError
+from ..layout import Layout
+from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor
+
+SCHEME = accurate.ACCURATE
+_CACHE: dict = {}
+
+
+class _Buffered:
+    """A Function called through CasADi's zero-copy buffers (dense outputs as NumPy)."""
+
+    def __init__(self, f: ca.Function):
+        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.outs = [np.zeros(f.size_out(i), order="F") for i in range(f.n_out())]
+        self._buf, self._eval = f.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, o in enumerate(self.outs):
+            self._buf.set_res(i, memoryview(o.reshape(-1, order="F")))
+
+    def __call__(self, *args):
+        for a, v in zip(self.args, args):
+            a[:] = v
+        self._eval()
+        return [o.copy() for o in self.outs]
+
+
+def section_layout(n: int) -> Layout:
+    """The coordinates s of a state on the section: x (9), ξ and μ at the ``n`` nodes."""
+    return Layout(("x", 9), ("xi", n), ("mu", n))
+
+
+def _functions(n: int):
+    """The SX pieces for ``n`` tract nodes, built once: the glottis step and its Jacobian
+    w.r.t. the whole carried state (plain in each mode, and with the switch), and the
+    shortened step onto the level with its Jacobian."""
+    if n in _CACHE:
+        return _CACHE[n]
+    ZL = state_layout(SCHEME, n)
+    QL = tract_layout(n)
+    z = ca.SX.sym("z", ZL.size)
+    ps = ca.SX.sym("p", P_LAYOUT.size)
+    q = ca.SX.sym("q", QL.size)
+    level = ca.SX.sym("L")
+    P = G.unpack(ps[P_LAYOUT["params"]])
+    dt = ps[P_LAYOUT["dt"]]
+    c = 2 * P.rho / dt
+    mu1 = z[ZL["sigma"]][0] - c * z[ZL["xi"]][0]
+    p_c = SCHEME.coupled_pc(ps[P_LAYOUT["pc_gain"]], mu1, z, ZL)
+    zg = z[: SCHEME.z.size]
+    glottis = {}
+    for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
+        x_full, crossing = accurate.full_step(zg, P, dt, p_c, mode=mode)
+        zn = ca.vertcat(x_full, zg[SCHEME.z["t"]] + dt, mode)
+        glottis[mode] = _Buffered(ca.Function(
+            f"coupled_glottis_{name}", [z, ps], [zn, crossing, ca.densify(ca.jacobian(zn, z))],
+            {"cse": True}))
+    x_full, crossing = accurate.full_step(zg, P, dt, p_c)
+    zn, y = accurate.finish_step(zg, x_full, crossing, P, dt, p_c)
+    switching = _Buffered(ca.Function(
+        "coupled_glottis_switch", [z, ps], [zn, y[accurate.Y["t_switch"]],
+                                            ca.densify(ca.jacobian(zn, z))], {"cse": True}))
+    # the shortened step from z (open) onto ΔW1 = L
+    x = zg[SCHEME.z["x"]]
+    x_full = accurate.imex_step(x, G.OPEN, dt, p_c, P)
+    tau, x_at = accurate.switch_point(x, x_full, G.OPEN, P, dt, p_c,
+                                      guard=lambda X: G.openings(X, P)[0] - level)
+    a = TractArrays(q[QL["m2_diag"]] / 2, q[QL["m2_off"]] / 2, q[QL["k_diag"]], q[QL["k_off"]],
+                    q[QL["r_diag"]], q[QL["a_inlet"]], q[QL["rho"]], q[QL["ds_last"]])
+    xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
+    xi_at, mu_at = cn_step(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
+    s_at = ca.vertcat(x_at, xi_at, mu_at)
+    cross = _Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
+                                  [tau, s_at, ca.densify(ca.jacobian(s_at, z))], {"cse": True}))
+    _CACHE[n] = (glottis, switching, cross)
+    return _CACHE[n]
+
+
+class _Tract:
+    """The tract's full Crank–Nicolson step (3.19) on (ξ, σ) in NumPy, for values and for
+    tangent matrices alike: ξ' = A⁻¹(2Mσ + 2ρRξ + Δt b̄) − ξ, σ' = 2cξ' − σ, A's factors
+    computed once for Δt."""
+
+    def __init__(self, system, dt: float):
+        a = system.arrays
+        lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
+        self.D, self.l = ldl_factor(lhs_d, lhs_o)
+        self.m_diag, self.m_off = np.asarray(a.m_diag), np.asarray(a.m_off)
+        self.r_last = float(a.r_diag[-1])
+        self.rho, self.a_inlet, self.dt = float(a.rho), float(a.a_inlet), float(dt)
+        self.c = 2 * self.rho / dt
+
+    def _rhs(self, xi, sigma):
+        r = 2 * self.m_diag[:, None] * sigma
+        r[1:] += 2 * self.m_off[:, None] * sigma[:-1]
+        r[:-1] += 2 * self.m_off[:, None] * sigma[1:]
+        r[-1] += 2 * self.rho * self.r_last * xi[-1]
+        return r
+
+    def step(self, xi, sigma, load_rows):
+        """``xi``, ``sigma``: (n, k) columns; ``load_rows``: (k,) the v̄ of each column.
+        Returns (ξ', σ')."""
+        r = self._rhs(xi, sigma)
+        r[0] += self.dt * W.inlet_load(self.a_inlet, load_rows)
+        x, info = lapack.dpttrs(self.D, self.l, r)
+        xi_n = x - xi
+        return xi_n, 2 * self.c * xi_n - sigma
+
+
+@dataclass
+class CoupledLevelMap:
+    """One application of the coupled P_L: ``s1`` the state at the next crossing (section
+    coordinates, :func:`section_layout`), ``period`` (s), ``jac`` = ∂s1/∂s0 (211 × 211 at
+    N = 100), ``min_dW1`` the smallest ΔW1 on the way (m), ``switches`` the mode switches."""
+
+    s1: np.ndarray
+    period: float
+    jac: np.ndarray | None
+    min_dW1: float
+    switches: int
+
+
+class CoupledSection:
+    """The Poincaré map of a coupled model on Σ_L, for one model, level and step.
+
+    model : a :class:`~casvoice.coupled.CoupledModel` (feedback or not); level : L (m), above
+    ε; dt : the accurate scheme's step (s).
+    """
+
+    def __init__(self, model: CoupledModel, level: float, dt: float = 2e-5):
+        if not isinstance(model, CoupledModel):
+            raise ParameterError(f"needs a CoupledModel, got {type(model).__name__}")
+        self.model = model
+        self.params = model.parameters.validated()
+        if not level > self.params.eps:
+            raise ParameterError(f"section level L = {level:g} m must lie above eps = "
+                                 f"{self.params.eps:g} m")
+        self.level, self.dt = float(level), float(dt)
+        self.system = model.system()
+        self.n = self.system.n_elements + 1
+        self.ZL = state_layout(SCHEME, self.n)
+        self.SL = section_layout(self.n)
+        self.p = P_LAYOUT.pack(params=self.params.vector(), dt=dt, pc_gain=model.pc_gain())
+        from ..engines.tract_step import tract_inputs
+
+        self.q = tract_inputs(self.system, dt)
+        self.tract = _Tract(self.system, dt)
+        self.glottis, self.switching, self.cross = _functions(self.n)
+
+    # ---- coordinates ------------------------------------------------------------------
+    def carried(self, s) -> np.ndarray:
+        """The carried state of a run that starts on the section at s (t = 0, open, p_c held
+        over the first step)."""
+        ZL, SL, c = self.ZL, self.SL, self.tract.c
+        z = np.zeros(ZL.size)
+        z[ZL["x"]] = s[SL["x"]]
+        z[ZL["mode"]] = G.OPEN
+        xi, mu = s[SL["xi"]], s[SL["mu"]]
+        z[ZL["xi"]] = xi
+        z[ZL["sigma"]] = mu + c * xi
+        z[ZL["mu1_prev"]] = mu[0]
+        z[ZL["t_prev"]] = -1.0  # any earlier time: the slope (μ1 − μ1_prev)/(t − t_prev) is 0
+        return z
+
+    def carried_jacobian(self) -> np.ndarray:
+        """∂z/∂s of :meth:`carried` (constant)."""
+        ZL, SL, c = self.ZL, self.SL, self.tract.c
+        J = np.zeros((ZL.size, SL.size))
+        xs, xz = SL["x"], ZL["x"]
+        J[xz, xs] = np.eye(9)
+        i_xi, i_mu = np.arange(self.n) + SL["xi"].start, np.arange(self.n) + SL["mu"].start
+        J[np.arange(self.n) + ZL["xi"].start, i_xi] = 1.0
+        J[np.arange(self.n) + ZL["sigma"].start, i_mu] = 1.0
+        J[np.arange(self.n) + ZL["sigma"].start, i_xi] = c
+        J[ZL["mu1_prev"], i_mu[0]] = 1.0
+        return J
+
+    # ---- the map ------------------------------------------------------------------------
+    def step(self, z, V=None):
+        """One coupled step from ``z`` and, with ``V`` (the tangent matrix), its image.
+        Returns (z', V', switched)."""
+        ZL, g = self.ZL, SCHEME.z.size
+        fn = self.glottis[G.OPEN if z[ZL["mode"]] > 0.5 else G.CLOSED]
+        zg, crossed, Jg = fn(z, self.p)
+        switched = bool(crossed.item())
+        if switched:
+            zg, _, Jg = self.switching(z, self.p)
+        zg = zg.ravel()
+        xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
+        v_old, v_new = z[ZL["v_o"]], zg[SCHEME.z["x"].start + G.V_O]
+        xi_n, sigma_n = self.tract.step(xi[:, None], sigma[:, None],
+                                        np.array([(v_old + v_new) / 2]))
+        z_next = np.empty(ZL.size)
+        z_next[:g] = zg
+        z_next[ZL["xi"]] = xi_n[:, 0]
+        z_next[ZL["sigma"]] = sigma_n[:, 0]
+        z_next[ZL["mu1_prev"]] = sigma[0] - self.tract.c * xi[0]  # this step's μ1
+        z_next[ZL["t_prev"]] = z[ZL["t"]]
+        if V is None:
+            return z_next, None, switched
+        Vg = Jg @ V
+        dv = (V[ZL["v_o"]] + Vg[SCHEME.z["x"].start + G.V_O]) / 2
+        Vxi, Vsig = self.tract.step(V[ZL["xi"]], V[ZL["sigma"]], dv)
+        V_next = np.empty_like(V)
+        V_next[:g] = Vg
+        V_next[ZL["xi"]] = Vxi
+        V_next[ZL["sigma"]] = Vsig
+        V_next[ZL["mu1_prev"]] = V[ZL["sigma"].start] - self.tract.c * V[ZL["xi"].start]
+        V_next[ZL["t_prev"]] = V[ZL["t"]]
+        return z_next, V_next, switched
+
+    def dW1(self, z) -> float:
+        ZL = self.ZL
+        return float(G.narrow_opening(z[ZL["w11"]], z[ZL["w21"]], self.params.g))
+
+    def run_to_level(self, z, V=None, max_period: float = 0.05, require_below: bool = True):
+        """Step from ``z`` to the next upward crossing of ΔW1 = L (after ΔW1 fell below it,
+        with ``require_below``); returns (s_at, period, J = ∂s_at/∂(start) or None, min ΔW1,
+        switches)."""
+        below = not require_below
+        lows, switches = [], 0
+        t0 = z[self.ZL["t"]]
+        d_prev = d_prev2 = None
+        for _ in range(int(max_period / self.dt) + 1):
+            z_next, V_next, switched = self.step(z, V)
+            d0, d1 = self.dW1(z), self.dW1(z_next)
+            if d_prev is not None and d_prev2 is not None and d_prev <= d_prev2 and d_prev <= d0:
+                lows.append((d_prev, d_prev2, d0))
+            d_prev2, d_prev = d_prev, d0
+            if below and d0 < self.level <= d1:
+                if switched:
+                    raise CasvoiceError(f"the step that crosses ΔW1 = {self.level:g} m also "
+                                        "switches the mode: choose a level farther from eps")
+                tau, s_at, Js = self.cross(z, self.p, self.q, self.level)
+                J = None if V is None else Js @ V
+                from .level_section import _refined_minimum
+
+                d_min = _refined_minimum(lows, min(d0, d1))
+                return (s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J, d_min,
+                        switches)
+            switches += int(switched)
+            below = below or d1 < self.level
+            z, V = z_next, V_next
+        raise CasvoiceError(f"ΔW1 did not fall below and rise through {self.level:g} m within "
+                            f"{max_period:g} s: no oscillation around that level")
+
+    def map(self, s, jacobian: bool = True) -> CoupledLevelMap:
+        """P_L(s) and, with ``jacobian``, ∂P/∂s."""
+        V = self.carried_jacobian() if jacobian else None
+        s1, T, J, d_min, sw = self.run_to_level(self.carried(np.asarray(s, float)), V)
+        return CoupledLevelMap(s1, T, J, d_min, sw)
+
+
+@dataclass
+class CoupledOrbit:
+    """A periodic orbit of the coupled model through Σ_L.
+
+    s0 : the state on the section (x, ξ, μ); period (s); multipliers : the Floquet
+    multipliers by descending modulus (one ≈ 0: the flow direction); residual : |P(s) − s|
+    relative to |s|; iterations : Newton steps; min_dW1 (m) and closes: whether ΔW1 reaches ε.
+    """
+
+    s0: np.ndarray
+    period: float
+    multipliers: np.ndarray
+    monodromy: np.ndarray
+    residual: float
+    iterations: int
+    min_dW1: float
+    closes: bool
+    level: float
+    section: CoupledSection
+
+    @property
+    def f0_hz(self) -> float:
+        return 1.0 / self.period
+
+    @property
+    def stable(self) -> bool:
+        return bool(np.abs(self.multipliers[0]) < 1)
+
+
+def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float = 2e-5,
+                  settle: float = 0.4, guess=None, tol: float = 1e-11,
+                  max_iter: int = 15) -> CoupledOrbit:
+    """The periodic orbit of ``model`` by Newton's method on its Poincaré map on Σ_L.
+
+    Without ``guess`` (section coordinates) the start is the end of a ``settle`` s simulation
+    (accurate scheme), run on to the section; ``level`` defaults to the mid-range of ΔW1 in
+    the second half of that simulation.
+    """
+    from ..engines.coupled import simulate_coupled
+
+    sim = None
+    if guess is None or level is None:
+        sim = simulate_coupled(model, duration=settle, dt=dt, scheme="accurate", progress=False)
+        if level is None:
+            d = sim.dW1[sim.t >= settle / 2]
+            level = float(0.5 * (d.min() + d.max()))
+    sec = CoupledSection(model, level, dt)
+    if guess is None:
+        z = sim.final_state.z.copy()
+        s, _, _, _, _ = sec.run_to_level(z, require_below=True)
+    else:
+        s = np.asarray(guess, float)
+    eye = np.eye(sec.SL.size)
+    res = np.inf
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007  (the count is reported)
+        m = sec.map(s)
+        r = m.s1 - s
+        res = float(np.linalg.norm(r) / np.linalg.norm(s))
+        if res < tol:
+            break
+        s = s - np.linalg.solve(m.jac - eye, r)
+    else:
+        raise CasvoiceError(f"Newton did not converge in {max_iter} steps (residual {res:.2e})")
+    mult = np.linalg.eigvals(m.jac)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return CoupledOrbit(s, m.period, mult, m.jac, res, it, m.min_dW1,
+                        bool(m.min_dW1 <= sec.params.eps), level, sec)
