@@ -4,7 +4,9 @@ by AD through the located switches, with the tract's structure.
 
 The section is the level Σ_L = {ΔW1 = L, rising} of :mod:`.level_section`: it exists whether
 or not the glottis closes. On it the state is s = (x, ξ, μ): the 9 glottis states and the
-tract's velocity potential and pressure at its N + 1 nodes (211 numbers at N = 100). The map
+tract's velocity potential (measured from its value at the glottis end: a uniform shift of
+it is an exact symmetry, see :func:`section_layout`) and pressure at its N + 1 nodes (210
+numbers at N = 100). The map
 runs the accurate scheme's coupled step (:mod:`casvoice.engines.coupled`) from s (t = 0, open;
 p_c held over the first step, which has no previous point to extrapolate from) to the next
 upward crossing of ΔW1 = L, where a shortened step of the glottis (Illinois iterations on
@@ -69,8 +71,14 @@ class _Buffered:
 
 
 def section_layout(n: int) -> Layout:
-    """The coordinates s of a state on the section: x (9), ξ and μ at the ``n`` nodes."""
-    return Layout(("x", 9), ("xi", n), ("mu", n))
+    """The coordinates s of a state on the section: x (9), ξ_k − ξ_0 at the nodes k = 1 … n−1
+    and μ at the ``n`` nodes.
+
+    ξ enters the step only through its differences (K annihilates constants and a uniform
+    shift of ξ shifts σ = μ + cξ so that μ is unchanged): the shift is an exact symmetry, with
+    multiplier 1, and ξ drifts by ∫μ dt/ρ... over a period wherever the mean pressure is not
+    zero. So the section leaves it out, measuring ξ from its value at the glottis end."""
+    return Layout(("x", 9), ("xi", n - 1), ("mu", n))
 
 
 def _functions(n: int):
@@ -153,7 +161,7 @@ class _Tract:
 @dataclass
 class CoupledLevelMap:
     """One application of the coupled P_L: ``s1`` the state at the next crossing (section
-    coordinates, :func:`section_layout`), ``period`` (s), ``jac`` = ∂s1/∂s0 (211 × 211 at
+    coordinates, :func:`section_layout`), ``period`` (s), ``jac`` = ∂s1/∂s0 (210 × 210 at
     N = 100), ``min_dW1`` the smallest ΔW1 on the way (m), ``switches`` the mode switches."""
 
     s1: np.ndarray
@@ -167,10 +175,14 @@ class CoupledSection:
     """The Poincaré map of a coupled model on Σ_L, for one model, level and step.
 
     model : a :class:`~casvoice.coupled.CoupledModel` (feedback or not); level : L (m), above
-    ε; dt : the accurate scheme's step (s).
+    ε; dt : the accurate scheme's step (s); rearm : the crossing counts only after ΔW1 has
+    fallen below this (m; default L): the tract adds ripple to ΔW1, and a ripple that dips
+    just below L and rises again must not end the period (it would give a "period" of a
+    fraction of the true one).
     """
 
-    def __init__(self, model: CoupledModel, level: float, dt: float = 2e-5):
+    def __init__(self, model: CoupledModel, level: float, dt: float = 2e-5,
+                 rearm: float | None = None):
         if not isinstance(model, CoupledModel):
             raise ParameterError(f"needs a CoupledModel, got {type(model).__name__}")
         self.model = model
@@ -179,6 +191,9 @@ class CoupledSection:
             raise ParameterError(f"section level L = {level:g} m must lie above eps = "
                                  f"{self.params.eps:g} m")
         self.level, self.dt = float(level), float(dt)
+        self.rearm = self.level if rearm is None else float(rearm)
+        if not self.rearm <= self.level:
+            raise ParameterError(f"rearm = {rearm:g} m must not lie above the level {level:g} m")
         self.system = model.system()
         self.n = self.system.n_elements + 1
         self.ZL = state_layout(SCHEME, self.n)
@@ -198,7 +213,7 @@ class CoupledSection:
         z = np.zeros(ZL.size)
         z[ZL["x"]] = s[SL["x"]]
         z[ZL["mode"]] = G.OPEN
-        xi, mu = s[SL["xi"]], s[SL["mu"]]
+        xi, mu = np.concatenate([[0.0], s[SL["xi"]]]), s[SL["mu"]]
         z[ZL["xi"]] = xi
         z[ZL["sigma"]] = mu + c * xi
         z[ZL["mu1_prev"]] = mu[0]
@@ -211,12 +226,23 @@ class CoupledSection:
         J = np.zeros((ZL.size, SL.size))
         xs, xz = SL["x"], ZL["x"]
         J[xz, xs] = np.eye(9)
-        i_xi, i_mu = np.arange(self.n) + SL["xi"].start, np.arange(self.n) + SL["mu"].start
-        J[np.arange(self.n) + ZL["xi"].start, i_xi] = 1.0
+        k = np.arange(1, self.n)  # ξ_0 = 0: the gauge
+        i_xi, i_mu = k - 1 + SL["xi"].start, np.arange(self.n) + SL["mu"].start
+        J[k + ZL["xi"].start, i_xi] = 1.0
         J[np.arange(self.n) + ZL["sigma"].start, i_mu] = 1.0
-        J[np.arange(self.n) + ZL["sigma"].start, i_xi] = c
+        J[k + ZL["sigma"].start, i_xi] = c
         J[ZL["mu1_prev"], i_mu[0]] = 1.0
         return J
+
+    def _gauge(self):
+        """(x, ξ, μ) at the section → s: ξ measured from ξ_0 (a constant matrix)."""
+        n = self.n
+        T = np.zeros((self.SL.size, 9 + 2 * n))
+        T[:9, :9] = np.eye(9)
+        T[self.SL["xi"], 10 : 9 + n] = np.eye(n - 1)
+        T[self.SL["xi"], 9] = -1.0
+        T[self.SL["mu"], 9 + n :] = np.eye(n)
+        return T
 
     # ---- the map ------------------------------------------------------------------------
     def step(self, z, V=None):
@@ -274,15 +300,17 @@ class CoupledSection:
                 if switched:
                     raise CasvoiceError(f"the step that crosses ΔW1 = {self.level:g} m also "
                                         "switches the mode: choose a level farther from eps")
-                tau, s_at, Js = self.cross(z, self.p, self.q, self.level)
-                J = None if V is None else Js @ V
+                tau, s_full, Js = self.cross(z, self.p, self.q, self.level)
+                T = self._gauge()
+                s_at = T @ s_full.ravel()
+                J = None if V is None else T @ (Js @ V)
                 from .level_section import _refined_minimum
 
                 d_min = _refined_minimum(lows, min(d0, d1))
                 return (s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J, d_min,
                         switches)
             switches += int(switched)
-            below = below or d1 < self.level
+            below = below or d1 < self.rearm
             z, V = z_next, V_next
         raise CasvoiceError(f"ΔW1 did not fall below and rise through {self.level:g} m within "
                             f"{max_period:g} s: no oscillation around that level")
@@ -330,17 +358,17 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
 
     Without ``guess`` (section coordinates) the start is the end of a ``settle`` s simulation
     (accurate scheme), run on to the section; ``level`` defaults to the mid-range of ΔW1 in
-    the second half of that simulation.
+    the second half of that simulation, and the crossing re-arms halfway between the level
+    and the lowest ΔW1 seen there.
     """
     from ..engines.coupled import simulate_coupled
 
-    sim = None
-    if guess is None or level is None:
-        sim = simulate_coupled(model, duration=settle, dt=dt, scheme="accurate", progress=False)
-        if level is None:
-            d = sim.dW1[sim.t >= settle / 2]
-            level = float(0.5 * (d.min() + d.max()))
-    sec = CoupledSection(model, level, dt)
+    sim = simulate_coupled(model, duration=settle, dt=dt, scheme="accurate", progress=False)
+    d = sim.dW1[sim.t >= settle / 2]
+    if level is None:
+        level = float(0.5 * (d.min() + d.max()))
+    # re-armed halfway between the level and the lowest ΔW1: well clear of the tract's ripple
+    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + float(d.min())))
     if guess is None:
         z = sim.final_state.z.copy()
         s, _, _, _, _ = sec.run_to_level(z, require_below=True)

@@ -1,0 +1,76 @@
+"""Periodic orbits of the coupled glottis + tract model (issue 9 §4): Newton on the Poincaré
+map of the whole state on the level section, the monodromy by AD with the tract's structure,
+against the compiled engine, central differences and simulation."""
+
+import numpy as np
+import pytest
+
+from casvoice.analysis.metrics import pulse_metrics
+from casvoice.continuation.coupled_orbits import CoupledSection, coupled_orbit
+from casvoice.engines import simulate
+from casvoice.errors import ParameterError
+from casvoice.presets import get_preset
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    return coupled_orbit(get_preset("feedback"))
+
+
+def test_the_map_steps_as_the_compiled_engine():
+    """The map's NumPy + SX stepping equals the engine's compiled chunks over 500 steps."""
+    m = get_preset("feedback")
+    start = simulate(m, duration=0.05, scheme="accurate")
+    ref = simulate(m, duration=0.01, scheme="accurate", state=start.final_state)
+    sec = CoupledSection(m, 2e-4)
+    z = start.final_state.z.copy()
+    for _ in range(ref.steps):
+        z, _, _ = sec.step(z)
+    np.testing.assert_allclose(z, ref.final_state.z, rtol=0,
+                               atol=1e-12 * np.max(np.abs(ref.final_state.z)))
+
+
+def test_the_orbit_is_the_simulated_oscillation(orbit):
+    assert orbit.residual < 1e-11 and orbit.iterations <= 8 and orbit.closes
+    sim = simulate(get_preset("feedback"), duration=0.6, scheme="accurate")
+    assert orbit.f0_hz == pytest.approx(pulse_metrics(sim).f0_hz, rel=5e-3)
+    assert orbit.s0.size == 9 + 100 + 101  # x, ξ − ξ_0 at 100 nodes, μ at 101
+    assert orbit.stable
+    # the flow direction maps onto the section: a multiplier ≈ 0
+    assert np.min(np.abs(orbit.multipliers)) < 1e-6
+
+
+def test_the_monodromy_by_ad_equals_central_differences(orbit):
+    sec, s = orbit.section, orbit.s0
+    rng = np.random.default_rng(1)
+    for _ in range(2):
+        v = rng.standard_normal(s.size) * np.abs(s)
+        h = 1e-6
+        fd = (sec.map(s + h * v, jacobian=False).s1 - sec.map(s - h * v, jacobian=False).s1) / (2 * h)
+        ad = orbit.monodromy @ v
+        for block in ("x", "xi", "mu"):
+            q = sec.SL[block]
+            assert np.max(np.abs(fd[q] - ad[q])) < 1e-5 * np.max(np.abs(ad[q])), block
+
+
+def test_the_uniform_shift_of_xi_is_a_symmetry():
+    """Why the section measures ξ from ξ_0: shifting ξ everywhere leaves the step's μ and
+    glottis unchanged (K annihilates constants), so it would be a multiplier 1 exactly."""
+    m = get_preset("feedback")
+    sec = CoupledSection(m, 2e-4)
+    z = simulate(m, duration=0.05, scheme="accurate").final_state.z.copy()
+    shifted = z.copy()
+    shifted[sec.ZL["xi"]] += 0.37
+    shifted[sec.ZL["sigma"]] += sec.tract.c * 0.37  # σ = μ + cξ with μ unchanged
+    a, _, _ = sec.step(z)
+    b, _, _ = sec.step(shifted)
+    mu = lambda w: w[sec.ZL["sigma"]] - sec.tract.c * w[sec.ZL["xi"]]  # noqa: E731
+    np.testing.assert_allclose(mu(b), mu(a), rtol=0, atol=1e-9 * np.max(np.abs(mu(a))))
+    np.testing.assert_allclose(b[: sec.ZL["xi"].start], a[: sec.ZL["xi"].start], rtol=1e-12)
+
+
+def test_section_errors():
+    with pytest.raises(ParameterError, match="above eps"):
+        CoupledSection(get_preset("feedback"), 1e-6)
+    with pytest.raises(ParameterError, match="CoupledModel"):
+        CoupledSection(get_preset("glottis"), 2e-4)
