@@ -206,6 +206,52 @@ def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
     return {"simulate": simulate_row, "floor_s": floor, "startup": startup}
 
 
+def bench_orbits(quick: bool = False) -> dict:
+    """Periodic orbits and continuation, warm (the functions built once before timing): a
+    coupled orbit by Newton from a simulated guess (feedback, oe); one coupled map with its
+    monodromy; the glottis' branch on the level section through the grazing in p_sub."""
+    from .continuation.coupled_orbits import coupled_orbit
+    from .continuation.level_section import continue_level_orbits
+
+    model = get_preset("feedback")
+    orbit = coupled_orbit(model)  # builds the SX pieces
+    t0 = time.perf_counter()
+    orbit = coupled_orbit(model)
+    t_orbit = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    orbit.section.map(orbit.s0)
+    t_map = time.perf_counter() - t0
+    lo = 700.0 if quick else 250.0
+    continue_level_orbits("p_sub", 800.0, 790.0)  # builds and compiles
+    t0 = time.perf_counter()
+    branch, _ = continue_level_orbits("p_sub", 800.0, lo, ds=0.05, ds_max=0.2)
+    t_branch = time.perf_counter() - t0
+    return {"coupled_orbit_s": t_orbit, "newton_iterations": orbit.iterations,
+            "state_size": int(orbit.s0.size), "coupled_map_with_monodromy_s": t_map,
+            "glottis_branch": {"from_pa": 800.0, "to_pa": lo, "points": len(branch.points),
+                               "wall_s": t_branch,
+                               "grazing_pa": [e.mu for e in branch.events_of("grazing")]}}
+
+
+def bench_sweep(quick: bool = False) -> dict:
+    """A straight-tube sweep (set 1, independent runs, the local pool) against the sum of its
+    coupled simulations' own wall time (the issue's budget: at most 4×)."""
+    import tempfile
+
+    from .experiments import straight_tube_sweep
+    from .experiments.straight_tube import lengths_for
+
+    lengths = lengths_for("set1", 8 if quick else None)
+    with tempfile.TemporaryDirectory() as tmp:
+        straight_tube_sweep("set1", lengths[:2], None, workers=1)  # warm: compile or load
+        t0 = time.perf_counter()
+        res = straight_tube_sweep("set1", lengths, f"{tmp}/s.jsonl")
+        wall = time.perf_counter() - t0
+    sim = sum(p.result["sim_wall_s"] for p in res.points if p.ok)
+    return {"points": len(lengths), "workers": os.cpu_count(), "wall_s": wall,
+            "simulation_s": sim, "ratio": wall / sim}
+
+
 def format_table(result: dict) -> str:
     m = result["machine"]
     lines = [
@@ -235,6 +281,21 @@ def format_table(result: dict) -> str:
             f"  a {lr['duration_s']:g} s run in a fresh process: {lr['wall_s']:.2f} s (incl. start-up), "
             f"peak memory {lr['peak_rss_mb']:.0f} MB"
         )
+    if "orbits" in result:
+        o = result["orbits"]
+        g = o["glottis_branch"]
+        lines.append("periodic orbits and continuation (warm)")
+        lines.append(f"  coupled orbit by Newton ({o['state_size']} states, "
+                     f"{o['newton_iterations']} iterations): {o['coupled_orbit_s']:.2f} s; one "
+                     f"map with its monodromy {o['coupled_map_with_monodromy_s']:.2f} s")
+        lines.append(f"  glottis branch p_sub {g['from_pa']:g} -> {g['to_pa']:g} Pa on the level "
+                     f"section: {g['points']} points in {g['wall_s']:.1f} s, grazing at "
+                     + ", ".join(f"{v:.2f} Pa" for v in g["grazing_pa"]))
+    if "sweep" in result:
+        w = result["sweep"]
+        lines.append(f"straight-tube sweep, set 1, {w['points']} tubes on {w['workers']} workers: "
+                     f"{w['wall_s']:.1f} s, {w['ratio']:.1f}x its simulations' "
+                     f"{w['simulation_s']:.1f} s")
     if "shell" in result:
         sh = result["shell"]
         r = sh["simulate"]

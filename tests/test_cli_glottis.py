@@ -100,6 +100,9 @@ def test_bench_quick(capsys):
     engines = [r["engine"] for r in res["glottis"]]
     assert any("oracle" in e for e in engines) and len(engines) == 5
     assert all(r["us_per_step"] > 0 for r in res["glottis"])
+    o = res["orbits"]
+    assert o["state_size"] == 210 and o["coupled_orbit_s"] > 0
+    assert res["sweep"]["ratio"] > 1 and res["sweep"]["points"] == 8
 
 
 def test_coupled_main_job_writes_wav_and_figure(capsys, tmp_path):

@@ -183,3 +183,17 @@ def test_bad_mouth_name():
 
     with pytest.raises(ParameterError, match="mouth"):
         resonances(uniform(), mouth="open")
+
+
+def test_first_resistive_resonance_from_the_dirichlet_mode():
+    """Refining the Dirichlet mode onto the resistive-mouth pole gives the first pole of the
+    whole pencil, to rounding, on tubes from narrow to wide and on oe."""
+    from casvoice.tract import expansion, load, tract_system
+    from casvoice.tract.resonances import first_resistive, resistive
+
+    for g in (expansion(0.2), expansion(0.71), expansion(0.16, mouth_area=3e-4), load("oe")):
+        system = tract_system(g, 100)
+        full = resistive(system, 1)
+        f1, b1 = first_resistive(system)
+        assert f1 == pytest.approx(full.frequencies_hz[0], rel=1e-12)
+        assert b1 == pytest.approx(full.bandwidths_hz[0], rel=1e-10)

@@ -5,8 +5,11 @@ JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine
 "steps": int, "wall_s": s, "us_per_step": µs, "realtime_factor": 1, "speedup_vs_numpy": 1},
 ...], "first_run_s": {label: s}, "coupled": {"rows": [...], "long_run": {...}}, "shell":
 {"simulate": {"command": str, "duration_s": s, "shell_s": s, "wall_s": s, "overhead_s": s,
-"ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...]}}``
-(``shell`` absent with ``--no-shell``).
+"ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...]},
+"orbits": {"coupled_orbit_s": s, "newton_iterations": int, "state_size": int,
+"coupled_map_with_monodromy_s": s, "glottis_branch": {"from_pa", "to_pa", "points",
+"wall_s", "grazing_pa": [Pa]}}, "sweep": {"points", "workers", "wall_s", "simulation_s",
+"ratio"}}`` (``shell`` absent with ``--no-shell``).
 """
 
 from __future__ import annotations
@@ -30,10 +33,19 @@ def register(sub) -> None:
 
 
 def _bench(args) -> int:
-    from ..bench import bench_coupled, bench_glottis, bench_shell, format_table
+    from ..bench import (
+        bench_coupled,
+        bench_glottis,
+        bench_orbits,
+        bench_shell,
+        bench_sweep,
+        format_table,
+    )
 
     result = bench_glottis(quick=args.quick, dt=args.dt)
     result["coupled"] = bench_coupled(quick=args.quick, dt=args.dt)
+    result["orbits"] = bench_orbits(quick=args.quick)
+    result["sweep"] = bench_sweep(quick=args.quick)
     if not args.no_shell:
         result["shell"] = bench_shell(quick=args.quick)
     emit(result, args.json, format_table(result))

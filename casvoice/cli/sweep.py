@@ -255,7 +255,7 @@ def _sweep(args) -> int:
 
 def _public(r: dict) -> dict:
     """A point for the JSON output: the spectrum and the end state stay in the store."""
-    return {k: v for k, v in r.items() if k not in ("spectrum_db", "end_state")}
+    return {k: v for k, v in r.items() if k not in ("spectrum_db", "end_state", "sim_wall_s")}
 
 
 def _chain_store(out, direction: str, mode: str):

@@ -32,7 +32,7 @@ from ..parameters import GlottisParameters
 from ..presets import get_preset
 from ..sweeps import SweepResult, run_sweep
 from ..tract.geometry import EXPANSION_INLET_LENGTH, SPEC_TUBE_MOUTH_AREA, expansion
-from ..tract.resonances import formants, resistive
+from ..tract.resonances import first_resistive, formants
 
 
 @dataclass(frozen=True)
@@ -129,15 +129,15 @@ def tube_point(
     spec = np.full(len(grid), -np.inf)
     inside = (cells >= 0) & (cells < len(grid))
     np.maximum.at(spec, cells[inside], level[inside])
-    res = resistive(sim.system, count=1)
+    f1_res, b1_res = first_resistive(sim.system)
     spread = osc.spread
     return {
         "length": float(length),
         "mouth_area": float(mouth_area),
         "inlet_length": float(inlet_length),
         "F1": float(formants(geometry, n_elements, count=1)[0]),
-        "F1_resistive": float(res.frequencies_hz[0]),
-        "B1_resistive": float(res.bandwidths_hz[0]),
+        "F1_resistive": f1_res,
+        "B1_resistive": b1_res,
         "f0_hz": f0,
         "f0_source": "openings" if closing else "signal",
         "closes": bool(osc.closes),
@@ -149,6 +149,7 @@ def tube_point(
         "periods": int(m["periods"]) if closing else len(osc.periods),
         "period_spread": None if math.isnan(spread) else float(spread),
         "f0_feedforward_hz": f0_ff,
+        "sim_wall_s": sim.wall_s,
         "spectrum_db": [round(float(v), 2) if np.isfinite(v) else -300.0 for v in spec],
         "end_state": sim.final_state.to_json(),
     }

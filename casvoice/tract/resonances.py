@@ -163,6 +163,17 @@ def refine_pole(arrays: TractArrays, pole, vector, iterations: int = 2):
     return s, v
 
 
+def first_resistive(system: TractSystem, iterations: int = 8) -> tuple[float, float]:
+    """F1 and its bandwidth B1 (Hz) with the resistive mouth, by refining the Dirichlet
+    mode (a tridiagonal eigenproblem, O(N) refinement steps) instead of solving the whole
+    2(N+1) pencil as :func:`resistive` does: ~30× cheaper, the same pole to rounding
+    (tests/test_tract_resonances.py). For sweeps that need only the first resonance."""
+    d = dirichlet(system, count=1)
+    pole, _ = refine_pole(system.arrays, 2j * np.pi * d.frequencies_hz[0], d.modes[:, 0],
+                          iterations)
+    return float(pole.imag / (2 * np.pi)), float(-pole.real / np.pi)
+
+
 def resonances(
     geometry,
     n_elements: int = 100,
