@@ -4,7 +4,10 @@
   residual with its Jacobians), with fold, period-doubling, torus and user-event detection
   and branch switching at a period doubling;
 * :mod:`.orbits`: periodic orbits of the glottis (Poincaré map at the opening, Floquet
-  multipliers by AD through the located switches) and their natural-parameter continuation.
+  multipliers by AD through the located switches) and their natural-parameter continuation;
+* :mod:`.level_section`: the glottis' orbits on a level of ΔW1, which survives the grazing,
+  continued through it;
+* :mod:`.coupled_orbits`: orbits of the coupled glottis + tract model and their monodromy.
 """
 
 from .arclength import Branch as ArclengthBranch
@@ -17,8 +20,12 @@ from .arclength import (
     map_problem,
     switch_period_doubling,
 )
+from .coupled_orbits import CoupledOrbit, CoupledSection, coupled_orbit
+from .level_section import continue_level_orbits, level_map
 from .orbits import Branch, PeriodicOrbit, continue_orbit, periodic_orbit, poincare_map
 
-__all__ = ["ArclengthBranch", "Branch", "ContinuationError", "EventFunction", "PeriodicOrbit",
-           "Problem", "continue_branch", "continue_orbit", "iterate_map", "map_problem",
-           "periodic_orbit", "poincare_map", "switch_period_doubling"]
+__all__ = ["ArclengthBranch", "Branch", "ContinuationError", "CoupledOrbit", "CoupledSection",
+           "EventFunction", "PeriodicOrbit", "Problem", "continue_branch",
+           "continue_level_orbits", "continue_orbit", "coupled_orbit", "iterate_map",
+           "level_map", "map_problem", "periodic_orbit", "poincare_map",
+           "switch_period_doubling"]
