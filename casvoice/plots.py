@@ -235,6 +235,37 @@ def f0_vs_f1(result, title: str | None = None, carried: dict | None = None):
     return fig
 
 
+def arclength_branch(rows, events, parameter: str, title: str | None = None):
+    """A branch of periodic orbits: F0 and the largest multiplier's modulus against the
+    parameter, stable stretches solid, unstable dashed, the events marked.
+
+    ``rows``: dicts with ``value``, ``f0_hz``, ``stable``, ``multipliers_abs`` (as
+    ``casvoice continue --json`` prints them); ``events``: dicts with ``type`` and ``value``.
+    """
+    v = np.array([r["value"] for r in rows])
+    f0 = np.array([r["f0_hz"] for r in rows])
+    lam = np.array([r["multipliers_abs"][0] for r in rows])
+    stable = np.array([r["stable"] for r in rows])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.5, 5.5), sharex=True, constrained_layout=True)
+    for k in range(len(v) - 1):
+        style = "-" if stable[k] and stable[k + 1] else "--"
+        a1.plot(v[k : k + 2], f0[k : k + 2], "C0", ls=style)
+        a2.plot(v[k : k + 2], lam[k : k + 2], "C1", ls=style)
+    a1.plot(v, f0, "C0o", ms=3)
+    a2.plot(v, lam, "C1o", ms=3)
+    a2.axhline(1.0, color="k", lw=0.8)
+    for e in events:
+        for ax in (a1, a2):
+            ax.axvline(e["value"], color="C3", lw=0.8, ls=":")
+        a1.annotate(e["type"], (e["value"], np.nanmax(f0)), fontsize=7, color="C3",
+                    xytext=(3, -10), textcoords="offset points")
+    a1.set_ylabel("F0 (Hz)")
+    a2.set_ylabel("|λ1|")
+    a2.set_xlabel(parameter)
+    a1.set_title(title or "periodic orbits")
+    return fig
+
+
 def spectrum_vs_f1(result, step_hz: float = 10.0, title: str | None = None):
     """Fig. 4.6: the mouth-pressure spectrum (dB re its maximum) of each run against F1,
     with the tube's F1 and the harmonics of F0 drawn over it."""

@@ -1,0 +1,140 @@
+"""``casvoice continue``: a branch of periodic orbits by pseudo-arclength continuation.
+
+``casvoice continue --preset glottis --parameter p_sub --from 800 --to 250 --out b.jsonl
+--plot b.png`` follows the glottis' orbit on the level section ΔW1 = L (which exists whether
+or not the glottis closes) through the grazing, with the located events. Every point is
+appended to ``--out`` (JSON Lines) as soon as it is found: a continuation that stops or is
+interrupted keeps what it found. The coupled model's branches in the tube length
+(``--set set1|set2``) are not available yet: the Crank–Nicolson tract's undamped high modes
+put multipliers of the coupled map on the unit circle (see the README's roadmap).
+
+JSON contract (``--json``): ``{"preset": str, "parameter": str, "level_m": m, "stopped": str,
+"message": str, "points": [{"value": float, "f0_hz": Hz, "stable": bool, "closes": bool,
+"min_dW1": m, "multipliers_abs": [6 floats], "regime": "periodic"|"periodic-no-closure",
+"label": str|null}, ...], "events": [{"type": str, "value": float, "converged": bool}, ...]}``
+plus ``"out"``/``"plot"`` paths when written.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import ParameterError
+from ._common import PLOT_SUFFIXES, Outputs, check_output_path, emit, parse_assignments, save_figure
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "continue",
+        help="follow a branch of periodic orbits in a parameter (through grazings)",
+        description="Pseudo-arclength continuation of the glottis' periodic orbit on the "
+        "level section ΔW1 = L, with folds, period doublings, tori and grazings located.",
+    )
+    p.add_argument("--preset", default="glottis", help="glottis preset (default glottis)")
+    p.add_argument("--set", dest="tube_set", default=None, metavar="SET",
+                   help="a straight-tube set (set1, set2): the coupled model in the tube "
+                   "length (not available yet)")
+    p.add_argument("--parameter", default="p_sub", help="the parameter to continue in [p_sub]")
+    p.add_argument("--from", dest="start", type=float, required=True, help="start value (SI)")
+    p.add_argument("--to", dest="stop", type=float, required=True, help="end value (SI)")
+    p.add_argument("--assign", action="append", metavar="PARAM=VALUE",
+                   help="fix another parameter of the preset (repeatable)")
+    p.add_argument("--level", type=float, default=None,
+                   help="section level L in m (default: the mid-range of ΔW1 at the start)")
+    p.add_argument("--ds", type=float, default=0.05, help="first relative arclength step [0.05]")
+    p.add_argument("--ds-max", type=float, default=0.2, help="largest relative step [0.2]")
+    p.add_argument("--max-steps", type=int, default=200, help="most steps [200]")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.jsonl",
+                   help="append every point here as it is found")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                   help="F0 and |λ| along the branch, stable solid, unstable dashed, events")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_continue)
+
+
+def _continue(args) -> int:
+    import numpy as np
+
+    from ..continuation.level_section import continue_level_orbits, level_map
+    from ..parameters import GlottisParameters
+    from ..presets import get_preset, is_coupled
+
+    if args.tube_set is not None:
+        raise ParameterError(
+            "--set: continuing the coupled model in the tube length is not available yet "
+            "(the tract's Crank-Nicolson step leaves multipliers of the coupled map on the unit "
+            "circle; see the README's roadmap); use the sweeps: casvoice sweep --mode hysteresis"
+        )
+    if is_coupled(args.preset):
+        raise ParameterError(f"{args.preset!r} couples the glottis to a tract; casvoice continue "
+                             "follows the glottis alone: use glottis, glottis-asym or glottis-stiff")
+    if args.parameter not in GlottisParameters.names():
+        raise ParameterError(f"unknown parameter {args.parameter!r}; choose one of "
+                             f"{', '.join(GlottisParameters.names())}")
+    if args.start == args.stop:
+        raise ParameterError("--from and --to must differ")
+    if args.out is not None:  # appended as the points come: checked now, not renamed later
+        check_output_path(args.out, "--out", (".jsonl",))
+        args.out.write_text("")
+    outputs = Outputs()
+    outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
+    params = get_preset(args.preset).parameters.with_(**parse_assignments(args.assign))
+    eps = params.eps
+    rows = []
+    level_box = {}
+
+    def on_point(pt):
+        p = params.with_(**{args.parameter: float(pt.mu)})
+        m = level_map(pt.x, p, level_box["level"])
+        row = {
+            "value": float(pt.mu),
+            "f0_hz": 1.0 / m.period,
+            "stable": bool(pt.stable),
+            "closes": bool(m.min_dW1 <= eps),
+            "min_dW1": m.min_dW1,
+            "multipliers_abs": [float(a) for a in np.abs(pt.multipliers[:6])],
+            "regime": "periodic" if m.min_dW1 <= eps else "periodic-no-closure",
+            "label": pt.label,
+        }
+        rows.append(row)
+        if args.out is not None:
+            with open(args.out, "a", encoding="utf-8") as f:
+                f.write(json.dumps(row) + "\n")
+
+    # the level is fixed by the first orbit; continue_level_orbits reports it back
+    from ..continuation import level_section as LS
+    from ..engines.run import simulate_glottis
+
+    if args.level is None:
+        sim = simulate_glottis(params.with_(**{args.parameter: args.start}), duration=0.3,
+                               scheme="accurate", progress=False)
+        level_box["level"] = LS._level_for(sim, 0.15)
+    else:
+        level_box["level"] = args.level
+    branch, level = continue_level_orbits(
+        args.parameter, args.start, args.stop, params, level=level_box["level"], ds=args.ds,
+        ds_max=args.ds_max, max_steps=args.max_steps, on_point=on_point)
+    events = [{"type": e.kind, "value": float(e.mu), "converged": bool(e.converged)}
+              for e in branch.events]
+    out = {"preset": args.preset, "parameter": args.parameter, "level_m": level,
+           "stopped": branch.stopped, "message": branch.message, "points": rows,
+           "events": events}
+    if args.out is not None:
+        out["out"] = str(args.out)
+    with outputs:
+        if args.plot is not None and rows:
+            from .. import plots
+
+            fig = plots.arclength_branch(rows, events, args.parameter,
+                                     f"{args.preset}: periodic orbits in {args.parameter}")
+            outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
+            out["plot"] = str(args.plot)
+    lines = [f"{args.preset}: {len(rows)} orbits from {args.parameter} = {args.start:g} towards "
+             f"{args.stop:g} on ΔW1 = {level * 1e3:.3f} mm; stopped: {branch.stopped}"]
+    lines += [f"  {r['value']:12.6g}  F0 {r['f0_hz']:8.3f} Hz  |λ1| "
+              f"{r['multipliers_abs'][0]:.4f}  {'stable' if r['stable'] else 'unstable'}  "
+              f"{r['regime']}" + (f"  <- {r['label']}" if r["label"] else "") for r in rows]
+    lines += [f"event: {e['type']} at {args.parameter} = {e['value']:.6g}" for e in events]
+    emit(out, args.json, "\n".join(lines))
+    return 0

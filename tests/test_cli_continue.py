@@ -1,0 +1,40 @@
+"""``casvoice continue``: the glottis' branch through the grazing, its JSON contract, files
+and refusals."""
+
+import json
+
+import pytest
+
+from casvoice.cli import main
+
+
+def test_continue_through_the_grazing(capsys, tmp_path):
+    out, png = tmp_path / "b.jsonl", tmp_path / "b.png"
+    code = main(["continue", "--from", "320", "--to", "260", "--out", str(out), "--plot",
+                 str(png), "--json"])
+    assert code == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["stopped"] == "range" and res["parameter"] == "p_sub"
+    (g,) = [e for e in res["events"] if e["type"] == "grazing"]
+    assert 280 < g["value"] < 290
+    pts = res["points"]
+    assert pts[0]["value"] == 320 and pts[-1]["value"] == pytest.approx(260)
+    assert all(p["stable"] for p in pts)
+    assert pts[0]["closes"] and not pts[-1]["closes"]
+    assert pts[-1]["regime"] == "periodic-no-closure"
+    lines = out.read_text().splitlines()
+    assert len(lines) == len(pts) and json.loads(lines[-1])["value"] == pytest.approx(260)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--set", "set1"], "not available yet"),
+    (["--preset", "feedback"], "glottis alone"),
+    (["--parameter", "psub"], "unknown parameter"),
+    (["--to", "320"], "must differ"),
+])
+def test_continue_refusals(capsys, args, msg):
+    argv = ["continue", "--from", "320", "--to", "300"]
+    # a later --to overrides the first
+    code = main(argv + args)
+    assert code == 2 and msg in capsys.readouterr().err
