@@ -184,7 +184,9 @@ def read_audio(
     rms = float(np.sqrt(np.mean(x * x)))
     if rms < SILENCE_RMS:
         level = "no signal at all" if rms == 0 else f"RMS {20 * np.log10(rms):.0f} dBFS"
-        raise DataFileError(f"{name} is silent: {level} (below {20 * np.log10(SILENCE_RMS):.0f} dBFS)")
+        raise DataFileError(
+            f"{name} is silent: {level} (below {20 * np.log10(SILENCE_RMS):.0f} dBFS)"
+        )
     out_rate = file_rate
     if rate is not None and abs(rate - file_rate) > 1e-9 * file_rate:
         if not rate > 0:

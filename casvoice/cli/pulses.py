@@ -7,6 +7,12 @@ JSON contracts (``--json``):
   "formants_hz": [...], "bandwidths_hz": [...], "webster_hz": [...] (resistive mouth),
   "flow_correlation": float, "flow_delay_s": s, "flow_correlation_at_zero_delay": float}``
   plus ``"plot"`` with ``--plot``.
+* ``iaif FILE.wav`` → ``{"file": str, "channel": int|"mean", "start_s": s, "end_s": s,
+  "fs_hz": Hz, "f0_hz": Hz (median over voiced frames), "formants_hz": [...],
+  "bandwidths_hz": [...] (medians over voiced frames), "voiced_frames": int,
+  "clipped_share": float, "polarity_flipped": bool, "notes": [str], "frames": [{"t_s",
+  "voiced", "f0_hz" (null if unvoiced)}]}`` plus ``"out"``, ``"flow_wav"``, ``"plot"`` when
+  written.
 * ``pulsefit`` → ``{"free": [...], "parameters": {name: SI}, "start": {name: SI},
   "rms_rel": float, "rms_rel_start": float, "singular_values": [...], "unique": bool,
   "null_direction": {name: float}, "amplitude_m": m, "open_time_s": s, "lf": {"tp", "te",
@@ -20,12 +26,23 @@ from pathlib import Path
 from ..errors import ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, emit, save_figure
 
+#: Options that only apply to a recording (``casvoice iaif FILE.wav``).
+_FILE_ONLY = ("channel", "start", "end", "order", "glottis_order", "lip", "out", "flow_wav")
+
 
 def register(sub) -> None:
     p = sub.add_parser(
         "iaif",
-        help="IAIF of a coupled run: formants and glottal flow from "
-        "the mouth signal, against the model (Table 4.1, Fig. 4.2)",
+        help="IAIF of a coupled run (formants and glottal flow from the mouth signal, against "
+        "the model: Table 4.1, Fig. 4.2), or of a recording FILE.wav",
+    )
+    p.add_argument(
+        "file",
+        nargs="?",
+        type=Path,
+        default=None,
+        metavar="FILE.wav",
+        help="a recording to analyse (voicing, F0, frame-wise IAIF); without it, a coupled run",
     )
     p.add_argument(
         "--preset",
@@ -53,12 +70,46 @@ def register(sub) -> None:
         "of the mouth flow (lip radiation 0.97 undone)",
     )
     p.add_argument("--fs", type=float, default=10000.0, help="analysis rate in Hz (10000)")
+    f = p.add_argument_group("recording (with FILE.wav)")
+    f.add_argument(
+        "--channel", type=int, default=None, metavar="K", help="channel, 0-based (default mean)"
+    )
+    f.add_argument("--start", type=float, default=None, metavar="S", help="start in s")
+    f.add_argument("--end", type=float, default=None, metavar="E", help="end in s")
+    f.add_argument(
+        "--order", type=int, default=None, metavar="N", help="tract LPC order (2 fs/2000 + 4)"
+    )
+    f.add_argument(
+        "--glottis-order",
+        type=int,
+        default=None,
+        metavar="G",
+        help="glottal LPC order of the 2nd pass (2 fs/4000)",
+    )
+    f.add_argument("--lip", type=float, default=None, help="lip-radiation coefficient (0.99)")
+    f.add_argument("--fmin", type=float, default=60.0, help="lowest F0 searched, Hz (60)")
+    f.add_argument("--fmax", type=float, default=500.0, help="highest F0 searched, Hz (500)")
+    f.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FLOW.npz",
+        help="the signal, flow and flow derivative (arrays t, signal, flow, flow_derivative, fs)",
+    )
+    f.add_argument(
+        "--flow-wav",
+        type=Path,
+        default=None,
+        metavar="FLOW.wav",
+        help="the recovered flow as 16-bit WAV at the analysis rate",
+    )
     p.add_argument(
         "--plot",
         type=Path,
         default=None,
         metavar="FILE.png",
-        help="recovered against model flow (Fig. 4.2)",
+        help="recovered against model flow (Fig. 4.2); for FILE.wav: waveform, flow, its "
+        "derivative and the spectrum with the all-pole envelope",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_iaif)
@@ -91,6 +142,12 @@ def register(sub) -> None:
 
 
 def _iaif(args) -> int:
+    if args.file is not None:
+        return _iaif_file(args)
+    given = [o for o in _FILE_ONLY if getattr(args, o) is not None]
+    if given:
+        names = ", ".join("--" + o.replace("_", "-") for o in given)
+        raise ParameterError(f"{names} apply to a recording: give FILE.wav")
     from ..analysis.iaif import flow_agreement, simulation_iaif
     from ..engines.coupled import simulate_coupled
     from ..presets import get_preset
@@ -196,3 +253,150 @@ def _pulsefit(args) -> int:
         lines.append(f"wrote {out['plot']}")
     emit(out, args.json, "\n".join(lines))
     return 0
+
+
+def _iaif_file(args) -> int:
+    """``casvoice iaif FILE.wav``: voicing, F0 and frame-wise IAIF of a recording."""
+    outputs = Outputs()
+    outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
+    outputs.add(args.out, "--out", (".npz",))
+    outputs.add(args.flow_wav, "--flow-wav", (".wav",))
+    if not args.fs >= 4000:
+        raise ParameterError(f"--fs must be at least 4000 Hz for formants, got {args.fs:g}")
+    if args.lip is not None and not 0 < args.lip < 1:
+        raise ParameterError(f"--lip must lie in (0, 1), got {args.lip:g}")
+    for name in ("order", "glottis_order"):
+        v = getattr(args, name)
+        if v is not None and not 1 <= v <= 60:
+            raise ParameterError(f"--{name.replace('_', '-')} must lie in 1 … 60, got {v}")
+
+    from ..analysis.audio import read_audio
+    from ..analysis.speech import speech_iaif
+
+    audio = read_audio(
+        args.file, channel=args.channel, start=args.start, end=args.end, rate=args.fs
+    )
+    res = speech_iaif(
+        audio.samples,
+        audio.rate,
+        vt_order=args.order,
+        glottis_order=args.glottis_order,
+        lip=0.99 if args.lip is None else args.lip,
+        fmin=args.fmin,
+        fmax=args.fmax,
+    )
+    notes = audio.notes + res.notes
+    frames = res.voicing.frames()
+    for fr in frames:
+        fr["t_s"] = audio.start + fr["t_s"]
+    out = {
+        "file": str(args.file),
+        "channel": audio.channel,
+        "start_s": audio.start,
+        "end_s": audio.start + audio.duration,
+        "fs_hz": audio.rate,
+        "f0_hz": res.f0_hz,
+        "formants_hz": res.formants_hz.tolist(),
+        "bandwidths_hz": res.bandwidths_hz.tolist(),
+        "voiced_frames": res.voiced_frames,
+        "clipped_share": audio.clipped_share,
+        "polarity_flipped": res.flipped,
+        "notes": notes,
+        "frames": frames,
+    }
+    with outputs:
+        t = audio.t
+        if args.out is not None:
+            import numpy as np
+
+            def write_npz(tmp):
+                np.savez(
+                    tmp,
+                    t=t,
+                    signal=res.signal,
+                    flow=res.flow,
+                    flow_derivative=res.flow_derivative,
+                    fs=res.fs,
+                )
+
+            outputs.write(args.out, write_npz)
+            out["out"] = str(args.out)
+        if args.flow_wav is not None:
+            from ..analysis.spectra import write_wav
+
+            rate = int(round(res.fs))
+            outputs.write(
+                args.flow_wav, lambda tmp: write_wav(tmp, t, res.flow, 1.0 / res.fs, rate=rate)
+            )
+            out["flow_wav"] = str(args.flow_wav)
+        if args.plot is not None:
+            fig = _recording_figure(audio, res)
+            outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
+            out["plot"] = str(args.plot)
+    ch = "mean of channels" if audio.channel == "mean" else f"channel {audio.channel}"
+    lines = [
+        f"IAIF of {args.file} ({ch}, {out['start_s']:.3f}–{out['end_s']:.3f} s, "
+        f"{audio.rate:g} Hz): {res.voiced_frames} of {len(frames)} frames voiced",
+        f"  F0 = {res.f0_hz:.1f} Hz (median over voiced frames)",
+    ]
+    lines += [
+        f"  F{k} = {f:7.1f} Hz   bandwidth {b:6.1f} Hz"
+        for k, (f, b) in enumerate(zip(res.formants_hz, res.bandwidths_hz), 1)
+    ]
+    lines += [f"  note: {n}" for n in notes]
+    lines += [f"wrote {out[k]}" for k in ("out", "flow_wav", "plot") if k in out]
+    emit(out, args.json, "\n".join(lines))
+    return 0
+
+
+def _recording_figure(audio, res, span: float = 0.05):
+    """The waveform, the recovered flow and its derivative over ``span`` s around the most
+    periodic voiced frame, and that frame's spectrum with its all-pole envelope."""
+    import numpy as np
+    from scipy import signal
+
+    from .. import plots
+
+    plt = plots.plt
+    vc = res.voicing
+    voiced = np.flatnonzero(vc.voiced)
+    i = int(voiced[np.argmin(vc.aperiodicity[voiced])])
+    fs = res.fs
+    centre = int(round(vc.t_s[i] * fs))
+    half = int(round(span * fs / 2))
+    lo, hi = max(centre - half, 0), min(centre + half, len(res.signal))
+    tt = (audio.start + np.arange(lo, hi) / fs) * 1e3
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), constrained_layout=True)
+    for ax, y, label in zip(
+        axes[:3],
+        (res.signal, res.flow, res.flow_derivative),
+        ("signal", "glottal flow", "flow derivative"),
+    ):
+        seg = y[lo:hi]
+        ax.plot(tt, seg - (np.mean(seg) if label == "glottal flow" else 0), lw=0.8)
+        ax.set_ylabel(label)
+    axes[2].set_xlabel("time (ms)")
+    axes[0].set_title(
+        f"{audio.path}: F0 {res.f0_hz:.1f} Hz, formants "
+        + ", ".join(f"{f:.0f}" for f in res.formants_hz)
+        + " Hz"
+        + (" (polarity flipped)" if res.flipped else ""),
+        fontsize=9,
+    )
+    frame = int(round(vc.frame_s * fs))
+    s0 = max(centre - frame // 2, 0)
+    x = res.signal[s0 : s0 + frame]
+    f, P = signal.periodogram(x, fs=fs, window="hann")
+    with np.errstate(divide="ignore"):
+        level = 10 * np.log10(P / P.max())
+    fa, h = signal.freqz([1.0], res.vocal_tract[i], worN=1024, fs=fs)
+    env = 20 * np.log10(np.abs(h))
+    env += level.max() - env.max()
+    ax = axes[3]
+    ax.plot(f, level, lw=0.7, label=f"spectrum at {1e3 * (audio.start + vc.t_s[i]):.0f} ms")
+    ax.plot(fa, env, lw=1.5, label="all-pole envelope (IAIF tract)")
+    ax.set_ylim(max(level.min(), -90), 5)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("level (dB)")
+    ax.legend(fontsize=8)
+    return fig

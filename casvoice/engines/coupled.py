@@ -30,19 +30,16 @@ from ..layout import Layout
 from ..tract.fem import TractSystem, mouth_velocity
 from ..tract.resonances import dirichlet
 from .compile import compile_function, unrolled_chunk
-from .run import (
-    N_OUTER,
-    STEPS_INNER,
-    RunState,
-    Simulation,
+from .driver import (
     check_memory,
     check_run_arguments,
     initial_outputs,
     resolve_initial_mode,
     run_chunks,
-    simulation_from,
     state_after,
 )
+from .results import RunState, Simulation, simulation_from
+from .run import N_OUTER, STEPS_INNER
 from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme
 from .tract_step import tract_inputs, tract_layout, tract_step
 
