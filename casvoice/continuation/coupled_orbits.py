@@ -46,28 +46,10 @@ from ..engines.tract_step import tract_layout
 from ..errors import CasvoiceError, ParameterError
 from ..layout import Layout
 from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor
+from ._sampling import Buffered, SampledMinimum
 
 SCHEME = accurate.ACCURATE
 _CACHE: dict = {}
-
-
-class _Buffered:
-    """A Function called through CasADi's zero-copy buffers (dense outputs as NumPy)."""
-
-    def __init__(self, f: ca.Function):
-        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self.outs = [np.zeros(f.size_out(i), order="F") for i in range(f.n_out())]
-        self._buf, self._eval = f.buffer()
-        for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))
-        for i, o in enumerate(self.outs):
-            self._buf.set_res(i, memoryview(o.reshape(-1, order="F")))
-
-    def __call__(self, *args):
-        for a, v in zip(self.args, args):
-            a[:] = v
-        self._eval()
-        return [o.copy() for o in self.outs]
 
 
 def section_layout(n: int) -> Layout:
@@ -103,12 +85,12 @@ def _functions(n: int):
     for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
         x_full, crossing = accurate.full_step(zg, P, dt, p_c, mode=mode)
         zn = ca.vertcat(x_full, zg[SCHEME.z["t"]] + dt, mode)
-        glottis[mode] = _Buffered(ca.Function(
+        glottis[mode] = Buffered(ca.Function(
             f"coupled_glottis_{name}", [z, ps], [zn, crossing, ca.densify(ca.jacobian(zn, z))],
             {"cse": True}))
     x_full, crossing = accurate.full_step(zg, P, dt, p_c)
     zn, y = accurate.finish_step(zg, x_full, crossing, P, dt, p_c)
-    switching = _Buffered(ca.Function(
+    switching = Buffered(ca.Function(
         "coupled_glottis_switch", [z, ps], [zn, y[accurate.Y["t_switch"]],
                                             ca.densify(ca.jacobian(zn, z))], {"cse": True}))
     # the shortened step from z (open) onto ΔW1 = L
@@ -121,7 +103,7 @@ def _functions(n: int):
     xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
     xi_at, mu_at = cn_step(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
     s_at = ca.vertcat(x_at, xi_at, mu_at)
-    cross = _Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
+    cross = Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
                                   [tau, s_at, ca.densify(ca.jacobian(s_at, z))], {"cse": True}))
     _CACHE[n] = (glottis, switching, cross)
     return _CACHE[n]
@@ -287,15 +269,12 @@ class CoupledSection:
         with ``require_below``); returns (s_at, period, J = ∂s_at/∂(start) or None, min ΔW1,
         switches)."""
         below = not require_below
-        lows, switches = [], 0
+        lowest, switches = SampledMinimum(), 0
         t0 = z[self.ZL["t"]]
-        d_prev = d_prev2 = None
         for _ in range(int(max_period / self.dt) + 1):
             z_next, V_next, switched = self.step(z, V)
             d0, d1 = self.dW1(z), self.dW1(z_next)
-            if d_prev is not None and d_prev2 is not None and d_prev <= d_prev2 and d_prev <= d0:
-                lows.append((d_prev, d_prev2, d0))
-            d_prev2, d_prev = d_prev, d0
+            lowest.add(d0)
             if below and d0 < self.level <= d1:
                 if switched:
                     raise CasvoiceError(f"the step that crosses ΔW1 = {self.level:g} m also "
@@ -304,9 +283,7 @@ class CoupledSection:
                 T = self._gauge()
                 s_at = T @ s_full.ravel()
                 J = None if V is None else T @ (Js @ V)
-                from .level_section import _refined_minimum
-
-                d_min = _refined_minimum(lows, min(d0, d1))
+                d_min = lowest.value(min(d0, d1))
                 return (s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J, d_min,
                         switches)
             switches += int(switched)

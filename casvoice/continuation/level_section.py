@@ -35,6 +35,7 @@ from ..engines.run import step_function
 from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
+from ._sampling import Buffered, SampledMinimum
 from .arclength import Branch, EventFunction, continue_branch, map_problem
 
 Z, Y = accurate.Z, STEP_OUTPUTS
@@ -65,7 +66,7 @@ def _functions():
             f = ca.Function(f"plain_step_jacs_{name}", [z, p],
                             [zn, crossing, ca.densify(ca.jacobian(zn, z)),
                              ca.densify(ca.jacobian(zn, p))], {"cse": True})
-            plain[mode] = _Buffered(compile_function(f)[0])
+            plain[mode] = Buffered(compile_function(f)[0])
         x = z[Z["x"]]
         x_full = accurate.imex_step(x, G.OPEN, dt, 0.0, P)
         tau, x_at = accurate.switch_point(
@@ -75,26 +76,6 @@ def _functions():
                                   {"cse": True})
         _CACHE["f"] = (step_jac, plain, level_point)
     return _CACHE["f"]
-
-
-class _Buffered:
-    """Calls a dense-output Function through CasADi's zero-copy buffers: the DM conversions
-    of a plain call would cost more than the step itself."""
-
-    def __init__(self, f: ca.Function):
-        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self.outs = [np.zeros(f.size_out(i), order="F") for i in range(f.n_out())]
-        self._buf, self._eval = f.buffer()
-        for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))
-        for i, o in enumerate(self.outs):
-            self._buf.set_res(i, memoryview(o.reshape(-1, order="F")))
-
-    def __call__(self, *args):
-        for a, v in zip(self.args, args):
-            a[:] = v
-        self._eval()
-        return [o.copy() for o in self.outs]
 
 
 @dataclass
@@ -129,8 +110,7 @@ def level_map(x0, params: GlottisParameters, level: float, dt: float = 2e-5,
     z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
     Jz, Jp = np.eye(Z.size), np.zeros((Z.size, STEP_INPUTS.size))
     below, switches = False, 0
-    d_prev = d_prev2 = None
-    lows = []  # (value, previous, next) around each local minimum of the sampled ΔW1
+    lowest = SampledMinimum()
     for _ in range(int(max_period / dt) + 1):
         zn, crossed, jz, jp = plain[G.OPEN if z[Z["mode"]] > 0.5 else G.CLOSED](z, p)
         if not crossed.item():  # the step as the plain (no switch) function took it
@@ -141,9 +121,7 @@ def level_map(x0, params: GlottisParameters, level: float, dt: float = 2e-5,
             z_next, y = z_next.ravel(), y.ravel()
         d0 = G.narrow_opening(z[Z["w11"]], z[Z["w21"]], params.g)
         d1 = G.narrow_opening(z_next[Z["w11"]], z_next[Z["w21"]], params.g)
-        if d_prev is not None and d_prev2 is not None and d_prev <= d_prev2 and d_prev <= d0:
-            lows.append((d_prev, d_prev2, d0))
-        d_prev2, d_prev = d_prev, d0
+        lowest.add(d0)
         crossing = below and d0 < level <= d1
         if crossing:
             if y[Y["t_switch"]] >= 0:
@@ -153,25 +131,14 @@ def level_map(x0, params: GlottisParameters, level: float, dt: float = 2e-5,
             tau, x_at, dxz, dxp = (np.array(a) for a in level_point(z, p, level))
             jac_x = (dxz @ Jz)[:, Z["x"]]
             jac_p = dxz @ Jp + dxp
-            d = min((v for v, _, _ in lows), default=min(d0, d1))
             return LevelMap(x_at.ravel(), float(z[Z["t"]] + tau.item()), jac_x, jac_p,
-                            _refined_minimum(lows, d), switches)
+                            lowest.value(min(d0, d1)), switches)
         switches += int(y[Y["t_switch"]] >= 0)
         below = below or d1 < level
         Jz, Jp = jz @ Jz, jz @ Jp + jp
         z = z_next
     raise CasvoiceError(f"ΔW1 did not fall below and rise through {level:g} m within "
                         f"{max_period:g} s: no oscillation around that level")
-
-
-def _refined_minimum(lows, fallback: float) -> float:
-    """The smallest local minimum of the sampled ΔW1, refined by the parabola through the
-    sample and its two neighbours (equally spaced: the accurate scheme's fixed steps)."""
-    if not lows:
-        return fallback
-    v, a, b = min(lows)
-    den = a - 2 * v + b
-    return float(v - (b - a) ** 2 / (8 * den)) if den > 0 else float(v)
 
 
 @dataclass
