@@ -2,7 +2,7 @@
 
 It takes a model (:class:`~casvoice.parameters.GlottisParameters`, a glottis
 :class:`~casvoice.parameters.Preset`, a :class:`~casvoice.coupled.CoupledModel`) or a preset's
-name, and returns a :class:`~.run.Simulation`; a coupled run returns its subclass
+name, and returns a :class:`~.results.Simulation`; a coupled run returns its subclass
 :class:`~.coupled.CoupledSimulation`, which adds the tract's signals under the same field names.
 """
 
@@ -45,7 +45,7 @@ def simulate(
     initial_mode : ``"open"``, ``"closed"``, or None to take it from the state (ΔW1 > ε)
     every : keep every ``every``-th step (long runs); ``observe``: full-rate analysis of
         each chunk, e.g. :class:`casvoice.analysis.metrics.PulseMetricsObserver`
-    state : a :class:`~.run.RunState` to continue from (another run's ``final_state``): a
+    state : a :class:`~.results.RunState` to continue from (another run's ``final_state``): a
         run split in two equals the unbroken one to rounding
     flow_cutoff : ``"eps"`` or ``"zero"``; None: the model's (``"eps"`` but for a coupled model
         with the reference conventions)

@@ -190,7 +190,7 @@ def simulate_coupled(
     flow_cutoff : None takes the model's (``"zero"`` with its reference conventions)
     every, observe : decimated results and full-rate analysis, as in
         :func:`~.run.simulate_glottis` (the rows of :data:`Y` start with the glottis')
-    state : a :class:`~.run.RunState` to continue from, e.g. another run's ``final_state``
+    state : a :class:`~.results.RunState` to continue from, e.g. another run's ``final_state``
         (of the same scheme; the tract's state is mapped through normalised arc length, so
         a run on one tube can continue on another); default: ``model.initial_state`` with
         the tract at rest

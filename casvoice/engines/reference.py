@@ -57,7 +57,7 @@ def simulate_reference(
     tract=None,
     pc_gain: float = 1.0,
 ):
-    """Run the thesis algorithm; returns a :class:`~.run.Simulation` (scheme ``"reference"``)
+    """Run the thesis algorithm; returns a :class:`~.results.Simulation` (scheme ``"reference"``)
     with the initial point first, the same fields as the compiled engines'.
 
     With ``tract`` (a :class:`~casvoice.tract.fem.TractSystem`) the Webster tract is advanced

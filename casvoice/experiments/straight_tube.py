@@ -86,7 +86,7 @@ def tube_point(
 ) -> dict:
     """One run of the experiment: the tube of ``length`` (m), ``mouth_area`` (m²) and
     ``inlet_length`` (m) on the set's glottis, from the default initial state with the tract
-    at rest, or from ``start`` (a :meth:`~casvoice.engines.run.RunState.to_json` dict: the
+    at rest, or from ``start`` (a :meth:`~casvoice.engines.results.RunState.to_json` dict: the
     end of another run, whose tract state is mapped onto this tube).
 
     Returns (all JSON values): ``length``, ``mouth_area``, ``inlet_length``; ``F1`` (Hz,
