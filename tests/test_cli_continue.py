@@ -38,3 +38,18 @@ def test_continue_refusals(capsys, args, msg):
     # a later --to overrides the first
     code = main(argv + args)
     assert code == 2 and msg in capsys.readouterr().err
+
+
+def test_leaving_the_models_domain_is_a_named_stop_that_keeps_the_points(capsys, tmp_path):
+    """k_H continued below 0: the corrector fails where the parameter turns non-physical; the
+    command names the parameter and the bound, exits 2, and keeps every point in --out."""
+    out = tmp_path / "kh.jsonl"
+    code = main(["continue", "--parameter", "k_H", "--from", "730", "--to", "-100", "--ds",
+                 "0.2", "--ds-max", "0.5", "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "k_H" in captured.err and "non-physical" in captured.err and "kept" in captured.err
+    res = json.loads(captured.out)
+    assert res["stopped"] == "ds_min" and len(res["points"]) >= 3
+    assert len(out.read_text().splitlines()) == len(res["points"])
+    assert min(p["value"] for p in res["points"]) >= 0

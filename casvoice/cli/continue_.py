@@ -12,7 +12,9 @@ JSON contract (``--json``): ``{"preset": str, "parameter": str, "level_m": m, "s
 "message": str, "points": [{"value": float, "f0_hz": Hz, "stable": bool, "closes": bool,
 "min_dW1": m, "multipliers_abs": [6 floats], "regime": "periodic"|"periodic-no-closure",
 "label": str|null}, ...], "events": [{"type": str, "value": float, "converged": bool}, ...]}``
-plus ``"out"``/``"plot"`` paths when written.
+plus ``"out"``/``"plot"`` paths when written. A continuation that cannot go on (the corrector
+fails down to the smallest step, e.g. where the parameter leaves the model's domain) prints
+what it found, keeps it in ``--out``, and exits with status 2 naming why.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import ParameterError
+from ..errors import CasvoiceError, ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, check_output_path, emit, parse_assignments, save_figure
 
 
@@ -137,4 +139,11 @@ def _continue(args) -> int:
               f"{r['regime']}" + (f"  <- {r['label']}" if r["label"] else "") for r in rows]
     lines += [f"event: {e['type']} at {args.parameter} = {e['value']:.6g}" for e in events]
     emit(out, args.json, "\n".join(lines))
+    if branch.stopped in ("ds_min", "error"):
+        # the points found are printed and kept in --out; the stop itself is an error
+        raise CasvoiceError(
+            f"the continuation stopped at {args.parameter} = {rows[-1]['value']:.6g} "
+            f"({branch.stopped}): {branch.message}; the {len(rows)} points found are kept"
+            + (f" in {args.out}" if args.out is not None else "")
+        )
     return 0
