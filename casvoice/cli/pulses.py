@@ -11,8 +11,12 @@ JSON contracts (``--json``):
   "fs_hz": Hz, "f0_hz": Hz (median over voiced frames), "formants_hz": [...],
   "bandwidths_hz": [...] (medians over voiced frames), "voiced_frames": int,
   "clipped_share": float, "polarity_flipped": bool, "notes": [str], "frames": [{"t_s",
-  "voiced", "f0_hz" (null if unvoiced)}]}`` plus ``"out"``, ``"flow_wav"``, ``"plot"`` when
-  written.
+  "voiced", "f0_hz" (null if unvoiced)}], "gci_s": [s], "goi_s": [s] (glottal closure and
+  opening instants of the recovered flow, from the file's start; every GCI found, the GOIs of
+  the whole pulses), "voice_quality": {name: median}, "voice_quality_iqr": {name: IQR} (OQ,
+  ClQ, SQ, NAQ, QOQ per cycle; H1H2_db, hrf_childers_db, hrf_amplitude_db per voiced frame;
+  null where none; see ``casvoice.analysis.voice_quality``)}`` plus ``"out"``,
+  ``"flow_wav"``, ``"plot"`` when written.
 * ``pulsefit`` → ``{"free": [...], "parameters": {name: SI}, "start": {name: SI},
   "rms_rel": float, "rms_rel_start": float, "singular_values": [...], "unique": bool,
   "null_direction": {name: float}, "amplitude_m": m, "open_time_s": s, "lf": {"tp", "te",
@@ -272,6 +276,7 @@ def _iaif_file(args) -> int:
 
     from ..analysis.audio import read_audio
     from ..analysis.speech import speech_iaif
+    from ..analysis.voice_quality import voice_quality
 
     audio = read_audio(
         args.file, channel=args.channel, start=args.start, end=args.end, rate=args.fs
@@ -286,6 +291,7 @@ def _iaif_file(args) -> int:
         fmax=args.fmax,
     )
     notes = audio.notes + res.notes
+    vq = voice_quality(res.flow, res.fs, res.voicing)
     frames = res.voicing.frames()
     for fr in frames:
         fr["t_s"] = audio.start + fr["t_s"]
@@ -303,6 +309,10 @@ def _iaif_file(args) -> int:
         "polarity_flipped": res.flipped,
         "notes": notes,
         "frames": frames,
+        "gci_s": (audio.start + vq.instants.all_gci_s).tolist(),
+        "goi_s": (audio.start + vq.instants.goi_s).tolist(),
+        "voice_quality": vq.median(),
+        "voice_quality_iqr": vq.iqr(),
     }
     with outputs:
         t = audio.t
@@ -343,6 +353,11 @@ def _iaif_file(args) -> int:
         f"  F{k} = {f:7.1f} Hz   bandwidth {b:6.1f} Hz"
         for k, (f, b) in enumerate(zip(res.formants_hz, res.bandwidths_hz), 1)
     ]
+    med, iqr = out["voice_quality"], out["voice_quality_iqr"]
+    lines.append(
+        f"  {len(out['gci_s'])} glottal closures, {len(vq.instants)} whole pulses; median (IQR):"
+    )
+    lines += [f"    {k:16s} {med[k]:8.3f}  ({iqr[k]:.3f})" for k in med if med[k] is not None]
     lines += [f"  note: {n}" for n in notes]
     lines += [f"wrote {out[k]}" for k in ("out", "flow_wav", "plot") if k in out]
     emit(out, args.json, "\n".join(lines))
