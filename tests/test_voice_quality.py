@@ -101,3 +101,22 @@ def test_command_json_contract(tmp_path, capsys):
     assert np.mean(near < 2.5e-4) >= 0.95
     vq = out["voice_quality"]
     assert 0.4 < vq["OQ"] < 0.8 and 0.05 < vq["NAQ"] < 0.15
+
+
+@pytest.mark.parametrize("preset", ["glottis", "feedback"])
+def test_the_detector_finds_the_models_own_closures(preset):
+    """On a model's flow the closure instants are known exactly: the located switches of the
+    engine. The detector (the same as for recordings) finds them within 0.1 ms, and the
+    model's quotients come out in the physical range."""
+    import casvoice as cv
+    from casvoice.analysis.voice_quality import simulation_voice_quality
+
+    sim = cv.simulate(preset, duration=0.6, scheme="accurate")
+    vq = simulation_voice_quality(sim)
+    closes = sim.switch_times[~sim.switch_to_open]
+    gci = vq.instants.gci_s + sim.t[0] + 0.5 * (sim.t[-1] - sim.t[0])
+    assert len(gci) > 25
+    err = np.array([np.min(np.abs(closes - x)) for x in gci])
+    assert err.max() < 1e-4
+    m = vq.median()
+    assert 0.5 < m["OQ"] < 0.8 and 0 < m["NAQ"] < 0.1 and m["H1H2_db"] > 0

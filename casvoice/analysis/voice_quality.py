@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
 from .gci import GlottalInstants, glottal_instants
 
 CYCLE_NAMES = ("OQ", "ClQ", "SQ", "NAQ", "QOQ")
@@ -139,3 +140,18 @@ def voice_quality(flow, fs: float, voicing=None, hrf_max_hz: float = 4000.0) -> 
     vc = yin(flow, fs) if voicing is None else voicing
     g = glottal_instants(flow, fs, vc)
     return VoiceQuality(g, cycle_parameters(g), frame_parameters(flow, fs, vc, hrf_max_hz))
+
+
+def simulation_voice_quality(sim, skip: float | None = None) -> VoiceQuality:
+    """The same detector and definitions on a simulation's glottal flow (A_o v_o, m³/s),
+    after ``skip`` seconds (default half the run, as :func:`~.metrics.pulse_metrics`), so that
+    a model's quotients and a recording's mean the same thing.
+
+    The flow is put on the uniform grid of the run's step first (the thesis scheme shortens
+    its switching steps). Note that this OQ is (GCI − GOI)/T from the flow's shape, not the
+    model's ``open_quotient`` (the share of time with glottal area > 0)."""
+    if getattr(sim, "every", 1) > 1:
+        raise ParameterError("voice quality needs every step of the run (simulate with every=1)")
+    t0 = sim.t[0] + (0.5 * (sim.t[-1] - sim.t[0]) if skip is None else skip)
+    grid = np.arange(t0, sim.t[-1], sim.dt)
+    return voice_quality(np.interp(grid, sim.t, sim.flow), 1.0 / sim.dt)
