@@ -39,11 +39,11 @@ The glottal volume flow is ``A_o * x[:, 8]`` (m³/s), with ``A_o`` from ``parame
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_write
 
 #: The fields every archive has, in the order of the table above.
 FIELDS = (
@@ -84,18 +84,11 @@ def save_npz(sim, path) -> Path:
     }
     if getattr(sim, "p_mouth", None) is not None:
         data.update(p_c=sim.p_c, p_mouth=sim.p_mouth, v_mouth=sim.v_mouth)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    def write(tmp):
+        with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+
+    return atomic_write(path, write)
 
 
 def load_npz(path) -> dict:

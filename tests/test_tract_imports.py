@@ -37,24 +37,12 @@ def _graph() -> dict[str, set[str]]:
     return graph
 
 
-def test_no_import_cycles_in_tract():
+def test_no_module_imports_the_tract_package_back():
+    """Only the package's __init__ gathers the modules; none imports it back (the cycles of
+    the whole package, these modules' included, are tests/test_architecture.py's)."""
     graph = _graph()
     assert "tables" in graph and "geometry" in graph
-    # Only the package's __init__ gathers the modules; none imports it back.
     assert not any("__init__" in deps for deps in graph.values())
-    state: dict[str, int] = {}
-
-    def visit(node, path):
-        state[node] = 1
-        for dep in sorted(graph[node]):
-            assert state.get(dep) != 1, "import cycle: " + " -> ".join([*path, node, dep])
-            if dep not in state:
-                visit(dep, [*path, node])
-        state[node] = 2
-
-    for node in sorted(graph):
-        if node not in state:
-            visit(node, [])
 
 
 def test_tables_only_handles_arrays():

@@ -6,8 +6,6 @@ first interpolated linearly onto the uniform grid of the nominal step.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from fractions import Fraction
 from pathlib import Path
 
@@ -15,6 +13,7 @@ import numpy as np
 from scipy import signal
 from scipy.io import wavfile
 
+from ..atomic import atomic_write
 from ..errors import ParameterError
 
 
@@ -61,16 +60,4 @@ def write_wav(path, t, y, dt: float, rate: int = 44100, skip: float = 0.0) -> Pa
     peak = np.max(np.abs(audio))
     audio = np.zeros_like(audio) if peak == 0 else 0.9 * audio / peak
     pcm = np.round(audio * 32767).astype(np.int16)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".wav.part")
-    os.close(fd)
-    try:
-        wavfile.write(tmp, rate, pcm)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return atomic_write(path, lambda tmp: wavfile.write(tmp, rate, pcm), suffix=".wav.part")

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import file_mode
 from ..errors import ParameterError
 
 #: Figure formats (matplotlib writes all three with its default backend).
@@ -191,9 +192,7 @@ class Outputs:
         )
         os.close(fd)
         self._pending.append((tmp, path))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # what a plain open() would give
+        os.chmod(tmp, file_mode())  # what a plain open() would give
         writer(tmp)
         return path
 

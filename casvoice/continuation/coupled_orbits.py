@@ -47,6 +47,7 @@ from ..errors import CasvoiceError, ParameterError
 from ..layout import Layout
 from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor
 from ._sampling import Buffered, SampledMinimum
+from .orbits import OrbitMeasures
 
 SCHEME = accurate.ACCURATE
 _CACHE: dict = {}
@@ -300,7 +301,7 @@ class CoupledSection:
 
 
 @dataclass
-class CoupledOrbit:
+class CoupledOrbit(OrbitMeasures):
     """A periodic orbit of the coupled model through Σ_L.
 
     s0 : the state on the section (x, ξ, μ); period (s); multipliers : the Floquet
@@ -319,13 +320,6 @@ class CoupledOrbit:
     level: float
     section: CoupledSection
 
-    @property
-    def f0_hz(self) -> float:
-        return 1.0 / self.period
-
-    @property
-    def stable(self) -> bool:
-        return bool(np.abs(self.multipliers[0]) < 1)
 
 
 def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float = 2e-5,

@@ -37,6 +37,7 @@ from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from ._sampling import Buffered, SampledMinimum
 from .arclength import Branch, EventFunction, continue_branch, map_problem
+from .orbits import OrbitMeasures
 
 Z, Y = accurate.Z, STEP_OUTPUTS
 _CACHE: dict = {}
@@ -142,7 +143,7 @@ def level_map(x0, params: GlottisParameters, level: float, dt: float = 2e-5,
 
 
 @dataclass
-class LevelOrbit:
+class LevelOrbit(OrbitMeasures):
     """A periodic orbit through Σ_L: the state ``x0`` there, its ``period`` (s), Floquet
     ``multipliers`` (by descending modulus), ``min_dW1`` (m) and whether it ``closes``."""
 
@@ -154,13 +155,6 @@ class LevelOrbit:
     params: GlottisParameters
     level: float
 
-    @property
-    def f0_hz(self) -> float:
-        return 1.0 / self.period
-
-    @property
-    def stable(self) -> bool:
-        return bool(np.abs(self.multipliers[0]) < 1)
 
 
 def state_on_level(sim, level: float, after: float) -> np.ndarray:

@@ -81,8 +81,23 @@ def poincare_map(x0, params: GlottisParameters, dt: float = 2e-5, max_period: fl
                         "not oscillate from this state (it stays open or closed)")
 
 
+class OrbitMeasures:
+    """F0 and stability of an orbit with ``period`` (s) and ``multipliers`` (by modulus,
+    descending): shared by the orbits of every section."""
+
+    @property
+    def f0_hz(self) -> float:
+        """1/period (Hz)."""
+        return 1.0 / self.period
+
+    @property
+    def stable(self) -> bool:
+        """All Floquet multipliers inside the unit circle."""
+        return bool(np.abs(self.multipliers[0]) < 1)
+
+
 @dataclass
-class PeriodicOrbit:
+class PeriodicOrbit(OrbitMeasures):
     """A periodic orbit through the opening section.
 
     x0 : the state at the opening (m, m/s; STATE_NAMES order); period : T (s)
@@ -100,13 +115,6 @@ class PeriodicOrbit:
     params: GlottisParameters
     dt: float
 
-    @property
-    def f0_hz(self) -> float:
-        return 1.0 / self.period
-
-    @property
-    def stable(self) -> bool:
-        return bool(np.abs(self.multipliers[0]) < 1)
 
 
 def periodic_orbit(params: GlottisParameters | None = None, x_guess=None, dt: float = 2e-5,
