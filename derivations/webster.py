@@ -16,6 +16,13 @@ Results proved here (``check()``):
    CN conserves E exactly when R = 0 and b = 0, and otherwise E changes by exactly the
    supplied minus the dissipated work. (E is the acoustic energy ∫ (A p²/(2ρc²Σ²) +
    ρ A ψ_s²/2) ds of the FE field, in J.)
+5. TR-BDF2 (Bank et al. 1985) with γ = 2 − √2, the accurate scheme's tract step: a
+   trapezoidal stage over γΔt (so (3.19) with γΔt) and a BDF2 stage over the whole step.
+   The BDF2 stage's weight (1 − γ)/(2 − γ) equals γ/2, so eliminating μ from it gives the
+   *same* left-hand matrix as the trapezoidal stage, γΔt/2 K + 2ρ/(γΔt) M + ρR: one LDLᵀ
+   factorisation serves both stages. Its stability function is second order and vanishes
+   at infinity (L-stable): the tract's unresolved high modes are damped instead of kept at
+   modulus one as CN keeps them.
 
 Run ``python -m derivations webster`` to check and regenerate
 ``casvoice/_generated/webster.py``.
@@ -100,6 +107,58 @@ def cn_mu_update():
     return 2 * rho / dt * (xi_new - xi_old) - mu_old
 
 
+#: TR-BDF2's stage fraction γ = 2 − √2 (exact), and the BDF2 stage's coefficients.
+TRBDF2_GAMMA = 2 - sp.sqrt(2)
+BDF2_WEIGHT = (1 - TRBDF2_GAMMA) / (2 - TRBDF2_GAMMA)
+BDF2_C_STAGE = 1 / (TRBDF2_GAMMA * (2 - TRBDF2_GAMMA))
+BDF2_C_OLD = (1 - TRBDF2_GAMMA) ** 2 / (TRBDF2_GAMMA * (2 - TRBDF2_GAMMA))
+y_stage, y_old = sp.symbols("y_stage y_old", real=True)
+xi_hat = sp.symbols("xi_hat", real=True)
+
+
+def bdf2_extrapolation():
+    """ŷ = y_γ/(γ(2−γ)) − (1−γ)²/(γ(2−γ)) yⁿ⁻¹, the known part of TR-BDF2's BDF2 stage
+    yⁿ − (1−γ)/(2−γ) Δt f(yⁿ) = ŷ."""
+    return BDF2_C_STAGE * y_stage - BDF2_C_OLD * y_old
+
+
+def bdf2_mu_update():
+    """μⁿ = (2ρ/(γΔt))(ξⁿ − ξ̂) from ξⁿ − (γΔt/2) μⁿ/ρ = ξ̂ (the BDF2 stage of ρ ξ̇ = μ)."""
+    return 2 * rho / (TRBDF2_GAMMA * dt) * (xi_new - xi_hat)
+
+
+def _check_trbdf2(n=2):
+    """The TR-BDF2 facts used by the accurate scheme's tract step (see the module text)."""
+    g = TRBDF2_GAMMA
+    assert sp.simplify(BDF2_WEIGHT - g / 2) == 0, "BDF2 weight ≠ γ/2"
+    assert sp.simplify(BDF2_C_STAGE - BDF2_C_OLD - 1) == 0, "BDF2 stage not consistent"
+    # Stability function on y' = λy (z = λΔt): second order, L-stable.
+    z = sp.symbols("z")
+    y_g = (1 + g * z / 2) / (1 - g * z / 2)
+    Rz = (BDF2_C_STAGE * y_g - BDF2_C_OLD) / (1 - BDF2_WEIGHT * z)
+    err = sp.series(Rz - sp.exp(z), z, 0, 3).removeO()
+    assert sp.simplify(err) == 0, "TR-BDF2 is not second order"
+    assert sp.limit(Rz, z, sp.oo) == 0, "TR-BDF2 is not L-stable"
+    # The BDF2 stage on (3.17), μ eliminated: lhs(γΔt) ξⁿ = M μ̂ + (2ρ/(γΔt) M + ρR) ξ̂
+    # + (γΔt/2) bⁿ, then μⁿ from bdf2_mu_update; generic symmetric M, K, diagonal R.
+    M = _generic_sym(n, "m")
+    K = _generic_sym(n, "k")
+    R = sp.diag(*sp.symbols(f"r0:{n}", real=True))
+    xh = sp.Matrix(sp.symbols(f"xh_0:{n}", real=True))
+    ph = sp.Matrix(sp.symbols(f"ph_0:{n}", real=True))
+    b1 = sp.Matrix(sp.symbols(f"b1_0:{n}", real=True))
+    x1 = sp.Matrix(sp.symbols(f"x1_0:{n}", real=True))
+    h1 = g * dt
+    lhs = h1 / 2 * K + 2 * rho / h1 * M + rho * R
+    rhs = M * ph + (2 * rho / h1 * M + rho * R) * xh + h1 / 2 * b1
+    p1 = sp.Matrix([bdf2_mu_update().subs({xi_new: x1[i], xi_hat: xh[i]}) for i in range(n)])
+    w = BDF2_WEIGHT
+    res1 = x1 - w * dt * p1 / rho - xh
+    res2 = M * p1 - w * dt * (-K * x1 - R * p1 + b1) - M * ph
+    assert sp.simplify(res1) == sp.zeros(n, 1), "BDF2 stage: μ update"
+    assert sp.simplify(res2 - (lhs * x1 - rhs)) == sp.zeros(n, 1), "BDF2 stage: elimination"
+
+
 def _generic_sym(n, name):
     syms = sp.symbols(f"{name}0:{n * (n + 1) // 2}", real=True)
     it = iter(syms)
@@ -179,6 +238,8 @@ def check():
     assert sp.simplify(k * sp.Matrix([1, 1])) == sp.zeros(2, 1)
     # 3./4. CN elimination and the energy identity.
     _check_cn(2)
+    # 5. TR-BDF2: one matrix for both stages, second order, L-stable.
+    _check_trbdf2(2)
     # The uniform-tube eigenvalue of P1 with consistent mass is second-order accurate:
     # ω_h²/ω² = (6/(kh)²)(1 − cos kh)/(2 + cos kh) = 1 + (kh)²/12 + O((kh)⁴).
     kh = sp.symbols("kh", positive=True)
@@ -242,7 +303,20 @@ def derive() -> list[Generated]:
             cn_mu_update(),
             "μⁿ = (2ρ/Δt)(ξⁿ − ξⁿ⁻¹) − μⁿ⁻¹ (Pa), (3.19).",
         ),
+        Generated(
+            "bdf2_extrapolation",
+            (y_stage, y_old),
+            bdf2_extrapolation(),
+            "ŷ = (y_γ − (1−γ)² yⁿ⁻¹)/(γ(2−γ)), γ = 2 − √2: the known part of TR-BDF2's BDF2"
+            " stage (elementwise; any quantity: ξ, μ or σ).",
+        ),
+        Generated(
+            "bdf2_mu_update",
+            (xi_new, xi_hat, dt, rho),
+            bdf2_mu_update(),
+            "μⁿ = (2ρ/(γΔt))(ξⁿ − ξ̂) (Pa), TR-BDF2's BDF2 stage of ρ ξ̇ = μ; Δt the whole step.",
+        ),
     ]
 
 
-CONSTANTS: dict = {}
+CONSTANTS: dict = {"TRBDF2_GAMMA": float(TRBDF2_GAMMA)}

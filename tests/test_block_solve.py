@@ -1,4 +1,4 @@
-"""The blocked LDLᵀ substitution of the coupled engine's full tract step.
+"""The blocked LDLᵀ substitution of the coupled engine's full tract step, and that step.
 
 Checked against SciPy's banded solver on random symmetric positive definite tridiagonal
 systems, including the CN matrix of the bundled tract, for block lengths that do and do not
@@ -12,8 +12,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import solve_banded
 
-from casvoice.engines.tract_step import block_gains, block_solve
+from casvoice.engines.tract_step import (
+    TRACT_METHODS,
+    block_gains,
+    block_solve,
+    tract_inputs,
+    tract_step,
+)
 from casvoice.presets import get_preset
+from casvoice.tract import fem
 from casvoice.tract.fem import cn_matrices, ldl_factor
 
 
@@ -55,3 +62,29 @@ def test_block_solve_on_the_tract_matrix(b):
     x = _solve(d, e, r, b)
     ref = solve_banded((1, 1), _banded(d, e), r)
     np.testing.assert_allclose(x, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("method", TRACT_METHODS)
+def test_full_tract_step_equals_the_general_step(method):
+    """The coupled engine's full step on the carried (ξ, σ = μ + (2ρ/Δt)ξ) with precomputed
+    factors (and, for TR-BDF2, the stages' own carried variable) against the textbook step
+    of :mod:`casvoice.tract.fem` on (ξ, μ), NumPy, at random states and loads."""
+    system = get_preset("feedback").system()
+    n, dt = system.n_elements + 1, 2e-5
+    q = tract_inputs(system, dt, method)
+    xi, sig = ca.SX.sym("xi", n), ca.SX.sym("sigma", n)
+    v0, v1 = ca.SX.sym("v0"), ca.SX.sym("v1")
+    outs = [tract_step(xi, sig, v0, v1, dt, q, n, factored, method) for factored in (True, False)]
+    f = ca.Function("f", [xi, sig, v0, v1], [*outs[0], *outs[1]])
+    rng = np.random.default_rng(3)
+    x0, m0 = rng.normal(size=n) * 1e-4, rng.normal(size=n) * 100
+    c = 2 * system.arrays.rho / dt
+    res = [np.array(r).ravel() for r in f(x0, m0 + c * x0, 0.3, 0.8)]
+    general = fem.cn_step if method == "cn" else fem.trbdf2_step
+    x_ref, m_ref = general(x0, m0, 0.3, 0.8, dt, system.arrays)
+    for xi_n, sig_n, mu_ends in (res[:3], res[3:]):
+        np.testing.assert_allclose(xi_n, x_ref, rtol=0, atol=1e-10 * np.abs(x_ref).max())
+        mu_n = sig_n - c * xi_n
+        np.testing.assert_allclose(mu_n, m_ref, rtol=0, atol=1e-9 * np.abs(m_ref).max())
+        np.testing.assert_allclose(mu_ends, m_ref[[0, -1]], rtol=0,
+                                   atol=1e-9 * np.abs(m_ref).max())

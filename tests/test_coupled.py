@@ -41,16 +41,31 @@ def test_feedforward_glottis_equals_glottis_alone():
     np.testing.assert_allclose(cs.x, gs.x, rtol=0, atol=1e-12 * np.max(np.abs(gs.x)))
 
 
-@pytest.mark.parametrize("name,scheme", [("feedforward", "thesis"), ("feedback", "thesis"),
-                                         ("feedback", "accurate")])
-def test_discrete_power_balance(name, scheme):
-    """Stored acoustic energy = work of the glottal flow on the tract − mouth dissipation,
-    with the work summed from the per-step outputs alone (shortened steps included)."""
-    sim = simulate_coupled(PRESETS[name], duration=0.1, scheme=scheme)
+def _numerical_loss(sim):
+    """(supplied − dissipated − stored) / supplied: the energy the time stepping lost."""
     e = sim.end
     stored = energy(e["xi"], e["mu"], sim.system.arrays)
     assert e["work_supplied"] > 0 and e["work_dissipated"] > 0 and stored > 0
-    assert abs(e["work_supplied"] - e["work_dissipated"] - stored) < 1e-9 * e["work_supplied"]
+    return (e["work_supplied"] - e["work_dissipated"] - stored) / e["work_supplied"]
+
+
+@pytest.mark.parametrize("name", ["feedforward", "feedback"])
+def test_discrete_power_balance(name):
+    """Crank–Nicolson (the thesis scheme's tract): stored acoustic energy = work of the
+    glottal flow on the tract − mouth dissipation, exactly, with the work summed from the
+    per-step outputs alone (shortened steps included)."""
+    sim = simulate_coupled(PRESETS[name], duration=0.1, scheme="thesis")
+    assert abs(_numerical_loss(sim)) < 1e-9
+
+
+def test_trbdf2_tract_loses_energy_only_to_unresolved_modes():
+    """The accurate scheme's TR-BDF2 tract is dissipative, not conservative: the lost share
+    is positive and shrinks faster than Δt² (it is the part of the closure's broadband
+    excitation above what Δt resolves; measured 1.2 % at 2e-5 s, 0.14 % at 1e-5 s)."""
+    loss = [_numerical_loss(simulate_coupled(PRESETS["feedback"], duration=0.1, dt=dt,
+                                             scheme="accurate")) for dt in (2e-5, 1e-5)]
+    assert 0 < loss[1] < loss[0] < 0.03
+    assert loss[0] / loss[1] > 4
 
 
 @pytest.fixture(scope="module")

@@ -146,6 +146,75 @@ def test_cn_is_second_order_in_time():
     assert np.all(np.abs(orders - 2) < 0.1), orders
 
 
+def _trbdf2_amplification(y):
+    """|R(iy)| of TR-BDF2 (γ = 2 − √2) on y' = iωy, y = ωΔt: its definition, a trapezoidal
+    stage over γΔt then BDF2 (Bank et al. 1985), evaluated in complex arithmetic."""
+    g = 2 - np.sqrt(2)
+    z = 1j * y
+    stage = (1 + g * z / 2) / (1 - g * z / 2)
+    return abs((stage - (1 - g) ** 2) / (g * (2 - g)) / (1 - (1 - g) / (2 - g) * z))
+
+
+def _free_mode(k, dt, steps, method):
+    """Closed–closed uniform tube started in its k-th eigenmode (μ = v, ξ = 0)."""
+    system = fem.tract_system(uniform(0.17, 3e-4), 40, theta=np.inf)
+    M, K, _ = system.dense()
+    w2, vec = sla.eigh(K, RHO * M)
+    w, v = np.sqrt(w2[k]), vec[:, k]
+    xi, mu = np.zeros(41), v.copy()
+    for _ in range(steps):
+        xi, mu = method(xi, mu, 0.0, 0.0, dt, system.arrays)
+    return w, v, xi, mu, system
+
+
+def test_trbdf2_is_second_order_in_time():
+    """The same free oscillation as for CN: the TR-BDF2 error shrinks 4× when Δt halves."""
+    T, errs = 2.3e-3, []
+    for n in (200, 400, 800):
+        w, v, xi, mu, _ = _free_mode(2, T / n, n, fem.trbdf2_step)
+        errs.append(np.max(np.abs(mu - v * np.cos(w * T))))
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(orders - 2) < 0.1), orders
+
+
+@pytest.mark.parametrize("k", [3, 39])
+def test_trbdf2_damps_each_mode_by_its_stability_function(k):
+    """An eigenmode's energy after one step is |R(iωΔt)|² times its start, R the method's
+    stability function: ~1 − 1e-5 for a resolved mode (k = 3, ωΔt ≈ 0.5), ≈ 0.03 for the
+    highest mode of the grid (ωΔt ≈ 25), which Crank–Nicolson would keep at modulus one."""
+    dt = 2e-5
+    w, v, xi, mu, system = _free_mode(k, dt, 1, fem.trbdf2_step)
+    ratio = fem.energy(xi, mu, system.arrays) / fem.energy(np.zeros(41), v, system.arrays)
+    np.testing.assert_allclose(ratio, _trbdf2_amplification(w * dt) ** 2, rtol=1e-9)
+    _, _, xi_cn, mu_cn, _ = _free_mode(k, dt, 1, fem.cn_step)
+    ratio_cn = fem.energy(xi_cn, mu_cn, system.arrays) / fem.energy(np.zeros(41), v, system.arrays)
+    assert abs(ratio_cn - 1) < 1e-12
+    assert ratio < (0.1 if w * dt > 10 else 1)
+
+
+def test_trbdf2_driven_tract_is_second_order():
+    """A radiating tube driven at the glottis by a smooth v_o(t): the load enters both stages
+    (v_o interpolated to t + γΔt, then v_o at t + Δt); the largest error of μ over the run,
+    against a 16× finer run, falls 4× per halving. The drive has no mean, since a mean
+    pressure makes ξ grow along K's null space and costs digits in μⁿ = c(ξⁿ − ξ̂)."""
+    system = fem.tract_system(uniform(0.17, 3e-4), 20)
+    T = 4e-3
+
+    def run(n):
+        dt, out = T / n, []
+        xi, mu = np.zeros(21), np.zeros(21)
+        v = lambda t: np.sin(2 * np.pi * 500 * t) ** 3  # noqa: E731
+        for k in range(n):
+            xi, mu = fem.trbdf2_step(xi, mu, v(k * dt), v((k + 1) * dt), dt, system.arrays)
+            if (k + 1) % (n // 100) == 0:
+                out.append(mu)
+        return np.array(out)
+
+    ref = run(6400)
+    errs = [np.max(np.abs(run(n) - ref)) for n in (200, 400)]
+    assert abs(np.log2(errs[0] / errs[1]) - 2) < 0.1, errs
+
+
 def test_stepper_equals_generic_step():
     system = fem.tract_system(uniform(0.2, 2e-4), 30)
     rng = np.random.default_rng(5)

@@ -5,10 +5,12 @@ this file matches its derivation numerically and by source hash.
 """
 
 SOURCE = "derivations/webster.py"
-SOURCE_SHA256 = "af960be10684eb0b31466903c7049ef509b0985a6cc201953c373fc0ae1cf898"
+SOURCE_SHA256 = "cd02b0d8467efe2486d0d927fcdada9f1bccc4e2976ef959b042049a6ac4ccda"
 SYMPY_VERSION = "1.14.0"
 
 from casvoice._backend import pick  # noqa: E402
+
+TRBDF2_GAMMA = 0.585786437626905
 
 
 def sigma_inv2(eta, B=None):
@@ -58,3 +60,15 @@ def cn_mu_update(xi_new, xi_old, mu_old, dt, rho, B=None):
     if B is None:
         B = pick(xi_new, xi_old, mu_old, dt, rho)
     return -mu_old + 2*rho*(xi_new - xi_old)/dt
+
+def bdf2_extrapolation(y_stage, y_old, B=None):
+    """ŷ = (y_γ − (1−γ)² yⁿ⁻¹)/(γ(2−γ)), γ = 2 − √2: the known part of TR-BDF2's BDF2 stage (elementwise; any quantity: ξ, μ or σ)."""
+    if B is None:
+        B = pick(y_stage, y_old)
+    return -B.sqrt(2)*y_old*(-1 + B.sqrt(2))**2/(2*(2 - B.sqrt(2))) + B.sqrt(2)*y_stage/(2*(2 - B.sqrt(2)))
+
+def bdf2_mu_update(xi_new, xi_hat, dt, rho, B=None):
+    """μⁿ = (2ρ/(γΔt))(ξⁿ − ξ̂) (Pa), TR-BDF2's BDF2 stage of ρ ξ̇ = μ; Δt the whole step."""
+    if B is None:
+        B = pick(xi_new, xi_hat, dt, rho)
+    return 2*rho*(-xi_hat + xi_new)/(dt*(2 - B.sqrt(2)))

@@ -10,8 +10,8 @@ numbers at N = 100). The map
 runs the accurate scheme's coupled step (:mod:`casvoice.engines.coupled`) from s (t = 0, open;
 p_c held over the first step, which has no previous point to extrapolate from) to the next
 upward crossing of ΔW1 = L, where a shortened step of the glottis (Illinois iterations on
-sub-steps) and of the tract (the general Crank–Nicolson step over the part of the step
-taken) lands on the section, as the thesis scheme's switching steps do.
+sub-steps) and of the tract (the general TR-BDF2 step over the part of the step taken)
+lands on the section, as the thesis scheme's switching steps do.
 
 The monodromy ∂P/∂s is the product of the step Jacobians, propagated as a tangent matrix V
 (one column per direction of s) and never assembled per step:
@@ -20,9 +20,10 @@ The monodromy ∂P/∂s is the product of the step Jacobians, propagated as a ta
   extrapolation's previous point; its Jacobian, 11 × the whole state, comes by AD from the
   same SX expressions the engine compiles (the plain step in the current mode, or the step
   with its located switch and saltation when the guard changes sign);
-* the tract's full step is linear with constant matrices: V_ξ' = A⁻¹(2M V_σ + 2ρR V_ξ +
-  Δt ∂b̄/∂v (V_v + V_v')) − V_ξ, V_σ' = 2c V_ξ' − V_σ, with A's LDLᵀ factors computed once,
-  so a step costs one tridiagonal solve with 211 right-hand sides;
+* the tract's full step is linear with constant matrices (for CN: V_ξ' = A⁻¹(2M V_σ +
+  2ρR V_ξ + Δt ∂b̄/∂v (V_v + V_v')) − V_ξ, V_σ' = 2c V_ξ' − V_σ; TR-BDF2 is two such
+  stages), with A's LDLᵀ factors computed once, so a step costs one (CN) or two (TR-BDF2)
+  tridiagonal solves with 211 right-hand sides;
 * the last, shortened step to the section is differentiated whole, by AD.
 
 The step values are computed the same way, in NumPy, from the same formulas as the compiled
@@ -42,10 +43,10 @@ from .._generated import webster as W
 from ..coupled import CoupledModel
 from ..engines import accurate
 from ..engines.coupled import P_LAYOUT, state_layout
-from ..engines.tract_step import tract_layout
+from ..engines.tract_step import factor_step, tract_inputs, tract_layout
 from ..errors import CasvoiceError, ParameterError
 from ..layout import Layout
-from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor
+from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor, trbdf2_step
 from ._sampling import Buffered, SampledMinimum
 from .orbits import OrbitMeasures
 
@@ -64,12 +65,12 @@ def section_layout(n: int) -> Layout:
     return Layout(("x", 9), ("xi", n - 1), ("mu", n))
 
 
-def _functions(n: int):
+def _functions(n: int, method: str):
     """The SX pieces for ``n`` tract nodes, built once: the glottis step and its Jacobian
     w.r.t. the whole carried state (plain in each mode, and with the switch), and the
-    shortened step onto the level with its Jacobian."""
-    if n in _CACHE:
-        return _CACHE[n]
+    shortened step onto the level (the tract by ``method``) with its Jacobian."""
+    if (n, method) in _CACHE:
+        return _CACHE[n, method]
     ZL = state_layout(SCHEME, n)
     QL = tract_layout(n)
     z = ca.SX.sym("z", ZL.size)
@@ -102,43 +103,64 @@ def _functions(n: int):
     a = TractArrays(q[QL["m2_diag"]] / 2, q[QL["m2_off"]] / 2, q[QL["k_diag"]], q[QL["k_off"]],
                     q[QL["r_diag"]], q[QL["a_inlet"]], q[QL["rho"]], q[QL["ds_last"]])
     xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
-    xi_at, mu_at = cn_step(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
+    partial = cn_step if method == "cn" else trbdf2_step
+    xi_at, mu_at = partial(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
     s_at = ca.vertcat(x_at, xi_at, mu_at)
     cross = Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
                                   [tau, s_at, ca.densify(ca.jacobian(s_at, z))], {"cse": True}))
-    _CACHE[n] = (glottis, switching, cross)
-    return _CACHE[n]
+    _CACHE[n, method] = (glottis, switching, cross)
+    return _CACHE[n, method]
 
 
 class _Tract:
-    """The tract's full Crank–Nicolson step (3.19) on (ξ, σ) in NumPy, for values and for
-    tangent matrices alike: ξ' = A⁻¹(2Mσ + 2ρRξ + Δt b̄) − ξ, σ' = 2cξ' − σ, A's factors
-    computed once for Δt."""
+    """The tract's full step in NumPy, for values and for tangent matrices alike, on the
+    carried (ξ, σ = μ + cξ), c = 2ρ/Δt, with the factors of its one matrix computed once: the
+    formulas of :func:`casvoice.engines.tract_step.tract_step` (CN: ξ' = A⁻¹(2Mσ + 2ρRξ +
+    Δt b̄) − ξ, σ' = 2cξ' − σ; TR-BDF2: that with γΔt, then the BDF2 stage)."""
 
-    def __init__(self, system, dt: float):
+    def __init__(self, system, dt: float, method: str):
         a = system.arrays
-        lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
+        self.method = method
+        lhs_d, lhs_o, _, _ = cn_matrices(factor_step(method, dt), a)
         self.D, self.l = ldl_factor(lhs_d, lhs_o)
         self.m_diag, self.m_off = np.asarray(a.m_diag), np.asarray(a.m_off)
         self.r_last = float(a.r_diag[-1])
         self.rho, self.a_inlet, self.dt = float(a.rho), float(a.a_inlet), float(dt)
         self.c = 2 * self.rho / dt
 
-    def _rhs(self, xi, sigma):
-        r = 2 * self.m_diag[:, None] * sigma
-        r[1:] += 2 * self.m_off[:, None] * sigma[:-1]
-        r[:-1] += 2 * self.m_off[:, None] * sigma[1:]
+    def _rhs(self, xi, s):
+        """2M s + 2ρRξ (R at the mouth node), columns."""
+        r = 2 * self.m_diag[:, None] * s
+        r[1:] += 2 * self.m_off[:, None] * s[:-1]
+        r[:-1] += 2 * self.m_off[:, None] * s[1:]
         r[-1] += 2 * self.rho * self.r_last * xi[-1]
         return r
 
-    def step(self, xi, sigma, load_rows):
-        """``xi``, ``sigma``: (n, k) columns; ``load_rows``: (k,) the v̄ of each column.
-        Returns (ξ', σ')."""
-        r = self._rhs(xi, sigma)
-        r[0] += self.dt * W.inlet_load(self.a_inlet, load_rows)
+    def _solve(self, r):
         x, info = lapack.dpttrs(self.D, self.l, r)
-        xi_n = x - xi
-        return xi_n, 2 * self.c * xi_n - sigma
+        return x
+
+    def step(self, xi, sigma, v0, v1):
+        """``xi``, ``sigma``: (n, k) columns; ``v0``, ``v1``: (k,) v_o at the step's start and
+        end for each column (values, or their tangents). Returns (ξ', σ')."""
+        c, h, load = self.c, self.dt, lambda v: W.inlet_load(self.a_inlet, v)
+        if self.method == "cn":
+            r = self._rhs(xi, sigma)
+            r[0] += h * load((v0 + v1) / 2)
+            xi_n = self._solve(r) - xi
+            return xi_n, 2 * c * xi_n - sigma
+        g = W.TRBDF2_GAMMA
+        cg = c / g
+        s = sigma + (cg - c) * xi
+        r = self._rhs(xi, s)
+        r[0] += g * h * load(v0 + g / 2 * (v1 - v0))
+        xi_g = self._solve(r) - xi
+        s_g = 2 * cg * xi_g - s
+        xi_h, s_h = W.bdf2_extrapolation(xi_g, xi), W.bdf2_extrapolation(s_g, s)
+        r = self._rhs(xi_h, s_h)
+        r[0] += g * h * load(v1)
+        xi_n = self._solve(r) / 2
+        return xi_n, cg * (xi_n - xi_h) + c * xi_n
 
 
 @dataclass
@@ -161,11 +183,12 @@ class CoupledSection:
     ε; dt : the accurate scheme's step (s); rearm : the crossing counts only after ΔW1 has
     fallen below this (m; default L): the tract adds ripple to ΔW1, and a ripple that dips
     just below L and rises again must not end the period (it would give a "period" of a
-    fraction of the true one).
+    fraction of the true one); tract_method : the tract step (default the accurate
+    scheme's, TR-BDF2; ``"cn"`` to compare, as ``benchmarks/tract_step_multipliers.py`` does).
     """
 
     def __init__(self, model: CoupledModel, level: float, dt: float = 2e-5,
-                 rearm: float | None = None):
+                 rearm: float | None = None, tract_method: str = SCHEME.tract_method):
         if not isinstance(model, CoupledModel):
             raise ParameterError(f"needs a CoupledModel, got {type(model).__name__}")
         self.model = model
@@ -182,11 +205,9 @@ class CoupledSection:
         self.ZL = state_layout(SCHEME, self.n)
         self.SL = section_layout(self.n)
         self.p = P_LAYOUT.pack(params=self.params.vector(), dt=dt, pc_gain=model.pc_gain())
-        from ..engines.tract_step import tract_inputs
-
-        self.q = tract_inputs(self.system, dt)
-        self.tract = _Tract(self.system, dt)
-        self.glottis, self.switching, self.cross = _functions(self.n)
+        self.q = tract_inputs(self.system, dt, tract_method)
+        self.tract = _Tract(self.system, dt, tract_method)
+        self.glottis, self.switching, self.cross = _functions(self.n, tract_method)
 
     # ---- coordinates ------------------------------------------------------------------
     def carried(self, s) -> np.ndarray:
@@ -240,8 +261,8 @@ class CoupledSection:
         zg = zg.ravel()
         xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
         v_old, v_new = z[ZL["v_o"]], zg[SCHEME.z["x"].start + G.V_O]
-        xi_n, sigma_n = self.tract.step(xi[:, None], sigma[:, None],
-                                        np.array([(v_old + v_new) / 2]))
+        xi_n, sigma_n = self.tract.step(xi[:, None], sigma[:, None], np.array([v_old]),
+                                        np.array([v_new]))
         z_next = np.empty(ZL.size)
         z_next[:g] = zg
         z_next[ZL["xi"]] = xi_n[:, 0]
@@ -251,8 +272,8 @@ class CoupledSection:
         if V is None:
             return z_next, None, switched
         Vg = Jg @ V
-        dv = (V[ZL["v_o"]] + Vg[SCHEME.z["x"].start + G.V_O]) / 2
-        Vxi, Vsig = self.tract.step(V[ZL["xi"]], V[ZL["sigma"]], dv)
+        Vxi, Vsig = self.tract.step(V[ZL["xi"]], V[ZL["sigma"]], V[ZL["v_o"]],
+                                    Vg[SCHEME.z["x"].start + G.V_O])
         V_next = np.empty_like(V)
         V_next[:g] = Vg
         V_next[ZL["xi"]] = Vxi

@@ -244,8 +244,8 @@ def fastest_frequency(params, tract_f1_hz: float | None = None) -> tuple[float, 
     run the tract's lowest resonance F1. The flow's loss (C_g/ΔW1³) needs no step limit, since
     it is implicit (L-stable); the Hertz contact adds a stiffness 1.5 k_H |ΔW1|^½ that stays
     far below the springs' for overlaps of the physical range (≈ 11 N/m at 0.1 mm, against
-    k ≈ 100 N/m); the tract's higher modes are only dispersed by Crank–Nicolson, which is
-    unconditionally stable, and couple back weakly.
+    k ≈ 100 N/m); the tract's higher modes are damped by its TR-BDF2 step, which is
+    L-stable, and couple back weakly.
     """
     cands = [(G.natural_frequencies(params, j)[-1], f"the fold-{j} natural frequency")
              for j in (1, 2)]
@@ -273,12 +273,14 @@ def max_step(params, tract_f1_hz: float | None = None) -> float:
 class AccurateScheme(Scheme):
     """ARS(4,4,3) IMEX Runge–Kutta with the switch located inside the step. In a coupled
     step p_c is extrapolated linearly from this and the previous step's μ_1, which keeps
-    the coupling second order (holding it makes the whole scheme first order)."""
+    the coupling second order (holding it makes the whole scheme first order), and the tract
+    takes an L-stable TR-BDF2 step (see :mod:`.tract_step` for why not CN)."""
 
     name = "accurate"
-    summary = "3rd-order IMEX Runge-Kutta, switches located inside the step"
+    summary = "3rd-order IMEX Runge-Kutta, switches located inside the step; TR-BDF2 tract"
     z = Z
     coupled_carry = ("mu1_prev", "t_prev")
+    tract_method = "trbdf2"
     flow_cutoffs = ("eps",)
 
     def initial_z(self, x0, t0, mode0):

@@ -2,10 +2,12 @@
 
 One step: the (branched) glottis step of the chosen engine with the supraglottal pressure
 p_c = gain · μ_1 (gain 0 in feed-forward; held over the step by the thesis scheme,
-extrapolated linearly by the accurate one), then the Crank–Nicolson tract step (3.19) over
-the step actually taken, driven by the trapezoidal load of v_o. A full step uses the LDLᵀ
-factors precomputed for Δt (no division) and a blocked substitution (:func:`.tract_step.block_solve`);
-a shortened switching step of the thesis scheme refactorises inside the graph. Branches sit
+extrapolated linearly by the accurate one), then the tract step over the step actually taken,
+driven by v_o: Crank–Nicolson (3.19) with the trapezoidal load for the thesis scheme, the
+L-stable TR-BDF2 for the accurate one (``scheme.tract_method``, :mod:`.tract_step`). A full
+step uses LDLᵀ factors precomputed for Δt (no division) and a blocked substitution
+(:func:`.tract_step.block_solve`); a shortened switching step of the thesis scheme
+refactorises inside the graph. Branches sit
 behind CasADi conditionals, so only the taken one runs.
 
 Chunks are unrolled MX graphs of step calls (the tract's ~900 constant inputs are passed by
@@ -98,7 +100,8 @@ def step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.
     carry = sch.coupled_carry_next(sigma[0] - q[QL["c_sigma"]] * xi[0], z, ZL)
     outs = []
     for factored in (False, True):
-        xi_n, sigma_n, mu_ends = tract_step(xi, sigma, v_old, v_new, h, q, n, factored)
+        xi_n, sigma_n, mu_ends = tract_step(xi, sigma, v_old, v_new, h, q, n, factored,
+                                             sch.tract_method)
         v_mouth = mouth_velocity(xi_n[n - 2], xi_n[n - 1], q[QL["ds_last"]])
         outs.append(
             ca.Function(
@@ -229,7 +232,7 @@ def simulate_coupled(
     ZL = state_layout(sch, n)
     c_sigma = 2 * params.rho / dt
     p = P_LAYOUT.pack(params=params.vector(), dt=dt, pc_gain=model.pc_gain())
-    q = tract_inputs(system, dt)
+    q = tract_inputs(system, dt, sch.tract_method)
     xi0, mu0 = z[ZL["xi"]], z[ZL["sigma"]] - c_sigma * z[ZL["xi"]]
     y0 = np.concatenate([initial_outputs(x0, mode0, t_begin),
                          [mu0[0], mu0[-1], mouth_velocity(xi0[-2], xi0[-1], system.arrays.ds_last)]])

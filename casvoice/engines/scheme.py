@@ -37,6 +37,8 @@ class Scheme:
     summary : one line for help texts
     z : layout of the carried glottis state (always has ``x``, ``t`` and ``mode``)
     coupled_carry : extra entries the coupled engine carries after the tract state
+    tract_method : the coupled engine's tract step (``"cn"``: Crank–Nicolson (3.19);
+        ``"trbdf2"``: L-stable TR-BDF2; see :mod:`.tract_step`)
     flow_cutoffs : the flow conventions the scheme implements
     """
 
@@ -44,6 +46,7 @@ class Scheme:
     summary: str = ""
     z: Layout
     coupled_carry: tuple = ()
+    tract_method: str = "cn"
     flow_cutoffs: tuple = FLOW_CUTOFFS
 
     def check_flow_cutoff(self, flow_cutoff: str) -> None:

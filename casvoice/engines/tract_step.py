@@ -1,10 +1,18 @@
-"""The Crank–Nicolson tract step (3.19) as the coupled engine compiles it.
+"""The tract steps as the coupled engine compiles them: Crank–Nicolson (3.19), the thesis
+scheme's, and the L-stable TR-BDF2, the accurate scheme's (``scheme.tract_method``).
 
 The tract's constant data (its matrices, the LDLᵀ factors of the full step, the block
 gains) enter the compiled step as one input vector ``q``, whose layout :func:`tract_layout`
-names; :func:`tract_inputs` packs it for a :class:`~casvoice.tract.fem.TractSystem` and Δt.
-:func:`tract_step` is the step on the carried pair (ξ, σ = μ + (2ρ/Δt) ξ), with the full step's
-blocked substitution (:func:`block_solve`).
+names; :func:`tract_inputs` packs it for a :class:`~casvoice.tract.fem.TractSystem`, Δt and
+the method. :func:`tract_step` is the step on the carried pair (ξ, σ = μ + (2ρ/Δt) ξ), with
+the full step's blocked substitution (:func:`block_solve`).
+
+Why two methods: CN keeps every tract mode at modulus one, the ~100 modes far above what
+Δt resolves included. In the coupled map's monodromy those show up as ~30 multipliers
+within 1e-2 of the unit circle (up to 1.0009 for set 2 at 0.2143 m), which would make the
+stability of a periodic orbit, and the folds where a multiplier crosses +1, a question of
+rounding. TR-BDF2 damps them (none above 0.9 at the same orbits) and moves F0 by < 1e-4
+(``benchmarks/tract_step_multipliers.py``). The thesis scheme keeps CN, as the thesis does.
 """
 
 from __future__ import annotations
@@ -14,10 +22,30 @@ import numpy as np
 
 from .._generated import webster as W
 from ..layout import Layout
-from ..tract.fem import TractArrays, TractSystem, cn_matrices, cn_step, ldl_factor, tri_matvec
+from ..errors import ParameterError
+from ..tract.fem import (
+    TractArrays,
+    TractSystem,
+    cn_matrices,
+    cn_step,
+    ldl_factor,
+    tri_matvec,
+    trbdf2_step,
+)
 
 # Block length of the full-step tridiagonal solve (see block_solve).
 SOLVE_BLOCK = 4
+
+#: The tract steps by name: Crank–Nicolson (3.19) and TR-BDF2 (γ = 2 − √2).
+TRACT_METHODS = ("cn", "trbdf2")
+
+
+def factor_step(method: str, dt: float) -> float:
+    """The step whose CN left-hand matrix a full step of ``method`` factorises: Δt for CN,
+    γΔt for TR-BDF2 (both of its stages use that one matrix)."""
+    if method not in TRACT_METHODS:
+        raise ParameterError(f"unknown tract method {method!r}; choose one of {TRACT_METHODS}")
+    return dt if method == "cn" else W.TRBDF2_GAMMA * dt
 
 
 def tract_layout(n_nodes: int) -> Layout:
@@ -28,16 +56,17 @@ def tract_layout(n_nodes: int) -> Layout:
                   ("l", n_nodes - 1), "c_sigma", ("g_fwd", n_nodes), ("g_bwd", n_nodes))
 
 
-def tract_inputs(system: TractSystem, dt: float) -> np.ndarray:
+def tract_inputs(system: TractSystem, dt: float, method: str = "cn") -> np.ndarray:
     """The tract input vector of the compiled coupled step (layout: :func:`tract_layout`).
 
     Holds 2M, K, R, the scalars (A(0), ρ, last element length), the LDLᵀ factors of the
-    full-step left-hand matrix of (3.19) with D inverted (a full step needs no division;
-    shortened steps refactorise inside the graph) and c = 2ρ/Δt of the carried variable
-    σ = μ + c ξ (see :mod:`casvoice.engines.coupled`).
+    full step's left-hand matrix (of (3.19) with Δt for CN, with γΔt for TR-BDF2:
+    :func:`factor_step`) with D inverted (a full step needs no division; shortened steps
+    refactorise inside the graph) and c = 2ρ/Δt of the carried variable σ = μ + c ξ (see
+    :mod:`casvoice.engines.coupled`).
     """
     a = system.arrays
-    lhs_d, lhs_o, _, _ = cn_matrices(dt, a)
+    lhs_d, lhs_o, _, _ = cn_matrices(factor_step(method, dt), a)
     D, l = ldl_factor(lhs_d, lhs_o)
     g_fwd, g_bwd = block_gains(l, SOLVE_BLOCK)
     return tract_layout(len(a.m_diag)).pack(
@@ -75,9 +104,41 @@ def _arrays(q, n: int) -> TractArrays:
                        q[L["r_diag"]], q[L["a_inlet"]], q[L["rho"]], q[L["ds_last"]])
 
 
-def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
-    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt; returns (ξ', σ', μ'_ends)
-    with μ'_ends = (μ'_1, μ'_{N+1}).
+def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool, method: str = "cn"):
+    """One tract step of ``method`` (:data:`TRACT_METHODS`) on the carried pair (ξ, σ = μ + cξ),
+    c = 2ρ/Δt; returns (ξ', σ', μ'_ends) with μ'_ends = (μ'_1, μ'_{N+1}). ``h`` is the step
+    taken (s); ``factored`` says it is the full Δt of the factors in ``q``. CN: see
+    :func:`_cn_full`; TR-BDF2: :func:`_trbdf2_full`, and :func:`~casvoice.tract.fem.trbdf2_step`
+    for a shortened step.
+    """
+    factor_step(method, 1.0)  # checks the name
+    L = tract_layout(n)
+    c = q[L["c_sigma"]]
+    if not factored:
+        step = cn_step if method == "cn" else trbdf2_step
+        xi_n, mu_n = step(xi, sigma - c * xi, v0, v1, h, _arrays(q, n))
+        return xi_n, mu_n + c * xi_n, ca.vertcat(mu_n[0], mu_n[n - 1])
+    if method == "cn":
+        return _cn_full(xi, sigma, v0, v1, h, q, n)
+    return _trbdf2_full(xi, sigma, v0, v1, h, q, n)
+
+
+def _solve(q, n, r):
+    L = tract_layout(n)
+    return ca.vertcat(*block_solve(r, q[L["D_inv"]], q[L["l"]], q[L["g_fwd"]], q[L["g_bwd"]],
+                                   SOLVE_BLOCK))
+
+
+def _rhs(q, n, s, xi, load):
+    """2M s + 2ρR ξ (R lives at the mouth node) + ``load`` at the glottis node, as a list."""
+    L = tract_layout(n)
+    rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], s)
+    rhsN = rhs[n - 1] + 2 * q[L["rho"]] * q[L["r_diag"]][n - 1] * xi[n - 1]
+    return [rhs[0] + load] + [rhs[i] for i in range(1, n - 1)] + [rhsN]
+
+
+def _cn_full(xi, sigma, v0, v1, h, q, n: int):
+    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt, with the factors of Δt.
 
     With A = h/2 K + cM + ρR, (3.19) becomes ξ' = −ξ + A⁻¹(2Mσ + 2ρRξ + h b̄),
     μ' = c ξ' − σ, σ' = 2c ξ' − σ: one tridiagonal product instead of two, ~13 operations a
@@ -86,19 +147,40 @@ def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool):
     """
     L = tract_layout(n)
     c = q[L["c_sigma"]]
-    if not factored:
-        xi_n, mu_n = cn_step(xi, sigma - c * xi, v0, v1, h, _arrays(q, n))
-        return xi_n, mu_n + c * xi_n, ca.vertcat(mu_n[0], mu_n[n - 1])
-    a_inlet, rho = q[L["a_inlet"]], q[L["rho"]]
-    rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], sigma)
-    rhs0 = rhs[0] + h * W.inlet_load(a_inlet, (v0 + v1) / 2)
-    rhsN = rhs[n - 1] + 2 * rho * q[L["r_diag"]][n - 1] * xi[n - 1]
-    r = [rhs0] + [rhs[i] for i in range(1, n - 1)] + [rhsN]
-    x = block_solve(r, q[L["D_inv"]], q[L["l"]], q[L["g_fwd"]], q[L["g_bwd"]], SOLVE_BLOCK)
-    xi_n = ca.vertcat(*x) - xi
+    xi_n = _solve(q, n, _rhs(q, n, sigma, xi, h * W.inlet_load(q[L["a_inlet"]], (v0 + v1) / 2)))
+    xi_n = xi_n - xi
     # σ' = 2c ξ' − σ for the state; μ' = c ξ' − σ only where it is an output (glottis, mouth).
     sigma_n = (2 * c) * xi_n - sigma
     mu_ends = c * ca.vertcat(xi_n[0], xi_n[n - 1]) - ca.vertcat(sigma[0], sigma[n - 1])
+    return xi_n, sigma_n, mu_ends
+
+
+def _trbdf2_full(xi, sigma, v0, v1, h, q, n: int):
+    """TR-BDF2 step (γ = 2 − √2, :func:`~casvoice.tract.fem.trbdf2_step`) on (ξ, σ), with the
+    factors of γΔt for both stages.
+
+    In the stages' own carried variable s = μ + c_γ ξ, c_γ = 2ρ/(γΔt) = c/γ (so
+    s = σ + (c_γ − c) ξ): the trapezoidal stage is the CN step above with γΔt,
+    ξ_γ = A⁻¹(2Ms + 2ρRξ + γΔt b̄) − ξ, s_γ = 2c_γ ξ_γ − s; the BDF2 stage is
+    ξ' = A⁻¹(M ŝ + ρRξ̂ + (γΔt/2) b'), ŝ and ξ̂ the BDF2 extrapolations, and
+    μ' = c_γ(ξ' − ξ̂). Two tridiagonal products and two solves a step: about twice CN.
+    """
+    L = tract_layout(n)
+    g = W.TRBDF2_GAMMA
+    c = q[L["c_sigma"]]
+    cg = c / g
+    s = sigma + (cg - c) * xi
+    load_tr = g * h * W.inlet_load(q[L["a_inlet"]], v0 + g / 2 * (v1 - v0))
+    xi_g = _solve(q, n, _rhs(q, n, s, xi, load_tr)) - xi
+    s_g = (2 * cg) * xi_g - s
+    xi_h, s_h = W.bdf2_extrapolation(xi_g, xi), W.bdf2_extrapolation(s_g, s)
+    # M ŝ + ρRξ̂ = ½(2M ŝ + 2ρR ξ̂): the same right-hand side builder, halved
+    load_bdf = g * h / 2 * W.inlet_load(q[L["a_inlet"]], v1)
+    r = _rhs(q, n, s_h, xi_h, 2 * load_bdf)
+    xi_n = _solve(q, n, [ri / 2 for ri in r])
+    mu_n = cg * (xi_n - xi_h)  # = bdf2_mu_update(ξ', ξ̂, Δt, ρ)
+    sigma_n = mu_n + c * xi_n
+    mu_ends = ca.vertcat(mu_n[0], mu_n[n - 1])
     return xi_n, sigma_n, mu_ends
 
 

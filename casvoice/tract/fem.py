@@ -9,6 +9,8 @@ NumPy oracle and the compiled simulation graph:
 * :func:`assemble` — nodal geometry → :class:`TractArrays` (NumPy or CasADi);
 * :func:`cn_step` — one CN step with any Δt (shortened steps included), an O(N) LDLᵀ
   ("Thomas") solve that factorises inside the graph;
+* :func:`trbdf2_step` — one L-stable TR-BDF2 step (the accurate scheme's tract step): a CN
+  stage over γΔt and a BDF2 stage with the same matrix;
 * :func:`casadi_assembly`, :func:`casadi_cn_step` — the same as ``casadi.Function`` with the
   geometry (node positions and nodal values) as *inputs*, so one compiled function serves every
   tube length with N elements.
@@ -180,6 +182,36 @@ def cn_step(xi, mu, vo_prev, vo_new, dt, arrays: TractArrays, factor=None):
     xi_new = ldl_solve(D, l, rhs)
     mu_new = W.cn_mu_update(xi_new, xi, mu, dt, arrays.rho)
     return xi_new, mu_new
+
+
+def trbdf2_step(xi, mu, vo_prev, vo_new, dt, arrays: TractArrays, factor=None):
+    """One TR-BDF2 step (γ = 2 − √2) of (3.17) of length ``dt`` (s); NumPy or CasADi SX/MX.
+
+    A trapezoidal stage over γΔt, which is :func:`cn_step` with γΔt and v_o interpolated
+    linearly to t + γΔt, then a BDF2 stage over the whole step whose elimination of μ has the
+    same left-hand matrix (``derivations/webster.py`` §5): lhs(γΔt) ξⁿ = M(μ̂ + cξ̂) + ρRξ̂ +
+    (γΔt/2) bⁿ, c = 2ρ/(γΔt), with ŷ = :func:`~casvoice._generated.webster.bdf2_extrapolation`.
+    Second order like CN, but L-stable: modes the grid cannot resolve (ωΔt ≫ 1) are damped,
+    not kept at modulus one. Not energy-conserving: it dissipates ~(ωΔt)⁴ per step, which
+    is below 1e-5 per period at the formants for Δt = 2e-5 s. ``factor`` optionally
+    passes :func:`ldl_factor` of ``cn_matrices(γΔt)``'s left-hand matrix.
+    Returns ``(xi_new, mu_new)``.
+    """
+    cas = _is_ca(xi, mu, vo_prev, vo_new, dt, *arrays)
+    g = W.TRBDF2_GAMMA
+    if factor is None:
+        lhs_d, lhs_o, _, _ = cn_matrices(g * dt, arrays)
+        factor = ldl_factor(lhs_d, lhs_o)
+    xi_g, mu_g = cn_step(xi, mu, vo_prev, vo_prev + g * (vo_new - vo_prev), g * dt, arrays,
+                         factor)
+    xi_h, mu_h = W.bdf2_extrapolation(xi_g, xi), W.bdf2_extrapolation(mu_g, mu)
+    n = _n(xi)
+    c = 2 * arrays.rho / (g * dt)
+    rhs = tri_matvec(arrays.m_diag, arrays.m_off, mu_h + c * xi_h) + arrays.rho * (
+        arrays.r_diag * xi_h)
+    rhs = _cat([rhs[0] + g * dt / 2 * W.inlet_load(arrays.a_inlet, vo_new), rhs[1:n]], cas)
+    xi_new = ldl_solve(*factor, rhs)
+    return xi_new, W.bdf2_mu_update(xi_new, xi_h, dt, arrays.rho)
 
 
 def energy(xi, mu, arrays: TractArrays):
