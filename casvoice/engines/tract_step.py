@@ -21,16 +21,16 @@ import casadi as ca
 import numpy as np
 
 from .._generated import webster as W
-from ..layout import Layout
 from ..errors import ParameterError
+from ..layout import Layout
 from ..tract.fem import (
     TractArrays,
     TractSystem,
     cn_matrices,
     cn_step,
     ldl_factor,
-    tri_matvec,
     trbdf2_step,
+    tri_matvec,
 )
 
 # Block length of the full-step tridiagonal solve (see block_solve).
