@@ -74,3 +74,36 @@ def test_section_errors():
         CoupledSection(get_preset("feedback"), 1e-6)
     with pytest.raises(ParameterError, match="CoupledModel"):
         CoupledSection(get_preset("glottis"), 2e-4)
+
+
+def test_the_structured_monodromy_equals_the_stepped_one(orbit):
+    """The fast map (the tract as a constant linear map, its tangent rows by convolution,
+    _LinearTract) against the reference that steps all 210 tangent columns through the
+    tract's formulas: the same map and monodromy to rounding."""
+    sec, s = orbit.section, orbit.s0
+    fast, ref = sec.map(s), sec.map(s, structured=False)
+    assert fast.period == pytest.approx(ref.period, rel=1e-12)
+    np.testing.assert_allclose(fast.s1, ref.s1, rtol=0, atol=1e-10 * np.abs(ref.s1).max())
+    np.testing.assert_allclose(fast.jac, ref.jac, rtol=0, atol=1e-9 * np.abs(ref.jac).max())
+
+
+def test_the_leading_multiplier_is_the_decay_rate_of_a_perturbation():
+    """Independent of the monodromy: a perturbed orbit, iterated by the section map (the
+    engine's stepping, see test_the_map_steps_as_the_compiled_engine) at the finer
+    Δt = 1e-5 s, returns to the orbit at the rate |λ_1| per period (the slope of log|s_k − s*|
+    over 25 periods; the leading multipliers are complex pairs of nearly equal modulus, so
+    single ratios oscillate). |λ_1| itself depends on Δt (TR-BDF2 damps the tract modes it
+    belongs to slightly too much at coarse steps): 0.677 at 2e-5 s, 0.731 at 1e-5 s, 0.739 at
+    5e-6 s."""
+    o = coupled_orbit(get_preset("feedback"), dt=1e-5)
+    lam = abs(o.multipliers[0])
+    assert 0.70 < lam < 0.76
+    rng = np.random.default_rng(0)
+    s = o.s0 * (1 + 1e-4 * rng.standard_normal(o.s0.size))
+    dev = []
+    for _ in range(30):
+        s = o.section.map(s, jacobian=False).s1
+        dev.append(np.linalg.norm(s - o.s0))
+    k = np.arange(5, 30)
+    rate = np.exp(np.polyfit(k, np.log(np.array(dev)[k]), 1)[0])
+    assert rate == pytest.approx(lam, abs=0.03)

@@ -65,6 +65,14 @@ def section_layout(n: int) -> Layout:
     return Layout(("x", 9), ("xi", n - 1), ("mu", n))
 
 
+def coupling_columns(ZL: Layout) -> list[int]:
+    """The entries of the coupled carried state that one glottis step reads: its own 11,
+    ξ and σ at the glottis node (μ_1 = σ_1 − cξ_1, the supraglottal pressure) and the
+    extrapolation's previous point (μ_1, t). :func:`_functions` checks it on the SX graph."""
+    return [*range(SCHEME.z.size), ZL["xi"].start, ZL["sigma"].start, ZL["mu1_prev"],
+            ZL["t_prev"]]
+
+
 def _functions(n: int, method: str):
     """The SX pieces for ``n`` tract nodes, built once: the glottis step and its Jacobian
     w.r.t. the whole carried state (plain in each mode, and with the switch), and the
@@ -83,18 +91,28 @@ def _functions(n: int, method: str):
     mu1 = z[ZL["sigma"]][0] - c * z[ZL["xi"]][0]
     p_c = SCHEME.coupled_pc(ps[P_LAYOUT["pc_gain"]], mu1, z, ZL)
     zg = z[: SCHEME.z.size]
+    cols = coupling_columns(ZL)
+
+    def jac(zn):
+        """∂zn/∂z on the coupling columns, after checking that no other column is nonzero."""
+        J = ca.jacobian(zn, z)
+        used = set(J.sparsity().get_col())
+        if not used <= set(cols):
+            raise AssertionError(f"the glottis step depends on state entries {sorted(used - set(cols))}"
+                                 " beyond the coupling columns")
+        return ca.densify(J[:, cols])
+
     glottis = {}
     for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
         x_full, crossing = accurate.full_step(zg, P, dt, p_c, mode=mode)
         zn = ca.vertcat(x_full, zg[SCHEME.z["t"]] + dt, mode)
         glottis[mode] = Buffered(ca.Function(
-            f"coupled_glottis_{name}", [z, ps], [zn, crossing, ca.densify(ca.jacobian(zn, z))],
-            {"cse": True}))
+            f"coupled_glottis_{name}", [z, ps], [zn, crossing, jac(zn)], {"cse": True}))
     x_full, crossing = accurate.full_step(zg, P, dt, p_c)
     zn, y = accurate.finish_step(zg, x_full, crossing, P, dt, p_c)
     switching = Buffered(ca.Function(
-        "coupled_glottis_switch", [z, ps], [zn, y[accurate.Y["t_switch"]],
-                                            ca.densify(ca.jacobian(zn, z))], {"cse": True}))
+        "coupled_glottis_switch", [z, ps], [zn, y[accurate.Y["t_switch"]], jac(zn)],
+        {"cse": True}))
     # the shortened step from z (open) onto ΔW1 = L
     x = zg[SCHEME.z["x"]]
     x_full = accurate.imex_step(x, G.OPEN, dt, p_c, P)
@@ -140,6 +158,17 @@ class _Tract:
         x, info = lapack.dpttrs(self.D, self.l, r)
         return x
 
+    def linear(self):
+        """(T, u0, u1): the step as y' = T y + u0 v_o + u1 v_o' on y = (ξ, σ) (2n), dense,
+        from the step applied to the unit vectors (exact to rounding: the step is linear)."""
+        n = len(self.m_diag)
+        eye = np.eye(2 * n)
+        xi_n, s_n = self.step(eye[:n], eye[n:], np.zeros(2 * n), np.zeros(2 * n))
+        z = np.zeros((n, 2))
+        u_xi, u_s = self.step(z, z, np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+        U = np.vstack([u_xi, u_s])
+        return np.vstack([xi_n, s_n]), U[:, 0], U[:, 1]
+
     def step(self, xi, sigma, v0, v1):
         """``xi``, ``sigma``: (n, k) columns; ``v0``, ``v1``: (k,) v_o at the step's start and
         end for each column (values, or their tangents). Returns (ξ', σ')."""
@@ -161,6 +190,79 @@ class _Tract:
         r[0] += g * h * load(v1)
         xi_n = self._solve(r) / 2
         return xi_n, cg * (xi_n - xi_h) + c * xi_n
+
+
+class _LinearTract:
+    """The structured monodromy: the tract's step is y' = T y + u0 v_o + u1 v_o' with
+    constant T (:meth:`_Tract.linear`), and the glottis reads the tract only through the two
+    rows r = E y (ξ and σ at the glottis node). So the tract rows of the tangent never need
+    stepping: over K steps from the start tangent Y_0,
+
+        r_k = E T^k Y_0 + Σ_{j<k} (E T^(k−1−j) u0) V_v,j + (E T^(k−1−j) u1) V_v,j+1,
+        Y_K = T^K Y_0 + Σ_{j<K} T^(K−1−j) (u0 V_v,j + u1 V_v,j+1),
+
+    with V_v,j the v_o row of the glottis tangent at step j. E T^k Y_0 and T^j u are
+    computed once per section (and T^K once per period length), so a step costs a (11 × 15)
+    product and a convolution of two rows, not a tridiagonal solve with 210 right-hand
+    sides: ~10× less than stepping the tangent (``structured=False``, kept as the reference).
+    """
+
+    def __init__(self, tract: _Tract):
+        self.T, self.u0, self.u1 = tract.linear()
+        n = self.T.shape[0] // 2
+        self.rows = [0, n]  # ξ and σ at the glottis node, within y = (ξ, σ)
+        self._W0, self._W1 = [self.u0], [self.u1]  # T^j u
+        self._Y0 = None
+        self._powers: dict[int, np.ndarray] = {}
+
+    def _extend(self, K: int, Y0: np.ndarray) -> None:
+        if self._Y0 is None or not np.array_equal(self._Y0, Y0):
+            self._Y0, self._L = Y0.copy(), np.eye(self.T.shape[0])[self.rows]
+            self._F = [self._L @ Y0]
+        while len(self._W0) < K:
+            self._W0.append(self.T @ self._W0[-1])
+            self._W1.append(self.T @ self._W1[-1])
+        while len(self._F) < K + 1:
+            self._L = self._L @ self.T
+            self._F.append(self._L @ Y0)
+
+    def power(self, K: int) -> np.ndarray:
+        if K not in self._powers:
+            if len(self._powers) > 8:
+                self._powers.clear()
+            self._powers[K] = np.linalg.matrix_power(self.T, K)
+        return self._powers[K]
+
+    def propagate(self, V0: np.ndarray, jacs: list, ZL: Layout, c: float) -> np.ndarray:
+        """The tangent after ``len(jacs)`` steps from ``V0``; ``jacs[k]`` is step k's glottis
+        Jacobian on the :func:`coupling_columns`."""
+        K, m = len(jacs), V0.shape[1]
+        if K == 0:
+            return V0.copy()
+        gz = SCHEME.z.size
+        tract = slice(ZL["xi"].start, ZL["sigma"].stop)
+        carry = [ZL["mu1_prev"], ZL["t_prev"]]
+        v_row, t_row = ZL["v_o"], ZL["t"]
+        Y0 = V0[tract]
+        self._extend(K, Y0)
+        W0, W1 = np.array(self._W0[:K]), np.array(self._W1[:K])  # (K, 2n)
+        H0, H1 = W0[:, self.rows], W1[:, self.rows]  # (K, 2): E T^j u
+        Gk, C = V0[:gz], V0[carry]
+        Gv = np.empty((K + 1, m))
+        Gv[0] = Gk[v_row]
+        for k, Jr in enumerate(jacs):
+            r = self._F[k]
+            if k:
+                r = r + H0[k - 1 :: -1].T @ Gv[:k] + H1[k - 1 :: -1].T @ Gv[1 : k + 1]
+            G_next = Jr @ np.vstack([Gk, r, C])
+            C = np.vstack([r[1] - c * r[0], Gk[t_row]])  # this step's μ_1 and t
+            Gk = G_next
+            Gv[k + 1] = Gk[v_row]
+        V = np.empty((ZL.size, m))
+        V[:gz] = Gk
+        V[tract] = self.power(K) @ Y0 + W0[::-1].T @ Gv[:K] + W1[::-1].T @ Gv[1:]
+        V[carry] = C
+        return V
 
 
 @dataclass
@@ -207,7 +309,10 @@ class CoupledSection:
         self.p = P_LAYOUT.pack(params=self.params.vector(), dt=dt, pc_gain=model.pc_gain())
         self.q = tract_inputs(self.system, dt, tract_method)
         self.tract = _Tract(self.system, dt, tract_method)
+        self.linear = _LinearTract(self.tract)
         self.glottis, self.switching, self.cross = _functions(self.n, tract_method)
+        self._cols = coupling_columns(self.ZL)
+        self._y = slice(self.ZL["xi"].start, self.ZL["sigma"].stop)
 
     # ---- coordinates ------------------------------------------------------------------
     def carried(self, s) -> np.ndarray:
@@ -249,16 +354,26 @@ class CoupledSection:
         return T
 
     # ---- the map ------------------------------------------------------------------------
-    def step(self, z, V=None):
-        """One coupled step from ``z`` and, with ``V`` (the tangent matrix), its image.
-        Returns (z', V', switched)."""
-        ZL, g = self.ZL, SCHEME.z.size
-        fn = self.glottis[G.OPEN if z[ZL["mode"]] > 0.5 else G.CLOSED]
-        zg, crossed, Jg = fn(z, self.p)
+    def _glottis_step(self, z):
+        """(zg', J on the coupling columns, switched) of the glottis step from ``z``."""
+        fn = self.glottis[G.OPEN if z[self.ZL["mode"]] > 0.5 else G.CLOSED]
+        zg, crossed, Jr = fn(z, self.p)
         switched = bool(crossed.item())
         if switched:
-            zg, _, Jg = self.switching(z, self.p)
-        zg = zg.ravel()
+            zg, _, Jr = self.switching(z, self.p)
+        return zg.ravel(), Jr, switched
+
+    def _carry_values(self, z, z_next):
+        ZL = self.ZL
+        z_next[ZL["mu1_prev"]] = z[ZL["sigma"].start] - self.tract.c * z[ZL["xi"].start]
+        z_next[ZL["t_prev"]] = z[ZL["t"]]  # this step's (μ_1, t): the next one's previous
+
+    def step(self, z, V=None):
+        """One coupled step from ``z`` (the tract by the engine's formulas) and, with ``V``
+        (a tangent matrix), its image, stepped densely. Returns (z', V', switched). The
+        reference for the map's faster paths."""
+        ZL, g = self.ZL, SCHEME.z.size
+        zg, Jr, switched = self._glottis_step(z)
         xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
         v_old, v_new = z[ZL["v_o"]], zg[SCHEME.z["x"].start + G.V_O]
         xi_n, sigma_n = self.tract.step(xi[:, None], sigma[:, None], np.array([v_old]),
@@ -267,34 +382,50 @@ class CoupledSection:
         z_next[:g] = zg
         z_next[ZL["xi"]] = xi_n[:, 0]
         z_next[ZL["sigma"]] = sigma_n[:, 0]
-        z_next[ZL["mu1_prev"]] = sigma[0] - self.tract.c * xi[0]  # this step's μ1
-        z_next[ZL["t_prev"]] = z[ZL["t"]]
+        self._carry_values(z, z_next)
         if V is None:
             return z_next, None, switched
-        Vg = Jg @ V
+        Vg = np.asarray(Jr) @ V[self._cols]
         Vxi, Vsig = self.tract.step(V[ZL["xi"]], V[ZL["sigma"]], V[ZL["v_o"]],
                                     Vg[SCHEME.z["x"].start + G.V_O])
         V_next = np.empty_like(V)
         V_next[:g] = Vg
         V_next[ZL["xi"]] = Vxi
         V_next[ZL["sigma"]] = Vsig
-        V_next[ZL["mu1_prev"]] = V[ZL["sigma"].start] - self.tract.c * V[ZL["xi"].start]
-        V_next[ZL["t_prev"]] = V[ZL["t"]]
+        self._carry_values(V, V_next)
         return z_next, V_next, switched
+
+    def _fast_step(self, z):
+        """The step's value with the tract as y' = T y + u0 v_o + u1 v_o' (equal to
+        :meth:`step` to rounding), and the glottis Jacobian for :class:`_LinearTract`."""
+        zg, Jr, switched = self._glottis_step(z)
+        lin, ZL = self.linear, self.ZL
+        z_next = np.empty(ZL.size)
+        z_next[: SCHEME.z.size] = zg
+        z_next[self._y] = lin.T @ z[self._y] + lin.u0 * z[ZL["v_o"]] + lin.u1 * zg[ZL["v_o"]]
+        self._carry_values(z, z_next)
+        return z_next, np.asarray(Jr), switched
 
     def dW1(self, z) -> float:
         ZL = self.ZL
         return float(G.narrow_opening(z[ZL["w11"]], z[ZL["w21"]], self.params.g))
 
-    def run_to_level(self, z, V=None, max_period: float = 0.05, require_below: bool = True):
+    def run_to_level(self, z, V=None, max_period: float = 0.05, require_below: bool = True,
+                     structured: bool = True):
         """Step from ``z`` to the next upward crossing of ΔW1 = L (after ΔW1 fell below it,
         with ``require_below``); returns (s_at, period, J = ∂s_at/∂(start) or None, min ΔW1,
-        switches)."""
+        switches). ``structured``: the tangent by :class:`_LinearTract` (else stepped
+        densely with :meth:`step`, the reference)."""
         below = not require_below
         lowest, switches = SampledMinimum(), 0
         t0 = z[self.ZL["t"]]
+        V0, jacs = V, []
         for _ in range(int(max_period / self.dt) + 1):
-            z_next, V_next, switched = self.step(z, V)
+            if structured:
+                z_next, Jr, switched = self._fast_step(z)
+                V_next = None
+            else:
+                z_next, V_next, switched = self.step(z, V)
             d0, d1 = self.dW1(z), self.dW1(z_next)
             lowest.add(d0)
             if below and d0 < self.level <= d1:
@@ -304,20 +435,25 @@ class CoupledSection:
                 tau, s_full, Js = self.cross(z, self.p, self.q, self.level)
                 T = self._gauge()
                 s_at = T @ s_full.ravel()
-                J = None if V is None else T @ (Js @ V)
+                if structured and V0 is not None:
+                    V = self.linear.propagate(V0, jacs, self.ZL, self.tract.c)
+                J = None if V0 is None else T @ (Js @ V)
                 d_min = lowest.value(min(d0, d1))
                 return (s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J, d_min,
                         switches)
             switches += int(switched)
             below = below or d1 < self.rearm
             z, V = z_next, V_next
+            if structured and V0 is not None:
+                jacs.append(Jr)
         raise CasvoiceError(f"ΔW1 did not fall below and rise through {self.level:g} m within "
                             f"{max_period:g} s: no oscillation around that level")
 
-    def map(self, s, jacobian: bool = True) -> CoupledLevelMap:
-        """P_L(s) and, with ``jacobian``, ∂P/∂s."""
+    def map(self, s, jacobian: bool = True, structured: bool = True) -> CoupledLevelMap:
+        """P_L(s) and, with ``jacobian``, ∂P/∂s (``structured``: see :meth:`run_to_level`)."""
         V = self.carried_jacobian() if jacobian else None
-        s1, T, J, d_min, sw = self.run_to_level(self.carried(np.asarray(s, float)), V)
+        s1, T, J, d_min, sw = self.run_to_level(self.carried(np.asarray(s, float)), V,
+                                                structured=structured)
         return CoupledLevelMap(s1, T, J, d_min, sw)
 
 
