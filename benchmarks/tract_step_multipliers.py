@@ -44,7 +44,7 @@ def main():
         for method in ("cn", "trbdf2"):
             sec = CoupledSection(model, level, rearm=0.5 * (level + d.min()),
                                  tract_method=method)
-            s, _, _, _, _ = sec.run_to_level(sim.final_state.z.copy())
+            s = sec.run_to_level(sim.final_state.z.copy()).s1
             t0 = time.perf_counter()
             s, m, res = orbit(sec, s)
             w = np.sort(np.abs(np.linalg.eigvals(m.jac)))[::-1]

@@ -266,6 +266,55 @@ def arclength_branch(rows, events, parameter: str, title: str | None = None):
     return fig
 
 
+def branch_f0_f1(rows, events, independent=(), carried: dict | None = None,
+                 title: str | None = None):
+    """The continued branch of periodic orbits in F0 against the tube's F1 (stable solid,
+    unstable dashed; folds, period doublings, tori and grazings marked) over the simulated
+    sweep points (``independent``: result dicts of one run a tube; ``carried``: name → a
+    chain's result dicts, as :func:`f0_vs_f1` draws them), with F0 = F1, 2F0 = F1, 3F0 = F1.
+
+    ``rows``: dicts with ``F1``, ``f0_hz``, ``stable`` (as ``casvoice continue --set --json``
+    prints them); ``events``: dicts with ``type`` and ``F1``.
+    """
+    if independent or carried:
+        fig = f0_vs_f1(list(independent), title, carried=carried)
+        ax = fig.axes[0]
+    else:
+        fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
+        f1 = np.array([r["F1"] for r in rows])
+        grid = np.linspace(0.9 * f1.min(), 1.1 * f1.max(), 200)
+        for k, style in ((1, "-"), (2, "--"), (3, ":")):
+            ax.plot(grid, grid / k, "k", ls=style, lw=0.8, label=f"{k if k > 1 else ''}F0 = F1")
+        ax.set_xlim(grid[0], grid[-1])
+        ax.set_xlabel("F1 of the tube (Hz)")
+        ax.set_ylabel("F0 (Hz)")
+        ax.set_title(title or "Periodic orbits against the tube resonance F1")
+    f1 = np.array([r["F1"] for r in rows])
+    f0 = np.array([r["f0_hz"] for r in rows])
+    stable = np.array([r["stable"] for r in rows])
+    labelled = set()
+    for k in range(len(rows) - 1):
+        st = bool(stable[k] and stable[k + 1])
+        name = "branch, stable" if st else "branch, unstable"
+        ax.plot(f1[k : k + 2], f0[k : k + 2], color="k", lw=1.6, ls="-" if st else "--",
+                label=None if name in labelled else name)
+        labelled.add(name)
+    markers = {"fold": "s", "period-doubling": "D", "torus": "*", "grazing": "v"}
+    for kind, mk in markers.items():
+        ev = [e for e in events if e["type"] == kind]
+        if ev:
+            ef1 = [e["F1"] for e in ev]
+            ef0 = [np.interp(e["F1"], f1[np.argsort(f1)], f0[np.argsort(f1)]) if e.get("f0_hz")
+                   is None else e["f0_hz"] for e in ev]
+            ax.plot(ef1, ef0, mk, color="C3", ms=7, mfc="none", label=kind)
+    lo, hi = np.nanmin(f0), np.nanmax(f0)
+    y0, y1 = ax.get_ylim()
+    pad = max(0.15 * (hi - lo), 5.0)
+    ax.set_ylim(min(y0, lo - pad), max(y1, hi + pad))
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
 def spectrum_vs_f1(result, step_hz: float = 10.0, title: str | None = None):
     """Fig. 4.6: the mouth-pressure spectrum (dB re its maximum) of each run against F1,
     with the tube's F1 and the harmonics of F0 drawn over it."""

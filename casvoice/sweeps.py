@@ -389,6 +389,37 @@ def _single_threaded_children():
                 os.environ[k] = v
 
 
+def read_sweep(path) -> tuple[dict, list[dict]]:
+    """``(meta, results)`` of a sweep file, read only (no lock, no repair): its header's meta
+    and the ``result`` of every successful point, in the order they were written (a carried
+    sweep's chain order). A cut-off last line is skipped; anything else that is not a sweep
+    record raises :class:`~casvoice.errors.DataFileError` naming the file and line."""
+    path = Path(path)
+    try:
+        lines = path.read_bytes().split(b"\n")
+    except OSError as exc:
+        raise DataFileError(f"{path}: cannot read the sweep file ({exc.strerror})") from None
+    meta, results = None, []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            if i == len(lines) - 1:  # an interrupted last write
+                break
+            raise DataFileError(f"{path}: line {i + 1} is not JSON") from None
+        if meta is None:
+            if not isinstance(rec, dict) or rec.get("format") != FORMAT:
+                raise DataFileError(f'{path}: not a casvoice sweep file (no "format": "{FORMAT}")')
+            meta = rec.get("meta", {})
+        elif isinstance(rec, dict) and rec.get("status") == "ok" and isinstance(rec.get("result"), dict):
+            results.append(rec["result"])
+    if meta is None:
+        raise DataFileError(f"{path}: empty, not a casvoice sweep file")
+    return meta, results
+
+
 def run_sweep(
     task: Callable[..., dict],
     points: Iterable[dict],

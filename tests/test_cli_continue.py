@@ -28,7 +28,7 @@ def test_continue_through_the_grazing(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--set", "set1"], "not available yet"),
+    (["--length", "0.3"], "needs --set"),
     (["--preset", "feedback"], "glottis alone"),
     (["--parameter", "psub"], "unknown parameter"),
     (["--to", "320"], "must differ"),
@@ -53,3 +53,35 @@ def test_leaving_the_models_domain_is_a_named_stop_that_keeps_the_points(capsys,
     assert res["stopped"] == "ds_min" and len(res["points"]) >= 3
     assert len(out.read_text().splitlines()) == len(res["points"])
     assert min(p["value"] for p in res["points"]) >= 0
+
+
+def test_continue_a_tube_branch(capsys, tmp_path):
+    """The coupled model in the tube length: the JSON contract, the file, the plot."""
+    out, png = tmp_path / "t.jsonl", tmp_path / "t.png"
+    code = main(["continue", "--set", "set2", "--from", "0.24", "--to", "0.235", "--out",
+                 str(out), "--plot", str(png), "--json"])
+    assert code == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["set"] == "set2" and res["parameter"] == "length" and res["stopped"] == "range"
+    pts = res["points"]
+    assert pts[0]["length"] == 0.24 and pts[-1]["length"] == pytest.approx(0.235)
+    for p in pts:
+        assert {"length", "F1", "f0_hz", "stable", "multipliers_abs", "regime"} <= set(p)
+        # locked onto the tube: F0 just below F1 (spec §6's lock-in), a stable closing orbit
+        assert 0.95 * p["F1"] < p["f0_hz"] < p["F1"] and p["stable"] and p["closes"]
+    assert pts[-1]["F1"] > pts[0]["F1"]  # a shorter tube resonates higher
+    assert len(out.read_text().splitlines()) == len(pts)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--from", "0.005", "--to", "0.1"], "inlet length"),
+    (["--parameter", "p_sub", "--from", "1800", "--to", "1700"], "needs the tube length"),
+    (["--parameter", "length", "--length", "0.3", "--from", "0.3", "--to", "0.2"],
+     "continuation parameter"),
+    (["--set", "set9", "--from", "0.3", "--to", "0.2"], "unknown tube set"),
+    (["--sweep", "missing.jsonl", "--from", "0.3", "--to", "0.2"], "cannot read"),
+])
+def test_continue_tube_refusals(capsys, args, msg):
+    code = main(["continue", "--set", "set2", *args])
+    assert code == 2 and msg in capsys.readouterr().err

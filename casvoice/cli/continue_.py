@@ -2,19 +2,27 @@
 
 ``casvoice continue --preset glottis --parameter p_sub --from 800 --to 250 --out b.jsonl
 --plot b.png`` follows the glottis' orbit on the level section ΔW1 = L (which exists whether
-or not the glottis closes) through the grazing, with the located events. Every point is
-appended to ``--out`` (JSON Lines) as soon as it is found: a continuation that stops or is
-interrupted keeps what it found. The coupled model's branches in the tube length
-(``--set set1|set2``) are not available yet: the Crank–Nicolson tract's undamped high modes
-put multipliers of the coupled map on the unit circle (see the README's roadmap).
+or not the glottis closes) through the grazing, with the located events.
+
+``casvoice continue --set set1 --from 0.71 --to 0.20 --out b.jsonl --plot b.png
+[--sweep set1.jsonl --sweep set1.forward.jsonl ...]`` follows the coupled model's orbit (the
+glottis, its flow and the whole tract) of the straight-tube experiment in the tube length,
+or in a glottis parameter at a fixed ``--length`` (``--parameter p_sub``), and plots it over
+the sweeps' simulated points. ∂P/∂(parameter) is a central finite difference there (the
+geometry is built in NumPy); the rest is AD.
+
+Every point is appended to ``--out`` (JSON Lines) as soon as it is found: a continuation
+that stops or is interrupted keeps what it found.
 
 JSON contract (``--json``): ``{"preset": str, "parameter": str, "level_m": m, "stopped": str,
 "message": str, "points": [{"value": float, "f0_hz": Hz, "stable": bool, "closes": bool,
 "min_dW1": m, "multipliers_abs": [6 floats], "regime": "periodic"|"periodic-no-closure",
 "label": str|null}, ...], "events": [{"type": str, "value": float, "converged": bool}, ...]}``
-plus ``"out"``/``"plot"`` paths when written. A continuation that cannot go on (the corrector
-fails down to the smallest step, e.g. where the parameter leaves the model's domain) prints
-what it found, keeps it in ``--out``, and exits with status 2 naming why.
+plus ``"out"``/``"plot"`` paths when written. With ``--set``, ``"set"`` replaces ``"preset"``,
+each point also has ``length`` (m) and ``F1`` (Hz, the tube's first resonance, Dirichlet
+mouth), each event ``length``, ``F1`` and ``f0_hz``. A continuation that cannot go on (the
+corrector fails down to the smallest step, e.g. where the parameter leaves the model's
+domain) prints what it found, keeps it in ``--out``, and exits with status 2 naming why.
 """
 
 from __future__ import annotations
@@ -35,17 +43,28 @@ def register(sub) -> None:
     )
     p.add_argument("--preset", default="glottis", help="glottis preset (default glottis)")
     p.add_argument("--set", dest="tube_set", default=None, metavar="SET",
-                   help="a straight-tube set (set1, set2): the coupled model in the tube "
-                   "length (not available yet)")
-    p.add_argument("--parameter", default="p_sub", help="the parameter to continue in [p_sub]")
+                   help="a straight-tube set (set1, set2): the coupled model of spec §6")
+    p.add_argument("--parameter", default=None,
+                   help="the parameter to continue in [p_sub; with --set: length]")
+    p.add_argument("--length", type=float, default=None,
+                   help="with --set and a glottis --parameter: the tube length (m)")
+    p.add_argument("--mouth-area", type=float, default=None,
+                   help="with --set: the tube's mouth area (m², default the spec's 3.5e-5)")
+    p.add_argument("--inlet-length", type=float, default=None,
+                   help="with --set: the length of the tube's inlet at A(0) (m)")
+    p.add_argument("--sweep", action="append", type=Path, default=None, metavar="FILE.jsonl",
+                   help="with --set: a casvoice sweep file to draw under the branch "
+                   "(repeatable: independent and carried)")
     p.add_argument("--from", dest="start", type=float, required=True, help="start value (SI)")
     p.add_argument("--to", dest="stop", type=float, required=True, help="end value (SI)")
     p.add_argument("--assign", action="append", metavar="PARAM=VALUE",
                    help="fix another parameter of the preset (repeatable)")
     p.add_argument("--level", type=float, default=None,
                    help="section level L in m (default: the mid-range of ΔW1 at the start)")
-    p.add_argument("--ds", type=float, default=0.05, help="first relative arclength step [0.05]")
-    p.add_argument("--ds-max", type=float, default=0.2, help="largest relative step [0.2]")
+    p.add_argument("--ds", type=float, default=None,
+                   help="first relative arclength step [0.05; with --set 0.02]")
+    p.add_argument("--ds-max", type=float, default=None,
+                   help="largest relative step [0.2; with --set 0.05]")
     p.add_argument("--max-steps", type=int, default=200, help="most steps [200]")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.jsonl",
                    help="append every point here as it is found")
@@ -63,11 +82,13 @@ def _continue(args) -> int:
     from ..presets import get_preset, is_coupled
 
     if args.tube_set is not None:
-        raise ParameterError(
-            "--set: continuing the coupled model in the tube length is not available yet "
-            "(the tract's Crank-Nicolson step leaves multipliers of the coupled map on the unit "
-            "circle; see the README's roadmap); use the sweeps: casvoice sweep --mode hysteresis"
-        )
+        return _continue_tube(args)
+    for flag in ("length", "mouth_area", "inlet_length", "sweep"):
+        if getattr(args, flag) is not None:
+            raise ParameterError(f"--{flag.replace('_', '-')} needs --set")
+    args.parameter = args.parameter or "p_sub"
+    args.ds = 0.05 if args.ds is None else args.ds
+    args.ds_max = 0.2 if args.ds_max is None else args.ds_max
     if is_coupled(args.preset):
         raise ParameterError(f"{args.preset!r} couples the glottis to a tract; casvoice continue "
                              "follows the glottis alone: use glottis, glottis-asym or glottis-stiff")
@@ -144,6 +165,125 @@ def _continue(args) -> int:
         raise CasvoiceError(
             f"the continuation stopped at {args.parameter} = {rows[-1]['value']:.6g} "
             f"({branch.stopped}): {branch.message}; the {len(rows)} points found are kept"
+            + (f" in {args.out}" if args.out is not None else "")
+        )
+    return 0
+
+
+def _continue_tube(args) -> int:
+    import numpy as np
+
+    from ..experiments.straight_tube import (
+        CONTINUATION_PARAMETERS,
+        continue_tube_orbits,
+        tube_model,
+        tube_set,
+    )
+    from ..sweeps import read_sweep
+    from ..tract.geometry import EXPANSION_INLET_LENGTH, SPEC_TUBE_MOUTH_AREA
+    from ..tract.resonances import formants
+
+    tube_set(args.tube_set)
+    parameter = args.parameter or "length"
+    if parameter not in CONTINUATION_PARAMETERS:
+        raise ParameterError(f"unknown parameter {parameter!r}; choose one of "
+                             f"{', '.join(CONTINUATION_PARAMETERS)}")
+    if args.assign:
+        raise ParameterError("--assign is for glottis presets; a tube set fixes its glottis")
+    if args.start == args.stop:
+        raise ParameterError("--from and --to must differ")
+    shape = {"mouth_area": SPEC_TUBE_MOUTH_AREA if args.mouth_area is None else args.mouth_area,
+             "inlet_length": (EXPANSION_INLET_LENGTH if args.inlet_length is None
+                              else args.inlet_length)}
+    if parameter == "length" and args.length is not None:
+        raise ParameterError("--length: the tube length is the continuation parameter here")
+    if parameter != "length" and args.length is None:
+        raise ParameterError(f"continuing in {parameter} needs the tube length: --length L (m)")
+    sweeps = [(path, *read_sweep(path)) for path in (args.sweep or [])]  # errors before work
+    if args.out is not None:
+        check_output_path(args.out, "--out", (".jsonl",))
+        args.out.write_text("")
+    outputs = Outputs()
+    outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
+    f1_cache: dict = {}
+
+    def f1_of(length):
+        if length not in f1_cache:
+            f1_cache[length] = float(formants(tube_model(length, args.tube_set, **shape).geometry,
+                                              100, count=1)[0])
+        return f1_cache[length]
+
+    rows = []
+
+    def on_point(pt, fam):
+        m = fam.map(pt.x, pt.mu)
+        eps = fam.section(pt.mu).params.eps
+        length = float(pt.mu) if parameter == "length" else args.length
+        row = {
+            "value": float(pt.mu),
+            "length": length,
+            "F1": f1_of(length),
+            "f0_hz": 1.0 / m.period,
+            "stable": bool(pt.stable),
+            "closes": bool(m.min_dW1 <= eps),
+            "min_dW1": m.min_dW1,
+            "multipliers_abs": [float(a) for a in np.abs(pt.multipliers[:6])],
+            "regime": "periodic" if m.min_dW1 <= eps else "periodic-no-closure",
+            "label": pt.label,
+        }
+        rows.append(row)
+        if args.out is not None:
+            with open(args.out, "a", encoding="utf-8") as f:
+                f.write(json.dumps(row) + "\n")
+
+    settings = {"ds": 0.02 if args.ds is None else args.ds,
+                "ds_max": 0.05 if args.ds_max is None else args.ds_max,
+                "max_steps": args.max_steps, "level": args.level, "on_point": on_point}
+    if parameter != "length":
+        settings["length"] = args.length
+    branch, fam = continue_tube_orbits(args.tube_set, args.start, args.stop, parameter=parameter,
+                                       **shape, **settings)
+    by_value = {r["value"]: r for r in rows}
+    events = []
+    for e in branch.events:
+        r = by_value.get(float(e.mu))
+        length = float(e.mu) if parameter == "length" else args.length
+        events.append({"type": e.kind, "value": float(e.mu), "length": length,
+                       "F1": f1_of(length), "f0_hz": None if r is None else r["f0_hz"],
+                       "converged": bool(e.converged)})
+    out = {"set": args.tube_set, "parameter": parameter, "level_m": fam.level,
+           "stopped": branch.stopped, "message": branch.message, "points": rows,
+           "events": events, **shape}
+    if args.out is not None:
+        out["out"] = str(args.out)
+    with outputs:
+        if args.plot is not None and rows:
+            from .. import plots
+
+            title = f"{args.tube_set}: periodic orbits in {parameter}"
+            if parameter == "length":
+                independent = [r for _, meta, res in sweeps if meta.get("mode") != "carry"
+                               for r in res]
+                carried = {path.stem: res for path, meta, res in sweeps
+                           if meta.get("mode") == "carry"}
+                fig = plots.branch_f0_f1(rows, events, independent, carried, title)
+            else:
+                fig = plots.arclength_branch(rows, events, parameter, title)
+            outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
+            out["plot"] = str(args.plot)
+    lines = [f"{args.tube_set}: {len(rows)} orbits from {parameter} = {args.start:g} towards "
+             f"{args.stop:g} on ΔW1 = {fam.level * 1e3:.3f} mm; stopped: {branch.stopped}"]
+    lines += [f"  {r['value']:10.5g}  F1 {r['F1']:7.1f} Hz  F0 {r['f0_hz']:8.3f} Hz  |λ1| "
+              f"{r['multipliers_abs'][0]:.4f}  {'stable' if r['stable'] else 'unstable'}  "
+              f"{r['regime']}" + (f"  <- {r['label']}" if r["label"] else "") for r in rows]
+    lines += [f"event: {e['type']} at {parameter} = {e['value']:.6g} (F1 {e['F1']:.1f} Hz)"
+              for e in events]
+    emit(out, args.json, "\n".join(lines))
+    if branch.stopped in ("ds_min", "error"):
+        raise CasvoiceError(
+            f"the continuation stopped at {parameter} = "
+            f"{rows[-1]['value'] if rows else args.start:.6g} ({branch.stopped}): "
+            f"{branch.message}; the {len(rows)} points found are kept"
             + (f" in {args.out}" if args.out is not None else "")
         )
     return 0

@@ -121,11 +121,16 @@ class Problem:
         eig(J_x + I). Without it only folds and user events are detected and
         :attr:`Point.stable` is None.
     events : user :class:`EventFunction`s
+    accept : optional ``accept(previous, new) -> str | None`` on two consecutive
+        :class:`Point`s: a message rejects the new one (the step is retried shorter, as when
+        the tangent turns too far), e.g. a periodic orbit whose period jumped, which is a
+        corrector that converged onto another branch
     """
 
     residual: Callable[[np.ndarray, float], tuple]
     multipliers: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None
     events: Sequence[EventFunction] = ()
+    accept: Callable | None = None
 
 
 @dataclass
@@ -219,12 +224,13 @@ class Branch:
 # maps
 
 
-def map_problem(map_fn: Callable, events: Sequence[EventFunction] = ()) -> Problem:
+def map_problem(map_fn: Callable, events: Sequence[EventFunction] = (),
+                accept: Callable | None = None) -> Problem:
     """The fixed-point problem F(x, μ) = P(x, μ) − x of a map, with its multipliers
     eig(∂P/∂x).
 
     map_fn : ``map_fn(x, mu) -> (P, P_x, P_mu)``: the image (n,), ∂P/∂x (n × n), ∂P/∂μ (n,)
-    events : user :class:`EventFunction`s
+    events : user :class:`EventFunction`s; accept : see :class:`Problem`
     """
 
     def residual(x, mu):
@@ -235,7 +241,7 @@ def map_problem(map_fn: Callable, events: Sequence[EventFunction] = ()) -> Probl
     def multipliers(x, mu, jx):
         return np.linalg.eigvals(jx + np.eye(jx.shape[0]))
 
-    return Problem(residual, multipliers, tuple(events))
+    return Problem(residual, multipliers, tuple(events), accept)
 
 
 def iterate_map(map_fn: Callable, k: int = 2) -> Callable:
@@ -396,8 +402,10 @@ class _Engine:
             if not np.all(np.isfinite(dz)):
                 raise _StepFailure("the augmented Jacobian is singular")
             step = float(np.max(np.abs(dz)))
-            # Newton from a good predictor contracts; growth means the step was too long
-            if it > 0 and step > last and step > self.tol:
+            # Newton from a good predictor contracts; growth means the step was too long. The
+            # second step may still exceed the first (which only corrects the predictor, in
+            # the max-norm of the scaled variables): growth counts from the third on.
+            if it > 1 and step > last and step > self.tol:
                 raise _StepFailure(f"Newton diverges (step {last:.3g} -> {step:.3g})")
             z, last, it = z - dz, step, it + 1
 
@@ -615,6 +623,9 @@ def continue_branch(
                         f"the tangent turned by {math.degrees(math.acos(min(turn, 1))):.1f}"
                         f"° (> max_turn) at mu = {nxt.point.mu:.10g}"
                     )
+                why = None if problem.accept is None else problem.accept(cur.point, nxt.point)
+                if why:
+                    raise _StepFailure(f"rejected at mu = {nxt.point.mu:.10g}: {why}")
             except _StepFailure as exc:
                 ds *= 0.5
                 if ds < ds_min:

@@ -32,6 +32,7 @@ engine (equal to rounding; tests/test_coupled_orbits.py compares them).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -269,13 +270,15 @@ class _LinearTract:
 class CoupledLevelMap:
     """One application of the coupled P_L: ``s1`` the state at the next crossing (section
     coordinates, :func:`section_layout`), ``period`` (s), ``jac`` = ∂s1/∂s0 (210 × 210 at
-    N = 100), ``min_dW1`` the smallest ΔW1 on the way (m), ``switches`` the mode switches."""
+    N = 100), ``min_dW1`` and ``max_dW1`` the smallest (refined, :class:`SampledMinimum`)
+    and largest (sampled) ΔW1 on the way (m), ``switches`` the mode switches."""
 
     s1: np.ndarray
     period: float
     jac: np.ndarray | None
     min_dW1: float
     switches: int
+    max_dW1: float = math.nan
 
 
 class CoupledSection:
@@ -413,11 +416,11 @@ class CoupledSection:
     def run_to_level(self, z, V=None, max_period: float = 0.05, require_below: bool = True,
                      structured: bool = True):
         """Step from ``z`` to the next upward crossing of ΔW1 = L (after ΔW1 fell below it,
-        with ``require_below``); returns (s_at, period, J = ∂s_at/∂(start) or None, min ΔW1,
-        switches). ``structured``: the tangent by :class:`_LinearTract` (else stepped
+        with ``require_below``); returns a :class:`CoupledLevelMap` (``jac`` = ∂s_at/∂(start)
+        with ``V``, the start's tangent, else None). ``structured``: the tangent by :class:`_LinearTract` (else stepped
         densely with :meth:`step`, the reference)."""
         below = not require_below
-        lowest, switches = SampledMinimum(), 0
+        lowest, switches, highest = SampledMinimum(), 0, -math.inf
         t0 = z[self.ZL["t"]]
         V0, jacs = V, []
         for _ in range(int(max_period / self.dt) + 1):
@@ -428,6 +431,7 @@ class CoupledSection:
                 z_next, V_next, switched = self.step(z, V)
             d0, d1 = self.dW1(z), self.dW1(z_next)
             lowest.add(d0)
+            highest = max(highest, d0)
             if below and d0 < self.level <= d1:
                 if switched:
                     raise CasvoiceError(f"the step that crosses ΔW1 = {self.level:g} m also "
@@ -438,9 +442,8 @@ class CoupledSection:
                 if structured and V0 is not None:
                     V = self.linear.propagate(V0, jacs, self.ZL, self.tract.c)
                 J = None if V0 is None else T @ (Js @ V)
-                d_min = lowest.value(min(d0, d1))
-                return (s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J, d_min,
-                        switches)
+                return CoupledLevelMap(s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J,
+                                       lowest.value(min(d0, d1)), switches, highest)
             switches += int(switched)
             below = below or d1 < self.rearm
             z, V = z_next, V_next
@@ -452,9 +455,7 @@ class CoupledSection:
     def map(self, s, jacobian: bool = True, structured: bool = True) -> CoupledLevelMap:
         """P_L(s) and, with ``jacobian``, ∂P/∂s (``structured``: see :meth:`run_to_level`)."""
         V = self.carried_jacobian() if jacobian else None
-        s1, T, J, d_min, sw = self.run_to_level(self.carried(np.asarray(s, float)), V,
-                                                structured=structured)
-        return CoupledLevelMap(s1, T, J, d_min, sw)
+        return self.run_to_level(self.carried(np.asarray(s, float)), V, structured=structured)
 
 
 @dataclass
@@ -487,7 +488,7 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
     Without ``guess`` (section coordinates) the start is the end of a ``settle`` s simulation
     (accurate scheme), run on to the section; ``level`` defaults to the mid-range of ΔW1 in
     the second half of that simulation, and the crossing re-arms halfway between the level
-    and the lowest ΔW1 seen there.
+    and the lowest ΔW1 seen there (or ε, where the glottis closes).
     """
     from ..engines.coupled import simulate_coupled
 
@@ -495,11 +496,15 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
     d = sim.dW1[sim.t >= settle / 2]
     if level is None:
         level = float(0.5 * (d.min() + d.max()))
-    # re-armed halfway between the level and the lowest ΔW1: well clear of the tract's ripple
-    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + float(d.min())))
+    # re-armed halfway between the level and the lowest ΔW1, or ε where the folds close: well
+    # clear of the tract's ripple, and not inside the contact, whose depth changes along a
+    # branch (a re-arm deeper than the next orbit's contact would skip its crossing and
+    # return a two-period "orbit")
+    eps = model.parameters.eps
+    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + max(float(d.min()), eps)))
     if guess is None:
         z = sim.final_state.z.copy()
-        s, _, _, _, _ = sec.run_to_level(z, require_below=True)
+        s = sec.run_to_level(z, require_below=True).s1
     else:
         s = np.asarray(guess, float)
     eye = np.eye(sec.SL.size)

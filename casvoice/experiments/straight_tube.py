@@ -70,6 +70,58 @@ def tube_set(name: str) -> TubeSet:
         raise ParameterError(f"unknown tube set {name!r}; choose one of {sorted(TUBE_SETS)}") from None
 
 
+def tube_model(length: float, set_name: str = "set1", *, feedback: bool = True,
+               n_elements: int = 100, mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+               inlet_length: float = EXPANSION_INLET_LENGTH) -> CoupledModel:
+    """The coupled model of one tube: the set's glottis, the spec's tube of ``length`` (m;
+    inlet A(0) over ``inlet_length``, then ``mouth_area``, m²), N = ``n_elements``."""
+    if not length > inlet_length:
+        raise ParameterError(f"tube length {length:g} m must exceed the inlet length "
+                             f"{inlet_length:g} m")
+    ts = tube_set(set_name)
+    geometry = expansion(length, mouth_area=mouth_area, inlet_length=inlet_length)
+    return CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
+                        n_elements=n_elements, name=f"{set_name}-{length:g}m")
+
+
+#: What ``continue_tube_orbits`` can continue in: the tube length or a glottis parameter.
+CONTINUATION_PARAMETERS = ("length", *GlottisParameters.names())
+
+
+def continue_tube_orbits(set_name: str, start: float, stop: float, *,
+                         parameter: str = "length", length: float | None = None,
+                         mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+                         inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
+                         **settings):
+    """The branch of periodic orbits of a straight-tube model (issue 9 §5): in the tube
+    length from ``start`` to ``stop`` (m), or in a glottis ``parameter`` (its SI units) at the
+    fixed tube ``length``. ``settings`` go to
+    :func:`casvoice.continuation.coupled_branch.continue_coupled_orbits` (``ds``, ``dt``,
+    ``on_point``, ...). Returns ``(branch, family)`` as that function does."""
+    from ..continuation.coupled_branch import continue_coupled_orbits
+
+    if parameter not in CONTINUATION_PARAMETERS:
+        raise ParameterError(f"unknown parameter {parameter!r}; choose length or one of "
+                             f"{GlottisParameters.names()}")
+    tube_set(set_name)  # a clear error for an unknown set
+    shape = {"set_name": set_name, "mouth_area": mouth_area, "inlet_length": inlet_length,
+             "n_elements": n_elements}
+    if parameter == "length":
+        if length is not None:
+            raise ParameterError("the tube length is the continuation parameter: drop length=")
+
+        def make(mu):
+            return tube_model(mu, **shape)
+    else:
+        if length is None:
+            raise ParameterError(f"continuing in {parameter} needs the tube length (length=, m)")
+        base = tube_model(length, **shape)
+
+        def make(mu):
+            return base.with_(**{parameter: mu})
+    return continue_coupled_orbits(make, start, stop, **settings)
+
+
 def tube_point(
     length: float,
     set_name: str = "set1",
@@ -105,10 +157,9 @@ def tube_point(
     or zero) at 0, ``spectrum_step_hz``, … ``spectrum_max_hz``; ``end_state``, the run's
     whole carried state at its end (JSON), from which the next tube of a carried sweep starts.
     """
-    ts = tube_set(set_name)
-    geometry = expansion(length, mouth_area=mouth_area, inlet_length=inlet_length)
-    model = CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
-                         n_elements=n_elements, name=f"{set_name}-{length:g}m")
+    model = tube_model(length, set_name, feedback=feedback, n_elements=n_elements,
+                       mouth_area=mouth_area, inlet_length=inlet_length)
+    geometry = model.geometry
     state = None if start is None else RunState.from_json(start)
     sim = simulate_coupled(model, duration=duration, dt=dt, scheme=scheme, progress=False,
                            state=state)

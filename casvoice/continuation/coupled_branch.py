@@ -1,0 +1,216 @@
+"""Branches of the coupled model's periodic orbits in one parameter (issue 9 §5): the tube
+length of the straight-tube experiment, or any glottis parameter, by the generic
+pseudo-arclength engine of :mod:`.arclength` on the coupled Poincaré map of
+:mod:`.coupled_orbits`.
+
+The unknowns are the orbit's point on the level section Σ_L = {ΔW1 = L, rising} (210
+numbers at N = 100: the glottis, ξ − ξ_0 and μ at the nodes) and the parameter μ. The
+residual is P(s, μ) − s with ∂P/∂s by AD through the located switches (the structured
+monodromy of :class:`.coupled_orbits._LinearTract`) and **∂P/∂μ by a central finite
+difference** (step 1e-5 relative): the model is rebuilt in NumPy for each μ (the tube's
+geometry and FEM matrices, or the glottis parameter vector), which AD does not see. The
+level L and the crossing's re-arm threshold are fixed for the whole branch, so the section
+exists on both sides of a grazing (where closure appears or disappears) and the branch is
+followed through it; the grazing itself is located as the zero of min over the orbit of
+ΔW1 − ε. Folds, period doublings and tori come from the engine's multiplier tests; every
+point is marked stable when all its multipliers lie inside the unit circle.
+
+The arclength is measured on scaled variables: each glottis coordinate by its magnitude on
+the first orbit, each of the two tract blocks (ξ, μ) by its RMS there times the square root
+of its size (so a block counts as one coordinate, not as a hundred), and μ by |start|, so
+``ds`` is a relative step; then each block is weighted down by its sensitivity to μ on the
+first orbit (:data:`STATE_SHARE`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Callable
+
+import numpy as np
+
+from ..coupled import CoupledModel
+from ..errors import CasvoiceError, ParameterError
+from .arclength import Branch, EventFunction, continue_branch, map_problem
+from .coupled_orbits import CoupledLevelMap, CoupledSection, coupled_orbit
+
+#: Relative step of the central difference ∂P/∂μ.
+FD_STEP = 1e-5
+#: The most each block of the state (glottis, ξ, μ) may move along the first tangent,
+#: relative to the parameter. The orbit's state at the section instant changes by tens of
+#: percent per percent of tube length, and with ripples a few millimetres long (the phase of
+#: the tract's higher modes at that instant turns with the length): weighted equally it
+#: would turn the tangent by more than ``max_turn`` between steps of a millimetre. Weighted
+#: down, the parameter steers the arclength (steps of ~2 % of the length), and a fold, where
+#: the parameter turns back, is still passed, by smaller steps.
+STATE_SHARE = 0.1
+#: The largest relative change of the period between consecutive points (see
+#: :meth:`CoupledFamily.accept`).
+MAX_PERIOD_CHANGE = 0.05
+#: How many times a branch may move to a new section level after the corrector failed.
+MAX_RELEVELS = 4
+
+
+class CoupledFamily:
+    """The coupled model along a parameter: ``make(mu) -> CoupledModel`` and the fixed
+    section (``level``, ``rearm``, m; ``dt``, s). Sections and maps are cached, since the
+    corrector, the event test and the finite difference ask for the same ones."""
+
+    def __init__(self, make: Callable[[float], CoupledModel], level: float, rearm: float,
+                 dt: float = 2e-5):
+        self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
+        self._sections: OrderedDict = OrderedDict()
+        self._maps: OrderedDict = OrderedDict()
+
+    def section(self, mu: float) -> CoupledSection:
+        mu = float(mu)
+        if mu not in self._sections:
+            try:
+                model = self.make(mu)
+            except ParameterError as exc:  # out of the model's domain: a failed step
+                raise CasvoiceError(str(exc)) from None
+            self._sections[mu] = CoupledSection(model, self.level, self.dt, rearm=self.rearm)
+            if len(self._sections) > 6:
+                self._sections.popitem(last=False)
+        return self._sections[mu]
+
+    def map(self, s, mu: float, jacobian: bool = True) -> CoupledLevelMap:
+        key = (np.asarray(s, float).tobytes(), float(mu))
+        hit = self._maps.get(key)
+        if hit is not None and (hit.jac is not None or not jacobian):
+            return hit
+        m = self.section(mu).map(s, jacobian=jacobian)
+        self._maps[key] = m
+        if len(self._maps) > 12:
+            self._maps.popitem(last=False)
+        return m
+
+    def map_fn(self, s, mu):
+        """(P, ∂P/∂s, ∂P/∂μ) for :func:`~.arclength.map_problem`; ∂P/∂μ by central difference."""
+        m = self.map(s, mu)
+        h = FD_STEP * max(abs(mu), 1e-12)
+        up, down = self.map(s, mu + h, False), self.map(s, mu - h, False)
+        return m.s1, m.jac, (up.s1 - down.s1) / (2 * h)
+
+    def accept(self, previous, new) -> str | None:
+        """Reject a corrected point whose period differs from the previous point's by more
+        than :data:`MAX_PERIOD_CHANGE`: the corrector, started far from the branch (the
+        tract's field turns fast with the parameter), converged onto another orbit."""
+        t0 = self.map(previous.x, previous.mu).period
+        t1 = self.map(new.x, new.mu).period
+        if abs(t1 - t0) > MAX_PERIOD_CHANGE * t0:
+            return (f"the period jumped from {t0 * 1e3:.4g} to {t1 * 1e3:.4g} ms: another orbit, "
+                    "not the branch")
+        return None
+
+    def relevel(self, s, mu) -> tuple[CoupledFamily, np.ndarray]:
+        """A family on a new section through the orbit at (s, μ), the mid-range of its ΔW1
+        (re-armed as :func:`~.coupled_orbits.coupled_orbit` does), and the orbit's point on
+        it: for a branch whose oscillation no longer spans the old level."""
+        m = self.map(s, mu, False)
+        eps = self.section(mu).params.eps
+        level = 0.5 * (m.min_dW1 + m.max_dW1)
+        if not level > eps:
+            raise CasvoiceError(f"no section level above eps: ΔW1 spans {m.min_dW1:.3g} to "
+                                f"{m.max_dW1:.3g} m")
+        fam = CoupledFamily(self.make, level, 0.5 * (level + max(m.min_dW1, eps)), self.dt)
+        old = self.section(mu)
+        s_new = fam.section(mu).run_to_level(old.carried(np.asarray(s, float))).s1
+        return fam, s_new
+
+    def grazing(self, s, mu) -> float:
+        """min over the orbit of ΔW1 − ε (m): zero where closure appears or disappears."""
+        return self.map(s, mu).min_dW1 - self.section(mu).params.eps
+
+
+def _scale(s0: np.ndarray, SL, start: float, ds_dmu: np.ndarray | None = None) -> np.ndarray:
+    """The arclength's scales (see the module text). With ``ds_dmu``, the first orbit's
+    sensitivity to μ, each block is further weighted down until it moves along that first
+    tangent at most a tenth as much as the parameter (:data:`STATE_SHARE`)."""
+    x = np.abs(s0[SL["x"]])
+    sc = np.empty(s0.size + 1)
+    sc[SL["x"]] = np.maximum(x, 1e-3 * x.max())
+    for block in ("xi", "mu"):
+        v = s0[SL[block]]
+        rms = float(np.sqrt(np.mean(v**2))) or 1.0
+        sc[SL[block]] = rms * math.sqrt(v.size)
+    sc[-1] = abs(start) or 1.0
+    if ds_dmu is not None:
+        for block in ("x", "xi", "mu"):
+            q = SL[block]
+            share = np.linalg.norm(ds_dmu[q] / sc[q]) * sc[-1]  # block motion per scaled μ
+            sc[q] *= max(1.0, share / STATE_SHARE)
+    return sc
+
+
+def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float, stop: float,
+                            *, dt: float = 2e-5, level: float | None = None,
+                            settle: float = 0.4, ds: float = 0.02, ds_max: float = 0.05,
+                            ds_min: float = 1e-5, max_steps: int = 200,
+                            on_point=None) -> tuple[Branch, CoupledFamily]:
+    """Follow the coupled model's periodic orbit from μ = ``start`` towards ``stop``.
+
+    make : μ → the :class:`~casvoice.coupled.CoupledModel` at that parameter value (it may
+        raise :class:`~casvoice.errors.ParameterError` outside the model's domain: a failed
+        step there, and the continuation stops with ``stopped == "ds_min"`` if it cannot get
+        past it)
+    dt : the accurate scheme's step (s); level : the section level (m), default the
+        mid-range of ΔW1 over the second half of a ``settle`` s simulation at ``start``
+        (:func:`~.coupled_orbits.coupled_orbit`, which also gives the first orbit)
+    ds, ds_max, ds_min : relative arclength steps (see the module text); max_steps : the most
+        steps; on_point : ``on_point(point, family)`` for each accepted
+        :class:`~.arclength.Point` as soon as it is found (return False to stop), e.g. to
+        write it out; ``family.map(point.x, point.mu)`` has its period and min ΔW1 (cached)
+    Returns ``(branch, family)``: the :class:`~.arclength.Branch` (points with multipliers,
+    stability and the ``"grazing"`` test; located folds, period doublings, tori, grazings)
+    and the last :class:`CoupledFamily` (its cached maps give each point's period and min
+    ΔW1).
+
+    Where the corrector fails down to ``ds_min`` (most often because the oscillation no
+    longer spans the level, or its ripple grazes it), the branch moves to a new section
+    through its last orbit (:meth:`CoupledFamily.relevel`) and goes on in the direction it
+    was going, at most :data:`MAX_RELEVELS` times; ``branch.message`` says where. Points of
+    different segments have their state on different sections (their period, multipliers
+    and parameter are section-independent).
+    """
+    if start == stop:
+        raise ParameterError("start and stop must differ")
+    try:
+        first = make(float(start))
+    except ParameterError as exc:
+        raise ParameterError(f"the start value {start:g} is outside the model's domain: {exc}") from None
+    orbit = coupled_orbit(first, level=level, dt=dt, settle=settle)
+    fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt)
+    lo, hi = min(start, stop), max(start, stop)
+    whole = Branch()
+    s0, mu0, direction, notes = orbit.s0, float(start), 1 if stop > start else -1, []
+    while True:
+        _, jac, p_mu = fam.map_fn(s0, mu0)
+        ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
+        problem = map_problem(fam.map_fn, events=[EventFunction("grazing", fam.grazing)],
+                              accept=fam.accept)
+        branch = continue_branch(
+            problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
+            mu_range=(lo, hi), max_steps=max_steps - len(whole.points),
+            scale=_scale(s0, fam.section(mu0).SL, start, ds_dmu), tol=1e-8,
+            on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
+            locate_tol=1e-7)
+        # a restarted segment begins with the point the last one ended on: not twice
+        pts = branch.points[1:] if whole.points else branch.points
+        whole.points += pts
+        whole.events += branch.events
+        whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
+        if branch.stopped != "ds_min" or len(notes) >= MAX_RELEVELS or len(branch.points) < 2:
+            break
+        last = branch.points[-1]
+        try:
+            fam, s0 = fam.relevel(last.x, last.mu)
+        except CasvoiceError:
+            break
+        mu0 = last.mu
+        direction = 1 if last.tangent[-1] > 0 else -1
+        notes.append(f"re-levelled to ΔW1 = {fam.level * 1e3:.4g} mm at {mu0:.6g}")
+    if notes:
+        whole.message += " (" + "; ".join(notes) + ")"
+    return whole, fam

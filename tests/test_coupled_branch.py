@@ -1,0 +1,77 @@
+"""Continuation of the coupled model's orbits in the tube length (issue 9 §5): the locked
+branch of set 2 through its grazing and fold, checked against simulations that carry the
+state from length to length."""
+
+import numpy as np
+import pytest
+
+from casvoice.engines.coupled import simulate_coupled
+from casvoice.experiments.straight_tube import continue_tube_orbits, tube_model
+
+
+@pytest.fixture(scope="module")
+def branch():
+    rows = []
+
+    def on_point(pt, fam):
+        m = fam.map(pt.x, pt.mu)
+        rows.append({"L": pt.mu, "f0": 1 / m.period, "stable": pt.stable, "label": pt.label,
+                     "s": pt.x, "section": fam.section(pt.mu)})
+        return pt.label != "fold"  # stop at the fold
+
+    br, _ = continue_tube_orbits("set2", 0.186, 0.17, on_point=on_point, max_steps=30)
+    return br, rows
+
+
+def test_the_locked_branch_grazes_then_folds(branch):
+    """Towards shorter tubes the locked orbit first stops closing (the grazing, min ΔW1 = ε)
+    and then turns back at a fold, where a real multiplier crosses +1 and the continued
+    orbit becomes unstable."""
+    br, rows = branch
+    kinds = [e.kind for e in br.events]
+    assert kinds == ["grazing", "fold"], kinds
+    graze, fold = br.events
+    assert fold.mu < graze.mu < 0.186
+    lam = fold.point.multipliers
+    assert np.min(np.abs(lam - 1)) < 1e-3  # the critical multiplier, located
+    assert all(r["stable"] for r in rows[:-1])
+
+
+def test_stable_points_agree_with_carried_simulations(branch):
+    """Each stable branch point's F0 against a simulation at that length started from the
+    previous length's end (a carried sweep: the only way to stay on this branch, which
+    coexists with another oscillation near the fold), F0 from the signal within 0.5 %."""
+    from casvoice.analysis.oscillation import analyse_oscillation
+
+    _, rows = branch
+    stable = [r for r in rows if r["stable"]]
+    picks = [stable[0], stable[len(stable) // 2], stable[-1]]
+    state = None
+    for r in picks:
+        model = tube_model(r["L"], "set2")
+        sim = simulate_coupled(model, duration=0.3, scheme="accurate", progress=False,
+                               state=state)
+        f0 = analyse_oscillation(sim, skip=0.15).f0_hz  # from the run's start
+        assert f0 == pytest.approx(r["f0"], rel=5e-3), r["L"]
+        state = sim.final_state
+
+
+def test_past_the_fold_the_locked_oscillation_is_lost(branch):
+    """The fold is where the locked orbit ends: a run started on the branch's last orbit
+    keeps its F0 a little above the fold's length and leaves it a little below."""
+    from casvoice.analysis.oscillation import analyse_oscillation
+    from casvoice.engines.results import RunState
+
+    br, rows = branch
+    fold = br.events[-1]
+    r = rows[-1]
+    z = r["section"].carried(r["s"])
+    start = RunState("accurate", z, 2e-5, r["section"].n, float(r["section"].params.rho))
+    f0 = {}
+    for L in (fold.mu + 5e-4, fold.mu - 2e-3):
+        sim = simulate_coupled(tube_model(L, "set2"), duration=0.4, scheme="accurate",
+                               progress=False, state=start)
+        f0[L] = analyse_oscillation(sim, skip=0.3).f0_hz
+    above, below = f0[fold.mu + 5e-4], f0[fold.mu - 2e-3]
+    assert above == pytest.approx(r["f0"], rel=5e-3)
+    assert abs(below - r["f0"]) > 0.02 * r["f0"], (above, below)
