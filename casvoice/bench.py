@@ -208,8 +208,10 @@ def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
 
 def bench_orbits(quick: bool = False) -> dict:
     """Periodic orbits and continuation, warm (the functions built once before timing): a
-    coupled orbit by Newton from a simulated guess (feedback, oe); one coupled map with its
-    monodromy; the glottis' branch on the level section through the grazing in p_sub."""
+    coupled orbit by Newton from a simulated guess (feedback, oe; the 0.4 s settling
+    simulation included); one coupled map with its monodromy; the glottis' branch on the
+    level section through the grazing in p_sub; a 100-point branch of the coupled model in
+    the tube length (set 1; 10 points with ``quick``)."""
     from .continuation.coupled_orbits import coupled_orbit
     from .continuation.level_section import continue_level_orbits
 
@@ -226,11 +228,21 @@ def bench_orbits(quick: bool = False) -> dict:
     t0 = time.perf_counter()
     branch, _ = continue_level_orbits("p_sub", 800.0, lo, ds=0.05, ds_max=0.2)
     t_branch = time.perf_counter() - t0
+    # the coupled model in the tube length (set 1 from its longest tube), warm
+    from .experiments.straight_tube import continue_tube_orbits
+
+    steps = 10 if quick else 100
+    t0 = time.perf_counter()
+    tube, _ = continue_tube_orbits("set1", 0.71, 0.20, max_steps=steps)
+    t_tube = time.perf_counter() - t0
     return {"coupled_orbit_s": t_orbit, "newton_iterations": orbit.iterations,
             "state_size": int(orbit.s0.size), "coupled_map_with_monodromy_s": t_map,
             "glottis_branch": {"from_pa": 800.0, "to_pa": lo, "points": len(branch.points),
                                "wall_s": t_branch,
-                               "grazing_pa": [e.mu for e in branch.events_of("grazing")]}}
+                               "grazing_pa": [e.mu for e in branch.events_of("grazing")]},
+            "tube_branch": {"set": "set1", "from_m": 0.71, "to_m": float(tube.points[-1].mu),
+                            "points": len(tube.points), "wall_s": t_tube,
+                            "events": [(e.kind, e.mu) for e in tube.events]}}
 
 
 def bench_sweep(quick: bool = False) -> dict:
@@ -291,6 +303,11 @@ def format_table(result: dict) -> str:
         lines.append(f"  glottis branch p_sub {g['from_pa']:g} -> {g['to_pa']:g} Pa on the level "
                      f"section: {g['points']} points in {g['wall_s']:.1f} s, grazing at "
                      + ", ".join(f"{v:.2f} Pa" for v in g["grazing_pa"]))
+        tb = o["tube_branch"]
+        lines.append(f"  coupled branch, {tb['set']}, tube length {tb['from_m']:g} -> "
+                     f"{tb['to_m']:.4g} m: {tb['points']} points in {tb['wall_s']:.1f} s "
+                     f"(first orbit included), events: "
+                     + (", ".join(f"{k} at {v:.4f} m" for k, v in tb["events"]) or "none"))
     if "sweep" in result:
         w = result["sweep"]
         lines.append(f"straight-tube sweep, set 1, {w['points']} tubes on {w['workers']} workers: "

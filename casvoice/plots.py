@@ -273,8 +273,9 @@ def branch_f0_f1(rows, events, independent=(), carried: dict | None = None,
     sweep points (``independent``: result dicts of one run a tube; ``carried``: name → a
     chain's result dicts, as :func:`f0_vs_f1` draws them), with F0 = F1, 2F0 = F1, 3F0 = F1.
 
-    ``rows``: dicts with ``F1``, ``f0_hz``, ``stable`` (as ``casvoice continue --set --json``
-    prints them); ``events``: dicts with ``type`` and ``F1``.
+    ``rows``: dicts with ``F1``, ``f0_hz``, ``stable`` and optionally ``branch`` (as
+    ``casvoice continue --set --json`` prints them; a doubled branch is drawn in its own
+    colour); ``events``: dicts with ``type`` and ``F1``.
     """
     if independent or carried:
         fig = f0_vs_f1(list(independent), title, carried=carried)
@@ -291,14 +292,20 @@ def branch_f0_f1(rows, events, independent=(), carried: dict | None = None,
         ax.set_title(title or "Periodic orbits against the tube resonance F1")
     f1 = np.array([r["F1"] for r in rows])
     f0 = np.array([r["f0_hz"] for r in rows])
-    stable = np.array([r["stable"] for r in rows])
+    groups: dict = {}
+    for r in rows:  # the period-1 branch and any doubled branches, each in its order
+        groups.setdefault(r.get("branch", "period-1"), []).append(r)
     labelled = set()
-    for k in range(len(rows) - 1):
-        st = bool(stable[k] and stable[k + 1])
-        name = "branch, stable" if st else "branch, unstable"
-        ax.plot(f1[k : k + 2], f0[k : k + 2], color="k", lw=1.6, ls="-" if st else "--",
-                label=None if name in labelled else name)
-        labelled.add(name)
+    for g, (name, grp) in enumerate(groups.items()):
+        gf1 = [r["F1"] for r in grp]
+        gf0 = [r["f0_hz"] for r in grp]
+        kind = "period 1" if name == "period-1" else "period 2"
+        for k in range(len(grp) - 1):
+            st = bool(grp[k]["stable"] and grp[k + 1]["stable"])
+            lab = f"orbits ({kind}), {'stable' if st else 'unstable'}"
+            ax.plot(gf1[k : k + 2], gf0[k : k + 2], color="k" if g == 0 else "C4", lw=1.6,
+                    ls="-" if st else "--", label=None if lab in labelled else lab)
+            labelled.add(lab)
     markers = {"fold": "s", "period-doubling": "D", "torus": "*", "grazing": "v"}
     for kind, mk in markers.items():
         ev = [e for e in events if e["type"] == kind]

@@ -29,6 +29,7 @@ def test_continue_through_the_grazing(capsys, tmp_path):
 
 @pytest.mark.parametrize("args,msg", [
     (["--length", "0.3"], "needs --set"),
+    (["--doubled"], "needs --set"),
     (["--preset", "feedback"], "glottis alone"),
     (["--parameter", "psub"], "unknown parameter"),
     (["--to", "320"], "must differ"),

@@ -155,7 +155,7 @@ def test_decimated_snapshots_match_the_signals():
 
 def test_accurate_coupled_engine_is_second_order():
     """With p_c extrapolated over the step the accurate coupled scheme converges at the
-    order of its Crank–Nicolson tract, 2 (holding p_c gave ≈ 1.4, tending to 1). Fold
+    order of its TR-BDF2 tract, 2 (holding p_c gave ≈ 1.4, tending to 1). Fold
     positions over 20 ms of feedback/oe on the 20 µs grid, against Δt = 2.5e-7 s."""
     m = PRESETS["feedback"]
 

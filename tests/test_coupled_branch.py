@@ -75,3 +75,59 @@ def test_past_the_fold_the_locked_oscillation_is_lost(branch):
     above, below = f0[fold.mu + 5e-4], f0[fold.mu - 2e-3]
     assert above == pytest.approx(r["f0"], rel=5e-3)
     assert abs(below - r["f0"]) > 0.02 * r["f0"], (above, below)
+
+
+@pytest.fixture(scope="module")
+def doubling():
+    """Set 1 from 0.40 m: the locked branch's fold (0.3895 m), back along the unstable
+    branch to its period doubling, and the switch onto the doubled orbits."""
+    from casvoice.continuation.coupled_branch import continue_doubled_orbits
+
+    def stop_at_doubling(pt, fam):
+        return pt.label != "period-doubling"
+
+    br, fam = continue_tube_orbits("set1", 0.40, 0.385, on_point=stop_at_doubling,
+                                   max_steps=40)
+    (pd,) = br.events_of("period-doubling")
+    rows = []
+
+    def on_point(pt, f):
+        m1 = f.map(pt.x, pt.mu, False)
+        m2 = f.map(m1.s1, pt.mu, False)
+        rows.append({"L": pt.mu, "periods": (m1.period, m2.period), "stable": pt.stable})
+        return pt.mu > 0.352  # on to where it is strongly stable (|λ| ≈ 0.64 for P∘P)
+
+    doubled = continue_doubled_orbits(fam, pd, (0.34, 0.40), max_steps=20, on_point=on_point)
+    return br, pd, doubled, rows
+
+
+def test_the_unstable_branch_doubles_its_period(doubling):
+    br, pd, _, _ = doubling
+    kinds = [e.kind for e in br.events]
+    assert kinds[0] == "fold" and "period-doubling" in kinds
+    assert br.events[0].mu < pd.mu  # the doubling lies on the branch after the fold
+    assert not pd.point.stable  # ... which is unstable (a multiplier above +1 as well)
+    assert np.min(np.abs(pd.point.multipliers + 1)) < 1e-6
+
+
+def test_the_doubled_orbit_is_the_simulated_period_two_oscillation(doubling):
+    """The doubled branch is stable below the fold, where simulations alternate two periods
+    (the sweeps' "period-k" regime at 0.32–0.38 m): an independent run at the branch's last
+    length alternates two periods too, with the same double period within 0.05 %. (How a
+    double period splits into two depends on where each cycle is cut: the section ΔW1 = L
+    rising for the orbit, the analysis' own crossing for the run.)"""
+    from casvoice.analysis.oscillation import analyse_oscillation
+
+    _, pd, doubled, rows = doubling
+    assert len(rows) >= 2 and rows[-1]["stable"]
+    assert rows[-1]["L"] < pd.mu
+    r = rows[-1]
+    sim = simulate_coupled(tube_model(r["L"], "set1"), duration=0.6, scheme="accurate",
+                           progress=False)
+    osc = analyse_oscillation(sim, skip=0.3)
+    assert osc.regime == "period-k" and osc.k == 2
+    P = np.asarray(osc.periods)
+    sim_pair = np.array([np.mean(P[0::2]), np.mean(P[1::2])])
+    assert sim_pair.sum() == pytest.approx(sum(r["periods"]), rel=5e-4)
+    for pair in (sim_pair, np.array(r["periods"])):
+        assert abs(pair[0] - pair[1]) > 0.01 * pair.mean()

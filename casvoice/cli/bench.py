@@ -8,7 +8,8 @@ JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine
 "ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...]},
 "orbits": {"coupled_orbit_s": s, "newton_iterations": int, "state_size": int,
 "coupled_map_with_monodromy_s": s, "glottis_branch": {"from_pa", "to_pa", "points",
-"wall_s", "grazing_pa": [Pa]}}, "sweep": {"points", "workers", "wall_s", "simulation_s",
+"wall_s", "grazing_pa": [Pa]}, "tube_branch": {"set", "from_m", "to_m", "points",
+"wall_s", "events": [[kind, m], ...]}}, "sweep": {"points", "workers", "wall_s", "simulation_s",
 "ratio"}}`` (``shell`` absent with ``--no-shell``).
 """
 

@@ -19,8 +19,11 @@ JSON contract (``--json``): ``{"preset": str, "parameter": str, "level_m": m, "s
 "min_dW1": m, "multipliers_abs": [6 floats], "regime": "periodic"|"periodic-no-closure",
 "label": str|null}, ...], "events": [{"type": str, "value": float, "converged": bool}, ...]}``
 plus ``"out"``/``"plot"`` paths when written. With ``--set``, ``"set"`` replaces ``"preset"``,
-each point also has ``length`` (m) and ``F1`` (Hz, the tube's first resonance, Dirichlet
-mouth), each event ``length``, ``F1`` and ``f0_hz``. A continuation that cannot go on (the
+each point also has ``length`` (m), ``F1`` (Hz, the tube's first resonance, Dirichlet
+mouth), ``periods_s`` and ``branch`` ("period-1", or "period-2 from L" for the doubled
+branches of ``--doubled``, whose points have regime "period-2", F0 = 2/(T1 + T2) and the
+multipliers of P∘P), each event ``length``, ``F1``, ``f0_hz`` and ``branch``; with
+``--doubled``, ``"doubled": [{"from", "stopped", "message"}, ...]``. A continuation that cannot go on (the
 corrector fails down to the smallest step, e.g. where the parameter leaves the model's
 domain) prints what it found, keeps it in ``--out``, and exits with status 2 naming why.
 """
@@ -70,6 +73,9 @@ def register(sub) -> None:
                    help="append every point here as it is found")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
                    help="F0 and |λ| along the branch, stable solid, unstable dashed, events")
+    p.add_argument("--doubled", action="store_true",
+                   help="with --set: switch onto the period-2 branch at each period doubling "
+                   "found and continue it too")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_continue)
 
@@ -86,6 +92,8 @@ def _continue(args) -> int:
     for flag in ("length", "mouth_area", "inlet_length", "sweep"):
         if getattr(args, flag) is not None:
             raise ParameterError(f"--{flag.replace('_', '-')} needs --set")
+    if args.doubled:
+        raise ParameterError("--doubled needs --set")
     args.parameter = args.parameter or "p_sub"
     args.ds = 0.05 if args.ds is None else args.ds
     args.ds_max = 0.2 if args.ds_max is None else args.ds_max
@@ -214,21 +222,30 @@ def _continue_tube(args) -> int:
         return f1_cache[length]
 
     rows = []
+    branch_name = {"name": "period-1"}
 
     def on_point(pt, fam):
         m = fam.map(pt.x, pt.mu)
         eps = fam.section(pt.mu).params.eps
         length = float(pt.mu) if parameter == "length" else args.length
+        periods, lowest = [m.period], m.min_dW1
+        if branch_name["name"] != "period-1":  # a point of P∘P: its second period too
+            m2 = fam.map(m.s1, pt.mu, False)
+            periods, lowest = [m.period, m2.period], min(m.min_dW1, m2.min_dW1)
+        closes = bool(lowest <= eps)
         row = {
             "value": float(pt.mu),
             "length": length,
             "F1": f1_of(length),
-            "f0_hz": 1.0 / m.period,
+            "f0_hz": len(periods) / sum(periods),
             "stable": bool(pt.stable),
-            "closes": bool(m.min_dW1 <= eps),
-            "min_dW1": m.min_dW1,
+            "closes": closes,
+            "min_dW1": lowest,
             "multipliers_abs": [float(a) for a in np.abs(pt.multipliers[:6])],
-            "regime": "periodic" if m.min_dW1 <= eps else "periodic-no-closure",
+            "regime": ("periodic" if closes else "periodic-no-closure") if len(periods) == 1
+            else "period-2",
+            "periods_s": periods,
+            "branch": branch_name["name"],
             "label": pt.label,
         }
         rows.append(row)
@@ -243,17 +260,37 @@ def _continue_tube(args) -> int:
         settings["length"] = args.length
     branch, fam = continue_tube_orbits(args.tube_set, args.start, args.stop, parameter=parameter,
                                        **shape, **settings)
-    by_value = {r["value"]: r for r in rows}
     events = []
-    for e in branch.events:
-        r = by_value.get(float(e.mu))
-        length = float(e.mu) if parameter == "length" else args.length
-        events.append({"type": e.kind, "value": float(e.mu), "length": length,
-                       "F1": f1_of(length), "f0_hz": None if r is None else r["f0_hz"],
-                       "converged": bool(e.converged)})
+
+    def add_events(br, name):
+        by_value = {r["value"]: r for r in rows if r["branch"] == name}
+        for e in br.events:
+            r = by_value.get(float(e.mu))
+            length = float(e.mu) if parameter == "length" else args.length
+            events.append({"type": e.kind, "value": float(e.mu), "length": length,
+                           "F1": f1_of(length), "f0_hz": None if r is None else r["f0_hz"],
+                           "branch": name, "converged": bool(e.converged)})
+
+    add_events(branch, "period-1")
+    doubled = []
+    if args.doubled:
+        from ..continuation.coupled_branch import continue_doubled_orbits
+
+        for e in branch.events_of("period-doubling"):
+            branch_name["name"] = f"period-2 from {e.mu:.6g}"
+            try:
+                b2 = continue_doubled_orbits(fam, e, (args.start, args.stop),
+                                             max_steps=args.max_steps, on_point=on_point)
+            except CasvoiceError as exc:  # no doubled orbit found there: say so, go on
+                doubled.append({"from": float(e.mu), "stopped": "error", "message": str(exc)})
+                continue
+            add_events(b2, branch_name["name"])
+            doubled.append({"from": float(e.mu), "stopped": b2.stopped, "message": b2.message})
     out = {"set": args.tube_set, "parameter": parameter, "level_m": fam.level,
            "stopped": branch.stopped, "message": branch.message, "points": rows,
            "events": events, **shape}
+    if args.doubled:
+        out["doubled"] = doubled
     if args.out is not None:
         out["out"] = str(args.out)
     with outputs:

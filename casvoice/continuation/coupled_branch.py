@@ -32,8 +32,8 @@ import numpy as np
 
 from ..coupled import CoupledModel
 from ..errors import CasvoiceError, ParameterError
-from .arclength import Branch, EventFunction, continue_branch, map_problem
-from .coupled_orbits import CoupledLevelMap, CoupledSection, coupled_orbit
+from .arclength import Branch, ContinuationError, EventFunction, continue_branch, map_problem
+from .coupled_orbits import LEVEL_LOST, CoupledLevelMap, CoupledSection, coupled_orbit
 
 #: Relative step of the central difference ∂P/∂μ.
 FD_STEP = 1e-5
@@ -167,10 +167,10 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
     and the last :class:`CoupledFamily` (its cached maps give each point's period and min
     ΔW1).
 
-    Where the corrector fails down to ``ds_min`` (most often because the oscillation no
-    longer spans the level, or its ripple grazes it), the branch moves to a new section
-    through its last orbit (:meth:`CoupledFamily.relevel`) and goes on in the direction it
-    was going, at most :data:`MAX_RELEVELS` times; ``branch.message`` says where. Points of
+    Where the corrector fails down to ``ds_min`` because the oscillation no longer spans the
+    level (it shrinks towards a Hopf point, say), the branch moves to a new section through
+    its last orbit (:meth:`CoupledFamily.relevel`) and goes on in the direction it was going,
+    at most :data:`MAX_RELEVELS` times; ``branch.message`` says where. Points of
     different segments have their state on different sections (their period, multipliers
     and parameter are section-independent).
     """
@@ -190,27 +190,62 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
         problem = map_problem(fam.map_fn, events=[EventFunction("grazing", fam.grazing)],
                               accept=fam.accept)
-        branch = continue_branch(
-            problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
-            mu_range=(lo, hi), max_steps=max_steps - len(whole.points),
-            scale=_scale(s0, fam.section(mu0).SL, start, ds_dmu), tol=1e-8,
-            on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
-            locate_tol=1e-7)
+        try:
+            branch = continue_branch(
+                problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
+                mu_range=(lo, hi), max_steps=max_steps - len(whole.points),
+                scale=_scale(s0, fam.section(mu0).SL, start, ds_dmu), tol=1e-8,
+                on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
+                locate_tol=1e-7)
+        except ContinuationError as exc:
+            if not whole.points:
+                raise
+            whole.stopped, whole.message, whole.error = "ds_min", f"after {notes[-1]}: {exc}", exc
+            break
         # a restarted segment begins with the point the last one ended on: not twice
         pts = branch.points[1:] if whole.points else branch.points
         whole.points += pts
         whole.events += branch.events
         whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
-        if branch.stopped != "ds_min" or len(notes) >= MAX_RELEVELS or len(branch.points) < 2:
+        if (branch.stopped != "ds_min" or len(notes) >= MAX_RELEVELS or len(branch.points) < 2
+                or LEVEL_LOST not in branch.message):
             break
-        last = branch.points[-1]
+        last, before = branch.points[-1], branch.points[-2]
+        if last.mu == before.mu:  # turning: no direction to go on in
+            break
         try:
             fam, s0 = fam.relevel(last.x, last.mu)
         except CasvoiceError:
             break
         mu0 = last.mu
-        direction = 1 if last.tangent[-1] > 0 else -1
+        direction = 1 if last.mu > before.mu else -1
         notes.append(f"re-levelled to ΔW1 = {fam.level * 1e3:.4g} mm at {mu0:.6g}")
     if notes:
         whole.message += " (" + "; ".join(notes) + ")"
     return whole, fam
+
+
+def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float, float], *,
+                            amplitude: float = 2e-3, ds: float = 0.01, ds_max: float = 0.03,
+                            ds_min: float = 1e-5, max_steps: int = 100,
+                            on_point=None) -> Branch:
+    """The branch of period-2 orbits born at a located period doubling (``event``, of a
+    branch of :func:`continue_coupled_orbits` on ``family``), followed by pseudo-arclength
+    continuation of the fixed points of P∘P (:func:`~.arclength.switch_period_doubling`:
+    the first point leaves the period-1 orbit along the multiplier −1's eigenvector by
+    ``amplitude``, in the scaled variables), within ``mu_range`` (lo, hi; e.g. the period-1
+    branch's). ``on_point(point, family)`` as for
+    :func:`continue_coupled_orbits`; a point's two periods are ``family.map(point.x, mu)``
+    and the map of its image. Multipliers and stability are those of P∘P.
+    """
+    from .arclength import switch_period_doubling
+
+    x, mu = np.asarray(event.point.x, float), float(event.mu)
+    _, jac, p_mu = family.map_fn(x, mu)
+    ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
+    scale = _scale(x, family.section(mu).SL, mu, ds_dmu)
+    lo, hi = sorted(float(v) for v in mu_range)
+    return switch_period_doubling(
+        family.map_fn, event, amplitude, scale=scale, tol=1e-8, ds=ds, ds_max=ds_max,
+        ds_min=ds_min, max_steps=max_steps, mu_range=(lo, hi),
+        on_point=None if on_point is None else (lambda pt: on_point(pt, family)))

@@ -53,6 +53,8 @@ from .orbits import OrbitMeasures
 
 SCHEME = accurate.ACCURATE
 _CACHE: dict = {}
+#: The end of the message of a map whose orbit no longer crosses the section.
+LEVEL_LOST = "no oscillation around that level"
 
 
 def section_layout(n: int) -> Layout:
@@ -450,7 +452,7 @@ class CoupledSection:
             if structured and V0 is not None:
                 jacs.append(Jr)
         raise CasvoiceError(f"ΔW1 did not fall below and rise through {self.level:g} m within "
-                            f"{max_period:g} s: no oscillation around that level")
+                            f"{max_period:g} s: {LEVEL_LOST}")
 
     def map(self, s, jacobian: bool = True, structured: bool = True) -> CoupledLevelMap:
         """P_L(s) and, with ``jacobian``, ∂P/∂s (``structured``: see :meth:`run_to_level`)."""
