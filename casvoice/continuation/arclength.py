@@ -716,6 +716,8 @@ def switch_period_doubling(
     scale=None,
     tol: float = 1e-10,
     max_newton: int = 10,
+    accept: Callable | None = None,
+    pd_tol: float = 1e-5,
     **continue_kwargs,
 ) -> Branch:
     """Start and continue the branch of the doubled orbit (fixed points of P∘P) at a located
@@ -734,6 +736,8 @@ def switch_period_doubling(
         whose second period reuses the first's setup); default :func:`iterate_map` (map_fn, 2)
     events : user :class:`EventFunction`s on the doubled branch
     side : +1 or −1, the sign of the eigenvector to start along
+    accept : see :class:`Problem` (on the doubled branch's points)
+    pd_tol : how close to −1 the event's nearest multiplier must be
     scale, tol, max_newton, continue_kwargs : as for :func:`continue_branch`
     """
     if event.kind != "period-doubling":
@@ -746,7 +750,7 @@ def switch_period_doubling(
     _, px, _ = map_fn(x_star, mu_star)
     lam, vecs = np.linalg.eig(np.asarray(px, float).reshape(n, n))
     k = int(np.argmin(np.abs(lam + 1.0)))
-    if abs(lam[k] + 1.0) > 1e-5:
+    if abs(lam[k] + 1.0) > pd_tol:
         raise ContinuationError(
             f"no multiplier -1 at mu = {mu_star:.10g}: the nearest is "
             f"{lam[k]:.6g}; locate the period doubling more tightly"
@@ -754,7 +758,7 @@ def switch_period_doubling(
     v = np.real(vecs[:, k]) / scale[:n]  # in scaled units
     v *= side / np.linalg.norm(v)
     normal = np.append(v, 0.0)
-    problem = map_problem(doubled or iterate_map(map_fn, 2), events)
+    problem = map_problem(doubled or iterate_map(map_fn, 2), events, accept)
     eng = _Engine(problem, n, scale, tol, max_newton, math.pi, (), 1e-10)
     z_star = np.append(x_star, mu_star) / scale
     try:

@@ -194,7 +194,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
             branch = continue_branch(
                 problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
                 mu_range=(lo, hi), max_steps=max_steps - len(whole.points),
-                scale=_scale(s0, fam.section(mu0).SL, start, ds_dmu), tol=1e-8,
+                scale=_scale(s0, fam.section(mu0).SL, start, ds_dmu), tol=1e-7,
                 on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
                 locate_tol=1e-7)
         except ContinuationError as exc:
@@ -234,9 +234,11 @@ def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float,
     continuation of the fixed points of P∘P (:func:`~.arclength.switch_period_doubling`:
     the first point leaves the period-1 orbit along the multiplier −1's eigenvector by
     ``amplitude``, in the scaled variables), within ``mu_range`` (lo, hi; e.g. the period-1
-    branch's). ``on_point(point, family)`` as for
+    branch's), on the family's section. ``on_point(point, family)`` as for
     :func:`continue_coupled_orbits`; a point's two periods are ``family.map(point.x, mu)``
-    and the map of its image. Multipliers and stability are those of P∘P.
+    and the map of its image. Multipliers and stability are those of P∘P. A point whose
+    double period jumps by more than :data:`MAX_PERIOD_CHANGE` is rejected: one of its two
+    cycles stopped crossing the level (the branch then ends there, with ``ds_min``).
     """
     from .arclength import switch_period_doubling
 
@@ -245,7 +247,19 @@ def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float,
     ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
     scale = _scale(x, family.section(mu).SL, mu, ds_dmu)
     lo, hi = sorted(float(v) for v in mu_range)
+
+    def double_period(pt) -> float:
+        m1 = family.map(pt.x, pt.mu, False)
+        return m1.period + family.map(m1.s1, pt.mu, False).period
+
+    def accept(previous, new):
+        t0, t1 = double_period(previous), double_period(new)
+        if abs(t1 - t0) > MAX_PERIOD_CHANGE * t0:
+            return (f"the double period jumped from {t0 * 1e3:.4g} to {t1 * 1e3:.4g} ms: a cycle "
+                    "stopped crossing the level, or another orbit")
+        return None
+
     return switch_period_doubling(
-        family.map_fn, event, amplitude, scale=scale, tol=1e-8, ds=ds, ds_max=ds_max,
-        ds_min=ds_min, max_steps=max_steps, mu_range=(lo, hi),
+        family.map_fn, event, amplitude, scale=scale, tol=1e-7, ds=ds, ds_max=ds_max,
+        ds_min=ds_min, max_steps=max_steps, mu_range=(lo, hi), accept=accept, pd_tol=1e-3,
         on_point=None if on_point is None else (lambda pt: on_point(pt, family)))
