@@ -270,15 +270,15 @@ def branch_f0_f1(rows, events, independent=(), carried: dict | None = None,
                  title: str | None = None):
     """The continued branch of periodic orbits in F0 against the tube's F1 (stable solid,
     unstable dashed; folds, period doublings, tori and grazings marked) over the simulated
-    sweep points (``independent``: result dicts of one run a tube; ``carried``: name → a
-    chain's result dicts, as :func:`f0_vs_f1` draws them), with F0 = F1, 2F0 = F1, 3F0 = F1.
+    sweep points (``independent``: a SweepResult or the result dicts of one run a tube;
+    ``carried``: name → a chain's SweepResult or result dicts, as :func:`f0_vs_f1` draws them), with F0 = F1, 2F0 = F1, 3F0 = F1.
 
     ``rows``: dicts with ``F1``, ``f0_hz``, ``stable`` and optionally ``branch`` (as
     ``casvoice continue --set --json`` prints them; a doubled branch is drawn in its own
     colour); ``events``: dicts with ``type`` and ``F1``.
     """
     if independent or carried:
-        fig = f0_vs_f1(list(independent), title, carried=carried)
+        fig = f0_vs_f1(independent or [], title, carried=carried)
         ax = fig.axes[0]
     else:
         fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)

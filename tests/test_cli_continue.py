@@ -76,7 +76,7 @@ def test_continue_a_tube_branch(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--from", "0.005", "--to", "0.1"], "inlet length"),
+    (["--from", "0.005", "--to", "0.1"], "inlet_length"),
     (["--parameter", "p_sub", "--from", "1800", "--to", "1700"], "needs the tube length"),
     (["--parameter", "length", "--length", "0.3", "--from", "0.3", "--to", "0.2"],
      "continuation parameter"),

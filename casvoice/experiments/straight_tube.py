@@ -76,8 +76,8 @@ def tube_model(length: float, set_name: str = "set1", *, feedback: bool = True,
     """The coupled model of one tube: the set's glottis, the spec's tube of ``length`` (m;
     inlet A(0) over ``inlet_length``, then ``mouth_area``, m²), N = ``n_elements``."""
     if not length > inlet_length:
-        raise ParameterError(f"tube length {length:g} m must exceed the inlet length "
-                             f"{inlet_length:g} m")
+        raise ParameterError(f"tube length {length:g} m must exceed its inlet "
+                             f"(inlet_length = {inlet_length:g} m)")
     ts = tube_set(set_name)
     geometry = expansion(length, mouth_area=mouth_area, inlet_length=inlet_length)
     return CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
