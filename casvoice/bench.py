@@ -305,8 +305,9 @@ def format_table(result: dict) -> str:
                      + ", ".join(f"{v:.2f} Pa" for v in g["grazing_pa"]))
         tb = o["tube_branch"]
         lines.append(f"  coupled branch, {tb['set']}, tube length {tb['from_m']:g} -> "
-                     f"{tb['to_m']:.4g} m: {tb['points']} points in {tb['wall_s']:.1f} s "
-                     f"(first orbit included), events: "
+                     f"{tb['to_m']:.4g} m: {tb['points']} points in {tb['wall_s']:.1f} s, "
+                     f"{tb['wall_s'] / tb['points']:.2f} s a point (first orbit included), "
+                     "events: "
                      + (", ".join(f"{k} at {v:.4f} m" for k, v in tb["events"]) or "none"))
     if "sweep" in result:
         w = result["sweep"]

@@ -86,3 +86,17 @@ def test_continue_a_tube_branch(capsys, tmp_path):
 def test_continue_tube_refusals(capsys, args, msg):
     code = main(["continue", "--set", "set2", *args])
     assert code == 2 and msg in capsys.readouterr().err
+
+
+def test_continue_a_tube_in_a_glottis_parameter(capsys):
+    """The coupled model in p_sub at a fixed tube: locked onto F1, F0 hardly moves."""
+    code = main(["continue", "--set", "set2", "--parameter", "p_sub", "--length", "0.24",
+                 "--from", "1800", "--to", "1700", "--json"])
+    assert code == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["parameter"] == "p_sub" and res["stopped"] == "range"
+    pts = res["points"]
+    assert pts[0]["value"] == 1800 and pts[-1]["value"] == pytest.approx(1700)
+    assert {p["length"] for p in pts} == {0.24} and len({p["F1"] for p in pts}) == 1
+    assert all(p["stable"] for p in pts)
+    assert abs(pts[-1]["f0_hz"] - pts[0]["f0_hz"]) < 0.005 * pts[0]["f0_hz"]

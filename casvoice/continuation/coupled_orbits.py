@@ -105,16 +105,22 @@ def _functions(n: int, method: str):
                                  " beyond the coupling columns")
         return ca.densify(J[:, cols])
 
-    glottis = {}
+    # each step with its Jacobian, and (for the maps without one) without: a third the cost
+    glottis, glottis_values = {}, {}
     for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
         x_full, crossing = accurate.full_step(zg, P, dt, p_c, mode=mode)
         zn = ca.vertcat(x_full, zg[SCHEME.z["t"]] + dt, mode)
         glottis[mode] = Buffered(ca.Function(
             f"coupled_glottis_{name}", [z, ps], [zn, crossing, jac(zn)], {"cse": True}))
+        glottis_values[mode] = Buffered(ca.Function(
+            f"coupled_glottis_{name}_values", [z, ps], [zn, crossing], {"cse": True}))
     x_full, crossing = accurate.full_step(zg, P, dt, p_c)
     zn, y = accurate.finish_step(zg, x_full, crossing, P, dt, p_c)
     switching = Buffered(ca.Function(
         "coupled_glottis_switch", [z, ps], [zn, y[accurate.Y["t_switch"]], jac(zn)],
+        {"cse": True}))
+    switching_values = Buffered(ca.Function(
+        "coupled_glottis_switch_values", [z, ps], [zn, y[accurate.Y["t_switch"]]],
         {"cse": True}))
     # the shortened step from z (open) onto ΔW1 = L
     x = zg[SCHEME.z["x"]]
@@ -129,7 +135,7 @@ def _functions(n: int, method: str):
     s_at = ca.vertcat(x_at, xi_at, mu_at)
     cross = Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
                                   [tau, s_at, ca.densify(ca.jacobian(s_at, z))], {"cse": True}))
-    _CACHE[n, method] = (glottis, switching, cross)
+    _CACHE[n, method] = (glottis, switching, cross, glottis_values, switching_values)
     return _CACHE[n, method]
 
 
@@ -315,7 +321,8 @@ class CoupledSection:
         self.q = tract_inputs(self.system, dt, tract_method)
         self.tract = _Tract(self.system, dt, tract_method)
         self.linear = _LinearTract(self.tract)
-        self.glottis, self.switching, self.cross = _functions(self.n, tract_method)
+        (self.glottis, self.switching, self.cross, self._glottis_values,
+         self._switching_values) = _functions(self.n, tract_method)
         self._cols = coupling_columns(self.ZL)
         self._y = slice(self.ZL["xi"].start, self.ZL["sigma"].stop)
 
@@ -359,10 +366,16 @@ class CoupledSection:
         return T
 
     # ---- the map ------------------------------------------------------------------------
-    def _glottis_step(self, z):
-        """(zg', J on the coupling columns, switched) of the glottis step from ``z``."""
-        fn = self.glottis[G.OPEN if z[self.ZL["mode"]] > 0.5 else G.CLOSED]
-        zg, crossed, Jr = fn(z, self.p)
+    def _glottis_step(self, z, jacobian: bool = True):
+        """(zg', J on the coupling columns or None, switched) of the glottis step from ``z``."""
+        mode = G.OPEN if z[self.ZL["mode"]] > 0.5 else G.CLOSED
+        if not jacobian:
+            zg, crossed = self._glottis_values[mode](z, self.p)
+            switched = bool(crossed.item())
+            if switched:
+                zg, _ = self._switching_values(z, self.p)
+            return zg.ravel(), None, switched
+        zg, crossed, Jr = self.glottis[mode](z, self.p)
         switched = bool(crossed.item())
         if switched:
             zg, _, Jr = self.switching(z, self.p)
@@ -400,16 +413,16 @@ class CoupledSection:
         self._carry_values(V, V_next)
         return z_next, V_next, switched
 
-    def _fast_step(self, z):
+    def _fast_step(self, z, jacobian: bool = True):
         """The step's value with the tract as y' = T y + u0 v_o + u1 v_o' (equal to
         :meth:`step` to rounding), and the glottis Jacobian for :class:`_LinearTract`."""
-        zg, Jr, switched = self._glottis_step(z)
+        zg, Jr, switched = self._glottis_step(z, jacobian)
         lin, ZL = self.linear, self.ZL
         z_next = np.empty(ZL.size)
         z_next[: SCHEME.z.size] = zg
         z_next[self._y] = lin.T @ z[self._y] + lin.u0 * z[ZL["v_o"]] + lin.u1 * zg[ZL["v_o"]]
         self._carry_values(z, z_next)
-        return z_next, np.asarray(Jr), switched
+        return z_next, None if Jr is None else np.asarray(Jr), switched
 
     def dW1(self, z) -> float:
         ZL = self.ZL
@@ -427,7 +440,7 @@ class CoupledSection:
         V0, jacs = V, []
         for _ in range(int(max_period / self.dt) + 1):
             if structured:
-                z_next, Jr, switched = self._fast_step(z)
+                z_next, Jr, switched = self._fast_step(z, V0 is not None)
                 V_next = None
             else:
                 z_next, V_next, switched = self.step(z, V)

@@ -318,7 +318,10 @@ def _snapshots(Z, ZL: Layout, c: float, duration: float) -> dict:
 class _TractWork:
     """Acoustic work (J) over every computed step, summed chunk by chunk from the outputs
     alone (see fem.step_work): supplied 2h μ̄_1 b̄_1 at the glottis end, dissipated
-    2h μ̄ᵀ R μ̄ at the mouth. Each chunk is joined to the last step of the one before."""
+    2h μ̄ᵀ R μ̄ at the mouth. Each chunk is joined to the last step of the one before. Exact
+    for the Crank–Nicolson tract (stored = supplied − dissipated); for TR-BDF2 the same
+    trapezoidal sums, which then also exceed the stored energy by the scheme's own numerical
+    loss (positive, ~1 % at Δt = 2e-5 s)."""
 
     def __init__(self, system: TractSystem):
         self.a_inlet, self.r = system.arrays.a_inlet, system.arrays.r_diag[-1]
