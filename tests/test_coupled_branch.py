@@ -38,16 +38,16 @@ def test_the_locked_branch_grazes_then_folds(branch):
 
 
 def test_stable_points_agree_with_carried_simulations(branch):
-    """Each stable branch point's F0 against a simulation at that length started from the
+    """Every stable branch point's F0 against a simulation at that length started from the
     previous length's end (a carried sweep: the only way to stay on this branch, which
     coexists with another oscillation near the fold), F0 from the signal within 0.5 %."""
     from casvoice.analysis.oscillation import analyse_oscillation
 
     _, rows = branch
     stable = [r for r in rows if r["stable"]]
-    picks = [stable[0], stable[len(stable) // 2], stable[-1]]
+    assert len(stable) >= 5
     state = None
-    for r in picks:
+    for r in stable:
         model = tube_model(r["L"], "set2")
         sim = simulate_coupled(model, duration=0.3, scheme="accurate", progress=False,
                                state=state)
