@@ -268,3 +268,32 @@ def test_vtl_missing_extra_names_the_platform(monkeypatch):
     monkeypatch.setattr(platform, "machine", lambda: "x86_64")
     with pytest.raises(MissingExtraError, match=r"this machine: x86_64\)$"):
         from_vocaltractlab("2")
+
+
+def test_oe_thesis_has_the_thesis_formants_inlet_and_inertance():
+    """The bundled oe-thesis tract: its uncurved Dirichlet formants within 1 % of the thesis'
+    Table 3.1 (660/1350/2680/3760 Hz), A(0) and ρ∫ds/A those of the thesis (spec §8), oe's
+    bend kept (the bend lowers each formant, by under 1 %), and no rougher than oe."""
+    from casvoice.parameters import THESIS_INERTANCE, THESIS_INLET_AREA
+    from casvoice.tract.geometry import load, oe
+    from casvoice.tract.resonances import formants
+
+    g, ref = load("oe-thesis"), oe()
+    flat = formants(g, 100, 4, curved=False)
+    np.testing.assert_allclose(flat, [660, 1350, 2680, 3760], rtol=0.01)
+    assert g.area[0] == pytest.approx(THESIS_INLET_AREA, rel=1e-3)
+    assert g.inertance(1.2) == pytest.approx(THESIS_INERTANCE, rel=1e-6)
+    np.testing.assert_array_equal(g.curvature, ref.curvature)
+    bent = formants(g, 100, 4)
+    assert np.all(bent < flat) and np.all(bent > 0.99 * flat)
+    rough = lambda t: np.abs(np.diff(np.log(t.area), 2)).max()  # noqa: E731
+    assert rough(g) <= 1.01 * rough(ref)
+
+
+def test_oe_thesis_table_is_its_recipe():
+    """The shipped table equals its recipe rerun (a least-squares fit: to 1e-6)."""
+    from derivations import oe_thesis_tract as R
+    from derivations.oe_tract import _same_numbers
+
+    fit = R.build()
+    assert _same_numbers(R.OUT.read_text(), R.render(fit.geometry), rtol=1e-6)

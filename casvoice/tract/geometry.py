@@ -35,6 +35,7 @@ __all__ = [
     "from_centerline",
     "load",
     "oe",
+    "oe_thesis",
     "read_csv",
     "three_point_curvature",
     "uniform",
@@ -149,8 +150,17 @@ def oe() -> TractGeometry:
     return g
 
 
+def oe_thesis() -> TractGeometry:
+    """``oe`` refitted to the thesis' Table 3.1 formants, 660 / 1350 / 2680 / 3760 Hz uncurved
+    (``casvoice/data/oe-thesis.csv``, recipe in ``oe-thesis.md``): same centerline, bend,
+    A(0) and lumped inertance."""
+    ref = resources.files("casvoice") / "data" / "oe-thesis.csv"
+    with resources.as_file(ref) as path:
+        return read_csv(path, name="oe-thesis")
+
+
 def load(spec: str = "oe", length: float | None = None, area: float | None = None) -> TractGeometry:
-    """Resolve a geometry name: ``oe``, ``uniform``, ``expansion``, a ``*.csv`` file, or
+    """Resolve a geometry name: ``oe``, ``oe-thesis``, ``uniform``, ``expansion``, a ``*.csv`` file, or
     ``vtl:SHAPE`` (VocalTractLab, extra ``[vtl]``). ``length`` (m) and ``area`` (m²) apply to
     ``uniform`` (defaults 0.17 m, 3e-4 m²) and ``expansion`` (length, default 0.3 m)."""
     key = spec.strip()
@@ -163,12 +173,15 @@ def load(spec: str = "oe", length: float | None = None, area: float | None = Non
         raise GeometryError(f"--length/--area apply to 'uniform' and 'expansion', not {spec!r}")
     if key.lower() == "oe":
         return oe()
+    if key.lower() == "oe-thesis":
+        return oe_thesis()
     if key.lower().startswith("vtl:"):
         return from_vocaltractlab(key[4:])
     if key.lower().endswith(".csv"):
         return read_csv(key)
     raise GeometryError(
-        f"unknown geometry {spec!r}: use oe, uniform, expansion, FILE.csv or vtl:SHAPE"
+        f"unknown geometry {spec!r}: use oe, oe-thesis, uniform, expansion, FILE.csv or "
+        "vtl:SHAPE"
     )
 
 
