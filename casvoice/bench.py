@@ -203,7 +203,29 @@ def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
     for args in (["presets", "--json"], ["--help"], ["stiffness", "--f1", "100", "--f2", "105"]):
         s, _ = _time_process(["-m", "casvoice", *args], repeats + 1)
         startup.append({"command": "casvoice " + " ".join(args), "wall_s": s, "x_floor": s / floor})
-    return {"simulate": simulate_row, "floor_s": floor, "startup": startup}
+    return {"simulate": simulate_row, "floor_s": floor, "startup": startup,
+            "iaif": _bench_iaif(repeats)}
+
+
+def _bench_iaif(repeats: int) -> dict:
+    """``casvoice iaif FILE.wav --json`` on 3 s of a 50 kHz vowel (the issue's target: ≤ 2 s),
+    in a fresh process. The vowel is the model's: ``feedforward``/oe, its radiated pressure
+    (the mouth flow's derivative) resampled to 50 kHz, 16-bit."""
+    import tempfile
+
+    import numpy as np
+    from scipy.io import wavfile
+
+    sim = simulate(get_preset("feedforward"), duration=3.0, progress=False)
+    x = np.gradient(sim.mouth_flow, sim.dt)  # on the engine's grid: 50 kHz at Δt = 2e-5 s
+    x = (0.8 * 32767 * x / np.max(np.abs(x))).astype(np.int16)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = f"{tmp}/vowel50k.wav"
+        wavfile.write(path, round(1 / sim.dt), x)
+        argv = ["-m", "casvoice", "iaif", path, "--json"]
+        wall, _ = _time_process(argv, repeats)
+    return {"command": "casvoice iaif vowel50k.wav --json", "audio_s": 3.0,
+            "rate_hz": round(1 / sim.dt), "wall_s": wall}
 
 
 def bench_orbits(quick: bool = False) -> dict:
@@ -211,7 +233,7 @@ def bench_orbits(quick: bool = False) -> dict:
     coupled orbit by Newton from a simulated guess (feedback, oe; the 0.4 s settling
     simulation included); one coupled map with its monodromy; the glottis' branch on the
     level section through the grazing in p_sub; a 100-point branch of the coupled model in
-    the tube length (set 1; 10 points with ``quick``)."""
+    the tube length (set 1; 3 steps with ``quick``)."""
     from .continuation.coupled_orbits import coupled_orbit
     from .continuation.level_section import continue_level_orbits
 
@@ -231,7 +253,7 @@ def bench_orbits(quick: bool = False) -> dict:
     # the coupled model in the tube length (set 1 from its longest tube), warm
     from .experiments.straight_tube import continue_tube_orbits
 
-    steps = 10 if quick else 100
+    steps = 3 if quick else 100
     t0 = time.perf_counter()
     tube, _ = continue_tube_orbits("set1", 0.71, 0.20, max_steps=steps)
     t_tube = time.perf_counter() - t0
@@ -331,4 +353,7 @@ def format_table(result: dict) -> str:
             lines.append(
                 f"  {row['command']:42s} {row['wall_s']:6.2f} s  ({row['x_floor']:.2f}x the floor)"
             )
+        ia = sh["iaif"]
+        lines.append(f"  {ia['command']} ({ia['audio_s']:g} s at {ia['rate_hz'] / 1e3:g} kHz, "
+                     f"the model's vowel): {ia['wall_s']:.2f} s")
     return "\n".join(lines)

@@ -102,7 +102,9 @@ def test_bench_quick(capsys):
     assert all(r["us_per_step"] > 0 for r in res["glottis"])
     o = res["orbits"]
     assert o["state_size"] == 210 and o["coupled_orbit_s"] > 0
+    assert o["tube_branch"]["points"] >= 4 and o["tube_branch"]["wall_s"] > 0
     assert res["sweep"]["ratio"] > 1 and res["sweep"]["points"] == 8
+    assert res["shell"]["iaif"]["rate_hz"] == 50000 and res["shell"]["iaif"]["wall_s"] > 0
 
 
 def test_coupled_main_job_writes_wav_and_figure(capsys, tmp_path):

@@ -5,7 +5,8 @@ JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine
 "steps": int, "wall_s": s, "us_per_step": µs, "realtime_factor": 1, "speedup_vs_numpy": 1},
 ...], "first_run_s": {label: s}, "coupled": {"rows": [...], "long_run": {...}}, "shell":
 {"simulate": {"command": str, "duration_s": s, "shell_s": s, "wall_s": s, "overhead_s": s,
-"ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...]},
+"ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...],
+"iaif": {"command": str, "audio_s": s, "rate_hz": Hz, "wall_s": s}},
 "orbits": {"coupled_orbit_s": s, "newton_iterations": int, "state_size": int,
 "coupled_map_with_monodromy_s": s, "glottis_branch": {"from_pa", "to_pa", "points",
 "wall_s", "grazing_pa": [Pa]}, "tube_branch": {"set", "from_m", "to_m", "points",
