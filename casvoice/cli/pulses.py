@@ -340,7 +340,7 @@ def _iaif_file(args) -> int:
             )
             out["flow_wav"] = str(args.flow_wav)
         if args.plot is not None:
-            fig = _recording_figure(audio, res)
+            fig = _recording_figure(audio, res, vq.instants)
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
     ch = "mean of channels" if audio.channel == "mean" else f"channel {audio.channel}"
@@ -364,9 +364,10 @@ def _iaif_file(args) -> int:
     return 0
 
 
-def _recording_figure(audio, res, span: float = 0.05):
+def _recording_figure(audio, res, instants=None, span: float = 0.05):
     """The waveform, the recovered flow and its derivative over ``span`` s around the most
-    periodic voiced frame, and that frame's spectrum with its all-pole envelope."""
+    periodic voiced frame, with the detected glottal closures (GCI, solid) and openings (GOI,
+    dotted) of ``instants`` marked, and that frame's spectrum with its all-pole envelope."""
     import numpy as np
     from scipy import signal
 
@@ -390,6 +391,17 @@ def _recording_figure(audio, res, span: float = 0.05):
         seg = y[lo:hi]
         ax.plot(tt, seg - (np.mean(seg) if label == "glottal flow" else 0), lw=0.8)
         ax.set_ylabel(label)
+    if instants is not None:
+        t0, t1 = tt[0], tt[-1]
+        for times, style, name in ((instants.all_gci_s, "-", "GCI"), (instants.goi_s, ":", "GOI")):
+            ms = (audio.start + np.asarray(times)) * 1e3
+            ms = ms[(ms >= t0) & (ms <= t1)]
+            for ax in axes[1:3]:
+                for k, v in enumerate(ms):
+                    ax.axvline(v, color="C3", lw=0.7, ls=style,
+                               label=name if (k == 0 and ax is axes[1]) else None)
+        if axes[1].get_legend_handles_labels()[0]:
+            axes[1].legend(fontsize=7, loc="upper right")
     axes[2].set_xlabel("time (ms)")
     axes[0].set_title(
         f"{audio.path}: F0 {res.f0_hz:.1f} Hz, formants "
