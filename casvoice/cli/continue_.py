@@ -40,9 +40,11 @@ from ._common import PLOT_SUFFIXES, Outputs, check_output_path, emit, parse_assi
 def register(sub) -> None:
     p = sub.add_parser(
         "continue",
-        help="follow a branch of periodic orbits in a parameter (through grazings)",
-        description="Pseudo-arclength continuation of the glottis' periodic orbit on the "
-        "level section ΔW1 = L, with folds, period doublings, tori and grazings located.",
+        help="follow a branch of periodic orbits in a parameter (glottis, or coupled with --set)",
+        description="Pseudo-arclength continuation of periodic orbits on the level section "
+        "ΔW1 = L (through grazings), with folds, period doublings, tori and grazings located: "
+        "the glottis' (--preset) or, with --set, the straight-tube coupled model's in the tube "
+        "length or a glottis parameter.",
     )
     p.add_argument("--preset", default="glottis", help="glottis preset (default glottis)")
     p.add_argument("--set", dest="tube_set", default=None, metavar="SET",

@@ -20,10 +20,12 @@ The monodromy ∂P/∂s is the product of the step Jacobians, propagated as a ta
   extrapolation's previous point; its Jacobian, 11 × the whole state, comes by AD from the
   same SX expressions the engine compiles (the plain step in the current mode, or the step
   with its located switch and saltation when the guard changes sign);
-* the tract's full step is linear with constant matrices (for CN: V_ξ' = A⁻¹(2M V_σ +
+* the tract's full step is linear with constant matrices, y' = Ty + u₀v_o + u₁v_o', and the
+  glottis reads only two of its rows: :class:`_LinearTract` gets those rows of the tangent
+  by convolution and the rest from T^K once a period (the default); the reference steps
+  all 210 tangent columns through the tract's formulas (for CN: V_ξ' = A⁻¹(2M V_σ +
   2ρR V_ξ + Δt ∂b̄/∂v (V_v + V_v')) − V_ξ, V_σ' = 2c V_ξ' − V_σ; TR-BDF2 is two such
-  stages), with A's LDLᵀ factors computed once, so a step costs one (CN) or two (TR-BDF2)
-  tridiagonal solves with 211 right-hand sides;
+  stages), with A's LDLᵀ factors computed once;
 * the last, shortened step to the section is differentiated whole, by AD.
 
 The step values are computed the same way, in NumPy, from the same formulas as the compiled
@@ -212,8 +214,9 @@ class _LinearTract:
 
     with V_v,j the v_o row of the glottis tangent at step j. E T^k Y_0 and T^j u are
     computed once per section (and T^K once per period length), so a step costs a (11 × 15)
-    product and a convolution of two rows, not a tridiagonal solve with 210 right-hand
-    sides: ~10× less than stepping the tangent (``structured=False``, kept as the reference).
+    product and a convolution of two rows, not tridiagonal solves with 210 right-hand
+    sides: a map with its monodromy takes 0.05 s against 0.34 s stepping the tangent
+    (``structured=False``, kept as the reference; N = 100, feedback/oe).
     """
 
     def __init__(self, tract: _Tract):
