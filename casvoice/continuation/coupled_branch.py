@@ -50,6 +50,8 @@ STATE_SHARE = 0.1
 MAX_PERIOD_CHANGE = 0.05
 #: How many times a branch may move to a new section level after the corrector failed.
 MAX_RELEVELS = 4
+#: The least share of the parameter in the last tangent (scaled) for a re-levelled restart.
+MIN_RELEVEL_SLOPE = 0.5
 
 
 class CoupledFamily:
@@ -170,7 +172,8 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
     Where the corrector fails down to ``ds_min`` because the oscillation no longer spans the
     level (it shrinks towards a Hopf point, say), the branch moves to a new section through
     its last orbit (:meth:`CoupledFamily.relevel`) and goes on in the direction it was going,
-    at most :data:`MAX_RELEVELS` times; ``branch.message`` says where. Points of
+    at most :data:`MAX_RELEVELS` times and not near a fold (where that direction is no
+    guide, :data:`MIN_RELEVEL_SLOPE`); ``branch.message`` says where. Points of
     different segments have their state on different sections (their period, multipliers
     and parameter are section-independent).
     """
@@ -190,11 +193,12 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
         problem = map_problem(fam.map_fn, events=[EventFunction("grazing", fam.grazing)],
                               accept=fam.accept)
+        scale = _scale(s0, fam.section(mu0).SL, start, ds_dmu)
         try:
             branch = continue_branch(
                 problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
                 mu_range=(lo, hi), max_steps=max_steps - len(whole.points),
-                scale=_scale(s0, fam.section(mu0).SL, start, ds_dmu), tol=1e-7,
+                scale=scale, tol=1e-7,
                 on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
                 locate_tol=1e-7)
         except ContinuationError as exc:
@@ -211,7 +215,10 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                 or LEVEL_LOST not in branch.message):
             break
         last, before = branch.points[-1], branch.points[-2]
-        if last.mu == before.mu:  # turning: no direction to go on in
+        t = last.tangent / scale
+        if abs(t[-1]) < MIN_RELEVEL_SLOPE * np.linalg.norm(t):
+            # near a fold the parameter's direction is no guide: a restart there would walk
+            # the branch back the way it came
             break
         try:
             fam, s0 = fam.relevel(last.x, last.mu)
