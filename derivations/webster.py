@@ -141,9 +141,7 @@ def _check_trbdf2(n=2):
     assert sp.limit(Rz, z, sp.oo) == 0, "TR-BDF2 is not L-stable"
     # The BDF2 stage on (3.17), μ eliminated: lhs(γΔt) ξⁿ = M μ̂ + (2ρ/(γΔt) M + ρR) ξ̂
     # + (γΔt/2) bⁿ, then μⁿ from bdf2_mu_update; generic symmetric M, K, diagonal R.
-    M = _generic_sym(n, "m")
-    K = _generic_sym(n, "k")
-    R = sp.diag(*sp.symbols(f"r0:{n}", real=True))
+    M, K, R = _generic_system(n)
     xh = sp.Matrix(sp.symbols(f"xh_0:{n}", real=True))
     ph = sp.Matrix(sp.symbols(f"ph_0:{n}", real=True))
     b1 = sp.Matrix(sp.symbols(f"b1_0:{n}", real=True))
@@ -169,13 +167,16 @@ def _generic_sym(n, name):
     return S
 
 
+def _generic_system(n):
+    """Generic symmetric n×n M and K and a diagonal R, for the proofs of the time steps."""
+    return _generic_sym(n, "m"), _generic_sym(n, "k"), sp.diag(*sp.symbols(f"r0:{n}", real=True))
+
+
 def _check_cn(n=2):
     """Trapezoidal rule on (3.17) ⇔ (3.19), and the energy identity, for generic symmetric
     n×n M, K and diagonal R (a proof for every n follows the same lines; n = 2 suffices to
     exercise the non-commuting matrix algebra)."""
-    M = _generic_sym(n, "m")
-    K = _generic_sym(n, "k")
-    R = sp.diag(*sp.symbols(f"r0:{n}", real=True))
+    M, K, R = _generic_system(n)
     x0 = sp.Matrix(sp.symbols(f"x0_0:{n}", real=True))
     p0 = sp.Matrix(sp.symbols(f"p0_0:{n}", real=True))
     b0 = sp.Matrix(sp.symbols(f"b0_0:{n}", real=True))

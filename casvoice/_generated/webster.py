@@ -5,7 +5,7 @@ this file matches its derivation numerically and by source hash.
 """
 
 SOURCE = "derivations/webster.py"
-SOURCE_SHA256 = "cd02b0d8467efe2486d0d927fcdada9f1bccc4e2976ef959b042049a6ac4ccda"
+SOURCE_SHA256 = "edcde5f5c74be9c8d0949f29bd8e515a750b2a17b182857c7997c04fafb1ad2e"
 SYMPY_VERSION = "1.14.0"
 
 from casvoice._backend import pick  # noqa: E402

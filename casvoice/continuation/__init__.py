@@ -7,7 +7,9 @@
   multipliers by AD through the located switches) and their natural-parameter continuation;
 * :mod:`.level_section`: the glottis' orbits on a level of ΔW1, which survives the grazing,
   continued through it;
-* :mod:`.coupled_orbits`: orbits of the coupled glottis + tract model and their monodromy.
+* :mod:`.coupled_orbits`: orbits of the coupled glottis + tract model and their monodromy;
+* :mod:`.coupled_branch`: their branches in one parameter (the tube length of the F0–F1
+  experiment, or a glottis parameter) and the period-2 branches at period doublings.
 """
 
 from .arclength import Branch as ArclengthBranch

@@ -99,12 +99,9 @@ class CoupledFamily:
         """Reject a corrected point whose period differs from the previous point's by more
         than :data:`MAX_PERIOD_CHANGE`: the corrector, started far from the branch (the
         tract's field turns fast with the parameter), converged onto another orbit."""
-        t0 = self.map(previous.x, previous.mu).period
-        t1 = self.map(new.x, new.mu).period
-        if abs(t1 - t0) > MAX_PERIOD_CHANGE * t0:
-            return (f"the period jumped from {t0 * 1e3:.4g} to {t1 * 1e3:.4g} ms: another orbit, "
-                    "not the branch")
-        return None
+        return _period_jump(self.map(previous.x, previous.mu).period,
+                            self.map(new.x, new.mu).period, "period",
+                            "another orbit, not the branch")
 
     def relevel(self, s, mu) -> tuple[CoupledFamily, np.ndarray]:
         """A family on a new section through the orbit at (s, μ), the mid-range of its ΔW1
@@ -124,6 +121,14 @@ class CoupledFamily:
     def grazing(self, s, mu) -> float:
         """min over the orbit of ΔW1 − ε (m): zero where closure appears or disappears."""
         return self.map(s, mu).min_dW1 - self.section(mu).params.eps
+
+
+def _period_jump(t0: float, t1: float, what: str, why: str) -> str | None:
+    """A rejection message if the period ``t1`` (s) differs from ``t0`` by more than
+    :data:`MAX_PERIOD_CHANGE`, else None."""
+    if abs(t1 - t0) > MAX_PERIOD_CHANGE * t0:
+        return f"the {what} jumped from {t0 * 1e3:.4g} to {t1 * 1e3:.4g} ms: {why}"
+    return None
 
 
 def _scale(s0: np.ndarray, SL, start: float, ds_dmu: np.ndarray | None = None) -> np.ndarray:
@@ -260,11 +265,8 @@ def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float,
         return m1.period + family.map(m1.s1, pt.mu, False).period
 
     def accept(previous, new):
-        t0, t1 = double_period(previous), double_period(new)
-        if abs(t1 - t0) > MAX_PERIOD_CHANGE * t0:
-            return (f"the double period jumped from {t0 * 1e3:.4g} to {t1 * 1e3:.4g} ms: a cycle "
-                    "stopped crossing the level, or another orbit")
-        return None
+        return _period_jump(double_period(previous), double_period(new), "double period",
+                            "a cycle stopped crossing the level, or another orbit")
 
     return switch_period_doubling(
         family.map_fn, event, amplitude, scale=scale, tol=1e-7, ds=ds, ds_max=ds_max,

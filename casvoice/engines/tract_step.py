@@ -40,11 +40,15 @@ SOLVE_BLOCK = 4
 TRACT_METHODS = ("cn", "trbdf2")
 
 
+def check_tract_method(method: str) -> None:
+    if method not in TRACT_METHODS:
+        raise ParameterError(f"unknown tract method {method!r}; choose one of {TRACT_METHODS}")
+
+
 def factor_step(method: str, dt: float) -> float:
     """The step whose CN left-hand matrix a full step of ``method`` factorises: Δt for CN,
     γΔt for TR-BDF2 (both of its stages use that one matrix)."""
-    if method not in TRACT_METHODS:
-        raise ParameterError(f"unknown tract method {method!r}; choose one of {TRACT_METHODS}")
+    check_tract_method(method)
     return dt if method == "cn" else W.TRBDF2_GAMMA * dt
 
 
@@ -111,7 +115,7 @@ def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool, method: str = "c
     :func:`_cn_full`; TR-BDF2: :func:`_trbdf2_full`, and :func:`~casvoice.tract.fem.trbdf2_step`
     for a shortened step.
     """
-    factor_step(method, 1.0)  # checks the name
+    check_tract_method(method)
     L = tract_layout(n)
     c = q[L["c_sigma"]]
     if not factored:

@@ -192,8 +192,10 @@ def trbdf2_step(xi, mu, vo_prev, vo_new, dt, arrays: TractArrays, factor=None):
     same left-hand matrix (``derivations/webster.py`` §5): lhs(γΔt) ξⁿ = M(μ̂ + cξ̂) + ρRξ̂ +
     (γΔt/2) bⁿ, c = 2ρ/(γΔt), with ŷ = :func:`~casvoice._generated.webster.bdf2_extrapolation`.
     Second order like CN, but L-stable: modes the grid cannot resolve (ωΔt ≫ 1) are damped,
-    not kept at modulus one. Not energy-conserving: it dissipates ~(ωΔt)⁴ per step, which
-    is below 1e-5 per period at the formants for Δt = 2e-5 s. ``factor`` optionally
+    not kept at modulus one. Not energy-conserving: a mode loses 1 − |R(iωΔt)|² ∝ (ωΔt)⁴
+    of its energy per step; at Δt = 2e-5 s that is 6e-6 per period at 400 Hz, 3e-4 at
+    1.5 kHz and 6e-3 at 4 kHz (an added bandwidth of 0.0004, 0.07 and 3.6 Hz, far below the
+    radiation's). ``factor`` optionally
     passes :func:`ldl_factor` of ``cn_matrices(γΔt)``'s left-hand matrix.
     Returns ``(xi_new, mu_new)``.
     """
