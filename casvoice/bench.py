@@ -147,15 +147,18 @@ def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
 FLOOR_ARGV = ("-c", "import casadi, numpy, scipy.linalg")
 
 
-def _time_process(argv, repeats: int) -> tuple[float, str]:
-    """Best wall time (s) of ``python *argv`` in a fresh process, and its last stdout."""
+def _time_process(argv, repeats: int, ok=(0,)) -> tuple[float, str]:
+    """Best wall time (s) of ``python *argv`` in a fresh process, and its last stdout; an
+    exit status outside ``ok`` raises."""
     import subprocess
     import sys
 
     best, out = math.inf, ""
     for _ in range(repeats):
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True, check=True)
+        proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True)
+        if proc.returncode not in ok:
+            raise subprocess.CalledProcessError(proc.returncode, argv, proc.stdout, proc.stderr)
         best = min(best, time.perf_counter() - t0)
         out = proc.stdout
     return best, out
@@ -204,13 +207,15 @@ def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
         s, _ = _time_process(["-m", "casvoice", *args], repeats + 1)
         startup.append({"command": "casvoice " + " ".join(args), "wall_s": s, "x_floor": s / floor})
     return {"simulate": simulate_row, "floor_s": floor, "startup": startup,
-            "iaif": _bench_iaif(repeats)}
+            "iaif": _bench_iaif(repeats, fit=not quick)}
 
 
-def _bench_iaif(repeats: int) -> dict:
+def _bench_iaif(repeats: int, fit: bool = True) -> dict:
     """``casvoice iaif FILE.wav --json`` on 3 s of a 50 kHz vowel (the issue's target: ≤ 2 s),
     in a fresh process. The vowel is the model's: ``feedforward``/oe, its radiated pressure
-    (the mouth flow's derivative) resampled to 50 kHz, 16-bit."""
+    (the mouth flow's derivative) resampled to 50 kHz, 16-bit. Then ``casvoice fit`` on the
+    same file (the issue's target: ≤ 2 min on 2 cores), once, unless ``fit`` is False."""
+    import json
     import tempfile
 
     import numpy as np
@@ -224,8 +229,18 @@ def _bench_iaif(repeats: int) -> dict:
         wavfile.write(path, round(1 / sim.dt), x)
         argv = ["-m", "casvoice", "iaif", path, "--json"]
         wall, _ = _time_process(argv, repeats)
-    return {"command": "casvoice iaif vowel50k.wav --json", "audio_s": 3.0,
-            "rate_hz": round(1 / sim.dt), "wall_s": wall}
+        # the fit takes tens of seconds: once, whatever `repeats`
+        row = {"command": "casvoice iaif vowel50k.wav --json", "audio_s": 3.0,
+               "rate_hz": round(1 / sim.dt), "wall_s": wall, "fit": None}
+        if fit:
+            # exit 3: the fit ran and its check failed, which the row reports
+            argv = ["-m", "casvoice", "fit", path, "--json"]
+            fit_wall, fit_out = _time_process(argv, 1, (0, 3))
+            res = json.loads(fit_out)
+            row["fit"] = {"command": "casvoice fit vowel50k.wav --json", "wall_s": fit_wall,
+                          "solver_s": res["seconds"], "evaluations": res["evaluations"],
+                          "check_passed": (res["check"] or {}).get("passed")}
+    return row
 
 
 def bench_orbits(quick: bool = False) -> dict:
@@ -356,4 +371,9 @@ def format_table(result: dict) -> str:
         ia = sh["iaif"]
         lines.append(f"  {ia['command']} ({ia['audio_s']:g} s at {ia['rate_hz'] / 1e3:g} kHz, "
                      f"the model's vowel): {ia['wall_s']:.2f} s")
+        fr = ia["fit"]
+        if fr is not None:
+            lines.append(f"  {fr['command']} (the same vowel; IAIF, IPOPT and the check): "
+                         f"{fr['wall_s']:.1f} s end to end, {fr['evaluations']} orbit "
+                         f"evaluations, check {'passed' if fr['check_passed'] else 'FAILED'}")
     return "\n".join(lines)

@@ -13,9 +13,12 @@ the peak of the LP residual; on the recovered source the derivative itself is th
 The instant and the peak −d_peak are refined by a parabola through the three samples around
 it. The derivative is the one-step difference (U[n+1] − U[n]) fs, placed at n + ½.
 
-Pulses: pulse k spans [b_k, b_{k+1}], b_k the flow's minimum between GCI k−1 and GCI k (in
-the closed phase); its baseline is the line through the flow at b_k and b_{k+1} (the
-recovered flow drifts), its AC amplitude f_ac the largest flow above that baseline, its peak
+Pulses: pulse k spans [b_k, b_{k+1}], b_k the minimum between GCI k−1 and GCI k (in the
+closed phase) of the flow under a 1 ms running median; its baseline is the line through
+that median flow at b_k and b_{k+1} (the recovered flow drifts). The median drops an
+inverse filter's undershoot just after each closure (narrower than 1 ms; IAIF leaves one on
+the model's own radiated pressure), which would otherwise be taken for the closed phase and
+put the GOI right after the GCI; on a flat or monotone closed phase it changes nothing. its AC amplitude f_ac the largest flow above that baseline, its peak
 instant the maximum (parabola-refined), its period T = (GCI_{k+1} − GCI_{k−1})/2. A pulse is
 kept when both neighbouring GCIs exist in the same run and the two periods differ by less
 than a factor 1.5 (no missed or extra closure).
@@ -24,7 +27,7 @@ GOI: where the flow leaves its baseline. Near the opening an LF or Fant flow gro
 (t − t_o)², so √(U − baseline) is nearly linear in t: through the last upward crossings of
 10 % and 30 % of f_ac before the peak, t_o = (t₁√0.3 − t₂√0.1)/(√0.3 − √0.1) (a level
 crossing of the AC flow, as the quasi-open quotient's 50 % level, Dromey et al. 1992, J.
-Voice 6, 44, extrapolated to zero). On LF pulses with tp/T in 0.3–0.5 and te/T in
+Voice 6, 44, extrapolated to zero), and not before b_k. On LF pulses with tp/T in 0.3–0.5 and te/T in
 0.45–0.7 it lands within 1.2 % of T of the LF opening t = 0, so that the open quotient
 (GCI − GOI)/T estimates the LF's OQ = te/T0 (Fant 1995, STL-QPSR 36(2–3), 119). It is *not*
 the model's ``open_quotient`` of :mod:`casvoice.analysis.metrics` (glottal area > 0), which
@@ -36,12 +39,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+from scipy import ndimage, signal
 
 from ..errors import ParameterError
 
 #: Levels (fractions of f_ac) of the rising-edge crossings the GOI is extrapolated from.
 GOI_LEVELS = (0.1, 0.3)
+#: Width (s) of the running median the closed-phase baseline is read from.
+BASELINE_MEDIAN_S = 1e-3
 
 
 @dataclass
@@ -87,6 +92,13 @@ def _segment_argext(y, lo, hi, maximum=False):
     idx = np.arange(lens.sum()) - np.repeat(first - lo, lens)
     order = np.lexsort((idx, z[idx], seg))  # per segment, the smallest value, first index
     return idx[order[first]]
+
+
+def running_median(flow, fs, width_s: float = BASELINE_MEDIAN_S):
+    """The flow under a running median of ``width_s`` (an odd number of samples, at least
+    3); a median keeps monotone stretches and steps where they are."""
+    n = max(int(round(width_s * fs)) // 2 * 2 + 1, 3)
+    return ndimage.median_filter(flow, size=n, mode="nearest")
 
 
 def _runs(voiced):
@@ -165,8 +177,11 @@ def _pulses(flow, fs, k, gci, d_peak, run) -> GlottalInstants:
         & (run[j + 1] == run[j])
         & (np.maximum(p0, p1) < 1.5 * np.minimum(p0, p1))
     )
-    # closed-phase minima between consecutive closures (indices into flow; d[k] is k→k+1)
-    b = _segment_argext(flow, k[:-1] + 1, k[1:] + 1)
+    # closed-phase minima between consecutive closures (indices into flow; d[k] is k→k+1),
+    # of the flow under a running median (module text): an inverse filter's undershoot at
+    # the closure is narrower than the window and drops out
+    fm = running_median(flow, fs)
+    b = _segment_argext(fm, k[:-1] + 1, k[1:] + 1)
     j = j[ok]
     if len(j) == 0:
         return GlottalInstants(*([empty] * 7), gci, fs)
@@ -176,7 +191,7 @@ def _pulses(flow, fs, k, gci, d_peak, run) -> GlottalInstants:
     seg = np.repeat(np.arange(len(j)), n)
     first = np.concatenate([[0], np.cumsum(n)[:-1]])
     idx = np.arange(n.sum()) - np.repeat(first, n) + np.repeat(lo, n)
-    u0, u1 = flow[lo], flow[hi]
+    u0, u1 = fm[lo], fm[hi]
     frac = (idx - np.repeat(lo, n)) / np.repeat(hi - lo, n)
     y = flow[idx] - (np.repeat(u0, n) + frac * np.repeat(u1 - u0, n))  # above the baseline
     pk_local = _segment_argext(y, first, first + n, maximum=True)
@@ -208,6 +223,9 @@ def _pulses(flow, fs, k, gci, d_peak, run) -> GlottalInstants:
         times.append(np.where(okc, t_cross / fs, np.nan))
     s1, s2 = np.sqrt(GOI_LEVELS)
     goi = (times[0] * s2 - times[1] * s1) / (s2 - s1)
+    # the extrapolation cannot reach before the closed phase's minimum (a pulse with no
+    # closed phase, rising from its minimum, would otherwise give OQ > 1)
+    goi = np.maximum(goi, lo / fs)
     keep = np.isfinite(goi) & (f_ac > 0)  # a pulse without a rising edge is left out
     return GlottalInstants(
         gci_s=gci[j][keep],

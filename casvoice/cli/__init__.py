@@ -15,7 +15,7 @@ import sys
 from ..errors import CasvoiceError
 
 # Subcommand modules, in the order their commands appear in --help.
-_MODULES = ("glottis", "inverse", "tract", "pulses", "sweep", "orbit", "continue_", "bench")
+_MODULES = ("glottis", "inverse", "tract", "pulses", "fit", "sweep", "orbit", "continue_", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,420 @@
+"""Fitting the glottis to a recorded pulse: the periodic orbit's flow shape, F0 and OQ
+against a :class:`~casvoice.analysis.pulse_target.PulseTarget` (issue 10 §3).
+
+The model is the glottis alone with its lumped flow constants (the ``glottis`` presets, or
+any :class:`~casvoice.parameters.GlottisParameters`), on the accurate scheme. Its periodic
+orbit and the orbit's exact parameter sensitivities come from
+:func:`casvoice.continuation.orbit_sensitivity.orbit_sensitivity` (AD through every step and
+the located switches, the orbit's move by the implicit function theorem).
+
+Residual, each term in units of a stated tolerance (:class:`FitWeights`):
+
+* shape: at each target phase ψ_j, the model's flow at t_j = ((ψ_j + s) mod 1) T, mapped by
+  the affine a u + c that fits the target best (variable projection: a, c are solved in
+  closed form at every evaluation and differentiated through), minus the target shape
+  (0 … 1), over ``shape`` · √(points): the shape's rms misfit over ``shape``, so that the
+  shape counts as one observation, as F0 and OQ do. The default 0.1 is what IAIF achieves
+  on the model's own radiated pressure (feedforward/oe: rms 0.10–0.15 of the span, an
+  undershoot at each closure and a sloping closed phase), so a recovered shape is trusted no
+  further than the inverse filter can deliver it; for a flow known exactly (a model's),
+  0.02 is fitting. (Counting each phase point
+  as one would let an inverse filter's smooth, systematic distortions outweigh everything
+  else: its misfit is correlated from point to point.) An uncalibrated recording has no
+  scale or offset, hence a, c; s is the free alignment (a fraction of the period).
+* F0: T/T_target − 1 over ``f0`` (0.002, relative).
+* OQ: the model's t_close/T + δ − OQ_target over ``oq`` (0.01), with δ the difference
+  between the detector's OQ (:mod:`casvoice.analysis.gci`, the definition the target's OQ
+  has) on the orbit's flow and t_close/T. δ is measured on the model's pulse, held during a
+  solve and updated between solves until it settles (at most 3), so that the matched OQ is
+  the detector's.
+* mean flow (only with a calibration, ``mean_flow``): the orbit's mean flow over the given
+  one, minus 1, over ``mean_flow`` (0.05, relative). Without it the flow's scale is free.
+* prior: x_i/ln(``prior_factor``) for each free quantity, x_i = ln(value/start): a
+  log-normal prior of a factor ``prior_factor`` (3) at one standard deviation around the
+  start. Along a direction the data leave free the start's value holds, not a drift; where
+  the data decide, this pull is small against the data terms.
+
+IPOPT minimises the sum of squares with the Gauss–Newton Hessian
+(:func:`~.least_squares.ipopt_least_squares`), over x = log-values (bounds of
+:mod:`.fit_parameters`) and s.
+
+Identifiability (:class:`Identifiability`): the singular values of the data rows'
+Jacobian in x, with s profiled out, and their right singular vectors; the Laplace
+approximation of the posterior, C = (J_dᵀJ_d + J_pᵀJ_p)⁻¹, with each data term's noise the
+larger of its tolerance and its misfit at the optimum (a misfit larger than the tolerance
+widens the intervals instead of being taken for information), and 95 % intervals
+value · exp(±1.96 √C_ii). A quantity is ``determined`` when its posterior standard deviation
+is below a third of the prior's; otherwise the prior (the start) sets it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import trapezoid
+
+from ..analysis.pulse_target import PulseTarget
+from ..continuation.orbit_sensitivity import OrbitSensitivity, orbit_sensitivity
+from ..errors import CasvoiceError, ParameterError
+from ..parameters import GlottisParameters
+from . import fit_parameters as FP
+from .least_squares import ipopt_least_squares
+
+#: What a fit frees by default: F0 (the springs), the opening (the gap) and the skew (the
+#: inertance); p_sub stays the preset's (an uncalibrated recording cannot set it).
+DEFAULT_FREE = ("k_scale", "g", "C_iner")
+#: Outer rounds of the detector-offset update, and when δ counts as settled.
+DETECTOR_ROUNDS = 3
+DETECTOR_TOL = 0.005
+
+
+@dataclass(frozen=True)
+class FitWeights:
+    """Tolerances the residual terms are divided by (module text): shape (rms, a fraction of
+    the pulse's span), f0 (relative), oq (absolute), mean_flow (relative); prior_factor: the
+    free quantities' prior width, a factor at one standard deviation."""
+
+    shape: float = 0.1
+    f0: float = 0.002
+    oq: float = 0.01
+    mean_flow: float = 0.05
+    prior_factor: float = 3.0
+
+    def __post_init__(self):
+        for k in ("shape", "f0", "oq", "mean_flow"):
+            if not getattr(self, k) > 0:
+                raise ParameterError(f"the fit's {k} tolerance must be positive")
+        if not self.prior_factor > 1:
+            raise ParameterError(f"prior_factor must exceed 1, got {self.prior_factor:g}")
+
+
+def model_pulse(orbit: OrbitSensitivity, phase, shift: float):
+    """``(u, du_dp, du_ds)``: the orbit's flow (m³/s) at t_j = ((ψ_j + shift) mod 1) T, by
+    linear interpolation between its steps, with its derivatives w.r.t. the orbit's
+    ``wrt`` parameters (the sample instants move with T) and w.r.t. ``shift``."""
+    frac = np.mod(np.asarray(phase, float) + shift, 1.0)
+    t, f, T = orbit.t, orbit.flow, orbit.period
+    tj = frac * T
+    k = np.clip(np.searchsorted(t, tj, side="right") - 1, 0, len(t) - 2)
+    h = t[k + 1] - t[k]
+    w = (tj - t[k]) / h
+    u = (1 - w) * f[k] + w * f[k + 1]
+    slope = (f[k + 1] - f[k]) / h
+    du_dp = (1 - w)[:, None] * orbit.d_flow[k] + w[:, None] * orbit.d_flow[k + 1]
+    du_dp += (slope * frac)[:, None] * orbit.d_period[None, :]
+    return u, du_dp, slope * T
+
+
+def affine_residual(u, y, Du):
+    """``(e, De, a, c)``: e = a u + c − y for the least-squares a, c, and its derivative
+    De for u's derivative Du (columns), the variable projection's exact one:
+    De = a P⊥ Du − B (BᵀB)⁻¹ e₁ (eᵀ Du), B = [u, 1]."""
+    B = np.column_stack([u, np.ones_like(u)])
+    G = B.T @ B
+    beta = np.linalg.solve(G, B.T @ y)
+    e = B @ beta - y
+    a = beta[0]
+    BGi = B @ np.linalg.inv(G)
+    PDu = Du - BGi @ (B.T @ Du)
+    De = a * PDu - np.outer(BGi[:, 0], e @ Du)
+    return e, De, float(a), float(beta[1])
+
+
+def detector_oq(orbit: OrbitSensitivity, fs: float, periods: int = 12) -> float | None:
+    """The detector's OQ (:func:`casvoice.analysis.gci.glottal_instants`) on the orbit's flow
+    repeated ``periods`` times and sampled at ``fs`` Hz: the definition a recording's OQ has."""
+    from ..analysis.gci import glottal_instants
+    from ..analysis.voice_quality import cycle_parameters
+
+    T = orbit.period
+    tt = np.arange(int(periods * T * fs)) / fs
+    flow = np.interp(np.mod(tt, T), orbit.t, orbit.flow)
+    g = glottal_instants(flow, fs, f0=1.0 / T)
+    oq = cycle_parameters(g)["OQ"]
+    oq = oq[np.isfinite(oq)]
+    return float(np.median(oq)) if len(oq) else None
+
+
+@dataclass
+class Identifiability:
+    """What the data determine (module text).
+
+    singular_values : of the data Jacobian in the log-values (shift profiled out), descending,
+        relative to the largest; directions : their right singular vectors, by name (rows in
+        the same order); std_log : posterior standard deviation of ln(value);
+        prior_std_log : the prior's; interval : {name: [lo, hi]} 95 % (SI units);
+        determined : {name: bool}; noise_scale : {term: the factor its tolerance was
+        widened by, ≥ 1} (module text)
+    """
+
+    singular_values: list
+    directions: list
+    std_log: dict
+    prior_std_log: float
+    interval: dict
+    determined: dict
+    noise_scale: dict
+
+    def to_dict(self) -> dict:
+        return {
+            "singular_values": self.singular_values,
+            "directions": self.directions,
+            "std_log": self.std_log,
+            "prior_std_log": self.prior_std_log,
+            "interval_95": self.interval,
+            "determined": self.determined,
+            "noise_scale": self.noise_scale,
+        }
+
+
+@dataclass
+class GlottisFit:
+    """Result of :func:`fit_glottis`.
+
+    parameters : {field: value} of the GlottisParameters fields the fit changed (SI), for
+        ``casvoice simulate --set``; params : the fitted GlottisParameters
+    free : {name: value} of the free quantities (SI); start : the same at the start;
+    bounds : {name: [lo, hi]}
+    target : the PulseTarget; phase, model_shape : the fitted model's pulse on the target's
+        phases, affinely mapped (a u + c); start_shape : the start's
+    shape_rms : rms of model_shape − target.shape; shape_rms_start
+    f0_hz, oq, oq_event : the fitted orbit's F0, detector OQ and t_close/T
+    identifiability : :class:`Identifiability`; success, iterations, evaluations, seconds
+    weights : the :class:`FitWeights`; notes : what the fit assumed or decided
+    """
+
+    parameters: dict
+    params: GlottisParameters
+    free: dict
+    start: dict
+    bounds: dict
+    target: PulseTarget
+    phase: np.ndarray
+    model_shape: np.ndarray
+    start_shape: np.ndarray
+    shape_rms: float
+    shape_rms_start: float
+    f0_hz: float
+    oq: float | None
+    oq_event: float
+    identifiability: Identifiability
+    success: bool
+    iterations: int
+    evaluations: int
+    seconds: float
+    weights: FitWeights
+    orbit: OrbitSensitivity = field(repr=False)
+    notes: list = field(default_factory=list)
+
+
+class _Problem:
+    """The residual r(x, s) and its Jacobian (module text), with the orbit warm-started."""
+
+    def __init__(self, base, free, target, weights, dt, fs, x_guess, mean_flow=None):
+        self.base, self.free, self.target, self.w = base, free, target, weights
+        self.mean_flow = mean_flow
+        self.dt, self.fs = dt, fs
+        self.start = FP.start_values(base, free)
+        self.guess = np.asarray(x_guess, float)
+        self.delta = 0.0
+        self.last: OrbitSensitivity | None = None
+        self.orbits: dict = {}  # z.tobytes() → orbit, of the recent evaluations
+        self.n = len(free)
+        self.m_data = (len(target.phase) + 1 + (target.oq is not None)
+                       + (mean_flow is not None))
+
+    def values(self, x) -> dict:
+        return {f: self.start[f] * math.exp(x[i]) for i, f in enumerate(self.free)}
+
+    def orbit(self, x):
+        """``(orbit, Jf)``: the orbit at log-values x and ∂fields/∂x (fields × n)."""
+        vals = self.values(x)
+        params, D = FP.apply(self.base, vals)
+        fields = tuple(sorted(D))
+        Jf = np.array([[D[fl].get(f, 0.0) * vals[f] for f in self.free] for fl in fields])
+        # From the last orbit; a failure (no orbit there, or too far) is a NaN residual, on
+        # which IPOPT shortens its step: cheaper than settling each trial by simulation.
+        orb = orbit_sensitivity(params, self.guess, fields, self.dt, max_iter=8)
+        self.guess = orb.x0
+        return orb, Jf
+
+    def __call__(self, z):
+        x, s = z[: self.n], z[self.n]
+        try:
+            orb, Jf = self.orbit(x)
+        except CasvoiceError:
+            m = self.m_data + self.n
+            return np.full(m, np.nan), np.zeros((m, self.n + 1))
+        self.last = orb
+        self.orbits[np.asarray(z, float).tobytes()] = orb
+        if len(self.orbits) > 16:
+            self.orbits.pop(next(iter(self.orbits)))
+        tg, w = self.target, self.w
+        u, du_dp, du_ds = model_pulse(orb, tg.phase, s)
+        Du = np.column_stack([du_dp @ Jf, du_ds])
+        e, De, _, _ = affine_residual(u, tg.shape, Du)
+        sc = w.shape * math.sqrt(len(e))
+        rows, jac = [e / sc], [De / sc]
+        T0 = 1.0 / tg.f0_hz
+        dT = np.r_[orb.d_period @ Jf, 0.0]
+        rows.append([(orb.period / T0 - 1) / w.f0])
+        jac.append(dT[None, :] / (T0 * w.f0))
+        if tg.oq is not None:
+            dC = np.r_[orb.d_close @ Jf, 0.0]
+            oq_e = orb.t_close / orb.period
+            rows.append([(oq_e + self.delta - tg.oq) / w.oq])
+            jac.append(((dC - oq_e * dT) / orb.period)[None, :] / w.oq)
+        if self.mean_flow is not None:
+            # mean = ∫flow/T; the last interval's end moves with T but the flow is zero there
+            mean = trapezoid(orb.flow, orb.t) / orb.period
+            dm = np.r_[trapezoid(orb.d_flow, orb.t, axis=0) @ Jf, 0.0] / orb.period
+            dm -= mean * dT / orb.period
+            rows.append([(mean / self.mean_flow - 1) / w.mean_flow])
+            jac.append(dm[None, :] / (self.mean_flow * w.mean_flow))
+        sp = math.log(w.prior_factor)
+        rows.append(x / sp)
+        jac.append(np.column_stack([np.eye(self.n) / sp, np.zeros(self.n)]))
+        return np.concatenate(rows), np.vstack(jac)
+
+
+def best_alignment(orb, target) -> float:
+    """The alignment s (fraction of T) of the best affine fit on a grid of 200 shifts."""
+    best, s_best = np.inf, 0.0
+    for s in np.arange(200) / 200:
+        u, _, _ = model_pulse(orb, target.phase, s)
+        e, _, a, _ = affine_residual(u, target.shape, np.zeros((len(u), 0)))
+        if a > 0 and (q := float(e @ e)) < best:
+            best, s_best = q, s
+    return s_best
+
+
+def _identifiability(problem: _Problem, r, J, z) -> Identifiability:
+    n, md = problem.n, problem.m_data
+    Jd, rd = J[:md], r[:md]
+    Jx, Js = Jd[:, :n], Jd[:, n:]
+    Jx_p = Jx - Js @ np.linalg.lstsq(Js, Jx, rcond=None)[0]  # the shift profiled out
+    _, sv, Vt = np.linalg.svd(Jx_p, full_matrices=False)
+    rel = (sv / sv[0]).tolist() if sv[0] > 0 else sv.tolist()
+    # each data term's noise: the larger of its tolerance and its misfit (module text)
+    npts = len(problem.target.phase)
+    shape_chi = float(np.sqrt(rd[:npts] @ rd[:npts]))
+    scale = np.r_[np.full(npts, max(shape_chi, 1.0)), np.maximum(np.abs(rd[npts:]), 1.0)]
+    terms = ["f0"] + (["oq"] if problem.target.oq is not None else [])
+    terms += ["mean_flow"] if problem.mean_flow is not None else []
+    noise = {"shape": max(shape_chi, 1.0)}
+    noise.update({k: float(scale[npts + i]) for i, k in enumerate(terms)})
+    Jd = Jd / scale[:, None]
+    Jp = J[md:]
+    C = np.linalg.pinv(Jd.T @ Jd + Jp.T @ Jp)
+    std = np.sqrt(np.maximum(np.diag(C)[:n], 0.0))
+    prior = math.log(problem.w.prior_factor)
+    vals = problem.values(z[:n])
+    return Identifiability(
+        singular_values=rel,
+        directions=[{f: float(v[i]) for i, f in enumerate(problem.free)} for v in Vt],
+        std_log={f: float(std[i]) for i, f in enumerate(problem.free)},
+        prior_std_log=prior,
+        interval={f: [vals[f] * math.exp(-1.96 * std[i]), vals[f] * math.exp(1.96 * std[i])]
+                  for i, f in enumerate(problem.free)},
+        determined={f: bool(std[i] < prior / 3) for i, f in enumerate(problem.free)},
+        noise_scale=noise,
+    )
+
+
+def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
+                free=DEFAULT_FREE, *, weights: FitWeights | None = None, dt: float = 2e-5,
+                fs: float = 10000.0, x_guess=None, mean_flow: float | None = None,
+                max_seconds: float = 100.0, print_level: int = 0) -> GlottisFit:
+    """Fit the ``free`` quantities (:data:`~.fit_parameters.FREE`) of the glottis ``params``
+    (default: the reference set) so that its periodic orbit matches ``target``'s pulse
+    shape, F0 and OQ (module text).
+
+    fs : the rate (Hz) the target's OQ was measured at; the detector runs on the model's
+        flow at the same rate. x_guess : a state at an opening to start the orbit from
+        (default: settle by simulation). mean_flow : a calibration (m³/s), fitted as a
+        term of its own; free p_sub for it to have an effect. max_seconds : the solver's
+        budget over all rounds (the fit then reports its last iterate, not a success).
+        Raises :class:`ParameterError` for unknown free names or a start outside the bounds,
+        :class:`CasvoiceError` when the start does not oscillate.
+    """
+    from ..continuation.orbits import periodic_orbit
+
+    t_start = time.perf_counter()
+    base = (params or GlottisParameters()).validated()
+    free = FP.check_free(free)
+    weights = weights or FitWeights()
+    if x_guess is None:
+        x_guess = periodic_orbit(base, dt=dt).x0
+    if mean_flow is not None and not mean_flow > 0:
+        raise ParameterError(f"the mean flow must be positive, got {mean_flow:g} m^3/s")
+    pb = _Problem(base, free, target, weights, dt, fs, x_guess, mean_flow)
+    lo, hi = FP.log_bounds(free, pb.start)
+    notes = []
+    A = lbg = ubg = None
+    if "f1" in free:  # ln f2 − ln f1 ≥ ln(ratio bound), in x: x_f2 − x_f1 ≥ …
+        i1, i2 = free.index("f1"), free.index("f2")
+        A = np.zeros((1, len(free) + 1))
+        A[0, i1], A[0, i2] = -1.0, 1.0
+        lbg = [math.log(FP.ratio_bound(base) * pb.start["f1"] / pb.start["f2"])]
+        ubg = [np.inf]
+    x0 = np.zeros(len(free))
+    orb0, _ = pb.orbit(x0)
+    s0 = best_alignment(orb0, target)
+    z = np.r_[x0, s0]
+    start_shape = mapped_pulse(orb0, target, s0)
+    if target.oq is None:
+        notes.append("the target has no OQ (no opening detected): OQ is not fitted")
+    iters = evals = 0
+    success = True
+    for rnd in range(DETECTOR_ROUNDS):
+        orb = pb.last or orb0
+        d = detector_oq(orb, fs)
+        delta = (d - orb.t_close / orb.period) if d is not None else 0.0
+        if rnd > 0 and abs(delta - pb.delta) < DETECTOR_TOL:
+            break
+        pb.delta = delta
+        left = max_seconds - (time.perf_counter() - t_start)
+        if rnd > 0 and (left < 5 or not success):
+            break
+        res = ipopt_least_squares(pb, z, lo + [s0 - 0.5], hi + [s0 + 0.5], A=A, lbg=lbg,
+                                  ubg=ubg, max_seconds=left, print_level=print_level)
+        z, iters, evals = res.x, iters + res.iterations, evals + res.evaluations
+        success = res.success
+        pb.last = pb.orbits.get(z.tobytes(), pb.last)  # the solution's orbit
+        pb.guess = pb.last.x0
+    r, J = pb(z)
+    if not np.all(np.isfinite(r)):
+        raise CasvoiceError("the fit ended where the model has no periodic orbit through the "
+                            "opening section; try other free quantities or another start")
+    orb = pb.last
+    vals = pb.values(z[: len(free)])
+    fitted, _ = FP.apply(base, vals)
+    changed = {k: float(v) for k, v in zip(GlottisParameters.names(), fitted.vector())
+               if v != getattr(base, k)}
+    model_shape = mapped_pulse(orb, target, z[-1])
+    if "p_sub" not in free and mean_flow is None:
+        notes.append(f"p_sub stays at the start's {base.p_sub:g} Pa, and the flow's scale is "
+                     "not fitted: an uncalibrated recording fixes the pulse's shape and "
+                     "timing only")
+    return GlottisFit(
+        parameters=changed, params=fitted, free=vals, start=dict(pb.start),
+        bounds=FP.describe_bounds(free), target=target, phase=target.phase,
+        model_shape=model_shape, start_shape=start_shape,
+        shape_rms=float(np.sqrt(np.mean((model_shape - target.shape) ** 2))),
+        shape_rms_start=float(np.sqrt(np.mean((start_shape - target.shape) ** 2))),
+        f0_hz=orb.f0_hz, oq=detector_oq(orb, fs), oq_event=orb.t_close / orb.period,
+        identifiability=_identifiability(pb, r, J, z), success=success, iterations=iters,
+        evaluations=evals, seconds=time.perf_counter() - t_start, weights=weights, orbit=orb,
+        notes=notes,
+    )
+
+
+def mapped_pulse(orb, target, s):
+    """The orbit's pulse on ``target``'s phases at alignment ``s``, under the affine map
+    that fits the target best."""
+    u, _, _ = model_pulse(orb, target.phase, s)
+    e, _, _, _ = affine_residual(u, target.shape, np.zeros((len(u), 0)))
+    return e + target.shape

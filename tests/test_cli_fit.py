@@ -1,0 +1,128 @@
+"""``casvoice fit FILE.wav`` (issue 10 §3): a round trip on a model-made recording, a real
+recording, and the refusals. Each fit runs IAIF, the target, IPOPT on the orbit with exact
+gradients and the check by simulation (~20–60 s each)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+from scipy.io import wavfile
+
+from casvoice.analysis.voice_quality import simulation_voice_quality
+from casvoice.cli import main
+from casvoice.engines import simulate
+from casvoice.presets import get_preset
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def model_recording(tmp_path_factory):
+    """0.5 s of feedforward/oe's radiated pressure (the mouth flow's derivative) at 16 kHz,
+    float WAV, and the truth: F0 and OQ of the glottal flow that made it, by the same
+    detector. Feed-forward: that flow is the glottis alone with oe's lumped constants."""
+    model = get_preset("feedforward")
+    sim = simulate(model, duration=0.6, scheme="accurate", progress=False)
+    x = np.gradient(sim.mouth_flow, sim.dt)[int(round(0.1 / sim.dt)):]
+    y = signal.resample_poly(x, 8, 25)  # 50 kHz → 16 kHz
+    path = tmp_path_factory.mktemp("rec") / "vowel.wav"
+    wavfile.write(path, 16000, (0.8 * y / np.max(np.abs(y))).astype(np.float32))
+    vq = simulation_voice_quality(simulate(model.parameters, duration=0.6, scheme="accurate",
+                                           progress=False))
+    return path, 1 / float(np.median(vq.instants.period_s)), vq.median()["OQ"]
+
+
+@pytest.mark.slow
+def test_round_trip_on_a_model_made_recording(model_recording, capsys):
+    path, f0_true, oq_true = model_recording
+    assert main(["fit", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    chk = out["check"]
+    # the acceptance: simulating the answer gives back the measured F0 and OQ
+    assert chk["passed"] and abs(chk["f0_error_rel"]) <= 0.01 and abs(chk["oq_error"]) <= 0.05
+    # the measurement itself against the flow that made the recording
+    assert out["target"]["f0_hz"] == pytest.approx(f0_true, rel=2e-3)
+    # IAIF overestimates OQ here (its sloping closed phase hides the closure): README
+    assert oq_true < out["target"]["oq"] < oq_true + 0.3
+    assert out["free"]["C_iner"] > 300 and 100 <= out["free"]["k_scale"] * 124 <= 500
+    for k, (lo, hi) in out["bounds"].items():
+        assert lo <= out["free"][k] <= hi
+    assert set(out["identifiability"]["determined"]) == set(out["free"])
+    # `parameters` are what `casvoice simulate --set` takes, and give the fitted F0 back
+    argv = ["simulate", *out["simulate_args"].split(), "--json"]
+    assert main(argv) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim["f0_hz"] == pytest.approx(out["target"]["f0_hz"], rel=0.01)
+
+
+@pytest.mark.slow
+def test_what_the_data_leave_free_stays_at_the_prior(model_recording, capsys):
+    """p_sub, C_iner and C_g together: (2.12) depends on them (nearly) only through their
+    ratios, so a common scaling is left free. The report must find that direction and the
+    prior must hold p_sub to a physical value (pulsefit, without one, returned 148 kPa)."""
+    path, _, _ = model_recording
+    main(["fit", str(path), "--free", "p_sub,C_iner,C_g", "--no-check", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    idf = out["identifiability"]
+    assert idf["singular_values"][-1] < 1e-3
+    d = np.array([idf["directions"][-1][k] for k in ("p_sub", "C_iner", "C_g")])
+    assert abs(abs(d @ np.ones(3)) / np.sqrt(3) - 1) < 0.01  # ± (1, 1, 1)/√3
+    assert 800 / 3 < out["free"]["p_sub"] < 800 * 3
+    assert not any(idf["determined"].values())
+
+
+@pytest.mark.slow
+def test_fit_to_a_real_recording(capsys, tmp_path):
+    """CMU ARCTIC a0007 (male, read speech): a steady stretch found, F0 there within 2 % of
+    SWIPE's (pysptk, stored beside the excerpt), the fitted glottis' F0 within 1 % of it,
+    inside the time budget. Its OQ is not reached, and the command says so (exit 3): the
+    detector measures OQ ≈ 0.97 on this stretch (no closed phase to speak of), and the
+    glottis' orbits from the reference preset stop near 0.83 (README, "Fitting the glottis
+    to a recording"). The check must report that, not hide it."""
+    png = tmp_path / "fit.png"
+    path = DATA / "arctic_a0007_excerpt.wav"
+    rc = main(["fit", str(path), "--json", "--plot", str(png)])
+    out = json.loads(capsys.readouterr().out)
+    ref = json.loads((DATA / "arctic_a0007_excerpt.swipe.json").read_text())
+    f0_ref = np.array(ref["f0_hz"])
+    t = np.arange(len(f0_ref)) * ref["hop_s"]
+    span = (t >= out["target"]["start_s"]) & (t <= out["target"]["end_s"]) & (f0_ref > 0)
+    assert span.sum() >= 3
+    assert out["target"]["f0_hz"] == pytest.approx(np.mean(f0_ref[span]), rel=0.02)
+    chk = out["check"]
+    assert abs(chk["f0_error_rel"]) <= 0.01
+    assert out["target"]["oq"] > 0.9 and chk["oq_error"] < -0.05
+    assert rc == 3 and not chk["passed"]
+    assert png.stat().st_size > 10_000
+    assert out["seconds"] < 130  # the solver's budget is 100 s
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--free", "stiffness"], "distinct names"),
+    (["--free", "p_sub", "--p-sub", "800"], "calibrated"),
+    (["--cycles", "0"], "--cycles"),
+    (["--free", "f1"], "together"),
+])
+def test_bad_options_are_refused_before_any_work(extra, message, capsys, tmp_path):
+    png = tmp_path / "f.png"
+    rc = main(["fit", str(DATA / "arctic_a0007_excerpt.wav"), "--plot", str(png), *extra])
+    assert rc == 2
+    assert message in capsys.readouterr().err
+    assert not png.exists()
+
+
+def test_a_file_that_is_not_audio_is_refused(capsys, tmp_path):
+    bad = tmp_path / "notes.wav"
+    bad.write_text("not audio")
+    assert main(["fit", str(bad)]) == 2
+    assert "not a readable WAV" in capsys.readouterr().err
+
+
+def test_too_few_cycles_is_a_clear_error(capsys):
+    # 60 ms of the excerpt's voiced part holds fewer than 20 regular cycles
+    rc = main(["fit", str(DATA / "arctic_a0007_excerpt.wav"), "--start", "0.40", "--end",
+               "0.55", "--cycles", "30"])
+    assert rc == 2
+    assert "consecutive glottal cycles" in capsys.readouterr().err
