@@ -18,8 +18,9 @@ closed phase) of the flow under a 1 ms running median; its baseline is the line 
 that median flow at b_k and b_{k+1} (the recovered flow drifts). The median drops an
 inverse filter's undershoot just after each closure (narrower than 1 ms; IAIF leaves one on
 the model's own radiated pressure), which would otherwise be taken for the closed phase and
-put the GOI right after the GCI; on a flat or monotone closed phase it changes nothing. its AC amplitude f_ac the largest flow above that baseline, its peak
-instant the maximum (parabola-refined), its period T = (GCI_{k+1} − GCI_{k−1})/2. A pulse is
+put the GOI right after the GCI; on a flat or monotone closed phase it changes nothing. The
+pulse's AC amplitude f_ac is the largest flow above that baseline, its peak instant the
+maximum (parabola-refined), its period T = (GCI_{k+1} − GCI_{k−1})/2. A pulse is
 kept when both neighbouring GCIs exist in the same run and the two periods differ by less
 than a factor 1.5 (no missed or extra closure).
 
@@ -27,8 +28,9 @@ GOI: where the flow leaves its baseline. Near the opening an LF or Fant flow gro
 (t − t_o)², so √(U − baseline) is nearly linear in t: through the last upward crossings of
 10 % and 30 % of f_ac before the peak, t_o = (t₁√0.3 − t₂√0.1)/(√0.3 − √0.1) (a level
 crossing of the AC flow, as the quasi-open quotient's 50 % level, Dromey et al. 1992, J.
-Voice 6, 44, extrapolated to zero), and not before b_k. On LF pulses with tp/T in 0.3–0.5 and te/T in
-0.45–0.7 it lands within 1.2 % of T of the LF opening t = 0, so that the open quotient
+Voice 6, 44, extrapolated to zero), and never before b_k (a pulse rising straight from
+its minimum, with no closed phase, would otherwise give OQ > 1). On LF pulses with tp/T in
+0.3–0.5 and te/T in 0.45–0.7 it lands within 1.2 % of T of the LF opening t = 0, so that the open quotient
 (GCI − GOI)/T estimates the LF's OQ = te/T0 (Fant 1995, STL-QPSR 36(2–3), 119). It is *not*
 the model's ``open_quotient`` of :mod:`casvoice.analysis.metrics` (glottal area > 0), which
 also counts the return phase after te.

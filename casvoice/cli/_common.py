@@ -50,6 +50,18 @@ def emit(result: dict, as_json: bool, text: str | None = None) -> None:
         print(text)
 
 
+def audio_fields(path, audio) -> dict:
+    """The JSON fields that say which part of which recording a command read: ``file``,
+    ``channel`` (int or "mean"), ``start_s``, ``end_s`` (s, in the file) and ``fs_hz``."""
+    return {
+        "file": str(path),
+        "channel": audio.channel,
+        "start_s": audio.start,
+        "end_s": audio.start + audio.duration,
+        "fs_hz": audio.rate,
+    }
+
+
 def parse_assignments(items: list[str] | None) -> dict[str, float]:
     """``["k11=100", "g=2e-4"]`` → ``{"k11": 100.0, "g": 2e-4}`` with clear errors."""
     out: dict[str, float] = {}

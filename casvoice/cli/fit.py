@@ -23,7 +23,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import ParameterError
-from ._common import PLOT_SUFFIXES, Outputs, emit, parse_assignments, save_figure
+from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, parse_assignments, save_figure
 
 GLOTTIS_PRESETS = ("glottis", "glottis-asym", "glottis-stiff")
 
@@ -119,11 +119,7 @@ def _fit(args) -> int:
     target["end_s"] += audio.start
     set_args = " ".join(f"--set {k}={v:.6g}" for k, v in fit.parameters.items())
     out = {
-        "file": str(args.file),
-        "channel": audio.channel,
-        "start_s": audio.start,
-        "end_s": audio.start + audio.duration,
-        "fs_hz": audio.rate,
+        **audio_fields(args.file, audio),
         "preset": args.preset,
         "free": fit.free,
         "start": fit.start,

@@ -28,7 +28,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import ParameterError
-from ._common import PLOT_SUFFIXES, Outputs, emit, save_figure
+from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, save_figure
 
 #: Options that only apply to a recording (``casvoice iaif FILE.wav``).
 _FILE_ONLY = ("channel", "start", "end", "order", "glottis_order", "lip", "out", "flow_wav")
@@ -296,11 +296,7 @@ def _iaif_file(args) -> int:
     for fr in frames:
         fr["t_s"] = audio.start + fr["t_s"]
     out = {
-        "file": str(args.file),
-        "channel": audio.channel,
-        "start_s": audio.start,
-        "end_s": audio.start + audio.duration,
-        "fs_hz": audio.rate,
+        **audio_fields(args.file, audio),
         "f0_hz": res.f0_hz,
         "formants_hz": res.formants_hz.tolist(),
         "bandwidths_hz": res.bandwidths_hz.tolist(),
