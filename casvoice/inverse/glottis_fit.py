@@ -13,13 +13,14 @@ Residual, each term in units of a stated tolerance (:class:`FitWeights`):
   the affine a u + c that fits the target best (variable projection: a, c are solved in
   closed form at every evaluation and differentiated through), minus the target shape
   (0 … 1), over ``shape`` · √(points): the shape's rms misfit over ``shape``, so that the
-  shape counts as one observation, as F0 and OQ do. The default 0.1 is what IAIF achieves
-  on the model's own radiated pressure (feedforward/oe: rms 0.10–0.15 of the span, an
-  undershoot at each closure and a sloping closed phase), so a recovered shape is trusted no
-  further than the inverse filter can deliver it; for a flow known exactly (a model's),
-  0.02 is fitting. (Counting each phase point
-  as one would let an inverse filter's smooth, systematic distortions outweigh everything
-  else: its misfit is correlated from point to point.) An uncalibrated recording has no
+  shape counts as one observation, as F0 and OQ do. The default 0.1 is the scale of what
+  IAIF delivers on the model's own radiated pressure (feedforward/oe: the start's pulse
+  misses IAIF's by rms 0.10 of the span, the best fit still by 0.06, for an undershoot at
+  each closure and a sloping closed phase that no glottis makes), so a recovered shape is
+  trusted no further than the inverse filter can deliver it; for a flow known exactly (a
+  model's), 0.02 is fitting. (Counting each phase point as one would let an inverse
+  filter's smooth, systematic distortions outweigh everything else: its misfit is
+  correlated from point to point.) An uncalibrated recording has no
   scale or offset, hence a, c; s is the free alignment (a fraction of the period).
 * F0: T/T_target − 1 over ``f0`` (0.002, relative).
 * OQ: the model's t_close/T + δ − OQ_target over ``oq`` (0.01), with δ the difference
