@@ -106,7 +106,7 @@ def _one_pass(x0, theta, columns, dt, max_period) -> _Pass:
             D = dz @ S
             D[:, NX:] += dth
             T = float(z[Z["t"]] + out[0, 0])
-            D_T = S[Z["t"]] + D[0]  # t of the step's start is constant, kept for clarity
+            D_T = D[0]  # T = t_k + τ, and t_k = k Δt depends on nothing
             x1 = out[1:, 0]
             ts.append(T)
             vs.append(x1[G.V_O])
