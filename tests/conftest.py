@@ -17,3 +17,27 @@ def _cache_dir(tmp_path_factory):
     if "CASVOICE_CACHE" not in os.environ:
         os.environ["CASVOICE_CACHE"] = str(tmp_path_factory.mktemp("casvoice-cache"))
     yield
+
+
+@pytest.fixture(scope="session")
+def model_vowel():
+    """0.5 s of feedforward/oe's radiated pressure (the exact derivative of the mouth flow)
+    at 16 kHz, and the truth: F0 (Hz) and the detector's OQ of the glottal flow that made
+    it. Feed-forward: that flow is the glottis alone with oe's lumped constants. Returns
+    ``{"x", "fs", "f0", "oq"}``."""
+    import numpy as np
+    from scipy import signal
+
+    from casvoice.analysis.voice_quality import simulation_voice_quality
+    from casvoice.engines import simulate
+    from casvoice.presets import get_preset
+
+    model = get_preset("feedforward")
+    sim = simulate(model, duration=0.6, scheme="accurate", progress=False)
+    x = np.gradient(sim.mouth_flow, sim.dt)[int(round(0.1 / sim.dt)) :]
+    y = signal.resample_poly(x, 8, 25)  # 50 kHz → 16 kHz
+    vq = simulation_voice_quality(
+        simulate(model.parameters, duration=0.6, scheme="accurate", progress=False)
+    )
+    return {"x": 0.8 * y / np.max(np.abs(y)), "fs": 16000.0,
+            "f0": 1 / float(np.median(vq.instants.period_s)), "oq": vq.median()["OQ"]}

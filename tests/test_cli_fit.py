@@ -7,31 +7,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import signal
 from scipy.io import wavfile
 
-from casvoice.analysis.voice_quality import simulation_voice_quality
 from casvoice.cli import main
-from casvoice.engines import simulate
 from casvoice.presets import get_preset
 
 DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture(scope="module")
-def model_recording(tmp_path_factory):
-    """0.5 s of feedforward/oe's radiated pressure (the mouth flow's derivative) at 16 kHz,
-    float WAV, and the truth: F0 and OQ of the glottal flow that made it, by the same
-    detector. Feed-forward: that flow is the glottis alone with oe's lumped constants."""
-    model = get_preset("feedforward")
-    sim = simulate(model, duration=0.6, scheme="accurate", progress=False)
-    x = np.gradient(sim.mouth_flow, sim.dt)[int(round(0.1 / sim.dt)):]
-    y = signal.resample_poly(x, 8, 25)  # 50 kHz → 16 kHz
+def model_recording(tmp_path_factory, model_vowel):
+    """The model-made vowel (tests/conftest.py) as a float WAV, and its true F0 and OQ."""
     path = tmp_path_factory.mktemp("rec") / "vowel.wav"
-    wavfile.write(path, 16000, (0.8 * y / np.max(np.abs(y))).astype(np.float32))
-    vq = simulation_voice_quality(simulate(model.parameters, duration=0.6, scheme="accurate",
-                                           progress=False))
-    return path, 1 / float(np.median(vq.instants.period_s)), vq.median()["OQ"]
+    wavfile.write(path, 16000, model_vowel["x"].astype(np.float32))
+    return path, model_vowel["f0"], model_vowel["oq"]
 
 
 @pytest.mark.slow
@@ -44,8 +33,9 @@ def test_round_trip_on_a_model_made_recording(model_recording, capsys):
     assert chk["passed"] and abs(chk["f0_error_rel"]) <= 0.01 and abs(chk["oq_error"]) <= 0.05
     # the measurement itself against the flow that made the recording
     assert out["target"]["f0_hz"] == pytest.approx(f0_true, rel=2e-3)
-    # IAIF overestimates OQ here (its sloping closed phase hides the closure): README
-    assert oq_true < out["target"]["oq"] < oq_true + 0.3
+    # QCP with exact integration recovers the closed phase (measured +0.008; IAIF with the
+    # leaky integrator measured 0.87–0.90 here, tests/test_qcp.py)
+    assert out["target"]["oq"] == pytest.approx(oq_true, abs=0.02)
     assert out["free"]["C_iner"] > 300 and 100 <= out["free"]["k_scale"] * 124 <= 500
     for k, (lo, hi) in out["bounds"].items():
         assert lo <= out["free"][k] <= hi
@@ -55,6 +45,29 @@ def test_round_trip_on_a_model_made_recording(model_recording, capsys):
     assert main(argv) == 0
     sim = json.loads(capsys.readouterr().out)
     assert sim["f0_hz"] == pytest.approx(out["target"]["f0_hz"], rel=0.01)
+
+
+@pytest.mark.slow
+def test_the_stiffness_that_made_the_recording_is_recovered(model_recording, capsys):
+    """A round trip in the parameters themselves: the start is the glottis that made the
+    recording (feedforward's A_m and C_VT) with its springs 20 % too soft. The fit finds
+    the stiffness within 5 % (measured +1.5 %), and its 95 % interval holds the truth; g
+    and C_iner, which the shape hardly fixes, stay within the prior of their truths."""
+    path, _, _ = model_recording
+    truth = get_preset("feedforward").parameters
+    soft = {k: 0.8 * getattr(truth, k) for k in ("k11", "k12", "k21", "k22")}
+    argv = ["fit", str(path), "--no-check", "--json", "--set", f"A_m={truth.A_m!r}",
+            "--set", f"C_VT={truth.C_VT!r}", *(f"--set={k}={v!r}" for k, v in soft.items())]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    k = out["free"]["k_scale"]  # relative to the soft start: the truth is 1/0.8
+    assert k * 0.8 == pytest.approx(1.0, abs=0.05)
+    lo, hi = out["identifiability"]["interval_95"]["k_scale"]
+    assert lo < 1 / 0.8 < hi
+    assert out["parameters"]["k11"] == pytest.approx(truth.k11, rel=0.05)
+    for name in ("g", "C_iner"):
+        lo, hi = out["identifiability"]["interval_95"][name]
+        assert lo < getattr(truth, name) < hi, name
 
 
 @pytest.mark.slow

@@ -3,7 +3,8 @@
 IAIF estimates the vocal-tract filter by iterated all-pole (LPC) fits, the glottal
 contribution being removed first by a low-order fit, and inverse filters the signal to
 recover the glottal flow. A first-order lip-radiation model (1 − d z⁻¹) is cancelled by the
-leaky integrator 1/(1 − d z⁻¹). LPC is the autocorrelation method
+leaky integrator 1/(1 − d z⁻¹), or for d = 1 by exact integration with the drift removed at
+zero phase (:func:`integrate`). LPC is the autocorrelation method
 (``scipy.linalg.solve_toeplitz``); filtering is ``scipy.signal.lfilter``.
 """
 
@@ -40,9 +41,36 @@ def lpc_formants(a, fs: float, fmin: float = 90.0, max_bandwidth: float = 600.0)
     z = z[np.imag(z) > 0]
     f = np.angle(z) * fs / (2 * np.pi)
     b = -np.log(np.abs(z)) * fs / np.pi
-    keep = (f >= fmin) & (b <= max_bandwidth)
+    keep = (f >= fmin) & (b > 0) & (b <= max_bandwidth)  # b <= 0: a pole on or outside |z| = 1
     order = np.argsort(f[keep])
     return f[keep][order], b[keep][order]
+
+
+def integrate(dg, lip: float | None, fs: float, highpass_hz: float = 40.0) -> np.ndarray:
+    """Undo a lip radiation (1 − d z⁻¹) on the inverse-filtered ``dg``.
+
+    lip = d < 1 : the leaky integrator 1/(1 − d z⁻¹), causal, the convention of IAIF. It is
+        a first-order high-pass of the flow (corner fs (1 − d)/2π, 25 Hz at d = 0.99 and
+        16 kHz): across a closed phase the flow then relaxes toward zero, and the closed
+        phase slopes — by 6 of a 30-unit pulse on the model's own radiated pressure, which
+        puts the detector's opening early (OQ 0.99 measured, 0.69 true).
+    lip = 1 : exact integration (a cumulative sum), then the drift removed by a zero-phase
+        2nd-order Butterworth high-pass at ``highpass_hz``; zero phase keeps a flat closed
+        phase flat. The speech was high-passed at the same corner before the inverse filter,
+        so the flow has nothing below it to lose.
+    lip = None : ``dg`` is a flow already; returned as it is.
+    """
+    if lip is None:
+        return np.asarray(dg, dtype=float)
+    if not 0 < lip <= 1:
+        raise ParameterError(f"the lip-radiation coefficient must lie in (0, 1], got {lip:g}")
+    if lip < 1:
+        return signal.lfilter([1.0], [1.0, -lip], dg)
+    if not highpass_hz > 0:
+        raise ParameterError("exact integration (lip = 1) needs a high-pass corner "
+                             "highpass_hz > 0 to remove the drift")
+    sos = signal.butter(2, highpass_hz, "high", fs=fs, output="sos")
+    return signal.sosfiltfilt(sos, np.cumsum(dg))
 
 
 @dataclass
@@ -66,8 +94,9 @@ def iaif(x, fs: float, vt_order: int | None = None, glottis_order: int | None = 
     vt_order : LPC order of the tract (default 2 round(fs/2000) + 4)
     glottis_order : LPC order of the glottal contribution in the second pass (default
         2 round(fs/4000))
-    lip : lip-radiation coefficient d of (1 − d z⁻¹), cancelled by integration; ``None``
-        when ``x`` is proportional to the flow already (no radiation to undo)
+    lip : lip-radiation coefficient d of (1 − d z⁻¹), cancelled by integration (see
+        :func:`integrate`; d = 1 integrates exactly); ``None`` when ``x`` is proportional to
+        the flow already (no radiation to undo)
     highpass_hz : a zero-phase high-pass (4th-order Butterworth, forward and backward)
         first removes drift below this frequency
     """
@@ -79,18 +108,19 @@ def iaif(x, fs: float, vt_order: int | None = None, glottis_order: int | None = 
     if highpass_hz:
         x = signal.sosfiltfilt(signal.butter(4, highpass_hz, "high", fs=fs, output="sos"), x)
 
-    def integrate(y):
-        return y if lip is None else signal.lfilter([1.0], [1.0, -lip], y)
+    def leaky(y):
+        # the passes integrate leakily even for lip = 1: a frame's drift would enter the fits
+        return y if lip is None else signal.lfilter([1.0], [1.0, -min(lip, 0.99)], y)
 
     # 1st pass: a one-pole glottal tilt, then the tract, then the glottal flow
     y = signal.lfilter(lpc(x, 1), [1.0], x)
     a_vt = lpc(y, vt)
-    g = integrate(signal.lfilter(a_vt, [1.0], x))
+    g = leaky(signal.lfilter(a_vt, [1.0], x))
     # 2nd pass: the glottal contribution of order gl, removed; the tract again
-    y = integrate(signal.lfilter(lpc(g, gl), [1.0], x))
+    y = leaky(signal.lfilter(lpc(g, gl), [1.0], x))
     a_vt = lpc(y, vt)
     dg = signal.lfilter(a_vt, [1.0], x)
-    flow = integrate(dg)
+    flow = integrate(dg, lip, fs, highpass_hz) if lip != 1 or highpass_hz else np.cumsum(dg)
     f, b = lpc_formants(a_vt, fs)
     return IAIFResult(flow, np.diff(flow, prepend=flow[0]), a_vt, f, b, fs)
 

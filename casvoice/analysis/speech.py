@@ -18,9 +18,25 @@ per frame), the formants and bandwidths the medians over the voiced frames; the 
 whole signal is the signal inverse filtered by each frame's tract polynomial over that
 frame's hop (a time-varying FIR), then integrated once (lip radiation cancelled).
 
+Tract estimate (``method``): ``"iaif"`` — each voiced frame's IAIF tract; ``"qcp"`` —
+quasi-closed-phase analysis (:mod:`casvoice.analysis.qcp`, Airaksinen et al. 2014): the
+closures of the IAIF flow (:func:`casvoice.analysis.gci.glottal_instants`, after the polarity
+check) weight each frame's fit toward its closed phases. On the model's own radiated
+pressure (16 kHz, exact integration) the detector's OQ of the recovered flow is 0.697 with
+QCP and 0.740 with IAIF, against 0.692 on the flow that made it (``tests/test_qcp.py``).
+
+Integration (``lip``): 0.99 by default, the leaky integrator of IAIF; ``lip=1`` integrates
+exactly and removes the drift at zero phase (:func:`casvoice.analysis.iaif.integrate`),
+which keeps a flat closed phase flat.
+
 Polarity: a glottal flow derivative has its sharpest peak negative (the closure, −Ee of the
 LF model). When most voiced frames of the recovered derivative have a larger positive than
 negative peak, the recording is taken as inverted: the signal is flipped and a note says so.
+The derivative is that of the flow under a running median of 1 ms (a quarter period at most;
+:func:`casvoice.analysis.gci.running_median`): an inverse filter's undershoot right after
+each closure falls and recovers within a fraction of a millisecond, and its recovery, a
+sharp positive step, outvoted the closure in 62 % of the frames of the model's own radiated
+pressure at 10 kHz (all of them vote right under the median, ``tests/test_qcp.py``).
 """
 
 from __future__ import annotations
@@ -31,7 +47,10 @@ import numpy as np
 from scipy import signal
 
 from ..errors import DataFileError, ParameterError
-from .iaif import iaif, lpc_formants
+from .iaif import iaif, integrate, lpc_formants
+
+#: Tract estimates of :func:`speech_iaif`.
+METHODS = ("iaif", "qcp")
 
 
 @dataclass
@@ -144,7 +163,7 @@ class SpeechIAIF:
     signal: the analysed signal (flipped if the polarity was); flow, flow_derivative: the
     recovered glottal flow and its one-step differences, on the signal's samples; fs: Hz;
     vocal_tract: per frame the tract polynomial (``None`` for unvoiced frames); flipped: the
-    polarity was inverted; notes: what was decided.
+    polarity was inverted; notes: what was decided; method: the tract estimate.
     """
 
     voicing: Voicing
@@ -159,6 +178,7 @@ class SpeechIAIF:
     vocal_tract: list
     flipped: bool
     notes: list[str] = field(default_factory=list)
+    method: str = "iaif"
 
     @property
     def voiced_frames(self) -> int:
@@ -172,13 +192,30 @@ def _framewise(x, fs, vc: Voicing, vt_order, glottis_order, lip):
     tracts: list = [None] * len(starts)
     for i in np.flatnonzero(vc.voiced):
         s = starts[i]
-        tracts[i] = iaif(x[s : s + frame], fs, vt_order, glottis_order, lip, highpass_hz=0.0)
+        # only the tract is kept: its passes integrate leakily (lip ≤ 0.99) in any case
+        tracts[i] = iaif(x[s : s + frame], fs, vt_order, glottis_order,
+                         None if lip is None else min(lip, 0.99), highpass_hz=0.0)
     return starts, frame, hop, tracts
 
 
-def _inverse_filter(x, starts, frame, hop, polys, lip):
-    """The flow derivative of the whole of ``x``: each sample filtered by the tract of the
-    frame whose hop (centred in it) contains it, nearest voiced frame elsewhere."""
+def _qcp_tracts(x, fs, vc: Voicing, starts, frame, flow, order):
+    """Each voiced frame's QCP tract, weighted by the closures of ``flow``."""
+    from .gci import glottal_instants
+    from .qcp import qcp_tract
+
+    gci = glottal_instants(flow, fs, vc).all_gci_s * fs
+    polys: list = [None] * len(starts)
+    for i in np.flatnonzero(vc.voiced):
+        s = starts[i]
+        period = fs / vc.f0_hz[i]
+        g = gci[(gci >= s - period) & (gci < s + frame)] - s
+        polys[i] = qcp_tract(x[s : s + frame], fs, g, period, order)
+    return polys
+
+
+def _inverse_filter(x, starts, frame, hop, polys, lip, fs, highpass_hz):
+    """The flow of the whole of ``x``: each sample filtered by the tract of the frame whose
+    hop (centred in it) contains it, nearest voiced frame elsewhere, then integrated."""
     voiced = [i for i, a in enumerate(polys) if a is not None]
     centres = starts + frame // 2
     dg = np.zeros_like(x)
@@ -190,7 +227,7 @@ def _inverse_filter(x, starts, frame, hop, polys, lip):
         lo, hi = int(bounds[i]), int(bounds[i + 1])
         pre = max(lo - (len(a) - 1), 0)
         dg[lo:hi] = signal.lfilter(a, [1.0], x[pre:hi])[lo - pre :]
-    return dg if lip is None else signal.lfilter([1.0], [1.0, -lip], dg)
+    return integrate(dg, lip, fs, highpass_hz or 40.0)
 
 
 def speech_iaif(
@@ -201,15 +238,19 @@ def speech_iaif(
     lip: float | None = 0.99,
     highpass_hz: float = 40.0,
     check_polarity: bool = True,
+    method: str = "iaif",
     **voicing_options,
 ) -> SpeechIAIF:
     """Voicing, F0 and frame-wise IAIF of the pressure ``x`` recorded at ``fs`` Hz.
 
     vt_order, glottis_order, lip, highpass_hz: as in :func:`casvoice.analysis.iaif.iaif`
-    (lip 0.99: a microphone records the radiated pressure); check_polarity: flip an
-    inverted recording (see the module text); voicing_options: passed to :func:`voicing`.
-    Raises :class:`DataFileError` when no frame is voiced.
+    (lip 0.99: a microphone records the radiated pressure; 1: exact integration);
+    check_polarity: flip an inverted recording (see the module text); method: the tract
+    estimate, ``"iaif"`` or ``"qcp"`` (module text); voicing_options: passed to
+    :func:`voicing`. Raises :class:`DataFileError` when no frame is voiced.
     """
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     x = np.asarray(x, dtype=float)
     if highpass_hz:
         x = signal.sosfiltfilt(signal.butter(4, highpass_hz, "high", fs=fs, output="sos"), x)
@@ -222,12 +263,16 @@ def speech_iaif(
     notes: list[str] = []
     starts, frame, hop, res = _framewise(x, fs, vc, vt_order, glottis_order, lip)
     polys = [r.vocal_tract if r is not None else None for r in res]
-    dg = _inverse_filter(x, starts, frame, hop, polys, lip)
+    dg = _inverse_filter(x, starts, frame, hop, polys, lip, fs, highpass_hz)
     flipped = False
     if check_polarity:
+        from .gci import BASELINE_MEDIAN_S, running_median
+
+        # the vote reads the flow under a running median (module text)
+        fm = running_median(dg, fs, min(BASELINE_MEDIAN_S, 0.25 / vc.f0_median_hz))
         votes = []
         for i in np.flatnonzero(vc.voiced):
-            seg = np.diff(dg[starts[i] : starts[i] + frame])
+            seg = np.diff(fm[starts[i] : starts[i] + frame])
             votes.append(-seg.min() >= seg.max())
         if np.mean(votes) < 0.5:
             flipped = True
@@ -236,6 +281,13 @@ def speech_iaif(
                 f"polarity inverted (the flow derivative's positive peaks were the larger in "
                 f"{100 * (1 - np.mean(votes)):.0f} % of the voiced frames): the signal was flipped"
             )
+
+    if method == "qcp":
+        order = vt_order or 2 * round(fs / 2000) + 4
+        polys = _qcp_tracts(x, fs, vc, starts, frame, dg, order)
+        dg = _inverse_filter(x, starts, frame, hop, polys, lip, fs, highpass_hz)
+        notes.append("tract by quasi-closed-phase analysis (QCP), weighted by the closures "
+                     "of the IAIF flow")
 
     # per-frame formants from the tract polynomials (sign-independent)
     rows = []
@@ -261,4 +313,5 @@ def speech_iaif(
         vocal_tract=polys,
         flipped=flipped,
         notes=notes,
+        method=method,
     )

@@ -10,7 +10,8 @@ start), "model": {"f0_hz", "oq" (the detector's), "oq_event" (t_close/T)}, "resi
 "identifiability": {"singular_values", "directions", "std_log", "prior_std_log",
 "interval_95": {name: [lo, hi]}, "determined": {name: bool}, "noise_scale"},
 "weights": {...}, "check": {"f0_hz", "oq", "f0_error_rel", "oq_error", "passed"} | null,
-"polarity_flipped": bool, "notes": [str], "success": bool, "iterations": int,
+"polarity_flipped": bool, "method": "qcp"|"iaif" (the tract estimate), "notes": [str],
+"success": bool, "iterations": int,
 "evaluations": int, "seconds": s}`` plus ``"plot"`` with ``--plot``.
 
 Exit status 2, nothing written, for an unreadable file, no voiced frames, too few regular
@@ -62,7 +63,10 @@ def register(sub) -> None:
     r.add_argument("--fs", type=float, default=10000.0, help="analysis rate in Hz (10000)")
     r.add_argument("--order", type=int, default=None, metavar="N",
                    help="tract LPC order (2 fs/2000 + 4)")
-    r.add_argument("--lip", type=float, default=None, help="lip-radiation coefficient (0.99)")
+    r.add_argument("--method", choices=("qcp", "iaif"), default="qcp",
+                   help="the tract estimate: quasi-closed-phase analysis (default) or IAIF")
+    r.add_argument("--lip", type=float, default=None,
+                   help="lip-radiation coefficient in (0, 1]; 1 (default) integrates exactly")
     r.add_argument("--fmin", type=float, default=60.0, help="lowest F0 searched, Hz (60)")
     r.add_argument("--fmax", type=float, default=500.0, help="highest F0 searched, Hz (500)")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
@@ -84,13 +88,13 @@ def _options(args):
         raise ParameterError(f"--cycles must lie in 1 … 100, got {args.cycles}")
     if not args.fs >= 4000:
         raise ParameterError(f"--fs must be at least 4000 Hz, got {args.fs:g}")
-    if args.lip is not None and not 0 < args.lip < 1:
-        raise ParameterError(f"--lip must lie in (0, 1), got {args.lip:g}")
+    if args.lip is not None and not 0 < args.lip <= 1:
+        raise ParameterError(f"--lip must lie in (0, 1], got {args.lip:g}")
     if not 0 < args.dt <= 1e-4:
         raise ParameterError(f"--dt must lie in (0, 1e-4] s, got {args.dt:g}")
     weights = FitWeights(prior_factor=args.prior_factor)
-    iaif = {"vt_order": args.order, "lip": 0.99 if args.lip is None else args.lip,
-            "fmin": args.fmin, "fmax": args.fmax}
+    iaif = {"vt_order": args.order, "lip": 1.0 if args.lip is None else args.lip,
+            "method": args.method, "fmin": args.fmin, "fmax": args.fmax}
     return free, weights, iaif
 
 
@@ -138,6 +142,7 @@ def _fit(args) -> int:
         "weights": vars(fit.weights),
         "check": rf.check,
         "polarity_flipped": rf.flipped,
+        "method": rf.iaif.method,
         "notes": rf.notes,
         "success": fit.success,
         "iterations": fit.iterations,

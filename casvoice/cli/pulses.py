@@ -10,8 +10,8 @@ JSON contracts (``--json``):
 * ``iaif FILE.wav`` → ``{"file": str, "channel": int|"mean", "start_s": s, "end_s": s,
   "fs_hz": Hz, "f0_hz": Hz (median over voiced frames), "formants_hz": [...],
   "bandwidths_hz": [...] (medians over voiced frames), "voiced_frames": int,
-  "clipped_share": float, "polarity_flipped": bool, "notes": [str], "frames": [{"t_s",
-  "voiced", "f0_hz" (null if unvoiced)}], "gci_s": [s], "goi_s": [s] (glottal closure and
+  "clipped_share": float, "polarity_flipped": bool, "method": "iaif"|"qcp", "notes": [str],
+  "frames": [{"t_s", "voiced", "f0_hz" (null if unvoiced)}], "gci_s": [s], "goi_s": [s] (glottal closure and
   opening instants of the recovered flow, from the file's start; every GCI found, the GOIs of
   the whole pulses), "voice_quality": {name: median}, "voice_quality_iqr": {name: IQR} (OQ,
   ClQ, SQ, NAQ, QOQ per cycle; H1H2_db, hrf_childers_db, hrf_amplitude_db per voiced frame;
@@ -31,7 +31,8 @@ from ..errors import ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, save_figure
 
 #: Options that only apply to a recording (``casvoice iaif FILE.wav``).
-_FILE_ONLY = ("channel", "start", "end", "order", "glottis_order", "lip", "out", "flow_wav")
+_FILE_ONLY = ("channel", "start", "end", "order", "glottis_order", "lip", "method", "out",
+              "flow_wav")
 
 
 def register(sub) -> None:
@@ -90,7 +91,10 @@ def register(sub) -> None:
         metavar="G",
         help="glottal LPC order of the 2nd pass (2 fs/4000)",
     )
-    f.add_argument("--lip", type=float, default=None, help="lip-radiation coefficient (0.99)")
+    f.add_argument("--lip", type=float, default=None,
+                   help="lip-radiation coefficient in (0, 1] (0.99); 1 integrates exactly")
+    f.add_argument("--method", choices=("iaif", "qcp"), default=None,
+                   help="the tract estimate: IAIF (default) or quasi-closed-phase analysis")
     f.add_argument("--fmin", type=float, default=60.0, help="lowest F0 searched, Hz (60)")
     f.add_argument("--fmax", type=float, default=500.0, help="highest F0 searched, Hz (500)")
     f.add_argument(
@@ -267,8 +271,8 @@ def _iaif_file(args) -> int:
     outputs.add(args.flow_wav, "--flow-wav", (".wav",))
     if not args.fs >= 4000:
         raise ParameterError(f"--fs must be at least 4000 Hz for formants, got {args.fs:g}")
-    if args.lip is not None and not 0 < args.lip < 1:
-        raise ParameterError(f"--lip must lie in (0, 1), got {args.lip:g}")
+    if args.lip is not None and not 0 < args.lip <= 1:
+        raise ParameterError(f"--lip must lie in (0, 1], got {args.lip:g}")
     for name in ("order", "glottis_order"):
         v = getattr(args, name)
         if v is not None and not 1 <= v <= 60:
@@ -287,6 +291,7 @@ def _iaif_file(args) -> int:
         vt_order=args.order,
         glottis_order=args.glottis_order,
         lip=0.99 if args.lip is None else args.lip,
+        method=args.method or "iaif",
         fmin=args.fmin,
         fmax=args.fmax,
     )
@@ -303,6 +308,7 @@ def _iaif_file(args) -> int:
         "voiced_frames": res.voiced_frames,
         "clipped_share": audio.clipped_share,
         "polarity_flipped": res.flipped,
+        "method": res.method,
         "notes": notes,
         "frames": frames,
         "gci_s": (audio.start + vq.instants.all_gci_s).tolist(),

@@ -16,7 +16,8 @@ Residual, each term in units of a stated tolerance (:class:`FitWeights`):
   shape counts as one observation, as F0 and OQ do. The default 0.1 is the scale of what
   IAIF delivers on the model's own radiated pressure (feedforward/oe: the start's pulse
   misses IAIF's by rms 0.10 of the span, the best fit still by 0.06, for an undershoot at
-  each closure and a sloping closed phase that no glottis makes), so a recovered shape is
+  each closure and a sloping closed phase that no glottis makes; QCP with exact
+  integration, the recording fit's default, 0.06 and 0.02–0.05), so a recovered shape is
   trusted no further than the inverse filter can deliver it; for a flow known exactly (a
   model's), 0.02 is fitting. (Counting each phase point as one would let an inverse
   filter's smooth, systematic distortions outweigh everything else: its misfit is

@@ -1,10 +1,14 @@
 """The glottis fitted to a recording (issue 10 §3): inverse filtering, the target pulse, the
 fit, and the check that simulating the answer gives back what was measured.
 
-1. Frame-wise IAIF (:func:`casvoice.analysis.speech.speech_iaif`) recovers the flow.
+1. Frame-wise inverse filtering (:func:`casvoice.analysis.speech.speech_iaif`) recovers the
+   flow: by default quasi-closed-phase analysis with exact integration (``method="qcp"``,
+   ``lip=1``), which on the model's own radiated pressure gives the detector's OQ of the
+   true flow within 0.01, where IAIF with the leaky integrator overestimated it by 0.13–0.3.
 2. Polarity. A recovered flow's sign is decided by the flow derivative's peaks in IAIF; an
    inverse filter's ripple at the closures can fool that vote (measured on the model's own
-   radiated pressure: 62 % of the frames voted wrongly). Here the model decides: the target
+   radiated pressure before the vote read a running median: 62 % of the frames voted
+   wrongly). Here the model decides as well: the target
    pulse (:func:`casvoice.analysis.pulse_target.pulse_target`) is built from the flow and
    from its negative, and the one the start's orbit matches better (best affine map and
    alignment) is kept: a glottal pulse rises slowly and falls fast, and the model's does.
@@ -117,14 +121,16 @@ def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DE
                   ) -> RecordingFit:
     """Fit the glottis ``params`` (default the reference set) to the recording ``audio``
     (module text). iaif_options : passed to :func:`~casvoice.analysis.speech.speech_iaif`
-    (vt_order, glottis_order, lip, fmin, fmax). Raises :class:`DataFileError` when no
+    (vt_order, glottis_order, lip, method, fmin, fmax; default method "qcp", lip 1).
+    Raises :class:`DataFileError` when no
     voiced frame or no ``cycles`` regular cycles are found."""
     from ..analysis.speech import speech_iaif
     from ..continuation.orbit_sensitivity import orbit_sensitivity
     from ..continuation.orbits import periodic_orbit
 
     params = (params or GlottisParameters()).validated()
-    res = speech_iaif(audio.samples, audio.rate, **(iaif_options or {}))
+    res = speech_iaif(audio.samples, audio.rate, **{"method": "qcp", "lip": 1.0,
+                                                     **(iaif_options or {})})
     targets = _targets(res, cycles, points)
     orbit = orbit_sensitivity(params, periodic_orbit(params, dt=dt).x0, (), dt)
     sign, notes = choose_polarity(targets, orbit)
@@ -133,4 +139,4 @@ def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DE
                       mean_flow=mean_flow)
     chk = check_by_simulation(fit.params, tg, dt, check_duration) if check else None
     flipped = (sign < 0) != res.flipped  # relative to the file's own polarity
-    return RecordingFit(audio, res, tg, fit, flipped, chk, list(audio.notes) + notes + fit.notes)
+    return RecordingFit(audio, res, tg, fit, flipped, chk, list(audio.notes) + res.notes + notes + fit.notes)
