@@ -89,11 +89,11 @@ def test_what_the_data_leave_free_stays_at_the_prior(model_recording, capsys):
 @pytest.mark.slow
 def test_fit_to_a_real_recording(capsys, tmp_path):
     """CMU ARCTIC a0007 (male, read speech): a steady stretch found, F0 there within 2 % of
-    SWIPE's (pysptk, stored beside the excerpt), the fitted glottis' F0 within 1 % of it,
-    inside the time budget. Its OQ is not reached, and the command says so (exit 3): the
-    detector measures OQ ≈ 0.97 on this stretch (no closed phase to speak of), and the
-    glottis' orbits from the reference preset stop near 0.83 (README, "Fitting the glottis
-    to a recording"). The check must report that, not hide it."""
+    SWIPE's (pysptk, stored beside the excerpt); the fitted glottis, simulated, gives the
+    measured F0 within 1 % and OQ within 0.05 — the issue's acceptance. The measured OQ is
+    high (0.958: QCP's flow has a short closed phase), which the glottis reaches only near
+    the grazing of its closure; the fit follows the orbit there on the level section (on
+    the opening section Newton failed at OQ 0.80 and the check failed)."""
     png = tmp_path / "fit.png"
     path = DATA / "arctic_a0007_excerpt.wav"
     rc = main(["fit", str(path), "--json", "--plot", str(png)])
@@ -105,11 +105,13 @@ def test_fit_to_a_real_recording(capsys, tmp_path):
     assert span.sum() >= 3
     assert out["target"]["f0_hz"] == pytest.approx(np.mean(f0_ref[span]), rel=0.02)
     chk = out["check"]
-    assert abs(chk["f0_error_rel"]) <= 0.01
-    assert out["target"]["oq"] > 0.9 and chk["oq_error"] < -0.05
-    assert rc == 3 and not chk["passed"]
+    assert rc == 0 and chk["passed"]
+    assert abs(chk["f0_error_rel"]) <= 0.01 and abs(chk["oq_error"]) <= 0.05
+    assert out["target"]["oq"] > 0.9 and out["model"]["oq_event"] > 0.85
+    assert out["residual"]["shape_rms"] < out["residual"]["shape_rms_start"]
+    assert out["method"] == "qcp"
     assert png.stat().st_size > 10_000
-    assert out["seconds"] < 130  # the solver's budget is 100 s
+    assert out["seconds"] < 60  # measured 6 s; the solver's budget is 100 s
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -1,13 +1,17 @@
 """The periodic orbit's parameter sensitivities (casvoice.continuation.orbit_sensitivity)
 against central finite differences of orbits recomputed from scratch: the period, the
-closing instant and the flow at fixed instants, each with the orbit's own move included."""
+closing instant and the flow at fixed instants, each with the orbit's own move included;
+on the opening section and on the level section, on both sides of the grazing; and the fit's
+differentiable open quotient against the detector."""
 
 import numpy as np
 import pytest
 
+from casvoice.continuation.level_section import start_on_level
 from casvoice.continuation.orbit_sensitivity import orbit_sensitivity
 from casvoice.continuation.orbits import periodic_orbit
 from casvoice.errors import ParameterError
+from casvoice.inverse.glottis_fit import detector_oq, pulse_oq
 from casvoice.parameters import GlottisParameters
 
 WRT = ("k11", "g", "C_iner", "L2", "p_sub", "A_o", "b21")
@@ -52,3 +56,65 @@ def test_unknown_parameter_is_refused(base):
     p, orb, _ = base
     with pytest.raises(ParameterError, match="unknown parameter"):
         orbit_sensitivity(p, orb.x0, ("stiffness",))
+
+
+# --- the level section ΔW1 = L: through the grazing --------------------------------------
+
+
+@pytest.fixture(scope="module", params=[800.0, 270.0], ids=["closing", "not-closing"])
+def on_level(request):
+    """The orbit on the level section at 800 Pa (the glottis closes) and at 270 Pa, below
+    the grazing near 283 Pa (it does not: README, "Through the grazing")."""
+    p = GlottisParameters().with_(p_sub=request.param)
+    x, level = start_on_level(p)
+    return p, level, orbit_sensitivity(p, x, WRT, level=level)
+
+
+def test_the_level_orbit_is_the_opening_orbit(on_level, base):
+    p, level, s = on_level
+    assert s.residual < 1e-10 and s.level == level
+    assert s.closes == (p.p_sub == 800.0)
+    if s.closes:  # the same orbit as through the opening section, another phase origin
+        _, orb, s0 = base
+        # the fixed steps start on each section: the grid's phase moves the discrete orbit
+        # a little (measured 7e-7 relative in the period at Δt = 2e-5 s)
+        assert s.period == pytest.approx(orb.period, rel=1e-5)
+        # the closed share: the same closing and reopening, seen from another section
+        assert s.open_quotient == pytest.approx(s0.open_quotient, abs=2 * s.dt / s.period)
+    else:
+        assert s.t_close is None and s.d_close is None and s.open_quotient == 1.0
+
+
+@pytest.mark.parametrize("name", ["k11", "g", "C_iner", "p_sub"])
+def test_level_sensitivities_match_finite_differences(on_level, name):
+    """Period, closing and reopening instants and the flow at fixed instants, on both
+    sides of the grazing, against orbits recomputed on the same level."""
+    p, level, s = on_level
+    i, v = WRT.index(name), getattr(p, name)
+    h = 1e-4 * v
+    sp = orbit_sensitivity(p.with_(**{name: v + h}), s.x0, (), level=level)
+    sm = orbit_sensitivity(p.with_(**{name: v - h}), s.x0, (), level=level)
+    assert s.d_period[i] == pytest.approx((sp.period - sm.period) / (2 * h), rel=1e-4)
+    if s.closes:
+        for t, d in (("t_close", s.d_close), ("t_open", s.d_open)):
+            fd = (getattr(sp, t) - getattr(sm, t)) / (2 * h)
+            assert d[i] == pytest.approx(fd, rel=1e-4, abs=1e-9 * s.period / v), t
+    k = np.arange(10, len(s.t) - 5, 23)
+    fd_f = (sp.flow[k] - sm.flow[k]) / (2 * h)
+    np.testing.assert_allclose(s.d_flow[k, i], fd_f, rtol=1e-4,
+                               atol=1e-5 * np.max(np.abs(fd_f)))
+
+
+def test_pulse_oq_is_the_detectors_and_differentiable(on_level):
+    """pulse_oq, the detector's construction on the orbit's own samples, against the
+    detector itself on the orbit's flow at the model's rate (50 kHz; measured within
+    0.0002 at 800 Pa and 0.001 at 270 Pa), and its derivative against central differences."""
+    p, level, s = on_level
+    q, dq = pulse_oq(s)
+    assert q == pytest.approx(detector_oq(s, 1 / s.dt), abs=0.003)
+    for name in ("k11", "C_iner"):
+        i, v = WRT.index(name), getattr(p, name)
+        h = 1e-4 * v
+        qp = pulse_oq(orbit_sensitivity(p.with_(**{name: v + h}), s.x0, (), level=level))[0]
+        qm = pulse_oq(orbit_sensitivity(p.with_(**{name: v - h}), s.x0, (), level=level))[0]
+        assert dq[i] * v == pytest.approx((qp - qm) / (2 * h) * v, rel=1e-3, abs=1e-5), name

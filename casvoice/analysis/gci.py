@@ -126,12 +126,12 @@ def glottal_instants(flow, fs: float, f0=None) -> GlottalInstants:
     """GCIs, GOIs and the per-pulse quantities of the glottal ``flow`` sampled at ``fs`` Hz
     (see the module text).
 
-    f0 : the periods' guide — a :class:`casvoice.analysis.speech.Voicing` of the signal
+    f0 : the periods' guide — a :class:`casvoice.analysis.voicing.Voicing` of the signal
         (its voiced runs are analysed, each with its median F0), a number (Hz; the whole
-        signal is one run), or ``None``: YIN (:func:`~casvoice.analysis.speech.voicing`) on
+        signal is one run), or ``None``: YIN (:func:`~casvoice.analysis.voicing.voicing`) on
         the flow itself, for a model's flow.
     """
-    from .speech import Voicing, voicing
+    from .voicing import Voicing, voicing
 
     flow = np.asarray(flow, dtype=float)
     if len(flow) < 8:

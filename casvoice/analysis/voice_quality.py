@@ -132,10 +132,10 @@ def _stat(v, f):
 def voice_quality(flow, fs: float, voicing=None, hrf_max_hz: float = 4000.0) -> VoiceQuality:
     """Instants and voice-quality parameters of the glottal ``flow`` at ``fs`` Hz.
 
-    voicing : the recording's :class:`~casvoice.analysis.speech.Voicing` (e.g.
+    voicing : the recording's :class:`~casvoice.analysis.voicing.Voicing` (e.g.
         ``speech_iaif(...).voicing``); ``None``: YIN on the flow itself (a model's flow).
     """
-    from .speech import voicing as yin
+    from .voicing import voicing as yin
 
     vc = yin(flow, fs) if voicing is None else voicing
     g = glottal_instants(flow, fs, vc)

@@ -175,6 +175,21 @@ def _level_for(sim, after: float) -> float:
     return float(0.5 * (d.min() + d.max()))
 
 
+def start_on_level(params: GlottisParameters, dt: float = 2e-5, settle: float = 0.3):
+    """``(x, level)``: a guess on the level section for Newton and the level (m), from a
+    simulation of ``settle`` s: the mid-range of ΔW1 over its second half, and the state
+    where ΔW1 next rises through it. Raises :class:`CasvoiceError` when the folds do not
+    oscillate there."""
+    from ..engines.run import simulate_glottis
+
+    sim = simulate_glottis(params, duration=settle, scheme="accurate", dt=dt, progress=False)
+    level = _level_for(sim, settle / 2)
+    if not level > params.eps:
+        raise CasvoiceError(f"ΔW1 stays near eps = {params.eps:g} m: the folds do not "
+                            "oscillate around a level above it")
+    return state_on_level(sim, level, settle / 2), level
+
+
 def continue_level_orbits(parameter: str, start: float, stop: float,
                           params: GlottisParameters | None = None, *, dt: float = 2e-5,
                           level: float | None = None, settle: float = 0.3, ds: float = 0.02,

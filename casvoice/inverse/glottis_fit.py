@@ -5,7 +5,11 @@ The model is the glottis alone with its lumped flow constants (the ``glottis`` p
 any :class:`~casvoice.parameters.GlottisParameters`), on the accurate scheme. Its periodic
 orbit and the orbit's exact parameter sensitivities come from
 :func:`casvoice.continuation.orbit_sensitivity.orbit_sensitivity` (AD through every step and
-the located switches, the orbit's move by the implicit function theorem).
+the located switches, the orbit's move by the implicit function theorem), on the level
+section ΔW1 = L of :mod:`casvoice.continuation.level_section` (L the mid-range of ΔW1 at the
+start, held): it exists whether or not the glottis closes, so the fit goes on through the
+grazing where the closed phase vanishes, toward the open quotients near 1 that the detector
+reads on some recordings.
 
 Residual, each term in units of a stated tolerance (:class:`FitWeights`):
 
@@ -24,11 +28,13 @@ Residual, each term in units of a stated tolerance (:class:`FitWeights`):
   correlated from point to point.) An uncalibrated recording has no
   scale or offset, hence a, c; s is the free alignment (a fraction of the period).
 * F0: T/T_target − 1 over ``f0`` (0.002, relative).
-* OQ: the model's t_close/T + δ − OQ_target over ``oq`` (0.01), with δ the difference
-  between the detector's OQ (:mod:`casvoice.analysis.gci`, the definition the target's OQ
-  has) on the orbit's flow and t_close/T. δ is measured on the model's pulse, held during a
-  solve and updated between solves until it settles (at most 3), so that the matched OQ is
-  the detector's.
+* OQ: the model's q + δ − OQ_target over ``oq`` (0.01). q (:func:`pulse_oq`) is the
+  detector's construction on the orbit's own samples, differentiated exactly; δ the
+  difference between the detector's OQ (:mod:`casvoice.analysis.gci`, the definition the
+  target's OQ has) on the orbit's flow sampled at the recording's rate and q (measured
+  within 0.003 at 800–280 Pa, 0.018 at 250 Pa). δ is held during a solve and updated between
+  solves until it settles (at most 3), so that the matched OQ is the detector's. (The
+  model's own t_close/T would stop at 1 at the grazing, with no gradient beyond.)
 * mean flow (only with a calibration, ``mean_flow``): the orbit's mean flow over the given
   one, minus 1, over ``mean_flow`` (0.05, relative). Without it the flow's scale is free.
 * prior: x_i/ln(``prior_factor``) for each free quantity, x_i = ln(value/start): a
@@ -93,21 +99,49 @@ class FitWeights:
             raise ParameterError(f"prior_factor must exceed 1, got {self.prior_factor:g}")
 
 
+def _cyclic_integral(orbit: OrbitSensitivity, tq, frac):
+    """``(G, dG, u)``: G(t) = ∫₀ᵗ of the orbit's flow, linearly interpolated between its
+    steps and continued periodically (t any real), at ``tq`` = frac T ± const; its total
+    derivative w.r.t. the orbit's ``wrt`` (the instants move with T as frac T does); and the
+    interpolated flow at ``tq``."""
+    t, f, D, T = orbit.t, orbit.flow, orbit.d_flow, orbit.period
+    h = np.diff(t)
+    F = np.r_[0.0, np.cumsum(0.5 * h * (f[:-1] + f[1:]))]
+    DF = np.vstack([np.zeros((1, D.shape[1])),
+                    np.cumsum(0.5 * h[:, None] * (D[:-1] + D[1:]), axis=0)])
+    n = np.floor(tq / T)
+    r = tq - n * T
+    k = np.clip(np.searchsorted(t, r, side="right") - 1, 0, len(t) - 2)
+    tau, hk = r - t[k], h[k]
+    slope = (f[k + 1] - f[k]) / hk
+    G = n * F[-1] + F[k] + f[k] * tau + 0.5 * slope * tau**2
+    u = f[k] + slope * tau
+    dG = (n[:, None] * DF[-1] + DF[k] + D[k] * tau[:, None]
+          + 0.5 * ((D[k + 1] - D[k]) / hk[:, None]) * (tau**2)[:, None])
+    # T moves the instant r = tq − n T by (frac − n) dT and the whole periods by F(T)'s
+    # growth f(T) dT
+    dG += ((n * f[-1] + u * (frac - n))[:, None]) * orbit.d_period[None, :]
+    return G, dG, u
+
+
 def model_pulse(orbit: OrbitSensitivity, phase, shift: float):
-    """``(u, du_dp, du_ds)``: the orbit's flow (m³/s) at t_j = ((ψ_j + shift) mod 1) T, by
-    linear interpolation between its steps, with its derivatives w.r.t. the orbit's
-    ``wrt`` parameters (the sample instants move with T) and w.r.t. ``shift``."""
+    """``(u, du_dp, du_ds)``: the orbit's flow (m³/s) at t_j = ((ψ_j + shift) mod 1) T, with
+    its derivatives w.r.t. the orbit's ``wrt`` parameters (the sample instants move with T)
+    and w.r.t. ``shift``.
+
+    The flow there is the mean over one step Δt around t_j of the flow interpolated
+    linearly between the steps: a quadratic spline, whose derivative in t_j is continuous.
+    Reading the linear interpolant itself would put a kink at every step into the
+    residual's dependence on the alignment, on which the solver's line search stalls near
+    the optimum. On the reference orbit the mean departs from the interpolant by rms 5e-4 of the
+    pulse's span, 0.012 at most: at the closure, where the flow falls steeply within a step
+    (there the interpolant itself is no closer to the flow)."""
     frac = np.mod(np.asarray(phase, float) + shift, 1.0)
-    t, f, T = orbit.t, orbit.flow, orbit.period
+    T, dt = orbit.period, orbit.dt
     tj = frac * T
-    k = np.clip(np.searchsorted(t, tj, side="right") - 1, 0, len(t) - 2)
-    h = t[k + 1] - t[k]
-    w = (tj - t[k]) / h
-    u = (1 - w) * f[k] + w * f[k + 1]
-    slope = (f[k + 1] - f[k]) / h
-    du_dp = (1 - w)[:, None] * orbit.d_flow[k] + w[:, None] * orbit.d_flow[k + 1]
-    du_dp += (slope * frac)[:, None] * orbit.d_period[None, :]
-    return u, du_dp, slope * T
+    Gb, dGb, ub = _cyclic_integral(orbit, tj + 0.5 * dt, frac)
+    Ga, dGa, ua = _cyclic_integral(orbit, tj - 0.5 * dt, frac)
+    return (Gb - Ga) / dt, (dGb - dGa) / dt, (ub - ua) / dt * T
 
 
 def affine_residual(u, y, Du):
@@ -123,6 +157,71 @@ def affine_residual(u, y, Du):
     PDu = Du - BGi @ (B.T @ Du)
     De = a * PDu - np.outer(BGi[:, 0], e @ Du)
     return e, De, float(a), float(beta[1])
+
+
+def pulse_oq(orbit: OrbitSensitivity) -> tuple[float, np.ndarray]:
+    """``(oq, d_oq)``: the detector's open quotient (:mod:`casvoice.analysis.gci`) read off
+    the orbit's own samples, with its exact derivative w.r.t. the orbit's ``wrt``.
+
+    The same construction as the detector's, on one period taken as cyclic: the GCI at the
+    most negative difference quotient of the flow (the parabola through it and its
+    neighbours), the GOI extrapolated from the last upward crossings of 10 % and 30 % of the
+    AC amplitude above the minimum before the peak (linear interpolation between samples),
+    OQ = (GCI − GOI)/T. It is piecewise smooth in the flow samples, and defined whether or
+    not the glottis closes — where the model's t_close/T stops at 1 while the detector's OQ
+    goes on. What it leaves out (the recording's sampling rate, the running-median
+    baseline) is the small offset δ of the fit (module text)."""
+    t, u, D = orbit.t[:-1], orbit.flow[:-1], orbit.d_flow[:-1]  # the last sample is the first
+    T, dT = orbit.period, orbit.d_period
+    n = len(u)
+    h = np.diff(np.r_[t, T])
+    dh = np.zeros((n, len(dT)))
+    dh[-1] = dT  # only the last interval, to the section's crossing, moves with T
+    nxt = np.r_[np.arange(1, n), 0]
+    du = u[nxt] - u
+    dD = D[nxt] - D
+    # the GCI: the steepest fall, refined by the parabola through three difference quotients
+    q = du / h
+    dq = dD / h[:, None] - (du / h**2)[:, None] * dh
+    c = int(np.argmin(q))
+    a, b, e = q[c - 1], q[c], q[(c + 1) % n]
+    den = a - 2 * b + e
+    t_gci = t[c] + 0.5 * h[c]
+    d_gci = 0.5 * dh[c]
+    if den > 0 and 0 < c < n - 2:  # uniform spacing around it (not next to the last step)
+        off = 0.5 * (a - e) / den
+        d_off = (0.5 * (dq[c - 1] - dq[c + 1]) * den
+                 - 0.5 * (a - e) * (dq[c - 1] - 2 * dq[c] + dq[c + 1])) / den**2
+        if abs(off) > 0.5:  # clipped as the detector clips it: continuous, flat beyond
+            off, d_off = math.copysign(0.5, off), 0.0 * d_off
+        t_gci, d_gci = t_gci + off * h[c], d_gci + d_off * h[c]
+    # the GOI from the rising edge before the peak, searched backwards, cyclically
+    pk, lo = int(np.argmax(u)), int(np.argmin(u))
+    f_ac, d_ac = u[pk] - u[lo], D[pk] - D[lo]
+    times = []
+    for lev in (0.1, 0.3):
+        L, dL = u[lo] + lev * f_ac, D[lo] + lev * d_ac
+        for j in range(1, n):
+            k = (pk - j) % n
+            if u[k] < L <= u[nxt[k]]:
+                break
+        else:
+            raise CasvoiceError("the orbit's flow has no rising edge: no open quotient")
+        w = (L - u[k]) / du[k]
+        dw = ((dL - D[k]) * du[k] - (L - u[k]) * dD[k]) / du[k] ** 2
+        tk, dtk = t[k] + w * h[k], w * dh[k] + h[k] * dw
+        if k > pk:  # found before the section: one period earlier
+            tk, dtk = tk - T, dtk - dT
+        times.append((tk, dtk))
+    s1, s2 = math.sqrt(0.1), math.sqrt(0.3)
+    t_goi = (times[0][0] * s2 - times[1][0] * s1) / (s2 - s1)
+    d_goi = (times[0][1] * s2 - times[1][1] * s1) / (s2 - s1)
+    span, d_span = t_gci - t_goi, d_gci - d_goi
+    while span <= 0:  # the closure that ends this open phase
+        span, d_span = span + T, d_span + dT
+    while span > T:
+        span, d_span = span - T, d_span - dT
+    return span / T, d_span / T - span * dT / T**2
 
 
 def detector_oq(orbit: OrbitSensitivity, fs: float, periods: int = 12) -> float | None:
@@ -183,7 +282,8 @@ class GlottisFit:
     target : the PulseTarget; phase, model_shape : the fitted model's pulse on the target's
         phases, affinely mapped (a u + c); start_shape : the start's
     shape_rms : rms of model_shape − target.shape; shape_rms_start
-    f0_hz, oq, oq_event : the fitted orbit's F0, detector OQ and t_close/T
+    f0_hz, oq, oq_event : the fitted orbit's F0, detector OQ and the model's own open
+        quotient (the share of the period with ΔW1 > ε; 1 if the glottis does not close)
     identifiability : :class:`Identifiability`; success, iterations, evaluations, seconds
     weights : the :class:`FitWeights`; notes : what the fit assumed or decided
     """
@@ -215,12 +315,13 @@ class GlottisFit:
 class _Problem:
     """The residual r(x, s) and its Jacobian (module text), with the orbit warm-started."""
 
-    def __init__(self, base, free, target, weights, dt, fs, x_guess, mean_flow=None):
+    def __init__(self, base, free, target, weights, dt, fs, x_guess, level, mean_flow=None):
         self.base, self.free, self.target, self.w = base, free, target, weights
         self.mean_flow = mean_flow
         self.dt, self.fs = dt, fs
         self.start = FP.start_values(base, free)
         self.guess = np.asarray(x_guess, float)
+        self.level = level
         self.delta = 0.0
         self.last: OrbitSensitivity | None = None
         self.orbits: dict = {}  # z.tobytes() → orbit, of the recent evaluations
@@ -239,7 +340,8 @@ class _Problem:
         Jf = np.array([[D[fl].get(f, 0.0) * vals[f] for f in self.free] for fl in fields])
         # From the last orbit; a failure (no orbit there, or too far) is a NaN residual, on
         # which IPOPT shortens its step: cheaper than settling each trial by simulation.
-        orb = orbit_sensitivity(params, self.guess, fields, self.dt, max_iter=8)
+        orb = orbit_sensitivity(params, self.guess, fields, self.dt, max_iter=8,
+                                level=self.level)
         self.guess = orb.x0
         return orb, Jf
 
@@ -265,10 +367,9 @@ class _Problem:
         rows.append([(orb.period / T0 - 1) / w.f0])
         jac.append(dT[None, :] / (T0 * w.f0))
         if tg.oq is not None:
-            dC = np.r_[orb.d_close @ Jf, 0.0]
-            oq_e = orb.t_close / orb.period
-            rows.append([(oq_e + self.delta - tg.oq) / w.oq])
-            jac.append(((dC - oq_e * dT) / orb.period)[None, :] / w.oq)
+            q, dq = pulse_oq(orb)
+            rows.append([(q + self.delta - tg.oq) / w.oq])
+            jac.append(np.r_[dq @ Jf, 0.0][None, :] / w.oq)
         if self.mean_flow is not None:
             # mean = ∫flow/T; the last interval's end moves with T but the flow is zero there
             mean = trapezoid(orb.flow, orb.t) / orb.period
@@ -328,31 +429,34 @@ def _identifiability(problem: _Problem, r, J, z) -> Identifiability:
 
 def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
                 free=DEFAULT_FREE, *, weights: FitWeights | None = None, dt: float = 2e-5,
-                fs: float = 10000.0, x_guess=None, mean_flow: float | None = None,
+                fs: float = 10000.0, x_guess=None, level: float | None = None,
+                mean_flow: float | None = None,
                 max_seconds: float = 100.0, print_level: int = 0) -> GlottisFit:
     """Fit the ``free`` quantities (:data:`~.fit_parameters.FREE`) of the glottis ``params``
     (default: the reference set) so that its periodic orbit matches ``target``'s pulse
     shape, F0 and OQ (module text).
 
     fs : the rate (Hz) the target's OQ was measured at; the detector runs on the model's
-        flow at the same rate. x_guess : a state at an opening to start the orbit from
-        (default: settle by simulation). mean_flow : a calibration (m³/s), fitted as a
+        flow at the same rate. x_guess, level : a state on the level section ΔW1 = level
+        (m) to start the orbit from, and that level (default both: settle by simulation,
+        :func:`casvoice.continuation.level_section.start_on_level`); ``level=None`` with a
+        guess means the opening section instead. mean_flow : a calibration (m³/s), fitted as a
         term of its own; free p_sub for it to have an effect. max_seconds : the solver's
         budget over all rounds (the fit then reports its last iterate, not a success).
         Raises :class:`ParameterError` for unknown free names or a start outside the bounds,
         :class:`CasvoiceError` when the start does not oscillate.
     """
-    from ..continuation.orbits import periodic_orbit
+    from ..continuation.level_section import start_on_level
 
     t_start = time.perf_counter()
     base = (params or GlottisParameters()).validated()
     free = FP.check_free(free)
     weights = weights or FitWeights()
     if x_guess is None:
-        x_guess = periodic_orbit(base, dt=dt).x0
+        x_guess, level = start_on_level(base, dt)
     if mean_flow is not None and not mean_flow > 0:
         raise ParameterError(f"the mean flow must be positive, got {mean_flow:g} m^3/s")
-    pb = _Problem(base, free, target, weights, dt, fs, x_guess, mean_flow)
+    pb = _Problem(base, free, target, weights, dt, fs, x_guess, level, mean_flow)
     lo, hi = FP.log_bounds(free, pb.start)
     notes = []
     A = lbg = ubg = None
@@ -374,7 +478,7 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
     for rnd in range(DETECTOR_ROUNDS):
         orb = pb.last or orb0
         d = detector_oq(orb, fs)
-        delta = (d - orb.t_close / orb.period) if d is not None else 0.0
+        delta = (d - pulse_oq(orb)[0]) if d is not None else 0.0
         if rnd > 0 and abs(delta - pb.delta) < DETECTOR_TOL:
             break
         pb.delta = delta
@@ -389,8 +493,8 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         pb.guess = pb.last.x0
     r, J = pb(z)
     if not np.all(np.isfinite(r)):
-        raise CasvoiceError("the fit ended where the model has no periodic orbit through the "
-                            "opening section; try other free quantities or another start")
+        raise CasvoiceError("the fit ended where the model has no periodic orbit through its "
+                            "section; try other free quantities or another start")
     orb = pb.last
     vals = pb.values(z[: len(free)])
     fitted, _ = FP.apply(base, vals)
@@ -407,7 +511,7 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         model_shape=model_shape, start_shape=start_shape,
         shape_rms=float(np.sqrt(np.mean((model_shape - target.shape) ** 2))),
         shape_rms_start=float(np.sqrt(np.mean((start_shape - target.shape) ** 2))),
-        f0_hz=orb.f0_hz, oq=detector_oq(orb, fs), oq_event=orb.t_close / orb.period,
+        f0_hz=orb.f0_hz, oq=detector_oq(orb, fs), oq_event=orb.open_quotient,
         identifiability=_identifiability(pb, r, J, z), success=success, iterations=iters,
         evaluations=evals, seconds=time.perf_counter() - t_start, weights=weights, orbit=orb,
         notes=notes,

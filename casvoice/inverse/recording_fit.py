@@ -125,17 +125,19 @@ def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DE
     Raises :class:`DataFileError` when no
     voiced frame or no ``cycles`` regular cycles are found."""
     from ..analysis.speech import speech_iaif
+    from ..continuation.level_section import start_on_level
     from ..continuation.orbit_sensitivity import orbit_sensitivity
-    from ..continuation.orbits import periodic_orbit
 
     params = (params or GlottisParameters()).validated()
     res = speech_iaif(audio.samples, audio.rate, **{"method": "qcp", "lip": 1.0,
                                                      **(iaif_options or {})})
     targets = _targets(res, cycles, points)
-    orbit = orbit_sensitivity(params, periodic_orbit(params, dt=dt).x0, (), dt)
+    x, level = start_on_level(params, dt)
+    orbit = orbit_sensitivity(params, x, (), dt, level=level)
     sign, notes = choose_polarity(targets, orbit)
     tg = targets[sign]
     fit = fit_glottis(tg, params, free, weights=weights, dt=dt, fs=res.fs, x_guess=orbit.x0,
+                      level=level,
                       mean_flow=mean_flow)
     chk = check_by_simulation(fit.params, tg, dt, check_duration) if check else None
     flipped = (sign < 0) != res.flipped  # relative to the file's own polarity
