@@ -212,9 +212,10 @@ def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
 
 def _bench_iaif(repeats: int, fit: bool = True) -> dict:
     """``casvoice iaif FILE.wav --json`` on 3 s of a 50 kHz vowel (the issue's target: ≤ 2 s),
-    in a fresh process. The vowel is the model's: ``feedforward``/oe, its radiated pressure
-    (the mouth flow's derivative) resampled to 50 kHz, 16-bit. Then ``casvoice fit`` on the
-    same file (the issue's target: ≤ 2 min on 2 cores), once, unless ``fit`` is False."""
+    in a fresh process, with IAIF (the default) and with ``--method qcp --lip 1``. The vowel
+    is the model's: ``feedforward``/oe, its radiated pressure (the mouth flow's derivative)
+    on the engine's 50 kHz grid, 16-bit. Then ``casvoice fit`` on the same file (QCP, the
+    issue's target: ≤ 2 min on 2 cores), once, unless ``fit`` is False."""
     import json
     import tempfile
 
@@ -229,11 +230,13 @@ def _bench_iaif(repeats: int, fit: bool = True) -> dict:
         wavfile.write(path, round(1 / sim.dt), x)
         argv = ["-m", "casvoice", "iaif", path, "--json"]
         wall, _ = _time_process(argv, repeats)
-        # the fit takes tens of seconds: once, whatever `repeats`
+        qcp_wall, _ = _time_process([*argv, "--method", "qcp", "--lip", "1"], repeats)
+        # the fit takes seconds to tens of seconds: once, whatever `repeats`
         row = {"command": "casvoice iaif vowel50k.wav --json", "audio_s": 3.0,
-               "rate_hz": round(1 / sim.dt), "wall_s": wall, "fit": None}
+               "rate_hz": round(1 / sim.dt), "wall_s": wall, "qcp_wall_s": qcp_wall,
+               "fit": None}
         if fit:
-            # exit 3: the fit ran and its check failed, which the row reports
+            # exit 3 would be a fit whose check failed, which the row reports
             argv = ["-m", "casvoice", "fit", path, "--json"]
             fit_wall, fit_out = _time_process(argv, 1, (0, 3))
             res = json.loads(fit_out)
@@ -370,10 +373,11 @@ def format_table(result: dict) -> str:
             )
         ia = sh["iaif"]
         lines.append(f"  {ia['command']} ({ia['audio_s']:g} s at {ia['rate_hz'] / 1e3:g} kHz, "
-                     f"the model's vowel): {ia['wall_s']:.2f} s")
+                     f"the model's vowel): {ia['wall_s']:.2f} s; with --method qcp --lip 1: "
+                     f"{ia['qcp_wall_s']:.2f} s")
         fr = ia["fit"]
         if fr is not None:
-            lines.append(f"  {fr['command']} (the same vowel; IAIF, IPOPT and the check): "
+            lines.append(f"  {fr['command']} (the same vowel; QCP, IPOPT and the check): "
                          f"{fr['wall_s']:.1f} s end to end, {fr['evaluations']} orbit "
                          f"evaluations, check {'passed' if fr['check_passed'] else 'FAILED'}")
     return "\n".join(lines)

@@ -24,7 +24,8 @@ def model_vowel():
     """0.5 s of feedforward/oe's radiated pressure (the exact derivative of the mouth flow)
     at 16 kHz, and the truth: F0 (Hz) and the detector's OQ of the glottal flow that made
     it. Feed-forward: that flow is the glottis alone with oe's lumped constants. Returns
-    ``{"x", "fs", "f0", "oq"}``."""
+    ``{"x", "fs", "f0", "oq", "mean_flow"}`` (mean_flow: the glottal flow's mean over the
+    analysed half, m³/s)."""
     import numpy as np
     from scipy import signal
 
@@ -36,8 +37,8 @@ def model_vowel():
     sim = simulate(model, duration=0.6, scheme="accurate", progress=False)
     x = np.gradient(sim.mouth_flow, sim.dt)[int(round(0.1 / sim.dt)) :]
     y = signal.resample_poly(x, 8, 25)  # 50 kHz → 16 kHz
-    vq = simulation_voice_quality(
-        simulate(model.parameters, duration=0.6, scheme="accurate", progress=False)
-    )
+    glottis = simulate(model.parameters, duration=0.6, scheme="accurate", progress=False)
+    vq = simulation_voice_quality(glottis)
     return {"x": 0.8 * y / np.max(np.abs(y)), "fs": 16000.0,
-            "f0": 1 / float(np.median(vq.instants.period_s)), "oq": vq.median()["OQ"]}
+            "f0": 1 / float(np.median(vq.instants.period_s)), "oq": vq.median()["OQ"],
+            "mean_flow": float(np.mean(glottis.flow[glottis.t > 0.3]))}

@@ -71,6 +71,25 @@ def test_the_stiffness_that_made_the_recording_is_recovered(model_recording, cap
 
 
 @pytest.mark.slow
+def test_a_calibrated_mean_flow_determines_p_sub(model_recording, model_vowel, capsys):
+    """With the mean glottal flow that made the recording as a calibration (--mean-flow, in
+    L/s, taken from its simulation), p_sub freed from a start of 500 Pa comes back to the
+    true 800 Pa within 5 % (measured −1.8 %), determined by the data, its interval holding
+    the truth; without a calibration it could not (the next test)."""
+    path, _, _ = model_recording
+    truth = get_preset("feedforward").parameters
+    argv = ["fit", str(path), "--no-check", "--json", "--free", "p_sub,k_scale",
+            "--mean-flow", f"{model_vowel['mean_flow'] * 1e3!r}", "--set", "p_sub=500",
+            "--set", f"A_m={truth.A_m!r}", "--set", f"C_VT={truth.C_VT!r}"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["free"]["p_sub"] == pytest.approx(truth.p_sub, rel=0.05)
+    lo, hi = out["identifiability"]["interval_95"]["p_sub"]
+    assert lo < truth.p_sub < hi and out["identifiability"]["determined"]["p_sub"]
+    assert out["free"]["k_scale"] == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.slow
 def test_what_the_data_leave_free_stays_at_the_prior(model_recording, capsys):
     """p_sub, C_iner and C_g together: (2.12) depends on them (nearly) only through their
     ratios, so a common scaling is left free. The report must find that direction and the
