@@ -44,7 +44,9 @@ Residual, each term in units of a stated tolerance (:class:`FitWeights`):
 
 IPOPT minimises the sum of squares with the Gauss–Newton Hessian
 (:func:`~.least_squares.ipopt_least_squares`), over x = log-values (bounds of
-:mod:`.fit_parameters`) and s.
+:mod:`.fit_parameters`) and s. Its first iterate is the start, unless the start's F0 is off
+the target's by more than 5 %: then the free stiffness is scaled by F0's ratio (squared for
+k_scale) first, while the prior stays centred on the start.
 
 Identifiability (:class:`Identifiability`): the singular values of the data rows'
 Jacobian in x, with s profiled out, and their right singular vectors; the Laplace
@@ -427,6 +429,33 @@ def _identifiability(problem: _Problem, r, J, z) -> Identifiability:
     )
 
 
+def _f0_matched_start(pb: _Problem, free, orb0, lo, hi):
+    """``(x0, moved)``: the solver's first iterate. Where the start's F0 is off the
+    target's by more than 5 %, the free stiffness is scaled by F0's ratio squared (k_scale)
+    or the eigenfrequencies by the ratio (f1, f2) — F0 ∝ √k to first order — within the
+    bounds, and the orbit is settled anew there (a guess far from it would not converge).
+    From the preset itself Gauss–Newton spent its iterations in backtracking on the F0
+    term (measured: a female voice at 226 Hz from the 118 Hz preset, 40 iterations unsettled)."""
+    from ..continuation.level_section import start_on_level
+
+    x0 = np.zeros(len(free))
+    ratio = pb.target.f0_hz / orb0.f0_hz
+    if abs(math.log(ratio)) < math.log(1.05):
+        return x0, False
+    for name, power in (("k_scale", 2.0), ("f1", 1.0), ("f2", 1.0)):
+        if name in free:
+            i = free.index(name)
+            x0[i] = float(np.clip(power * math.log(ratio), lo[i], hi[i]))
+    if not x0.any():
+        return x0, False
+    params, _ = FP.apply(pb.base, pb.values(x0))
+    try:
+        pb.guess, pb.level = start_on_level(params, pb.dt)
+    except CasvoiceError:  # no oscillation there: keep the start as it is
+        return np.zeros(len(free)), False
+    return x0, True
+
+
 def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
                 free=DEFAULT_FREE, *, weights: FitWeights | None = None, dt: float = 2e-5,
                 fs: float = 10000.0, x_guess=None, level: float | None = None,
@@ -468,9 +497,15 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         ubg = [np.inf]
     x0 = np.zeros(len(free))
     orb0, _ = pb.orbit(x0)
+    start_shape = mapped_pulse(orb0, target, best_alignment(orb0, target))
+    x0, moved = _f0_matched_start(pb, free, orb0, lo, hi)
+    if moved:
+        notes.append(f"the solver starts from the stiffness scaled to the target's F0 "
+                     f"({orb0.f0_hz:.1f} → {target.f0_hz:.1f} Hz); the prior stays at the "
+                     "start's values")
+        orb0, _ = pb.orbit(x0)
     s0 = best_alignment(orb0, target)
     z = np.r_[x0, s0]
-    start_shape = mapped_pulse(orb0, target, s0)
     if target.oq is None:
         notes.append("the target has no OQ (no opening detected): OQ is not fitted")
     iters = evals = 0
