@@ -105,6 +105,21 @@ def test_what_the_data_leave_free_stays_at_the_prior(model_recording, capsys):
     assert not any(idf["determined"].values())
 
 
+def assert_the_recording_is_reproduced(out, rc, name):
+    """The acceptance on a real excerpt: a steady stretch whose F0 is within 2 % of SWIPE's
+    there (pysptk, stored beside the excerpt), and the fitted glottis, simulated, giving
+    the measured F0 within 1 % and OQ within 0.05 (exit 0)."""
+    ref = json.loads((DATA / f"{name}.swipe.json").read_text())
+    f0_ref = np.array(ref["f0_hz"])
+    t = np.arange(len(f0_ref)) * ref["hop_s"]
+    span = (t >= out["target"]["start_s"]) & (t <= out["target"]["end_s"]) & (f0_ref > 0)
+    assert span.sum() >= 3
+    assert out["target"]["f0_hz"] == pytest.approx(np.mean(f0_ref[span]), rel=0.02)
+    chk = out["check"]
+    assert rc == 0 and chk["passed"]
+    assert abs(chk["f0_error_rel"]) <= 0.01 and abs(chk["oq_error"]) <= 0.05
+
+
 @pytest.mark.slow
 def test_fit_to_a_real_recording(capsys, tmp_path):
     """CMU ARCTIC a0007 (male, read speech): a steady stretch found, F0 there within 2 % of
@@ -117,15 +132,7 @@ def test_fit_to_a_real_recording(capsys, tmp_path):
     path = DATA / "arctic_a0007_excerpt.wav"
     rc = main(["fit", str(path), "--json", "--plot", str(png)])
     out = json.loads(capsys.readouterr().out)
-    ref = json.loads((DATA / "arctic_a0007_excerpt.swipe.json").read_text())
-    f0_ref = np.array(ref["f0_hz"])
-    t = np.arange(len(f0_ref)) * ref["hop_s"]
-    span = (t >= out["target"]["start_s"]) & (t <= out["target"]["end_s"]) & (f0_ref > 0)
-    assert span.sum() >= 3
-    assert out["target"]["f0_hz"] == pytest.approx(np.mean(f0_ref[span]), rel=0.02)
-    chk = out["check"]
-    assert rc == 0 and chk["passed"]
-    assert abs(chk["f0_error_rel"]) <= 0.01 and abs(chk["oq_error"]) <= 0.05
+    assert_the_recording_is_reproduced(out, rc, "arctic_a0007_excerpt")
     assert out["target"]["oq"] > 0.9 and out["model"]["oq_event"] > 0.85
     assert out["residual"]["shape_rms"] < out["residual"]["shape_rms_start"]
     assert out["method"] == "qcp"
@@ -144,16 +151,8 @@ def test_fit_to_a_female_recording(capsys):
     path = DATA / "arctic_a0009_excerpt.wav"
     rc = main(["fit", str(path), "--json"])
     out = json.loads(capsys.readouterr().out)
-    ref = json.loads((DATA / "arctic_a0009_excerpt.swipe.json").read_text())
-    f0_ref = np.array(ref["f0_hz"])
-    t = np.arange(len(f0_ref)) * ref["hop_s"]
-    span = (t >= out["target"]["start_s"]) & (t <= out["target"]["end_s"]) & (f0_ref > 0)
-    assert span.sum() >= 3
-    assert out["target"]["f0_hz"] == pytest.approx(np.mean(f0_ref[span]), rel=0.02)
+    assert_the_recording_is_reproduced(out, rc, "arctic_a0009_excerpt")
     assert out["target"]["f0_hz"] > 200
-    chk = out["check"]
-    assert rc == 0 and chk["passed"]
-    assert abs(chk["f0_error_rel"]) <= 0.01 and abs(chk["oq_error"]) <= 0.05
     assert any("scaled to the target's F0" in n for n in out["notes"])
     assert out["residual"]["shape_rms"] < out["residual"]["shape_rms_start"]
     assert out["free"]["k_scale"] > 2

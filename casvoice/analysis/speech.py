@@ -38,7 +38,7 @@ from scipy import signal
 
 from ..errors import DataFileError, ParameterError
 from .iaif import iaif, integrate, lpc_formants
-from .voicing import Voicing, _frame_starts, voicing
+from .voicing import Voicing, frame_starts, voicing
 
 __all__ = ["METHODS", "SpeechIAIF", "Voicing", "speech_iaif", "voicing"]
 
@@ -81,7 +81,7 @@ class SpeechIAIF:
 def _framewise(x, fs, vc: Voicing, vt_order, glottis_order, lip):
     frame = int(round(vc.frame_s * fs))
     hop = int(round(vc.hop_s * fs))
-    starts = _frame_starts(len(x), frame, hop)
+    starts = frame_starts(len(x), frame, hop)
     tracts: list = [None] * len(starts)
     for i in np.flatnonzero(vc.voiced):
         s = starts[i]

@@ -49,7 +49,8 @@ class Voicing:
         ]
 
 
-def _frame_starts(n: int, frame: int, hop: int) -> np.ndarray:
+def frame_starts(n: int, frame: int, hop: int) -> np.ndarray:
+    """First samples of the frames of ``frame`` samples every ``hop`` that fit in ``n``."""
     if n < frame:
         return np.array([], dtype=int)
     return np.arange(0, n - frame + 1, hop)
@@ -78,7 +79,7 @@ def voicing(
             f"a {frame_s * 1e3:g} ms frame is too short for fmin = {fmin:g} Hz: "
             f"use frames of at least {1.5 * tau_max / fs * 1e3:.0f} ms"
         )
-    starts = _frame_starts(len(x), frame, hop)
+    starts = frame_starts(len(x), frame, hop)
     if len(starts) == 0:
         raise DataFileError(f"too short for one {frame_s * 1e3:g} ms voicing frame")
     frames = np.stack([x[s : s + frame] for s in starts])

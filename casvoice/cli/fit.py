@@ -5,7 +5,8 @@ JSON contract (``--json``): ``{"file": str, "channel": int|"mean", "start_s": s,
 hi]}, "parameters": {field: SI} (the GlottisParameters fields changed, for ``casvoice
 simulate --preset P --scheme accurate --set field=value ...``), "simulate_args": str,
 "target": {"f0_hz", "oq", "cycles", "period_cv", "start_s", "end_s"} (from the file's
-start), "model": {"f0_hz", "oq" (the detector's), "oq_event" (t_close/T)}, "residual":
+start), "model": {"f0_hz", "oq" (the detector's), "oq_event" (the glottis' own open
+quotient: the share of the period with ΔW1 > ε, 1 without closure)}, "residual":
 {"shape_rms", "shape_rms_start" (fractions of the pulse's span), "f0_rel", "oq"},
 "identifiability": {"singular_values", "directions", "std_log", "prior_std_log",
 "interval_95": {name: [lo, hi]}, "determined": {name: bool}, "noise_scale"},

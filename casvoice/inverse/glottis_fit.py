@@ -135,9 +135,9 @@ def model_pulse(orbit: OrbitSensitivity, phase, shift: float):
     linearly between the steps: a quadratic spline, whose derivative in t_j is continuous.
     Reading the linear interpolant itself would put a kink at every step into the
     residual's dependence on the alignment, on which the solver's line search stalls near
-    the optimum. On the reference orbit the mean departs from the interpolant by rms 5e-4 of the
-    pulse's span, 0.012 at most: at the closure, where the flow falls steeply within a step
-    (there the interpolant itself is no closer to the flow)."""
+    the optimum. On the reference orbit the mean departs from the interpolant by rms 5e-4
+    of the pulse's span, 0.012 at most: at the closure, where the flow falls steeply within
+    a step (there the interpolant itself is no closer to the flow)."""
     frac = np.mod(np.asarray(phase, float) + shift, 1.0)
     T, dt = orbit.period, orbit.dt
     tj = frac * T
@@ -351,6 +351,7 @@ class _Problem:
         x, s = z[: self.n], z[self.n]
         try:
             orb, Jf = self.orbit(x)
+            oq = pulse_oq(orb) if self.target.oq is not None else None
         except CasvoiceError:
             m = self.m_data + self.n
             return np.full(m, np.nan), np.zeros((m, self.n + 1))
@@ -369,7 +370,7 @@ class _Problem:
         rows.append([(orb.period / T0 - 1) / w.f0])
         jac.append(dT[None, :] / (T0 * w.f0))
         if tg.oq is not None:
-            q, dq = pulse_oq(orb)
+            q, dq = oq
             rows.append([(q + self.delta - tg.oq) / w.oq])
             jac.append(np.r_[dq @ Jf, 0.0][None, :] / w.oq)
         if self.mean_flow is not None:

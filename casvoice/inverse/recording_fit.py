@@ -7,8 +7,8 @@ fit, and the check that simulating the answer gives back what was measured.
    true flow within 0.01, where IAIF with the leaky integrator overestimated it by 0.13–0.3.
 2. Polarity. A recovered flow's sign is decided by the flow derivative's peaks in IAIF; an
    inverse filter's ripple at the closures can fool that vote (measured on the model's own
-   radiated pressure before the vote read a running median: 62 % of the frames voted
-   wrongly). Here the model decides as well: the target
+   radiated pressure at 10 kHz, before the vote read a running median: 60–64 % of the
+   frames voted wrongly). Here the model decides as well: the target
    pulse (:func:`casvoice.analysis.pulse_target.pulse_target`) is built from the flow and
    from its negative, and the one the start's orbit matches better (best affine map and
    alignment) is kept: a glottal pulse rises slowly and falls fast, and the model's does.
@@ -122,8 +122,8 @@ def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DE
     """Fit the glottis ``params`` (default the reference set) to the recording ``audio``
     (module text). iaif_options : passed to :func:`~casvoice.analysis.speech.speech_iaif`
     (vt_order, glottis_order, lip, method, fmin, fmax; default method "qcp", lip 1).
-    Raises :class:`DataFileError` when no
-    voiced frame or no ``cycles`` regular cycles are found."""
+    Raises :class:`DataFileError` when no voiced frame or no ``cycles`` regular cycles are
+    found."""
     from ..analysis.speech import speech_iaif
     from ..continuation.level_section import start_on_level
     from ..continuation.orbit_sensitivity import orbit_sensitivity
@@ -137,8 +137,8 @@ def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DE
     sign, notes = choose_polarity(targets, orbit)
     tg = targets[sign]
     fit = fit_glottis(tg, params, free, weights=weights, dt=dt, fs=res.fs, x_guess=orbit.x0,
-                      level=level,
-                      mean_flow=mean_flow)
+                      level=level, mean_flow=mean_flow)
     chk = check_by_simulation(fit.params, tg, dt, check_duration) if check else None
     flipped = (sign < 0) != res.flipped  # relative to the file's own polarity
-    return RecordingFit(audio, res, tg, fit, flipped, chk, list(audio.notes) + res.notes + notes + fit.notes)
+    notes = list(audio.notes) + res.notes + notes + fit.notes
+    return RecordingFit(audio, res, tg, fit, flipped, chk, notes)
