@@ -71,6 +71,29 @@ def test_the_stiffness_that_made_the_recording_is_recovered(model_recording, cap
 
 
 @pytest.mark.slow
+def test_the_spectrum_envelope_up_to_1_khz_keeps_the_truth_inside(model_recording, capsys):
+    """--spectrum 1 (harmonics up to 1 kHz, the default limit) from the same soft start:
+    the truth lies inside every 95 % interval, now narrower for g and C_iner (measured: k
+    [0.97, 1.47] × the soft start around 1.25, g [0.20, 0.47] mm around 0.40, C_iner [2992,
+    6751] around 3300). With all 29 harmonics the intervals exclude the truth: QCP's flow
+    is 2 dB too low at 1.2 kHz and 7 dB at 2.4 kHz (README)."""
+    path, _, _ = model_recording
+    truth = get_preset("feedforward").parameters
+    soft = {k: 0.8 * getattr(truth, k) for k in ("k11", "k12", "k21", "k22")}
+    argv = ["fit", str(path), "--no-check", "--json", "--spectrum", "1", "--set",
+            f"A_m={truth.A_m!r}", "--set", f"C_VT={truth.C_VT!r}",
+            *(f"--set={k}={v!r}" for k, v in soft.items())]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    sp = out["spectrum"]
+    assert sp["fitted"] and sp["fitted_max_hz"] == 1000.0 and len(sp["target_db"]) == 29
+    iv = out["identifiability"]["interval_95"]
+    assert iv["k_scale"][0] < 1 / 0.8 < iv["k_scale"][1]
+    assert iv["g"][0] < truth.g < iv["g"][1]
+    assert iv["C_iner"][0] < truth.C_iner < iv["C_iner"][1]
+
+
+@pytest.mark.slow
 def test_a_calibrated_mean_flow_determines_p_sub(model_recording, model_vowel, capsys):
     """With the mean glottal flow that made the recording as a calibration (--mean-flow, in
     L/s, taken from its simulation), p_sub freed from a start of 500 Pa comes back to the
@@ -162,6 +185,7 @@ def test_fit_to_a_female_recording(capsys):
     (["--free", "stiffness"], "distinct names"),
     (["--free", "p_sub", "--p-sub", "800"], "calibrated"),
     (["--cycles", "0"], "--cycles"),
+    (["--spectrum", "-1"], "--spectrum must be a positive"),
     (["--free", "f1"], "together"),
 ])
 def test_bad_options_are_refused_before_any_work(extra, message, capsys, tmp_path):

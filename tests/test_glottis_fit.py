@@ -19,6 +19,7 @@ from casvoice.inverse.glottis_fit import (
     FitWeights,
     affine_residual,
     fit_glottis,
+    harmonic_levels,
     model_pulse,
 )
 from casvoice.inverse.least_squares import ipopt_least_squares
@@ -148,3 +149,53 @@ def test_round_trip_on_the_models_own_pulse(reference_target):
     assert set(fit.parameters) == {*FP.SPRINGS, "g", "C_iner"}
     assert fit.parameters["k11"] == pytest.approx(fit.free["k_scale"] * start.k11)
     assert math.isfinite(fit.seconds)
+
+
+def test_harmonic_levels_and_their_derivative():
+    """The levels of a two-harmonic period are its amplitude ratio in dB; their derivative
+    against central differences along random directions."""
+    m = 100
+    ph = np.arange(m) / m
+    u = 3.0 * np.cos(2 * np.pi * ph + 0.3) + 0.5 * np.sin(4 * np.pi * ph) + 0.1
+    L, _ = harmonic_levels(u, np.zeros((m, 0)), 3)
+    assert L[0] == 0 and L[1] == pytest.approx(20 * math.log10(0.5 / 3.0), abs=1e-10)
+    rng = np.random.default_rng(0)
+    u = u + 0.05 * rng.standard_normal(m)
+    Du = rng.standard_normal((m, 2))
+    L, dL = harmonic_levels(u, Du, 10)
+    h = 1e-6
+    for j in range(2):
+        fd = (harmonic_levels(u + h * Du[:, j], Du[:, :0], 10)[0]
+              - harmonic_levels(u - h * Du[:, j], Du[:, :0], 10)[0]) / (2 * h)
+        np.testing.assert_allclose(dL[:, j], fd, rtol=1e-5, atol=1e-6)
+
+
+def test_the_targets_envelope_is_the_lf_pulses():
+    """The target's harmonic levels on an LF train (16 kHz, 1 % jitter) against the LF
+    period's Fourier series by quadrature (tests/test_voice_quality.py): harmonics 2–10
+    within 0.1 dB (measured ≤ 0.03)."""
+    from test_gci import SHAPE, lf_train
+
+    from casvoice.analysis.pulses import LFPulse
+
+    U, _, _ = lf_train(100.0, 16000.0)
+    tg = pulse_target(U, 16000.0, glottal_instants(U, 16000.0))
+    n = 1 << 18
+    A = np.abs(np.fft.rfft(LFPulse(*SHAPE, 1.0).flow(np.arange(n) / n)))[1:11]
+    np.testing.assert_allclose(tg.harmonics_db[:10], 20 * np.log10(A / A[0]), atol=0.1)
+
+
+def test_the_envelope_pins_what_the_shape_leaves_loose(reference_target):
+    """On the model's own pulse, the envelope (all its 29 harmonics up to 0.45 fs, 1 dB)
+    brings the springs' scale back within 0.5 % and g and C_iner within 5 % (measured
+    0.02 %, 1.7 %, 1.9 %; the shape alone: 2 %, 11 %, 15 %)."""
+    p, tg, fs = reference_target
+    start = p.with_(**{k: 1.2 * getattr(p, k) for k in FP.SPRINGS}, g=0.3e-3, C_iner=5000.0)
+    w = FitWeights(shape=0.02, spectrum=1.0, spectrum_max_hz=0.45 * fs)
+    fit = fit_glottis(tg, start, ("k_scale", "g", "C_iner"), weights=w, fs=fs)
+    assert fit.success and fit.spectrum["fitted"]
+    assert fit.free["k_scale"] == pytest.approx(1 / 1.2, rel=0.005)
+    assert fit.free["g"] == pytest.approx(p.g, rel=0.05)
+    assert fit.free["C_iner"] == pytest.approx(p.C_iner, rel=0.05)
+    assert fit.spectrum["rms_db"] < fit.spectrum["rms_db_start"]
+    assert "spectrum" in fit.identifiability.noise_scale

@@ -16,6 +16,15 @@ measured by the same detector, means the same.
 
 An uncalibrated recording fixes the pulse's shape and timing, not its scale or offset: a
 fit compares shapes up to an affine map (see :mod:`casvoice.inverse.glottis_fit`).
+
+The spectrum envelope (``harmonics_db``): the harmonic amplitudes A_k (k = 1 … K) of the
+flow *itself* over the stretch (not the running median, which would smooth the closure and
+lower the high harmonics), measured as :func:`casvoice.analysis.voice_quality.
+harmonic_amplitudes` measures H1–H2 (a Hann window over the cycles, peaks of a zero-padded
+FFT: no interpolation between samples, which would lower the harmonics near fs/2 by up to
+6 dB), as levels 20 log10(A_k/A_1), dB re the fundamental. K = the harmonics below 0.45 fs
+(at most 30 and points/2 − 1): above, the inverse-filtered flow holds nothing. Level 2 is
+−(H1–H2) of the flow, and the levels are scale-free, as an uncalibrated recording needs.
 """
 
 from __future__ import annotations
@@ -26,7 +35,7 @@ import numpy as np
 
 from ..errors import DataFileError, ParameterError
 from .gci import BASELINE_MEDIAN_S, GlottalInstants, running_median
-from .voice_quality import cycle_parameters
+from .voice_quality import cycle_parameters, harmonic_amplitudes
 
 
 @dataclass
@@ -40,6 +49,7 @@ class PulseTarget:
     oq : the median detector open quotient of the cycles (None if no cycle has one)
     gci_s : the closures of the stretch (cycles + 1 of them; s, from the signal's start)
     cycles : the number averaged
+    harmonics_db : levels of harmonics 1 … K re the first (dB; the first is 0), module text
     """
 
     phase: np.ndarray
@@ -50,6 +60,7 @@ class PulseTarget:
     oq: float | None
     gci_s: np.ndarray
     cycles: int
+    harmonics_db: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -59,6 +70,7 @@ class PulseTarget:
             "period_cv": self.period_cv,
             "start_s": float(self.gci_s[0]),
             "end_s": float(self.gci_s[-1]),
+            "harmonics_db": None if self.harmonics_db is None else self.harmonics_db.tolist(),
         }
 
 
@@ -104,16 +116,25 @@ def pulse_target(flow, fs: float, instants: GlottalInstants, cycles: int = 8,
 
     i0 = int(min(starts, key=score))
     gci = instants.gci_s[i0 : i0 + cycles + 1]
-    flow = running_median(flow, fs, min(BASELINE_MEDIAN_S, 0.1 * np.mean(np.diff(gci))))
     phase = np.arange(points) / points
     tt = np.arange(len(flow)) / fs
-    rows = []
-    for a, b in zip(gci[:-1], gci[1:]):
-        u = np.interp(a + np.r_[phase, 1.0] * (b - a), tt, flow)
-        u = u - (u[0] + np.r_[phase, 1.0] * (u[-1] - u[0]))  # drift: the line through the ends
-        u = u[:-1]
-        rows.append((u - u.min()) / (u.max() - u.min()))
-    R = np.array(rows)
+
+    def cycles_of(f):
+        """Each cycle of ``f`` on the phases, its drift (the line through its ends) removed."""
+        out = []
+        for a, b in zip(gci[:-1], gci[1:]):
+            u = np.interp(a + np.r_[phase, 1.0] * (b - a), tt, f)
+            out.append((u - (u[0] + np.r_[phase, 1.0] * (u[-1] - u[0])))[:-1])
+        return np.array(out)
+
+    f0 = 1.0 / np.mean(np.diff(gci))
+    K = int(min(30, points // 2 - 1, np.floor(0.45 * fs / f0)))
+    seg = flow[int(np.floor(gci[0] * fs)) : int(np.ceil(gci[-1] * fs)) + 1]
+    A = harmonic_amplitudes(seg, fs, f0, K, periods=cycles)
+    harmonics = 20 * np.log10(A / A[0])
+    smooth = running_median(flow, fs, min(BASELINE_MEDIAN_S, 0.1 * np.mean(np.diff(gci))))
+    R = cycles_of(smooth)
+    R = (R - R.min(axis=1, keepdims=True)) / np.ptp(R, axis=1, keepdims=True)
     mean = R.mean(axis=0)
     lo, hi = mean.min(), mean.max()
     # the pulse of cycle [GCI_i, GCI_i+1] is the one that closes at GCI_i+1
@@ -129,6 +150,7 @@ def pulse_target(flow, fs: float, instants: GlottalInstants, cycles: int = 8,
         oq=float(np.median(oq)) if len(oq) else None,
         gci_s=gci,
         cycles=cycles,
+        harmonics_db=harmonics,
     )
 
 

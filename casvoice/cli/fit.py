@@ -7,7 +7,9 @@ simulate --preset P --scheme accurate --set field=value ...``), "simulate_args":
 "target": {"f0_hz", "oq", "cycles", "period_cv", "start_s", "end_s"} (from the file's
 start), "model": {"f0_hz", "oq" (the detector's), "oq_event" (the glottis' own open
 quotient: the share of the period with ΔW1 > ε, 1 without closure)}, "residual":
-{"shape_rms", "shape_rms_start" (fractions of the pulse's span), "f0_rel", "oq"},
+{"shape_rms", "shape_rms_start" (fractions of the pulse's span), "f0_rel", "oq",
+"spectrum_rms_db"}, "spectrum": {"target_db", "model_db", "start_db" (harmonics 2 … K re
+H1), "rms_db", "rms_db_start", "fitted", "fitted_max_hz"} | null,
 "identifiability": {"singular_values", "directions", "std_log", "prior_std_log",
 "interval_95": {name: [lo, hi]}, "determined": {name: bool}, "noise_scale"},
 "weights": {...}, "check": {"f0_hz", "oq", "f0_error_rel", "oq_error", "passed"} | null,
@@ -50,6 +52,12 @@ def register(sub) -> None:
                    help="a calibration: the mean glottal flow in L/s, fitted (free p_sub "
                    "for it to act)")
     p.add_argument("--cycles", type=int, default=8, help="cycles averaged into the target (8)")
+    p.add_argument("--spectrum", type=float, default=None, metavar="DB",
+                   help="also fit the spectrum envelope (harmonic levels re H1) with this "
+                   "rms tolerance in dB, e.g. 1")
+    p.add_argument("--spectrum-max-hz", type=float, default=1000.0, metavar="HZ",
+                   help="highest harmonic the envelope term uses (1000: above, inverse "
+                   "filtering tilts the envelope by several dB)")
     p.add_argument("--prior-factor", type=float, default=3.0,
                    help="prior width of each free quantity: a factor at one standard "
                    "deviation around the start (3)")
@@ -93,7 +101,13 @@ def _options(args):
         raise ParameterError(f"--lip must lie in (0, 1], got {args.lip:g}")
     if not 0 < args.dt <= 1e-4:
         raise ParameterError(f"--dt must lie in (0, 1e-4] s, got {args.dt:g}")
-    weights = FitWeights(prior_factor=args.prior_factor)
+    if args.spectrum is not None and not args.spectrum > 0:
+        raise ParameterError(f"--spectrum must be a positive tolerance in dB, got "
+                             f"{args.spectrum:g}")
+    if not args.spectrum_max_hz > 0:
+        raise ParameterError(f"--spectrum-max-hz must be positive, got {args.spectrum_max_hz:g}")
+    weights = FitWeights(prior_factor=args.prior_factor, spectrum=args.spectrum,
+                         spectrum_max_hz=args.spectrum_max_hz)
     iaif = {"vt_order": args.order, "lip": 1.0 if args.lip is None else args.lip,
             "method": args.method, "fmin": args.fmin, "fmax": args.fmax}
     return free, weights, iaif
@@ -138,7 +152,9 @@ def _fit(args) -> int:
             "shape_rms_start": fit.shape_rms_start,
             "f0_rel": fit.f0_hz / tg.f0_hz - 1,
             "oq": None if (tg.oq is None or fit.oq is None) else fit.oq - tg.oq,
+            "spectrum_rms_db": None if fit.spectrum is None else fit.spectrum["rms_db"],
         },
+        "spectrum": fit.spectrum,
         "identifiability": fit.identifiability.to_dict(),
         "weights": vars(fit.weights),
         "check": rf.check,
@@ -173,6 +189,13 @@ def _text(out, fit) -> str:
         + ("–" if m["oq"] is None else f"{m['oq']:.3f}")
         + f"; shape rms {out['residual']['shape_rms']:.3f} of the span "
         f"(start {out['residual']['shape_rms_start']:.3f})",
+    ]
+    sp = out["spectrum"]
+    if sp is not None:
+        lines.append(f"  spectrum envelope (harmonics 2–{len(sp['target_db']) + 1} re H1): rms "
+                     f"{sp['rms_db']:.2f} dB (start {sp['rms_db_start']:.2f} dB), "
+                     + ("fitted" if sp["fitted"] else "not fitted (--spectrum DB fits it)"))
+    lines += [
         "  free (start → fitted, 95 % interval, by the data or the prior):",
     ]
     for k, v in fit.free.items():

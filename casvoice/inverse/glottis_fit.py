@@ -35,6 +35,17 @@ Residual, each term in units of a stated tolerance (:class:`FitWeights`):
   within 0.003 at 800–280 Pa, 0.018 at 250 Pa). δ is held during a solve and updated between
   solves until it settles (at most 3), so that the matched OQ is the detector's. (The
   model's own t_close/T would stop at 1 at the grazing, with no gradient beyond.)
+* spectrum envelope (only with ``spectrum``, a tolerance in dB): the levels of harmonics
+  2 … K re the first (:func:`harmonic_levels`, a DFT of the model's pulse on the target's
+  phases, differentiated exactly) minus the target's (``harmonics_db``), over
+  ``spectrum`` · √(K − 1): one observation, like the shape. K counts the harmonics up to
+  ``spectrum_max_hz`` (1 kHz). The envelope carries what the shape hardly does: on the
+  model's own pulse (all 29 harmonics) it brings the springs' scale back to 0.02 % and g and
+  C_iner to 2 %, against 2 %, 11 % and 15 % from the shape. But inverse filtering tilts the
+  envelope: on the model's own radiated pressure QCP's flow lies 2 dB below the true one at
+  1.2 kHz and 7 dB at 2.4 kHz, and all 29 harmonics drive the fit to confident, wrong values
+  (intervals excluding the truth). Up to 1 kHz the intervals hold the truth. Raise the
+  limit only for a flow whose spectrum is trusted.
 * mean flow (only with a calibration, ``mean_flow``): the orbit's mean flow over the given
   one, minus 1, over ``mean_flow`` (0.05, relative). Without it the flow's scale is free.
 * prior: x_i/ln(``prior_factor``) for each free quantity, x_i = ln(value/start): a
@@ -84,19 +95,29 @@ DETECTOR_TOL = 0.005
 @dataclass(frozen=True)
 class FitWeights:
     """Tolerances the residual terms are divided by (module text): shape (rms, a fraction of
-    the pulse's span), f0 (relative), oq (absolute), mean_flow (relative); prior_factor: the
-    free quantities' prior width, a factor at one standard deviation."""
+    the pulse's span), f0 (relative), oq (absolute), mean_flow (relative); spectrum (dB, rms
+    over the harmonics 2 … up to ``spectrum_max_hz``; ``None``: the spectrum envelope is not
+    fitted); prior_factor: the free quantities' prior width, a factor at one standard
+    deviation."""
 
     shape: float = 0.1
     f0: float = 0.002
     oq: float = 0.01
     mean_flow: float = 0.05
     prior_factor: float = 3.0
+    spectrum: float | None = None
+    spectrum_max_hz: float = 1000.0
 
     def __post_init__(self):
         for k in ("shape", "f0", "oq", "mean_flow"):
             if not getattr(self, k) > 0:
                 raise ParameterError(f"the fit's {k} tolerance must be positive")
+        if not self.spectrum_max_hz > 0:
+            raise ParameterError(f"spectrum_max_hz must be positive, got "
+                                 f"{self.spectrum_max_hz:g}")
+        if self.spectrum is not None and not self.spectrum > 0:
+            raise ParameterError(f"the spectrum tolerance must be positive (dB), got "
+                                 f"{self.spectrum:g}")
         if not self.prior_factor > 1:
             raise ParameterError(f"prior_factor must exceed 1, got {self.prior_factor:g}")
 
@@ -226,6 +247,19 @@ def pulse_oq(orbit: OrbitSensitivity) -> tuple[float, np.ndarray]:
     return span / T, d_span / T - span * dT / T**2
 
 
+def harmonic_levels(u, Du, count: int):
+    """``(L, dL)``: the levels 20 log10(A_k/A_1) (dB) of harmonics k = 1 … ``count`` of one
+    period sampled uniformly in ``u`` (a DFT, as :mod:`casvoice.analysis.pulse_target`
+    builds the target's), and their derivatives for u's derivative ``Du`` (columns):
+    d ln A_k = Re(c̄_k dc_k)/|c_k|²."""
+    m = len(u)
+    E = np.exp(-2j * np.pi * np.outer(np.arange(1, count + 1), np.arange(m)) / m)
+    c, dc = E @ u, E @ Du
+    dln = (np.conj(c)[:, None] * dc).real / (np.abs(c) ** 2)[:, None]
+    k = 20 / math.log(10)
+    return k * np.log(np.abs(c) / np.abs(c[0])), k * (dln - dln[0])
+
+
 def detector_oq(orbit: OrbitSensitivity, fs: float, periods: int = 12) -> float | None:
     """The detector's OQ (:func:`casvoice.analysis.gci.glottal_instants`) on the orbit's flow
     repeated ``periods`` times and sampled at ``fs`` Hz: the definition a recording's OQ has."""
@@ -286,6 +320,10 @@ class GlottisFit:
     shape_rms : rms of model_shape − target.shape; shape_rms_start
     f0_hz, oq, oq_event : the fitted orbit's F0, detector OQ and the model's own open
         quotient (the share of the period with ΔW1 > ε; 1 if the glottis does not close)
+    spectrum : {"target_db", "model_db", "start_db" (harmonics 2 … K re the first, dB),
+        "rms_db", "rms_db_start" (over all of them), "fitted" (the term was in the
+        objective), "fitted_max_hz" (its highest harmonic's limit)}, or None when the
+        target has no envelope
     identifiability : :class:`Identifiability`; success, iterations, evaluations, seconds
     weights : the :class:`FitWeights`; notes : what the fit assumed or decided
     """
@@ -312,6 +350,14 @@ class GlottisFit:
     weights: FitWeights
     orbit: OrbitSensitivity = field(repr=False)
     notes: list = field(default_factory=list)
+    spectrum: dict | None = None
+
+
+def _levels(orb, target, s):
+    """The orbit's harmonic levels 2 … K (dB re the first) on ``target``'s phases."""
+    u, _, _ = model_pulse(orb, target.phase, s)
+    L, _ = harmonic_levels(u, np.zeros((len(u), 0)), len(target.harmonics_db))
+    return L[1:]
 
 
 class _Problem:
@@ -328,7 +374,18 @@ class _Problem:
         self.last: OrbitSensitivity | None = None
         self.orbits: dict = {}  # z.tobytes() → orbit, of the recent evaluations
         self.n = len(free)
-        self.m_data = (len(target.phase) + 1 + (target.oq is not None)
+        self.n_spec = 0
+        if weights.spectrum is not None:
+            if target.harmonics_db is None or len(target.harmonics_db) < 2:
+                raise ParameterError("the target has no spectrum envelope (harmonics_db) to "
+                                     "fit; build it with pulse_target")
+            k_max = int(min(len(target.harmonics_db), weights.spectrum_max_hz // target.f0_hz))
+            if k_max < 2:
+                raise ParameterError(f"no harmonic above the first lies below spectrum_max_hz "
+                                     f"= {weights.spectrum_max_hz:g} Hz at F0 = "
+                                     f"{target.f0_hz:.1f} Hz")
+            self.n_spec = k_max - 1
+        self.m_data = (len(target.phase) + self.n_spec + 1 + (target.oq is not None)
                        + (mean_flow is not None))
 
     def values(self, x) -> dict:
@@ -365,6 +422,11 @@ class _Problem:
         e, De, _, _ = affine_residual(u, tg.shape, Du)
         sc = w.shape * math.sqrt(len(e))
         rows, jac = [e / sc], [De / sc]
+        if self.n_spec:
+            L, dL = harmonic_levels(u, Du, self.n_spec + 1)
+            sc = w.spectrum * math.sqrt(self.n_spec)
+            rows.append((L[1:] - tg.harmonics_db[1 : self.n_spec + 1]) / sc)
+            jac.append(dL[1:] / sc)
         T0 = 1.0 / tg.f0_hz
         dT = np.r_[orb.d_period @ Jf, 0.0]
         rows.append([(orb.period / T0 - 1) / w.f0])
@@ -405,13 +467,19 @@ def _identifiability(problem: _Problem, r, J, z) -> Identifiability:
     _, sv, Vt = np.linalg.svd(Jx_p, full_matrices=False)
     rel = (sv / sv[0]).tolist() if sv[0] > 0 else sv.tolist()
     # each data term's noise: the larger of its tolerance and its misfit (module text)
-    npts = len(problem.target.phase)
-    shape_chi = float(np.sqrt(rd[:npts] @ rd[:npts]))
-    scale = np.r_[np.full(npts, max(shape_chi, 1.0)), np.maximum(np.abs(rd[npts:]), 1.0)]
+    # the shape and the spectrum are blocks, one observation each; then the scalar terms
+    blocks = [("shape", len(problem.target.phase))]
+    blocks += [("spectrum", problem.n_spec)] if problem.n_spec else []
+    noise, parts, i = {}, [], 0
+    for name, size in blocks:
+        chi = float(np.sqrt(rd[i : i + size] @ rd[i : i + size]))
+        noise[name] = max(chi, 1.0)
+        parts.append(np.full(size, noise[name]))
+        i += size
+    scale = np.r_[np.concatenate(parts), np.maximum(np.abs(rd[i:]), 1.0)]
     terms = ["f0"] + (["oq"] if problem.target.oq is not None else [])
     terms += ["mean_flow"] if problem.mean_flow is not None else []
-    noise = {"shape": max(shape_chi, 1.0)}
-    noise.update({k: float(scale[npts + i]) for i, k in enumerate(terms)})
+    noise.update({k: float(scale[i + j]) for j, k in enumerate(terms)})
     Jd = Jd / scale[:, None]
     Jp = J[md:]
     C = np.linalg.pinv(Jd.T @ Jd + Jp.T @ Jp)
@@ -498,7 +566,10 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         ubg = [np.inf]
     x0 = np.zeros(len(free))
     orb0, _ = pb.orbit(x0)
-    start_shape = mapped_pulse(orb0, target, best_alignment(orb0, target))
+    s_start = best_alignment(orb0, target)
+    start_shape = mapped_pulse(orb0, target, s_start)
+    have_spectrum = target.harmonics_db is not None and len(target.harmonics_db) > 1
+    start_db = _levels(orb0, target, s_start) if have_spectrum else None
     x0, moved = _f0_matched_start(pb, free, orb0, lo, hi)
     if moved:
         notes.append(f"the solver starts from the stiffness scaled to the target's F0 "
@@ -537,6 +608,16 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
     changed = {k: float(v) for k, v in zip(GlottisParameters.names(), fitted.vector())
                if v != getattr(base, k)}
     model_shape = mapped_pulse(orb, target, z[-1])
+    spectrum = None
+    if have_spectrum:
+        tdb, mdb = target.harmonics_db[1:], _levels(orb, target, z[-1])
+        spectrum = {"target_db": tdb.tolist(), "model_db": mdb.tolist(),
+                    "start_db": start_db.tolist(),
+                    "rms_db": float(np.sqrt(np.mean((mdb - tdb) ** 2))),
+                    "rms_db_start": float(np.sqrt(np.mean((start_db - tdb) ** 2))),
+                    "fitted": weights.spectrum is not None,
+                    "fitted_max_hz": (weights.spectrum_max_hz if weights.spectrum is not None
+                                      else None)}
     if "p_sub" not in free and mean_flow is None:
         notes.append(f"p_sub stays at the start's {base.p_sub:g} Pa, and the flow's scale is "
                      "not fitted: an uncalibrated recording fixes the pulse's shape and "
@@ -550,7 +631,7 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         f0_hz=orb.f0_hz, oq=detector_oq(orb, fs), oq_event=orb.open_quotient,
         identifiability=_identifiability(pb, r, J, z), success=success, iterations=iters,
         evaluations=evals, seconds=time.perf_counter() - t_start, weights=weights, orbit=orb,
-        notes=notes,
+        notes=notes, spectrum=spectrum,
     )
 
 
