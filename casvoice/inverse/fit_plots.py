@@ -7,15 +7,20 @@ import numpy as np
 
 
 def plot_recording_fit(rf):
-    """Three panels for a :class:`~.recording_fit.RecordingFit`: the recovered flow over the
+    """Panels for a :class:`~.recording_fit.RecordingFit`: the recovered flow over the
     target's stretch with its closures; the target pulse (mean ± across-cycle spread) with
-    the fitted and the start's pulses; each free quantity's start, fitted value and 95 %
-    interval relative to the start (log scale)."""
+    the fitted and the start's pulses; the spectrum envelope (harmonic levels re H1, the
+    fitted range shaded) when the target has one; each free quantity's start, fitted value
+    and 95 % interval relative to the start (log scale)."""
     from matplotlib.figure import Figure
 
     fit, tg, res = rf.fit, rf.target, rf.iaif
-    fig = Figure(figsize=(9, 8.5), layout="constrained")
-    ax0, ax1, ax2 = fig.subplots(3, 1, height_ratios=[1, 1.3, 1])
+    sp = fit.spectrum
+    fig = Figure(figsize=(9, 11 if sp else 8.5), layout="constrained")
+    if sp:
+        ax0, ax1, ax3, ax2 = fig.subplots(4, 1, height_ratios=[1, 1.3, 1, 1])
+    else:
+        ax0, ax1, ax2 = fig.subplots(3, 1, height_ratios=[1, 1.3, 1])
     sign = -1.0 if rf.flipped != res.flipped else 1.0
     t = np.arange(len(res.flow)) / res.fs
     pad = 0.5 / tg.f0_hz
@@ -42,6 +47,22 @@ def plot_recording_fit(rf):
     oq_f = "–" if fit.oq is None else f"{fit.oq:.3f}"
     ax1.set_title(f"pulse shape: OQ measured {oq_m}, model {oq_f}; F0 model {fit.f0_hz:.1f} Hz")
     ax1.legend(fontsize=8, loc="upper right")
+
+    if sp:
+        f = tg.f0_hz * np.arange(2, len(sp["target_db"]) + 2)
+        ax3.plot(f, sp["target_db"], "ko-", ms=3, lw=1, label="measured")
+        ax3.plot(f, sp["model_db"], "o-", color="C3", ms=3, lw=1,
+                 label=f"fitted model (rms {sp['rms_db']:.2f} dB)")
+        ax3.plot(f, sp["start_db"], "--", color="C2", lw=1,
+                 label=f"start (rms {sp['rms_db_start']:.2f} dB)")
+        if sp["fitted"]:
+            ax3.axvspan(f[0], min(sp["fitted_max_hz"], f[-1]), color="0.92", zorder=0,
+                        label="fitted range")
+        ax3.set_xlabel("frequency (Hz)")
+        ax3.set_ylabel("level re H1 (dB)")
+        ax3.set_title("spectrum envelope of the flow (harmonics 2 … K)"
+                      + ("" if sp["fitted"] else ", not fitted (--spectrum DB)"))
+        ax3.legend(fontsize=8, loc="upper right")
 
     idf = fit.identifiability
     names = list(fit.free)
