@@ -49,8 +49,9 @@ def test_ame_weights_follow_their_definition():
 def test_weighted_lpc_sees_the_tract_behind_its_excitation():
     """An all-pole tract driven only during an 'open phase' around each closure: wherever
     the excitation is zero the prediction error of the true A(z) is exactly zero, so WLP
-    with those samples kept and the others weighted away returns A(z) to rounding, while
-    plain LPC on the same frame is biased by the excitation."""
+    with those samples kept and the others weighted away returns A(z) (measured to 6e-9,
+    the bias of its 1e-12 diagonal loading on ill-conditioned normal equations; asserted to
+    1e-6), while plain LPC on the same frame is biased by the excitation (> 0.05)."""
     rng = np.random.default_rng(3)
     a = tract()
     T, n = 80, 400
@@ -61,7 +62,7 @@ def test_weighted_lpc_sees_the_tract_behind_its_excitation():
     x = signal.lfilter([1.0], a, e)
     w = ame_weights(n, gci, T, floor=0.0, ramp=3)
     assert np.all(w[e != 0] == 0)
-    np.testing.assert_allclose(weighted_lpc(x, w, len(a) - 1), a, atol=1e-8)
+    np.testing.assert_allclose(weighted_lpc(x, w, len(a) - 1), a, atol=1e-6)
     assert np.max(np.abs(lpc(x, len(a) - 1) - a)) > 0.05
 
 

@@ -120,7 +120,7 @@ def iaif(x, fs: float, vt_order: int | None = None, glottis_order: int | None = 
     y = leaky(signal.lfilter(lpc(g, gl), [1.0], x))
     a_vt = lpc(y, vt)
     dg = signal.lfilter(a_vt, [1.0], x)
-    flow = integrate(dg, lip, fs, highpass_hz) if lip != 1 or highpass_hz else np.cumsum(dg)
+    flow = integrate(dg, lip, fs, highpass_hz)
     f, b = lpc_formants(a_vt, fs)
     return IAIFResult(flow, np.diff(flow, prepend=flow[0]), a_vt, f, b, fs)
 

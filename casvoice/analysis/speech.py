@@ -37,7 +37,9 @@ import numpy as np
 from scipy import signal
 
 from ..errors import DataFileError, ParameterError
+from .gci import BASELINE_MEDIAN_S, glottal_instants, running_median
 from .iaif import iaif, integrate, lpc_formants
+from .qcp import qcp_tract
 from .voicing import Voicing, frame_starts, voicing
 
 __all__ = ["METHODS", "SpeechIAIF", "Voicing", "speech_iaif", "voicing"]
@@ -93,9 +95,6 @@ def _framewise(x, fs, vc: Voicing, vt_order, glottis_order, lip):
 
 def _qcp_tracts(x, fs, vc: Voicing, starts, frame, flow, order):
     """Each voiced frame's QCP tract, weighted by the closures of ``flow``."""
-    from .gci import glottal_instants
-    from .qcp import qcp_tract
-
     gci = glottal_instants(flow, fs, vc).all_gci_s * fs
     polys: list = [None] * len(starts)
     for i in np.flatnonzero(vc.voiced):
@@ -159,8 +158,6 @@ def speech_iaif(
     dg = _inverse_filter(x, starts, frame, hop, polys, lip, fs, highpass_hz)
     flipped = False
     if check_polarity:
-        from .gci import BASELINE_MEDIAN_S, running_median
-
         # the vote reads the flow under a running median (module text)
         fm = running_median(dg, fs, min(BASELINE_MEDIAN_S, 0.25 / vc.f0_median_hz))
         votes = []

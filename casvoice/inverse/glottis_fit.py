@@ -122,16 +122,24 @@ class FitWeights:
             raise ParameterError(f"prior_factor must exceed 1, got {self.prior_factor:g}")
 
 
-def _cyclic_integral(orbit: OrbitSensitivity, tq, frac):
-    """``(G, dG, u)``: G(t) = ∫₀ᵗ of the orbit's flow, linearly interpolated between its
-    steps and continued periodically (t any real), at ``tq`` = frac T ± const; its total
-    derivative w.r.t. the orbit's ``wrt`` (the instants move with T as frac T does); and the
-    interpolated flow at ``tq``."""
-    t, f, D, T = orbit.t, orbit.flow, orbit.d_flow, orbit.period
+def _antiderivative(orbit: OrbitSensitivity):
+    """``(F, DF)``: ∫₀^{t_k} of the orbit's linearly interpolated flow at its samples, and
+    its derivative w.r.t. the orbit's ``wrt`` (trapezoids)."""
+    t, f, D = orbit.t, orbit.flow, orbit.d_flow
     h = np.diff(t)
     F = np.r_[0.0, np.cumsum(0.5 * h * (f[:-1] + f[1:]))]
     DF = np.vstack([np.zeros((1, D.shape[1])),
                     np.cumsum(0.5 * h[:, None] * (D[:-1] + D[1:]), axis=0)])
+    return F, DF
+
+
+def _cyclic_integral(orbit: OrbitSensitivity, F, DF, tq, frac):
+    """``(G, dG, u)``: G(t) = ∫₀ᵗ of the orbit's flow, linearly interpolated between its
+    steps and continued periodically (t any real), at ``tq`` = frac T ± const, from the
+    :func:`_antiderivative` ``F, DF``; its total derivative w.r.t. the orbit's ``wrt`` (the
+    instants move with T as frac T does); and the interpolated flow at ``tq``."""
+    t, f, D, T = orbit.t, orbit.flow, orbit.d_flow, orbit.period
+    h = np.diff(t)
     n = np.floor(tq / T)
     r = tq - n * T
     k = np.clip(np.searchsorted(t, r, side="right") - 1, 0, len(t) - 2)
@@ -162,8 +170,9 @@ def model_pulse(orbit: OrbitSensitivity, phase, shift: float):
     frac = np.mod(np.asarray(phase, float) + shift, 1.0)
     T, dt = orbit.period, orbit.dt
     tj = frac * T
-    Gb, dGb, ub = _cyclic_integral(orbit, tj + 0.5 * dt, frac)
-    Ga, dGa, ua = _cyclic_integral(orbit, tj - 0.5 * dt, frac)
+    F, DF = _antiderivative(orbit)
+    Gb, dGb, ub = _cyclic_integral(orbit, F, DF, tj + 0.5 * dt, frac)
+    Ga, dGa, ua = _cyclic_integral(orbit, F, DF, tj - 0.5 * dt, frac)
     return (Gb - Ga) / dt, (dGb - dGa) / dt, (ub - ua) / dt * T
 
 
