@@ -34,21 +34,15 @@ import signal
 import sys
 import threading
 import time
-import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import DataFileError, ParameterError, StoreLockedError, WorkerError
+from .errors import DataFileError, ParameterError, WorkerError
 from .progress import Progress
-
-try:
-    import fcntl
-except ImportError:  # Windows: no advisory locks; the store is then not locked (documented)
-    fcntl = None
+from .stores import JsonLinesStore
 
 FORMAT = "casvoice-sweep/1"
-_O_BINARY = getattr(os, "O_BINARY", 0)  # Windows: no newline translation on os.write
 
 
 @dataclass
@@ -100,210 +94,35 @@ def point_key(point: dict) -> str:
     return json.dumps(point, sort_keys=True, allow_nan=True)
 
 
-class SweepStore:
-    """An append-only JSON Lines file of :class:`PointResult` records after a header line.
+class SweepStore(JsonLinesStore):
+    """An append-only JSON Lines file of :class:`PointResult` records after a header line
+    (see :class:`~casvoice.stores.JsonLinesStore`: locked while open, repaired in place,
+    another sweep's file refused). ``records`` maps each point's key to its result."""
 
-    Each record is appended with one ``write`` (repeated only for what the OS did not take)
-    and flushed to disk before the next point is taken; a write that fails midway is cut
-    back off, so the next record never joins a partial line. A last line cut short by an
-    interruption is dropped (with a warning) and its point run again: the file is truncated
-    in place to the end of its last complete line, never rewritten, so no finished point is
-    at risk during the repair. Any other malformed line is an error naming the line.
-
-    Opening a store takes an exclusive advisory lock (``flock``) on the file, held until
-    :meth:`close` or the end of a ``with`` block: a second store on the same file, in this
-    process or another, raises :class:`~casvoice.errors.StoreLockedError` at once (naming
-    the holder's pid on Linux). The lock also covers the repair, which must not cut the line
-    another sweep is writing. Where ``fcntl`` is missing (Windows), or the file system
-    refuses ``flock`` (a warning says so), the file is not locked and two sweeps on it are
-    not coordinated.
-    """
+    FORMAT = FORMAT
+    KIND = "sweep"
 
     def __init__(self, path, meta: dict):
-        self.path = Path(path)
-        self.meta = json.loads(json.dumps(meta))  # as it will read back
         self.records: dict[str, PointResult] = {}
-        self._fd: int | None = None
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        created = not self.path.exists()
-        # O_APPEND: every write lands at the end, whatever the file offset; no O_TRUNC ever.
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_APPEND | _O_BINARY, 0o666)
+        super().__init__(path, meta)
+
+    def _load(self, line_no: int, rec) -> None:
         try:
-            _lock(fd, self.path)  # before reading: the repair below must be ours alone
-            self._fd = fd
-            self._read()
-            if os.fstat(fd).st_size == 0:  # new, or a cut header
-                self._write_line(self._header())
-            if created:
-                _fsync_dir(self.path.parent)  # the new name survives a crash too
-        except BaseException:
-            self._fd = None
-            os.close(fd)
-            raise
-
-    def __enter__(self) -> SweepStore:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def __del__(self):
-        self.close()
-
-    def close(self) -> None:
-        """Release the file and its lock (closing the descriptor drops the ``flock``)."""
-        fd, self._fd = getattr(self, "_fd", None), None
-        if fd is not None:
-            os.close(fd)
-
-    def _header(self) -> dict:
-        return {"format": FORMAT, "meta": self.meta}
-
-    def _read(self) -> None:
-        with open(self._fd, "rb", closefd=False) as f:  # the locked file, not the name
-            f.seek(0)
-            data = f.read()
-        if not data:
-            return
-        lines = data.split(b"\n")
-        complete = lines[-1] == b""  # the file ends with a newline
-        lines = lines[:-1] if complete else lines
-        header = json.dumps(self._header(), allow_nan=True).encode()
-        for i, line in enumerate(lines):
-            try:
-                rec = json.loads(line)
-            except ValueError:  # JSONDecodeError, or bytes that are not UTF-8
-                # Only the last line can be cut by an interrupted write. A cut first line is
-                # repaired only if it is the start of this sweep's header: a one-line file
-                # that is not a sweep file is refused, not emptied.
-                if i == len(lines) - 1 and not complete and (i > 0 or header.startswith(line)):
-                    warnings.warn(
-                        f"{self.path}: ignoring the cut-off last line {i + 1} (an "
-                        "interrupted write); that point is run again",
-                        RuntimeWarning,
-                        stacklevel=3,
-                    )
-                    self._truncate_to(len(data) - len(line))
-                    return
-                raise DataFileError(
-                    f"{self.path}: line {i + 1} is not JSON; the sweep file "
-                    "is damaged (delete it or pass another file)"
-                ) from None
-            if i == 0:
-                if not isinstance(rec, dict) or rec.get("format") != FORMAT:
-                    raise DataFileError(
-                        f"{self.path}: not a casvoice sweep file (its first "
-                        f'line has no "format": "{FORMAT}")'
-                    )
-                if rec.get("meta") != self.meta:
-                    raise DataFileError(
-                        f"{self.path} holds a different sweep ({rec.get('meta')}), not "
-                        f"{self.meta}; pass another file, or delete it to start again"
-                    )
-                continue
-            try:
-                self.records[rec["key"]] = PointResult(
-                    rec["point"],
-                    rec["status"],
-                    rec.get("result"),
-                    rec.get("error"),
-                    rec.get("wall_s", 0.0),
-                )
-            except (KeyError, TypeError):
-                raise DataFileError(
-                    f"{self.path}: line {i + 1} is not a sweep record (needs key, point, status)"
-                ) from None
-        if not complete:
-            # The last line is whole JSON but lost its newline (a write cut just before it):
-            # keep the record, and end the line so the next record does not join it.
-            self._append(b"\n")
-
-    def _truncate_to(self, size: int) -> None:
-        """Cut the file in place to ``size`` bytes (the end of its last complete line).
-
-        ``ftruncate`` only drops the tail: a kill at any moment leaves either the old file or
-        the repaired one, and every complete line stays where it is. (Rewriting the file
-        instead once left a 147 MB store empty after a SIGKILL mid-rewrite.)
-        """
-        os.ftruncate(self._fd, size)
-        os.fsync(self._fd)
-
-    def _append(self, data: bytes) -> None:
-        end = os.fstat(self._fd).st_size
-        try:
-            view = memoryview(data)
-            while view:  # os.write may write less than asked (signals, full disk)
-                view = view[os.write(self._fd, view) :]
-            os.fsync(self._fd)
-        except BaseException:
-            # A half-written line would be glued to the next record; drop it (only it: the
-            # file is locked, so everything before ``end`` is ours and complete).
-            with contextlib.suppress(OSError):
-                os.ftruncate(self._fd, end)
-            raise
-
-    def _write_line(self, obj: dict) -> None:
-        self._append((json.dumps(obj, allow_nan=True) + "\n").encode())
+            self.records[rec["key"]] = PointResult(
+                rec["point"],
+                rec["status"],
+                rec.get("result"),
+                rec.get("error"),
+                rec.get("wall_s", 0.0),
+            )
+        except (KeyError, TypeError):
+            raise DataFileError(
+                f"{self.path}: line {line_no} is not a sweep record (needs key, point, status)"
+            ) from None
 
     def append(self, rec: PointResult) -> None:
         self._write_line(rec.to_json())
         self.records[point_key(rec.point)] = rec
-
-
-def _lock(fd: int, path: Path) -> None:
-    """Take the sweep file's exclusive lock, or raise :class:`StoreLockedError` at once."""
-    if fcntl is None:
-        return
-    try:
-        # flock, not fcntl/lockf: a POSIX lock would be dropped when any descriptor of the
-        # file in this process is closed; flock belongs to this open file only.
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        pid = _lock_holder(fd)
-        who = f"another sweep (pid {pid})" if pid is not None else "another sweep"
-        raise StoreLockedError(
-            f"{path} is locked: {who} is writing it. Wait for that sweep to finish, or pass "
-            "another file",
-            path=str(path),
-            pid=pid,
-        ) from None
-    except OSError as exc:  # e.g. a network or FUSE file system without flock
-        warnings.warn(
-            f"{path}: cannot lock the sweep file ({exc}); running unlocked, so do not start "
-            "a second sweep on it",
-            RuntimeWarning,
-            stacklevel=4,
-        )
-
-
-def _lock_holder(fd: int) -> int | None:
-    """The pid holding the ``flock`` of ``fd``'s file, from Linux's /proc/locks; else None."""
-    try:
-        st = os.fstat(fd)
-        ident = (os.major(st.st_dev), os.minor(st.st_dev), st.st_ino)
-        with open("/proc/locks") as f:
-            for line in f:
-                # "1: FLOCK  ADVISORY  WRITE 5083 fe:00:2147495 0 EOF" ("->" marks waiters)
-                fields = line.split()
-                if len(fields) < 6 or fields[1] != "FLOCK":
-                    continue
-                maj, mnr, ino = fields[5].split(":")
-                if (int(maj, 16), int(mnr, 16), int(ino)) == ident and int(fields[4]) > 0:
-                    return int(fields[4])
-    except (OSError, ValueError, AttributeError):
-        pass
-    return None
-
-
-def _fsync_dir(path: Path) -> None:
-    if os.name != "posix":
-        return
-    with contextlib.suppress(OSError):
-        dfd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
 
 
 def _run_point(task: Callable[..., dict], point: dict) -> PointResult:

@@ -50,20 +50,67 @@ def render(g) -> str:
         return p.read_text()
 
 
-def main(argv=None) -> int:
-    from derivations.oe_tract import _same_numbers
+#: How much higher than the refit's cost the shipped table's may be (relative). The cost,
+#: ½‖r‖² ≈ 1.4e-6, has a flat minimum (8 coefficients for 5 conditions): refits on different
+#: machines (BLAS kernels, a finite-difference Jacobian) stop at tables that differ in their
+#: 6th or 7th digit but not in their cost, which is second order in that difference. 1e-4 of
+#: the cost is ~1e-10 absolute: formant errors equal to ~1e-9 relative.
+COST_RTOL = 1e-4
 
+
+def table_cost(geometry) -> tuple[float, float]:
+    """(the recipe's least-squares cost ½‖r‖² at ``geometry``, the largest misfit (log) of
+    ``geometry``'s area to the recipe's family A_oe(s)·exp(Σ c_k (1 − cos kπs/L))).
+
+    The coefficients c_k are recovered from the table by linear least squares on log(A/A_oe),
+    so the cost is the one the fit minimises, evaluated at a table read back from its CSV.
+    """
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT))
+    from casvoice.inverse import area_fit
+    from casvoice.tract.geometry import oe
+    from casvoice.tract.resonances import formants
+
+    start = oe()
+    basis = area_fit._basis(np.asarray(start.s, float), start.length, N_BASIS)
+    log_ratio = np.log(np.asarray(geometry.area, float) / np.asarray(start.area, float))
+    c, *_ = np.linalg.lstsq(basis.T, log_ratio, rcond=None)
+    misfit = float(np.max(np.abs(basis.T @ c - log_ratio)))
+    f = formants(geometry, 100, count=len(TARGETS), curved=False)
+    k = np.arange(1, N_BASIS + 1)
+    r = np.concatenate([f / np.asarray(TARGETS) - 1, np.sqrt(SMOOTHING) * k**2 * c,
+                        [area_fit.INERTANCE_WEIGHT * (geometry.inertance(1.2) / INERTANCE - 1)]])
+    return 0.5 * float(r @ r), misfit
+
+
+def shipped_is_optimal(fit) -> tuple[bool, str]:
+    """Whether the shipped CSV is as good a solution of the recipe as the refit ``fit``: its
+    cost within :data:`COST_RTOL` of the refit's, and a member of the recipe's family (its
+    log-area within 1e-8 of a combination of the basis: the CSV's 10 digits)."""
+    sys.path.insert(0, str(ROOT))
+    from casvoice.tract.geometry import load
+
+    shipped, misfit = table_cost(load(str(OUT)))
+    refit, _ = table_cost(fit.geometry)
+    ok = shipped <= refit * (1 + COST_RTOL) and misfit < 1e-8
+    return ok, (f"cost at the shipped table {shipped:.10g}, at the refit {refit:.10g} "
+                f"(allowed {1 + COST_RTOL:g}x); off the recipe's family by {misfit:.2g}")
+
+
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="compare with the shipped CSV only")
     args = ap.parse_args(argv)
     fit = build()
-    text = render(fit.geometry)
     if args.check:
-        # a least-squares solution: equal to its tolerance, not to the last digit
-        same = _same_numbers(OUT.read_text(), text, rtol=1e-6)
-        print("oe-thesis.csv is up to date" if same else "oe-thesis.csv differs from its recipe")
+        # a least-squares solution with a flat minimum: as good as the refit, not equal to
+        # its last digits (which differ between machines)
+        same, why = shipped_is_optimal(fit)
+        print(("oe-thesis.csv solves its recipe: " if same
+               else "oe-thesis.csv is worse than its recipe's refit: ") + why)
         return 0 if same else 1
-    OUT.write_text(text)
+    OUT.write_text(render(fit.geometry))
     print(f"wrote {OUT}: formants {fit.formants_hz.round(2)} Hz, relative errors "
           f"{fit.relative_errors}, inertance {fit.inertance:.6g} kg/m^4")
     return 0

@@ -15,7 +15,7 @@ ROOT = Path(casvoice.__file__).parent
 
 # Lower layers first; a module may import from its own layer or below.
 LAYERS = [
-    ("constants", "errors", "_backend", "_generated", "layout", "progress", "atomic"),
+    ("constants", "errors", "_backend", "_generated", "layout", "progress", "atomic", "stores"),
     ("parameters",),
     ("glottis",),
     ("tract",),

@@ -311,3 +311,42 @@ def test_terminal_user_event_callback_and_max_steps():
 
     with pytest.raises(ContinuationError, match="start does not converge"):
         continue_branch(parabola(0.5, "raise"), [1.0], 1.0)
+
+
+def test_a_restart_goes_on_as_the_unbroken_continuation():
+    """Stopped after k steps (a max_steps stop, as a kill would) and restarted from the last
+    point a step ended on, through a JSON round trip of :class:`Restart`, the continuation
+    gives the unbroken one's points, events and arclengths (the logistic map's period
+    doubling at μ = 3 lies after the break; the circle's folds with a scale)."""
+    import json
+
+    from casvoice.continuation.arclength import Restart
+
+    def circle(x, mu):
+        return (np.array([x[0] ** 2 + (mu / 10) ** 2 - 1]), np.array([[2 * x[0]]]),
+                np.array([mu / 50]))
+
+    cases = [
+        (map_problem(logistic), [0.59], 2.5, dict(ds=0.05, mu_range=(2.5, 3.3))),
+        (Problem(circle), [1.0], 0.0, dict(ds=0.05, ds_max=0.2, scale=[1.0, 10.0])),
+    ]
+    for problem, x0, mu0, kw in cases:
+        whole = continue_branch(problem, x0, mu0, max_steps=40, **kw)
+        for k in (1, 4, 8):
+            first = continue_branch(problem, x0, mu0, max_steps=k, **kw)
+            assert first.stopped == "max_steps" and first.points[-1].ds_next is not None
+            stored = json.loads(json.dumps(first.points[-1].restart.to_json()))
+            rest = continue_branch(problem, [9.0], 0.0, max_steps=40,
+                                   restart=Restart.from_json(stored), **kw)
+            joined = first.points + rest.points
+            assert len(joined) == len(whole.points) and rest.stopped == whole.stopped
+            for a, b in zip(joined, whole.points):
+                assert a.label == b.label and a.steps == b.steps
+                assert abs(a.mu - b.mu) <= 1e-12 * (1 + abs(b.mu))
+                assert np.allclose(a.x, b.x, rtol=1e-12, atol=1e-14)
+                assert abs(a.s - b.s) <= 1e-12 * (1 + b.s)
+            kinds = [e.kind for e in first.events + rest.events]
+            assert kinds == [e.kind for e in whole.events] and kinds
+    with pytest.raises(ContinuationError, match="outside"):
+        bad = Restart(np.array([0.6]), 2.6, np.array([0.0, 1.0]), ds=5.0)
+        continue_branch(map_problem(logistic), [0.6], 2.6, ds=0.05, restart=bad)

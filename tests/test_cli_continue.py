@@ -22,8 +22,10 @@ def test_continue_through_the_grazing(capsys, tmp_path):
     assert all(p["stable"] for p in pts)
     assert pts[0]["closes"] and not pts[-1]["closes"]
     assert pts[-1]["regime"] == "periodic-no-closure"
-    lines = out.read_text().splitlines()
-    assert len(lines) == len(pts) and json.loads(lines[-1])["value"] == pytest.approx(260)
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert rows[0]["format"] == "casvoice-branch/1" and rows[-1]["record"] == "stop"
+    points = [r for r in rows if r.get("record") == "point"]
+    assert len(points) == len(pts) and points[-1]["value"] == pytest.approx(260)
     assert png.stat().st_size > 10_000
 
 
@@ -43,16 +45,18 @@ def test_continue_refusals(capsys, args, msg):
 
 def test_leaving_the_models_domain_is_a_named_stop_that_keeps_the_points(capsys, tmp_path):
     """k_H continued below 0: the corrector fails where the parameter turns non-physical; the
-    command names the parameter and the bound, exits 2, and keeps every point in --out."""
+    command names the parameter and the bound, exits 3 (stopped before --to, results kept),
+    and keeps every point in --out."""
     out = tmp_path / "kh.jsonl"
     code = main(["continue", "--parameter", "k_H", "--from", "730", "--to", "-100", "--ds",
                  "0.2", "--ds-max", "0.5", "--out", str(out), "--json"])
     captured = capsys.readouterr()
-    assert code == 2
+    assert code == 3
     assert "k_H" in captured.err and "non-physical" in captured.err and "kept" in captured.err
     res = json.loads(captured.out)
     assert res["stopped"] == "ds_min" and len(res["points"]) >= 3
-    assert len(out.read_text().splitlines()) == len(res["points"])
+    stored = [json.loads(line) for line in out.read_text().splitlines()[1:]]
+    assert len([r for r in stored if r["record"] == "point"]) == len(res["points"])
     assert min(p["value"] for p in res["points"]) >= 0
 
 
@@ -71,7 +75,8 @@ def test_continue_a_tube_branch(capsys, tmp_path):
         # locked onto the tube: F0 just below F1 (spec §6's lock-in), a stable closing orbit
         assert 0.95 * p["F1"] < p["f0_hz"] < p["F1"] and p["stable"] and p["closes"]
     assert pts[-1]["F1"] > pts[0]["F1"]  # a shorter tube resonates higher
-    assert len(out.read_text().splitlines()) == len(pts)
+    stored = [json.loads(line) for line in out.read_text().splitlines()[1:]]
+    assert len([r for r in stored if r["record"] == "point"]) == len(pts)
     assert png.stat().st_size > 10_000
 
 

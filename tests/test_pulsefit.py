@@ -43,9 +43,12 @@ def test_fit_recovers_the_parameters_that_made_the_target():
     _, target = pulse_flow(true, A, T)
     fit = fit_pulse(target, A, T, params=base, regularization=0.0)
     assert fit.success and fit.rms_rel < 1e-9 and fit.rms_rel_start > 0.05
+    # an exact target: the parameters are recovered to the misfit over the smallest singular
+    # value (measured errors 8e-11, 2e-9 and 2e-9 relative at rms 1e-11 and σ_min 0.03): the
+    # tolerances leave three decades for other machines' optimiser paths
     assert fit.parameters["C_iner"] == pytest.approx(2000.0, rel=1e-6)
-    assert fit.parameters["C_g"] == pytest.approx(1.5 * 8.2215e-11, rel=1e-3)
-    assert fit.parameters["C_VT"] == pytest.approx(0.5, rel=1e-5)
+    assert fit.parameters["C_g"] == pytest.approx(true.C_g, rel=1e-6)
+    assert fit.parameters["C_VT"] == pytest.approx(0.5, rel=1e-6)
     assert fit.unique
 
 

@@ -21,13 +21,13 @@ from _sweep_tasks import (
     store_is_locked,
 )
 
-from casvoice import sweeps
+from casvoice import stores
 from casvoice.errors import DataFileError, ParameterError, StoreLockedError, WorkerError
 from casvoice.sweeps import SweepStore, point_key, run_sweep
 
 TESTS = pathlib.Path(__file__).resolve().parent
 on_linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-needs_flock = pytest.mark.skipif(sweeps.fcntl is None, reason="no fcntl: stores are not locked")
+needs_flock = pytest.mark.skipif(stores.fcntl is None, reason="no fcntl: stores are not locked")
 
 
 def pts(*xs):

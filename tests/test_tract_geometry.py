@@ -291,9 +291,20 @@ def test_oe_thesis_has_the_thesis_formants_inlet_and_inertance():
 
 
 def test_oe_thesis_table_is_its_recipe():
-    """The shipped table equals its recipe rerun (a least-squares fit: to 1e-6)."""
+    """The shipped table solves its recipe as well as a refit on this machine does: its
+    least-squares cost within 1e-4 of the refit's, and its area in the recipe's family.
+
+    Not digit for digit: the minimum is flat (8 coefficients for 4 formants and an
+    inertance), and a refit's 7th digit differs between machines (1.35e-6 relative on one
+    AMD x86_64 with every OpenBLAS core type), while its cost is second order in that."""
     from derivations import oe_thesis_tract as R
-    from derivations.oe_tract import _same_numbers
 
     fit = R.build()
-    assert _same_numbers(R.OUT.read_text(), R.render(fit.geometry), rtol=1e-6)
+    ok, why = R.shipped_is_optimal(fit)
+    assert ok, why
+    # the check has teeth: a table 1e-3 off the optimum along one basis function fails it
+    from casvoice.inverse.area_fit import reshaped
+
+    off = reshaped(fit.geometry, [0, 0, 1e-3])
+    cost_off, misfit = R.table_cost(off)
+    assert misfit < 1e-8 and cost_off > fit.cost * (1 + R.COST_RTOL)

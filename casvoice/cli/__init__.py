@@ -1,8 +1,9 @@
 """``casvoice`` command line: one subcommand module per area, registered here.
 
 Every subcommand module exposes ``register(subparsers)``; a handler takes the parsed
-arguments and returns an exit status. A :class:`casvoice.errors.CasvoiceError` (bad input,
-no solution, diverging run) prints one line to stderr and exits with status 2.
+arguments and returns an exit status from :data:`EXIT_STATUSES` (printed in every
+``--help``). A :class:`casvoice.errors.CasvoiceError` (bad input, no solution, diverging run)
+prints one line to stderr and exits with status 2; Ctrl-C exits with 130.
 """
 
 from __future__ import annotations
@@ -11,8 +12,34 @@ import argparse
 import importlib
 import os
 import sys
+import textwrap
 
 from ..errors import CasvoiceError
+
+#: The exit statuses of every command (the README has the same table).
+EXIT_STATUSES = (
+    (0, "done"),
+    (2, "bad input or usage: one line on stderr names the quantity and the fix; nothing "
+        "written"),
+    (3, "finished with a result to look at: a check failed, a fit did not succeed, a "
+        "continuation stopped before its end, some sweep points failed; the results are "
+        "printed and kept, and a line on stderr says what to look at"),
+    (130, "interrupted (Ctrl-C): finished work kept (sweep and branch files resume)"),
+    (1, "internal error (a bug): a traceback; please report it"),
+)
+EXIT_EPILOG = "exit status:\n" + "\n".join(
+    textwrap.fill(text, 78, initial_indent=f"  {code:>3}  ", subsequent_indent=" " * 7)
+    for code, text in EXIT_STATUSES)
+
+
+class _Formatter(argparse.HelpFormatter):
+    """argparse's formatter, but the exit-status table keeps its lines."""
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith("exit status:"):
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
 
 # Subcommand modules, in the order their commands appear in --help.
 _MODULES = ("glottis", "inverse", "tract", "pulses", "fit", "sweep", "orbit", "continue_", "bench")
@@ -22,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="casvoice",
         description="Physical glottis + vocal-tract models (Aalto 2009) on CasADi.",
+        epilog=EXIT_EPILOG,
+        formatter_class=_Formatter,
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in _MODULES:
@@ -32,6 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         mod.register(sub)
+    for command in sub.choices.values():  # one table of exit statuses, in every --help
+        if command.epilog and EXIT_EPILOG not in command.epilog:
+            command.epilog = command.epilog.rstrip() + "\n\n" + EXIT_EPILOG
+        else:
+            command.epilog = EXIT_EPILOG
+        if command.formatter_class is argparse.HelpFormatter:
+            command.formatter_class = _Formatter
     return parser
 
 

@@ -75,6 +75,7 @@ __all__ = [
     "EventFunction",
     "Point",
     "Problem",
+    "Restart",
     "continue_branch",
     "iterate_map",
     "map_problem",
@@ -145,6 +146,11 @@ class Point:
     tests : values of the user event functions here, by name
     label : None for a regular point, else the kind of the event located here
     iterations : Newton iterations of its corrector; residual : |F(x, μ)|_∞ there
+    ds_next : the arclength step the continuation takes next from this point, on the points
+        it steps from (the start and each step's end point); None on a located event point
+        between two of them
+    steps : the regular steps taken up to this point (0 at the start)
+    scale : the arclength's scales of (x, μ) on this branch (``continue_branch``'s ``scale``)
     """
 
     x: np.ndarray
@@ -157,6 +163,57 @@ class Point:
     label: str | None = None
     iterations: int = 0
     residual: float = 0.0
+    ds_next: float | None = None
+    steps: int = 0
+    scale: np.ndarray | None = None
+
+    @property
+    def restart(self) -> Restart | None:
+        """Where a continuation interrupted after this point goes on (None on an event
+        point located inside a step: the continuation does not step from those)."""
+        if self.ds_next is None:
+            return None
+        return Restart(np.asarray(self.x, float), float(self.mu),
+                       np.asarray(self.tangent, float), self.ds_next, self.s, self.steps,
+                       None if self.scale is None else np.asarray(self.scale, float))
+
+
+@dataclass(frozen=True)
+class Restart:
+    """A point a continuation steps from, with all it needs to go on from there as if it
+    had never stopped (:attr:`Point.restart`; store it to resume a killed continuation).
+
+    x, mu : the point (already on the branch: it is not corrected again); tangent : its unit
+        tangent (dx/ds, dμ/ds) in the caller's units, which orients the next one; ds : the
+        next step (scaled units); s : its arclength; steps : the regular steps taken so far;
+        scale : the branch's scales of (x, μ) (None: all 1)
+    """
+
+    x: np.ndarray
+    mu: float
+    tangent: np.ndarray
+    ds: float
+    s: float = 0.0
+    steps: int = 0
+    scale: np.ndarray | None = None
+
+    def to_json(self) -> dict:
+        """The restart as JSON values (floats written exactly: ``json`` uses ``repr``)."""
+        return {"x": [float(v) for v in self.x], "mu": float(self.mu),
+                "tangent": [float(v) for v in self.tangent], "ds": float(self.ds),
+                "s": float(self.s), "steps": int(self.steps),
+                "scale": None if self.scale is None else [float(v) for v in self.scale]}
+
+    @classmethod
+    def from_json(cls, d: dict) -> Restart:
+        """The inverse of :meth:`to_json`."""
+        try:
+            return cls(np.asarray(d["x"], float), float(d["mu"]),
+                       np.asarray(d["tangent"], float), float(d["ds"]), float(d["s"]),
+                       int(d["steps"]),
+                       None if d.get("scale") is None else np.asarray(d["scale"], float))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ContinuationError(f"not a continuation restart record ({exc})") from None
 
 
 @dataclass
@@ -435,6 +492,7 @@ class _Engine:
             stable = bool(lam.size == 0 or np.max(np.abs(lam)) < 1.0)
         user = {name: float(e.fn(x, mu)) for name, e in self.user.items()}
         point = Point(
+            scale=self.scale,
             x=x,
             mu=mu,
             tangent=t * self.scale,
@@ -530,6 +588,7 @@ def continue_branch(
     grow: float = 1.5,
     fast_newton: int = 3,
     locate_tol: float = 1e-10,
+    restart: Restart | None = None,
 ) -> Branch:
     """Follow the branch of F(x, μ) = 0 through (x0, mu0) by pseudo-arclength continuation.
 
@@ -553,6 +612,14 @@ def continue_branch(
         ``fast_newton`` iterations
     locate_tol : events are located to an arclength interval below
         locate_tol·(1 + |y|_∞) (scaled units)
+    restart : go on from a point of an earlier continuation of the same problem with the
+        same settings (:attr:`Point.restart`) instead of starting at (x0, mu0): the branch
+        then continues exactly as the unbroken one would have (its first step, step size,
+        arclength and step count are the stored ones; the point itself is not emitted
+        again, so ``branch.points`` holds only the new points); ``max_steps`` still counts
+        from the original start; ``scale`` defaults to the restart's. Exact with the
+        tangent predictor; with the secant one the first step after a restart is a tangent
+        step (the point before it is not kept)
 
     Raises :class:`ContinuationError` when the start does not converge; every later failure
     ends the branch with ``stopped`` saying why and the points found kept.
@@ -566,6 +633,9 @@ def continue_branch(
     if not 0 < ds_min <= ds <= ds_max:
         raise ContinuationError(f"need 0 < ds_min <= ds <= ds_max, got {ds_min}, {ds}, {ds_max}")
     lo, hi = (float(v) for v in mu_range)
+    if restart is not None:  # x0 and mu0 are the restart's
+        x0, mu0 = restart.x, restart.mu
+        scale = restart.scale if scale is None else scale
     if not lo <= mu0 <= hi:
         raise ContinuationError(f"mu0 = {mu0} lies outside mu_range = ({lo}, {hi})")
     x0 = np.atleast_1d(np.asarray(x0, float))
@@ -584,14 +654,37 @@ def continue_branch(
     else:
         hint = direction * np.asarray(tangent, float).reshape(n + 1) / scale
         hint /= np.linalg.norm(hint)
-    try:
-        z, r, jx, jmu, it = eng.correct(z_start, z_start, e_mu, 0.0)
-    except _StepFailure as exc:
-        raise ContinuationError(f"the start does not converge at mu0 = {mu0:g}: {exc}") from exc
-    jz = eng.jac_z(jx, jmu)
-    t0 = np.linalg.svd(jz)[2][-1]  # the null vector, whatever the start (a fold included)
-    t0 = -t0 if t0 @ hint < 0 else t0
-    cur = eng.state(z, r, jx, jmu, t0, 0.0, it)
+    steps = 0
+    if restart is None:
+        try:
+            z, r, jx, jmu, it = eng.correct(z_start, z_start, e_mu, 0.0)
+        except _StepFailure as exc:
+            raise ContinuationError(
+                f"the start does not converge at mu0 = {mu0:g}: {exc}"
+            ) from exc
+        jz = eng.jac_z(jx, jmu)
+        t0 = np.linalg.svd(jz)[2][-1]  # the null vector, whatever the start (a fold included)
+        t0 = -t0 if t0 @ hint < 0 else t0
+        cur = eng.state(z, r, jx, jmu, t0, 0.0, it)
+    else:
+        # the stored point is on the branch: evaluate it (no Newton step, which would move it
+        # by up to tol) and orient its tangent by the stored one, as the unbroken run did
+        if restart.x.size != n:
+            raise ContinuationError(f"the restart point has {restart.x.size} unknowns, "
+                                    f"the problem {n}")
+        if not (ds_min <= restart.ds <= ds_max and restart.steps >= 0):
+            raise ContinuationError(
+                f"the restart's step {restart.ds:g} lies outside [ds_min, ds_max] = "
+                f"[{ds_min:g}, {ds_max:g}]: not a point of a continuation with these settings"
+            )
+        z = np.append(np.asarray(restart.x, float), float(restart.mu)) / scale
+        try:
+            r, jx, jmu = eng.evaluate(z)
+        except _StepFailure as exc:
+            raise ContinuationError(f"the restart point cannot be evaluated: {exc}") from exc
+        t_ref = np.asarray(restart.tangent, float).reshape(n + 1) / scale
+        cur = eng.state(z, r, jx, jmu, t_ref / np.linalg.norm(t_ref), float(restart.s), 0)
+        ds, steps = float(restart.ds), int(restart.steps)
 
     branch = Branch()
     prev = None
@@ -605,9 +698,9 @@ def continue_branch(
         return branch
 
     try:
-        if not emit(cur):
+        cur.point.ds_next, cur.point.steps = ds, steps
+        if restart is None and not emit(cur):
             return finish("callback", "on_point returned False at the start")
-        steps = 0
         while steps < max_steps:
             if predictor == "secant" and prev is not None:
                 d = cur.z - prev.z
@@ -672,6 +765,8 @@ def continue_branch(
                     st = nxt
                 emitted = at_end or st is cur  # (cur: a location that found nothing better)
                 st.point.label = kind
+                if st is not cur:
+                    st.point.steps = steps  # inside the step that ends at nxt
                 branch.events.append(
                     Event(
                         kind,
@@ -688,6 +783,7 @@ def continue_branch(
                 if user is not None and user.terminal:
                     stop_event = (st, kind)
                     break
+            nxt.point.ds_next, nxt.point.steps = ds, steps  # where a restart goes on
             if stop_event is not None:
                 st, kind = stop_event
                 if st is nxt and not emit(nxt):
@@ -718,6 +814,7 @@ def switch_period_doubling(
     max_newton: int = 10,
     accept: Callable | None = None,
     pd_tol: float = 1e-5,
+    restart: Restart | None = None,
     **continue_kwargs,
 ) -> Branch:
     """Start and continue the branch of the doubled orbit (fixed points of P∘P) at a located
@@ -738,12 +835,18 @@ def switch_period_doubling(
     side : +1 or −1, the sign of the eigenvector to start along
     accept : see :class:`Problem` (on the doubled branch's points)
     pd_tol : how close to −1 the event's nearest multiplier must be
+    restart : go on along the doubled branch from a point of an earlier run
+        (:attr:`Point.restart`; the switch is not made again), as :func:`continue_branch`
     scale, tol, max_newton, continue_kwargs : as for :func:`continue_branch`
     """
     if event.kind != "period-doubling":
         raise ContinuationError(
             f"switch_period_doubling needs a period-doubling event, got {event.kind!r}"
         )
+    problem = map_problem(doubled or iterate_map(map_fn, 2), events, accept)
+    if restart is not None:
+        return continue_branch(problem, restart.x, restart.mu, scale=scale, tol=tol,
+                               max_newton=max_newton, restart=restart, **continue_kwargs)
     x_star = np.atleast_1d(np.asarray(event.point.x, float))
     mu_star, n = float(event.point.mu), x_star.size
     scale = np.broadcast_to(np.asarray(1.0 if scale is None else scale, float), (n + 1,)).copy()
@@ -758,7 +861,6 @@ def switch_period_doubling(
     v = np.real(vecs[:, k]) / scale[:n]  # in scaled units
     v *= side / np.linalg.norm(v)
     normal = np.append(v, 0.0)
-    problem = map_problem(doubled or iterate_map(map_fn, 2), events, accept)
     eng = _Engine(problem, n, scale, tol, max_newton, math.pi, (), 1e-10)
     z_star = np.append(x_star, mu_star) / scale
     try:

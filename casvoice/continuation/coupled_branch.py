@@ -27,12 +27,20 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..coupled import CoupledModel
 from ..errors import CasvoiceError, ParameterError
-from .arclength import Branch, ContinuationError, EventFunction, continue_branch, map_problem
+from .arclength import (
+    Branch,
+    ContinuationError,
+    EventFunction,
+    Restart,
+    continue_branch,
+    map_problem,
+)
 from .coupled_orbits import LEVEL_LOST, CoupledLevelMap, CoupledSection, coupled_orbit
 
 #: Relative step of the central difference ∂P/∂μ.
@@ -57,11 +65,16 @@ MIN_RELEVEL_SLOPE = 0.5
 class CoupledFamily:
     """The coupled model along a parameter: ``make(mu) -> CoupledModel`` and the fixed
     section (``level``, ``rearm``, m; ``dt``, s). Sections and maps are cached, since the
-    corrector, the event test and the finite difference ask for the same ones."""
+    corrector, the event test and the finite difference ask for the same ones.
+
+    ``relevels`` counts the sections the branch moved through before this one, and
+    ``steps_before`` the continuation steps it took on them (what a restart on this section
+    needs to go on as the unbroken branch did)."""
 
     def __init__(self, make: Callable[[float], CoupledModel], level: float, rearm: float,
-                 dt: float = 2e-5):
+                 dt: float = 2e-5, *, relevels: int = 0, steps_before: int = 0):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
+        self.relevels, self.steps_before = int(relevels), int(steps_before)
         self._sections: OrderedDict = OrderedDict()
         self._maps: OrderedDict = OrderedDict()
 
@@ -113,7 +126,8 @@ class CoupledFamily:
         if not level > eps:
             raise CasvoiceError(f"no section level above eps: ΔW1 spans {m.min_dW1:.3g} to "
                                 f"{m.max_dW1:.3g} m")
-        fam = CoupledFamily(self.make, level, 0.5 * (level + max(m.min_dW1, eps)), self.dt)
+        fam = CoupledFamily(self.make, level, 0.5 * (level + max(m.min_dW1, eps)), self.dt,
+                            relevels=self.relevels + 1, steps_before=self.steps_before)
         old = self.section(mu)
         s_new = fam.section(mu).run_to_level(old.carried(np.asarray(s, float))).s1
         return fam, s_new
@@ -151,11 +165,26 @@ def _scale(s0: np.ndarray, SL, start: float, ds_dmu: np.ndarray | None = None) -
     return sc
 
 
+@dataclass(frozen=True)
+class CoupledRestart:
+    """Where an interrupted coupled branch goes on: the
+    :attr:`~.arclength.Point.restart` of one of its points and the section it lay on
+    (``level``, ``rearm``, m; ``relevels`` and ``steps_before`` of its
+    :class:`CoupledFamily`)."""
+
+    point: Restart
+    level: float
+    rearm: float
+    relevels: int = 0
+    steps_before: int = 0
+
+
 def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float, stop: float,
                             *, dt: float = 2e-5, level: float | None = None,
                             settle: float = 0.4, ds: float = 0.02, ds_max: float = 0.05,
                             ds_min: float = 1e-5, max_steps: int = 200,
-                            on_point=None) -> tuple[Branch, CoupledFamily]:
+                            on_point=None, restart: CoupledRestart | None = None,
+                            ) -> tuple[Branch, CoupledFamily]:
     """Follow the coupled model's periodic orbit from μ = ``start`` towards ``stop``.
 
     make : μ → the :class:`~casvoice.coupled.CoupledModel` at that parameter value (it may
@@ -166,7 +195,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         mid-range of ΔW1 over the second half of a ``settle`` s simulation at ``start``
         (:func:`~.coupled_orbits.coupled_orbit`, which also gives the first orbit)
     ds, ds_max, ds_min : relative arclength steps (see the module text); max_steps : the most
-        steps; on_point : ``on_point(point, family)`` for each accepted
+        steps (over all sections); on_point : ``on_point(point, family)`` for each accepted
         :class:`~.arclength.Point` as soon as it is found (return False to stop), e.g. to
         write it out; ``family.map(point.x, point.mu)`` has its period and min ΔW1 (cached)
     Returns ``(branch, family)``: the :class:`~.arclength.Branch` (points with multipliers,
@@ -181,45 +210,67 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
     guide, :data:`MIN_RELEVEL_SLOPE`); ``branch.message`` says where. Points of
     different segments have their state on different sections (their period, multipliers
     and parameter are section-independent).
+
+    restart : go on from a point of an earlier run of the same branch (a
+        :class:`CoupledRestart` built from a point and the family ``on_point`` was given with
+        it): no simulation, and the points are those the unbroken run would have found after
+        it (the restart point itself is not among them)
     """
     if start == stop:
         raise ParameterError("start and stop must differ")
-    try:
-        first = make(float(start))
-    except ParameterError as exc:
-        raise ParameterError(f"the start value {start:g} is outside the model's domain: {exc}") from None
-    orbit = coupled_orbit(first, level=level, dt=dt, settle=settle)
-    fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt)
     lo, hi = min(start, stop), max(start, stop)
     whole = Branch()
-    s0, mu0, direction, notes = orbit.s0, float(start), 1 if stop > start else -1, []
+    direction, notes, point_restart = 1 if stop > start else -1, [], None
+    if restart is None:
+        try:
+            first = make(float(start))
+        except ParameterError as exc:
+            raise ParameterError(
+                f"the start value {start:g} is outside the model's domain: {exc}"
+            ) from None
+        orbit = coupled_orbit(first, level=level, dt=dt, settle=settle)
+        fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt)
+        s0, mu0 = orbit.s0, float(start)
+    else:
+        fam = CoupledFamily(make, restart.level, restart.rearm, dt, relevels=restart.relevels,
+                            steps_before=restart.steps_before)
+        point_restart = restart.point
+        s0, mu0 = point_restart.x, point_restart.mu
+    continuing = restart is not None  # whether a point of this branch came before
     while True:
-        _, jac, p_mu = fam.map_fn(s0, mu0)
-        ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
         problem = map_problem(fam.map_fn, events=[EventFunction("grazing", fam.grazing)],
                               accept=fam.accept)
-        scale = _scale(s0, fam.section(mu0).SL, start, ds_dmu)
+        if point_restart is None:
+            _, jac, p_mu = fam.map_fn(s0, mu0)
+            ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
+            scale = _scale(s0, fam.section(mu0).SL, start, ds_dmu)
+        else:
+            scale = point_restart.scale
         try:
             branch = continue_branch(
                 problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
-                mu_range=(lo, hi), max_steps=max_steps - len(whole.points),
+                mu_range=(lo, hi), max_steps=max_steps - fam.steps_before,
                 scale=scale, tol=1e-7,
                 on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
-                locate_tol=1e-7)
+                locate_tol=1e-7, restart=point_restart)
         except ContinuationError as exc:
-            if not whole.points:
+            if not continuing:
                 raise
-            whole.stopped, whole.message, whole.error = "ds_min", f"after {notes[-1]}: {exc}", exc
+            why = f"after {notes[-1]}: {exc}" if notes else str(exc)
+            whole.stopped, whole.message, whole.error = "ds_min", why, exc
             break
-        # a restarted segment begins with the point the last one ended on: not twice
-        pts = branch.points[1:] if whole.points else branch.points
+        # a re-levelled segment begins with the point the last one ended on: not twice (a
+        # restart's segment begins after its restart point)
+        pts = branch.points[1:] if continuing and point_restart is None else branch.points
+        continuing, point_restart = True, None
         whole.points += pts
         whole.events += branch.events
         whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
-        if (branch.stopped != "ds_min" or len(notes) >= MAX_RELEVELS or len(branch.points) < 2
+        if (branch.stopped != "ds_min" or fam.relevels >= MAX_RELEVELS or len(branch.points) < 2
                 or LEVEL_LOST not in branch.message):
             break
         last, before = branch.points[-1], branch.points[-2]
+        steps_done = fam.steps_before + last.steps
         t = last.tangent / scale
         if abs(t[-1]) < MIN_RELEVEL_SLOPE * np.linalg.norm(t):
             # near a fold the parameter's direction is no guide: a restart there would walk
@@ -229,6 +280,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
             fam, s0 = fam.relevel(last.x, last.mu)
         except CasvoiceError:
             break
+        fam.steps_before = steps_done
         mu0 = last.mu
         direction = 1 if last.mu > before.mu else -1
         notes.append(f"re-levelled to ΔW1 = {fam.level * 1e3:.4g} mm at {mu0:.6g}")
@@ -240,7 +292,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
 def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float, float], *,
                             amplitude: float = 2e-3, ds: float = 0.01, ds_max: float = 0.03,
                             ds_min: float = 1e-5, max_steps: int = 100,
-                            on_point=None) -> Branch:
+                            on_point=None, restart: Restart | None = None) -> Branch:
     """The branch of period-2 orbits born at a located period doubling (``event``, of a
     branch of :func:`continue_coupled_orbits` on ``family``), followed by pseudo-arclength
     continuation of the fixed points of P∘P (:func:`~.arclength.switch_period_doubling`:
@@ -251,13 +303,18 @@ def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float,
     and the map of its image. Multipliers and stability are those of P∘P. A point whose
     double period jumps by more than :data:`MAX_PERIOD_CHANGE` is rejected: one of its two
     cycles stopped crossing the level (the branch then ends there, with ``ds_min``).
+    ``restart``: go on from a point of an earlier run of this doubled branch (its
+    :attr:`~.arclength.Point.restart`), without switching again.
     """
     from .arclength import switch_period_doubling
 
-    x, mu = np.asarray(event.point.x, float), float(event.mu)
-    _, jac, p_mu = family.map_fn(x, mu)
-    ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
-    scale = _scale(x, family.section(mu).SL, mu, ds_dmu)
+    if restart is None:
+        x, mu = np.asarray(event.point.x, float), float(event.mu)
+        _, jac, p_mu = family.map_fn(x, mu)
+        ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
+        scale = _scale(x, family.section(mu).SL, mu, ds_dmu)
+    else:
+        scale = restart.scale
     lo, hi = sorted(float(v) for v in mu_range)
 
     def double_period(pt) -> float:
@@ -271,4 +328,5 @@ def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float,
     return switch_period_doubling(
         family.map_fn, event, amplitude, scale=scale, tol=1e-7, ds=ds, ds_max=ds_max,
         ds_min=ds_min, max_steps=max_steps, mu_range=(lo, hi), accept=accept, pd_tol=1e-3,
-        on_point=None if on_point is None else (lambda pt: on_point(pt, family)))
+        on_point=None if on_point is None else (lambda pt: on_point(pt, family)),
+        restart=restart)

@@ -36,7 +36,7 @@ from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from ._sampling import Buffered, SampledMinimum
-from .arclength import Branch, EventFunction, continue_branch, map_problem
+from .arclength import Branch, EventFunction, Restart, continue_branch, map_problem
 from .orbits import OrbitMeasures
 
 Z, Y = accurate.Z, STEP_OUTPUTS
@@ -193,7 +193,8 @@ def start_on_level(params: GlottisParameters, dt: float = 2e-5, settle: float = 
 def continue_level_orbits(parameter: str, start: float, stop: float,
                           params: GlottisParameters | None = None, *, dt: float = 2e-5,
                           level: float | None = None, settle: float = 0.3, ds: float = 0.02,
-                          ds_max: float = 0.1, max_steps: int = 200, on_point=None):
+                          ds_max: float = 0.1, max_steps: int = 200, on_point=None,
+                          restart: Restart | None = None):
     """Follow the glottis' periodic orbit in ``parameter`` from ``start`` towards ``stop``
     (its SI units) by pseudo-arclength continuation on Σ_L, through grazings.
 
@@ -203,6 +204,11 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
     Returns ``(branch, level)``: a :class:`casvoice.continuation.arclength.Branch` whose
     points carry the multipliers and stability, with the grazing (``"grazing"`` events:
     min ΔW1 = ε) and the bifurcations located, and the level used (m).
+
+    restart : go on from a point of an earlier run of the same branch (its
+        :attr:`~casvoice.continuation.arclength.Point.restart`, with the ``level`` that run
+        used): no simulation, and the points are those the unbroken run would have found
+        after it (the restart point itself is not among them)
     """
     from ..engines.run import simulate_glottis
 
@@ -212,10 +218,8 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
         raise ParameterError(f"unknown parameter {parameter!r}; choose one of {names}")
     k_par = names.index(parameter)
     base = params.with_(**{parameter: start})
-    sim = simulate_glottis(base, duration=settle, scheme="accurate", dt=dt, progress=False)
-    if level is None:
-        level = _level_for(sim, settle / 2)
-    x_guess = state_on_level(sim, level, settle / 2)
+    if restart is not None and level is None:
+        raise ParameterError("a restart needs the section level its branch was continued on")
 
     def at(mu):
         try:
@@ -231,8 +235,18 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
         return level_map(x, at(mu), level, dt).min_dW1 - params.eps
 
     problem = map_problem(map_fn, events=[EventFunction("grazing", grazing)])
+    lo, hi = min(start, stop), max(start, stop)
+    settings = dict(direction=1 if stop > start else -1, ds=ds, ds_max=ds_max, ds_min=1e-6,
+                    mu_range=(lo, hi), max_steps=max_steps, tol=1e-11, on_point=on_point,
+                    locate_tol=1e-9)
+    if restart is not None:
+        return continue_branch(problem, restart.x, restart.mu, restart=restart,
+                               **settings), level
+    sim = simulate_glottis(base, duration=settle, scheme="accurate", dt=dt, progress=False)
+    if level is None:
+        level = _level_for(sim, settle / 2)
     # Newton first, at the start value, for a good point to begin from
-    x0 = x_guess
+    x0 = state_on_level(sim, level, settle / 2)
     for _ in range(20):
         m = level_map(x0, base, level, dt)
         r = m.x1 - x0
@@ -240,11 +254,7 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
             break
         x0 = x0 - np.linalg.solve(m.jac_x - np.eye(G.N_STATE), r)
     scale = np.append(np.maximum(np.abs(x0), 1e-3 * np.max(np.abs(x0))), abs(start) or 1.0)
-    lo, hi = min(start, stop), max(start, stop)
-    branch: Branch = continue_branch(
-        problem, x0, start, direction=1 if stop > start else -1, ds=ds, ds_max=ds_max,
-        ds_min=1e-6, mu_range=(lo, hi), max_steps=max_steps, scale=scale, tol=1e-11,
-        on_point=on_point, locate_tol=1e-9)
+    branch: Branch = continue_branch(problem, x0, start, scale=scale, **settings)
     return branch, level
 
 

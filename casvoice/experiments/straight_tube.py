@@ -88,18 +88,13 @@ def tube_model(length: float, set_name: str = "set1", *, feedback: bool = True,
 CONTINUATION_PARAMETERS = ("length", *GlottisParameters.names())
 
 
-def continue_tube_orbits(set_name: str, start: float, stop: float, *,
-                         parameter: str = "length", length: float | None = None,
-                         mouth_area: float = SPEC_TUBE_MOUTH_AREA,
-                         inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
-                         **settings):
-    """The branch of periodic orbits of a straight-tube model (issue 9 §5): in the tube
-    length from ``start`` to ``stop`` (m), or in a glottis ``parameter`` (its SI units) at the
-    fixed tube ``length``. ``settings`` go to
-    :func:`casvoice.continuation.coupled_branch.continue_coupled_orbits` (``ds``, ``dt``,
-    ``on_point``, ...). Returns ``(branch, family)`` as that function does."""
-    from ..continuation.coupled_branch import continue_coupled_orbits
-
+def tube_family_maker(set_name: str, parameter: str = "length", length: float | None = None,
+                      *, mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+                      inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100):
+    """``make(mu) -> CoupledModel``: the straight-tube model of ``set_name`` as a function of
+    the continuation parameter (the tube length in m, or a glottis ``parameter`` at the fixed
+    tube ``length``); what :class:`~casvoice.continuation.coupled_branch.CoupledFamily`
+    takes."""
     if parameter not in CONTINUATION_PARAMETERS:
         raise ParameterError(f"unknown parameter {parameter!r}; choose length or one of "
                              f"{GlottisParameters.names()}")
@@ -119,6 +114,23 @@ def continue_tube_orbits(set_name: str, start: float, stop: float, *,
 
         def make(mu):
             return base.with_(**{parameter: mu})
+    return make
+
+
+def continue_tube_orbits(set_name: str, start: float, stop: float, *,
+                         parameter: str = "length", length: float | None = None,
+                         mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+                         inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
+                         **settings):
+    """The branch of periodic orbits of a straight-tube model (issue 9 §5): in the tube
+    length from ``start`` to ``stop`` (m), or in a glottis ``parameter`` (its SI units) at the
+    fixed tube ``length``. ``settings`` go to
+    :func:`casvoice.continuation.coupled_branch.continue_coupled_orbits` (``ds``, ``dt``,
+    ``on_point``, ``restart``, ...). Returns ``(branch, family)`` as that function does."""
+    from ..continuation.coupled_branch import continue_coupled_orbits
+
+    make = tube_family_maker(set_name, parameter, length, mouth_area=mouth_area,
+                             inlet_length=inlet_length, n_elements=n_elements)
     return continue_coupled_orbits(make, start, stop, **settings)
 
 
