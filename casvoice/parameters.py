@@ -41,9 +41,23 @@ THESIS_INLET_AREA = inlet_area_for_loss(THESIS_C_G, MU_AIR, 0.8e-3, 18e-3)
 THESIS_INERTANCE = 3.30e3
 
 
-def _f(default: float, doc: str, lo: float | None = None, hi: float | None = None, strict=True):
-    """A float field with its documentation (units) and physical bounds in the metadata."""
-    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "strict": strict})
+def _f(default: float, doc: str, lo: float | None = None, hi: float | None = None, strict=True,
+       unit: str = "", why: str | None = None):
+    """A float field with its documentation (units) and bounds in the metadata: ``lo`` the
+    physical lower bound (exclusive if ``strict``), ``hi`` a physiological upper bound in
+    ``unit`` (inclusive; ``why`` says where it comes from), which ``physiological=False``
+    lifts."""
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "strict": strict,
+                                            "unit": unit, "why": why})
+
+
+#: What a parameter may be: a real number (not a bool, not complex).
+_NUMBER = (int, float, np.integer, np.floating)
+
+#: The upper bound of p_sub (Pa). Human subglottal pressure stays below ~3-4 kPa even in
+#: shouting; the two-parameter maps go to 3.3 kPa. Far above it the model still runs (to
+#: "F0 382 Hz" at 1 MPa) but describes no voice.
+P_SUB_MAX = 5000.0
 
 
 @dataclass(frozen=True)
@@ -87,7 +101,9 @@ class GlottisParameters:
     # oscillation, a limit of the model (the engines declare divergence only beyond 2 H0).
     k_H: float = _f(730.0, "Hertz contact stiffness (N/m^1.5); the thesis' value", 0.0,
                     strict=False)
-    p_sub: float = _f(800.0, "subglottal pressure above ambient (Pa)", 0.0, strict=False)
+    p_sub: float = _f(800.0, "subglottal pressure above ambient (Pa)", 0.0, P_SUB_MAX,
+                      strict=False, unit="Pa",
+                      why="human subglottal pressure stays below ~3-4 kPa even in shouting")
     L2: float = _f(0.8e-3, "glottal viscous-loss length in C_g (m), (2.10)", 0.0, strict=False)
     eps: float = _f(2.5e-5, "flow/force switching threshold on the opening dW1 (m)", 0.0)
     A_o: float = _f(
@@ -100,6 +116,12 @@ class GlottisParameters:
     C_VT: float = _f(
         0.0, "vocal-tract viscous loss coefficient (kg/(m^2 s)), (2.8)", 0.0, strict=False
     )
+    # Not a model parameter (not in names() or vector()): whether the physiological upper
+    # bounds (metadata "hi") apply. A field, so that it travels with the parameters through
+    # with_(), dataclasses.replace and every engine that validates them again.
+    physiological: bool = field(default=True, metadata={
+        "doc": "check the physiological upper bounds (p_sub <= 5000 Pa); False lifts them",
+        "flag": True})
 
     # ---- derived quantities -------------------------------------------------------
     @property
@@ -115,27 +137,40 @@ class GlottisParameters:
     # ---- packing ------------------------------------------------------------------
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        """Field names in vector order."""
-        return tuple(f.name for f in fields(cls))
+        """Parameter names in vector order (the ``physiological`` flag is not a parameter)."""
+        return tuple(f.name for f in fields(cls) if not f.metadata.get("flag"))
 
     def vector(self) -> np.ndarray:
         """All parameters as a float vector in :meth:`names` order (the compiled functions' input)."""
         return np.array([getattr(self, n) for n in self.names()], dtype=float)
 
     def with_(self, **changes) -> GlottisParameters:
-        """A copy with some fields changed (validated)."""
+        """A copy with some fields changed (validated). ``physiological`` takes a bool, or
+        0/1 (as ``--set physiological=0`` gives it)."""
+        changes = dict(changes)
+        flag = {}
+        if "physiological" in changes:
+            v = changes.pop("physiological")
+            if not (isinstance(v, (bool, np.bool_)) or (isinstance(v, _NUMBER) and v in (0, 1))):
+                raise ParameterError(f"physiological = {v!r} must be True/False (or 1/0): "
+                                     "whether the physiological upper bounds apply")
+            flag["physiological"] = bool(v)
         unknown = set(changes) - set(self.names())
         if unknown:
             raise ParameterError(
                 f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(self.names())}"
             )
         for k, v in changes.items():
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, _NUMBER):
                 raise ParameterError(f"parameter {k} = {v!r} is not a number ({self.doc(k)})")
-        return replace(self, **{k: float(v) for k, v in changes.items()}).validated()
+        return replace(self, **{k: float(v) for k, v in changes.items()}, **flag).validated()
 
     def to_dict(self) -> dict:
+        """The parameters by name, with the derived ``H1`` and ``C_g``; ``physiological``
+        only where it is False (the bounds were lifted)."""
         d = asdict(self)
+        if d.pop("physiological") is False:
+            d["physiological"] = False
         d["H1"] = self.H1
         d["C_g"] = self.C_g
         return d
@@ -148,10 +183,21 @@ class GlottisParameters:
         raise ParameterError(f"unknown parameter {name!r}")
 
     def validated(self) -> GlottisParameters:
-        """Return self, or raise :class:`ParameterError` naming the non-physical quantity."""
+        """Return self, or raise :class:`ParameterError` naming the non-physical quantity.
+
+        Every parameter must be a finite number above its physical lower bound; those with a
+        physiological upper bound (``p_sub`` <= :data:`P_SUB_MAX` Pa) must stay below it
+        unless ``physiological`` is False.
+        """
+        if not isinstance(self.physiological, (bool, np.bool_)):
+            raise ParameterError(f"physiological = {self.physiological!r} must be True or "
+                                 "False (whether the physiological upper bounds apply)")
         for f in fields(self):
+            if f.metadata.get("flag"):
+                continue
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, _NUMBER) \
+                    or not math.isfinite(v):
                 raise ParameterError(
                     f"parameter {f.name} = {v!r} is not a finite number ({f.metadata['doc']})"
                 )
@@ -160,6 +206,16 @@ class GlottisParameters:
                 rel = ">" if strict else ">="
                 raise ParameterError(
                     f"parameter {f.name} = {v:g} is non-physical: it must be {rel} {lo:g} ({f.metadata['doc']})"
+                )
+            hi = f.metadata["hi"]
+            if hi is not None and self.physiological and v > hi:
+                raise ParameterError(
+                    f"parameter {f.name} = {v:g} {f.metadata['unit']} is above its "
+                    f"physiological bound {hi:g} {f.metadata['unit']} "
+                    f"({f.metadata['doc']}; {f.metadata['why']}): lower it, or lift the "
+                    "bound on purpose with physiological=False (GlottisParameters(..., "
+                    "physiological=False) or params.with_(physiological=False); on the "
+                    "command line --set physiological=0)"
                 )
         if self.l >= self.L / 2:
             raise ParameterError(

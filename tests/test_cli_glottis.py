@@ -154,3 +154,94 @@ def test_coupled_geometry_option_and_errors(capsys, tmp_path):
     assert not list(tmp_path.iterdir())
     code, _, err = run(capsys, "simulate", "--preset", "glottis", "--geometry", "oe")
     assert code == 2 and "coupled preset" in err
+
+
+@pytest.mark.parametrize(
+    "argv,words",
+    [
+        (["--duration", "nan"], ["--duration", "finite", "s"]),
+        (["--duration", "inf"], ["--duration", "finite", "s"]),
+        (["--duration", "0"], ["--duration", "(0, inf) s"]),
+        (["--duration=-1"], ["--duration", "(0, inf) s"]),
+        (["--dt", "nan"], ["--dt", "finite", "s"]),
+        (["--dt", "0"], ["--dt", "(0, 0.1] s"]),
+        (["--dt", "0.5"], ["--dt", "(0, 0.1] s"]),
+        (["--every", "0"], ["--every", "[1, 5000] steps"]),
+        (["--every", "100000"], ["--every", "[1, 5000] steps"]),
+        (["--skip", "nan"], ["--skip", "finite", "s"]),
+        (["--skip=-0.01"], ["--skip", "[0, 0.1) s"]),
+        (["--skip", "0.1"], ["--skip", "[0, 0.1) s"]),
+        (["--set", "k11=nan"], ["k11", "finite", "N/m"]),
+        (["--set", "p_sub=inf"], ["p_sub", "finite", "Pa"]),
+        (["--set", "p_sub=1e6"], ["p_sub", "5000 Pa", "--set physiological=0"]),
+        (["--every", "10", "--plot", "f.png"], ["--plot needs every step"]),
+        (
+            ["--preset", "feedback", "--geometry", "uniform", "--length", "nan"],
+            ["--length", "finite", "m"],
+        ),
+        (
+            ["--preset", "feedback", "--geometry", "uniform", "--length", "5"],
+            ["--length", "(0, 3] m"],
+        ),
+        (
+            ["--preset", "feedback", "--geometry", "uniform", "--area", "inf"],
+            ["--area", "finite", "m^2"],
+        ),
+        (
+            ["--preset", "feedback", "--geometry", "uniform", "--area", "0.1"],
+            ["--area", "(0, 0.002] m^2"],
+        ),
+        (["--preset", "feedback", "--set", "n_elements=1"], ["n_elements", "[2, 1000]"]),
+        (["--preset", "feedback", "--set", "n_elements=5000"], ["n_elements", "[2, 1000]"]),
+        (["--preset", "feedback", "--set", "n_elements=50.5"], ["n_elements", "whole"]),
+        (["--preset", "feedback", "--set", "theta=nan"], ["theta", "finite"]),
+        (["--preset", "feedback", "--set", "theta=0"], ["theta", "(0, inf)"]),
+        (["--preset", "feedback", "--set", "C_VT=-1"], ["C_VT", "kg/(m^2 s)"]),
+        (["--preset", "feedback", "--set", "feedback=2"], ["feedback", "1 (on) or 0"]),
+        (["--preset", "feedback", "--set", "geometry=1"], ["--set geometry", "--geometry"]),
+    ],
+)
+def test_every_numeric_option_is_checked_before_any_work(capsys, tmp_path, argv, words):
+    """NaN/inf and both bounds of every numeric option, with the unit; exit 2, one line,
+    and nothing written."""
+    argv = [tmp_path / a if a.endswith(".png") else a for a in argv]
+    out_file = tmp_path / "x.npz"
+    code, out, err = run(
+        capsys, "simulate", "--duration", "0.1", "--out", str(out_file), *map(str, argv)
+    )
+    assert code == 2, (out, err)
+    assert len(err.strip().splitlines()) == 1
+    for w in words:
+        assert w in err, (w, err)
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_physiological_bound_lifted_on_the_command_line(capsys):
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "--duration",
+        "0.05",
+        "--set",
+        "p_sub=6000",
+        "--set",
+        "physiological=0",
+        "--scheme",
+        "accurate",
+        "--json",
+    )
+    assert code == 0 and json.loads(out)["steps"] == 2500
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "--preset",
+        "feedback",
+        "--duration",
+        "0.02",
+        "--set",
+        "n_elements=100",
+        "--set",
+        "feedback=0",
+        "--json",
+    )
+    assert code == 0 and json.loads(out)["feedback"] is False  # typed: a bool, not 0.0

@@ -117,14 +117,11 @@ def test_sweep_command_json_files_and_resume(capsys, tmp_path):
     (["--lengths", "0.2:0.3"], "START:STOP:COUNT"),
     (["--out", "x.csv"], ".jsonl"),
     (["--plot", "x.txt"], ".png"),
-    (["--lengths", "0.005", "--workers", "1"], "inlet_length"),
+    (["--lengths", "0.005", "--workers", "1"], "inlet"),  # refused when read, not run
 ])
 def test_sweep_command_errors(capsys, tmp_path, args, msg):
     code, out, err = run(capsys, "sweep", *args)
-    if msg == "inlet_length":  # a non-physical tube is a failed point, not a crash
-        assert code == 0 and msg in out
-    else:
-        assert code == 2 and msg in err
+    assert code == 2 and msg in err
 
 
 def test_a_carried_sweep_starts_each_tube_where_the_last_ended(tmp_path):

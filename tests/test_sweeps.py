@@ -425,3 +425,116 @@ def test_a_chained_sweep_hands_each_point_the_previous_result(tmp_path):
     assert res2.computed == 1 and res2.points[-1].result["sum"] == 17
     with pytest.raises(ParameterError, match="in order"):
         run_sweep(accumulate, points, None, chain=True, executor=object())
+
+
+# ---- the sweep command: its points checked when the arguments are read, failures by exit
+# status (defect 12) -----------------------------------------------------------------------
+def _sweep_cli(capsys, *argv):
+    from casvoice.cli import main
+
+    code = main(["sweep", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["--lengths", "nan"], ["--lengths", "finite", "m"]),
+        (["--lengths", "inf"], ["--lengths", "finite", "m"]),
+        (["--lengths", "-0.3"], ["--lengths", "-0.3 m", "(0.008, 3] m"]),
+        (["--lengths", "0.005"], ["--lengths", "inlet"]),  # shorter than its own inlet
+        (["--lengths", "5"], ["--lengths", "3] m"]),
+        (["--lengths", "0.2,0.3,0.2"], ["0.2 m twice"]),
+        (["--lengths", "0.2:nan:3"], ["STOP", "finite"]),
+        (["--lengths", "0.2:0.3:0"], ["COUNT", "[1, 10000]"]),
+        (["--duration", "nan"], ["--duration", "finite", "s"]),
+        (["--duration", "0"], ["--duration", "(0, inf) s"]),
+        (["--duration", "1e4"], ["need", "allowed", "--duration"]),  # the memory: its top
+        (["--dt", "inf"], ["--dt", "finite", "s"]),
+        (["--dt=-1e-5"], ["--dt", "(0, 0.6] s"]),
+        (["--dt", "1"], ["--dt", "(0, 0.6] s"]),
+        (["--dt", "1e-3"], ["too long for the accurate scheme"]),  # at the shortest tube
+        (["--elements", "1"], ["--elements", "[2, 1000]"]),
+        (["--elements", "5000"], ["--elements", "[2, 1000]"]),
+        (["--mouth-area", "nan"], ["--mouth-area", "finite", "m^2"]),
+        (["--mouth-area", "0"], ["--mouth-area", "m^2"]),
+        (["--mouth-area", "1"], ["--mouth-area", "(0, 0.002] m^2"]),
+        (["--inlet-length", "nan"], ["--inlet-length", "finite", "m"]),
+        (["--inlet-length", "-0.01"], ["--inlet-length", "m"]),
+        (["--inlet-length", "0.3"], ["--inlet-length", "shortest tube"]),
+        (["--workers", "0"], ["--workers", "[1, 512]"]),
+        (["--workers", "100000"], ["--workers", "[1, 512]"]),
+    ],
+)
+def test_sweep_options_are_refused_when_read(capsys, tmp_path, monkeypatch, args, words):
+    """Every numeric option, NaN/inf and both bounds, with its unit: exit 2 before any point
+    runs, and nothing written (not even the store)."""
+    monkeypatch.setenv("CASVOICE_MEMORY_BUDGET", "8e9")  # the same top on every machine
+    store = tmp_path / "s.jsonl"
+    argv = list(args) + ([] if "--lengths" in args else ["--lengths", "0.2,0.3"])
+    argv += [] if "--workers" in args else ["--workers", "1"]
+    code, out, err = _sweep_cli(capsys, *argv, "--out", str(store))
+    assert code == 2, (out, err)
+    for w in words:
+        assert w in err, (w, err)
+    assert not list(tmp_path.iterdir())
+
+
+def test_failed_points_are_kept_and_reported_by_exit_status_3(capsys, tmp_path):
+    """With the thesis scheme at 3e-5 s the 0.7 m tube breaks the step condition as it runs
+    (the glottis closes too fast: it needs dt <= 1.3e-5 s) while the 0.2 m tube runs (it
+    takes 4e-5 s): the good point is computed and kept, the failed one recorded, the exit
+    status is 3 and stderr names the failed length; a rerun resumes (nothing computed) and
+    still says 3."""
+    store = tmp_path / "s.jsonl"
+    argv = [
+        "--scheme",
+        "thesis",
+        "--dt",
+        "3e-5",
+        "--lengths",
+        "0.2,0.7",
+        "--duration",
+        "0.3",
+        "--workers",
+        "1",
+        "--out",
+        str(store),
+        "--json",
+    ]
+    code, out, err = _sweep_cli(capsys, *argv)
+    assert code == 3
+    res = json.loads(out)
+    assert [p["length"] for p in res["points"]] == [0.2] and res["computed"] == 2
+    assert [(f["length"], f["type"]) for f in res["failed"]] == [(0.7, "StepSizeError")]
+    assert "0.7 m" in err and "0.7 m" in res["notes"][0] and str(store) in res["notes"][0]
+    records = [json.loads(line) for line in store.read_text().splitlines()[1:]]
+    assert sorted((r["point"]["length"], r["status"]) for r in records) == [
+        (0.2, "ok"),
+        (0.7, "failed"),
+    ]
+    code, out, err = _sweep_cli(capsys, *argv[:-1])  # text mode: the failure printed too
+    assert code == 3 and "0.700 failed: StepSizeError" in out and "note: 1 point(s)" in out
+    assert "computed now" in out and " 0 computed now" in out
+
+
+def test_the_points_that_run_at_once_must_fit_in_memory(monkeypatch):
+    """A 0.6 s point needs ~20 MB and a worker process 200 MB: in a 300 MB budget two
+    workers do not fit. Asked for, that is refused naming --workers 1; by default (one a
+    CPU) the sweep takes the workers that fit and says so."""
+    import numpy as np
+
+    from casvoice.cli import build_parser
+    from casvoice.cli.sweep import _check_runs
+
+    monkeypatch.setenv("CASVOICE_MEMORY_BUDGET", "300e6")
+    lengths = np.array([0.2, 0.3, 0.4])
+    args = build_parser().parse_args(["sweep", "--workers", "2"])
+    with pytest.raises(ParameterError, match=r"2 point\(s\) at once .* use .*--workers 1"):
+        _check_runs(args, lengths)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    workers, notes = _check_runs(build_parser().parse_args(["sweep"]), lengths)
+    assert workers == 1 and "1 worker(s), not 2" in notes[0]
+    workers, notes = _check_runs(build_parser().parse_args(["sweep", "--workers", "1"]), lengths)
+    assert workers == 1 and notes == []  # one point at a time in this process: fits

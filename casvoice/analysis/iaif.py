@@ -10,6 +10,7 @@ zero phase (:func:`integrate`). LPC is the autocorrelation method
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +74,39 @@ def integrate(dg, lip: float | None, fs: float, highpass_hz: float = 40.0) -> np
     return signal.sosfiltfilt(sos, np.cumsum(dg))
 
 
+#: The shortest signal IAIF takes (samples).
+MIN_SAMPLES = 64
+
+
+def _signal(x, fs) -> np.ndarray:
+    """``x`` as a float vector for IAIF, or :class:`ParameterError`: a sample rate ``fs``
+    (Hz) positive and finite, at least :data:`MIN_SAMPLES` samples, all finite, not
+    constant (no signal to analyse)."""
+    if isinstance(fs, bool) or not isinstance(fs, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(fs) and fs > 0):
+        raise ParameterError(f"the sample rate fs = {fs!r} Hz must be a positive number")
+    try:
+        x = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"IAIF takes a signal of numbers, got {type(x).__name__}") from None
+    if x.ndim != 1:
+        raise ParameterError(f"IAIF takes one channel (a vector of samples), got shape {x.shape}")
+    if len(x) < MIN_SAMPLES:
+        raise ParameterError(f"IAIF needs a longer signal: at least {MIN_SAMPLES} samples, "
+                             f"got {len(x)} ({len(x) / fs:.3g} s at {fs:g} Hz)")
+    bad = ~np.isfinite(x)
+    if bad.any():
+        raise ParameterError(
+            f"the signal has {int(bad.sum())} non-finite samples (NaN or inf) of {len(x)}, the "
+            f"first at sample {int(np.argmax(bad))} ({np.argmax(bad) / fs:.4g} s): IAIF needs "
+            "finite samples; cut or repair them"
+        )
+    if x.max() == x.min():
+        raise ParameterError(f"the signal is constant ({x[0]:g} over all {len(x)} samples): "
+                             "there is no voice to inverse filter")
+    return x
+
+
 @dataclass
 class IAIFResult:
     """flow: the recovered glottal flow (arbitrary scale and offset); flow_derivative: its
@@ -100,11 +134,21 @@ def iaif(x, fs: float, vt_order: int | None = None, glottis_order: int | None = 
     highpass_hz : a zero-phase high-pass (4th-order Butterworth, forward and backward)
         first removes drift below this frequency
     """
-    x = np.asarray(x, dtype=float)
-    if len(x) < 64:
-        raise ParameterError(f"IAIF needs a longer signal than {len(x)} samples")
+    x = _signal(x, fs)
     vt = vt_order or 2 * round(fs / 2000) + 4
     gl = glottis_order or max(2 * round(fs / 4000), 1)
+    for name, order in (("vt_order", vt), ("glottis_order", gl)):
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+            raise ParameterError(f"{name} = {order!r} must be a positive whole LPC order")
+    if len(x) < 4 * vt:
+        raise ParameterError(
+            f"IAIF of {len(x)} samples cannot fit a tract of LPC order {vt}: give at least "
+            f"{4 * vt} samples ({4 * vt / fs:.3g} s at {fs:g} Hz), or a lower vt_order"
+        )
+    if highpass_hz and not (isinstance(highpass_hz, (int, float, np.integer, np.floating))
+                            and 0 < highpass_hz < fs / 2):
+        raise ParameterError(f"highpass_hz = {highpass_hz!r} Hz must lie in (0, fs/2 = "
+                             f"{fs / 2:g} Hz), or be 0 for no high-pass")
     if highpass_hz:
         x = signal.sosfiltfilt(signal.butter(4, highpass_hz, "high", fs=fs, output="sos"), x)
 

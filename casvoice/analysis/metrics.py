@@ -6,7 +6,9 @@ instants (located mode switches closed → open) inside the analysis window.
 
 from __future__ import annotations
 
+import inspect
 import math
+from array import array
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -70,6 +72,10 @@ def trapezoid_intervals(t: np.ndarray, f: np.ndarray) -> np.ndarray:
     return np.diff(t) * (f[1:] + f[:-1]) / 2.0
 
 
+#: What :func:`pulse_metrics` reads of a simulation.
+_SIMULATION_FIELDS = ("t", "switch_times", "switch_to_open", "glottal_area", "flow", "dW1")
+
+
 def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
     """Metrics of ``sim`` (a :class:`casvoice.engines.Simulation`) after ``skip`` seconds.
 
@@ -77,6 +83,23 @@ def pulse_metrics(sim, skip: float | None = None) -> PulseMetrics:
     length: the windows are index ranges of the (increasing) time grid found by bisection,
     and the per-period peaks one ``reduceat`` over them.
     """
+    # looked up without evaluating: the area, flow and ΔW1 are computed properties
+    missing = [n for n in _SIMULATION_FIELDS if inspect.getattr_static(sim, n, None) is None]
+    if missing:
+        raise ParameterError(
+            "pulse_metrics takes a simulation (what casvoice.engines.simulate returns: t, "
+            f"switch_times, switch_to_open, glottal_area, flow, dW1), got "
+            f"{type(sim).__name__}"
+            + ("" if len(missing) == len(_SIMULATION_FIELDS) else f" without {', '.join(missing)}")
+        )
+    if skip is not None and (
+        isinstance(skip, bool)
+        or not isinstance(skip, (int, float, np.integer, np.floating))
+        or not math.isfinite(skip)
+    ):
+        raise ParameterError(
+            f"skip = {skip!r} s must be a finite time from the run's start, or None (half the run)"
+        )
     if getattr(sim, "every", 1) > 1:
         raise ParameterError(
             f"this run kept every {sim.every}th step only, and pulse metrics need every step: "
@@ -158,16 +181,49 @@ class PulseMetricsObserver:
     :func:`pulse_metrics` gives for the same run kept in full, with the same definitions
     (the same per-interval rules, :func:`positive_intervals` and :func:`trapezoid_intervals`)
     and up to rounding: the window's integrals are differences of running sums, the peaks
-    the same first maxima. Memory: a few numbers per glottal period, and the steps near the
-    window's start (whose exact place is known only at the end).
+    the same first maxima. Memory (:meth:`memory_bytes`): ten numbers a glottal period and
+    two a chunk, in flat arrays, and the steps near the window's start (whose exact place is
+    known only at the end).
 
     params : the run's glottis parameters (g, A_o, h); duration : the run's duration (s);
     skip : as in :func:`pulse_metrics` (default half the run)
     """
 
+    #: Numbers kept per opening: its time, the running sums at its window edges (left and
+    #: right, two each) and its opening phase (start, closing, peak, peak time, samples).
+    NUMBERS_PER_OPENING = 10
+    #: Numbers kept per chunk: its first time and its largest area.
+    NUMBERS_PER_CHUNK = 2
+    #: The share of the run around the window's start whose samples (t, area) are kept.
+    NEAR_START = 0.02
+
     def __init__(self, params, duration: float, skip: float | None = None):
         from ..engines.scheme import STEP_OUTPUTS
 
+        for name in ("g", "A_o", "h"):
+            if not isinstance(getattr(params, name, None), (int, float, np.integer, np.floating)):
+                raise ParameterError(
+                    "PulseMetricsObserver takes the run's GlottisParameters (it reads g, A_o "
+                    f"and h), got {type(params).__name__}"
+                )
+        if (
+            isinstance(duration, bool)
+            or not isinstance(duration, (int, float, np.integer, np.floating))
+            or not (math.isfinite(duration) and duration > 0)
+        ):
+            raise ParameterError(
+                f"PulseMetricsObserver: duration = {duration!r} s must be "
+                "the run's positive, finite duration"
+            )
+        if skip is not None and (
+            isinstance(skip, bool)
+            or not isinstance(skip, (int, float, np.integer, np.floating))
+            or not 0 <= skip < duration
+        ):
+            raise ParameterError(
+                f"PulseMetricsObserver: skip = {skip!r} s must lie in [0, "
+                f"duration = {duration:g} s), or be None (half the run)"
+            )
         self.rows = STEP_OUTPUTS
         self.g, self.A_o, self.h = params.g, params.A_o, params.h
         self.skip = skip
@@ -175,15 +231,33 @@ class PulseMetricsObserver:
         self.t0 = None
         self.last = None  # (t, dW1, flow) of the last sample seen
         self.S = (0.0, 0.0)  # running ∫(ΔW1 > 0) dt and ∫ flow dt at the last sample
-        self.switches: list[tuple[float, bool]] = []
-        self.opens: list[float] = []
-        self.at_left: dict[int, tuple] = {}  # opening k → running sums at its first t ≥ T
-        self.at_right: dict[int, tuple] = {}  # … at its last t ≤ T
-        self.pending: list[int] = []
+        # Per opening k (flat arrays, ten numbers an opening: a long decimated run keeps
+        # them for every glottal period): its time, the running sums at its first t ≥ T (as
+        # the start of a window) and at its last t ≤ T (as the end), NaN until seen.
+        self.opens = array("d")
+        self.left_p, self.left_q = array("d"), array("d")
+        self.right_p, self.right_q = array("d"), array("d")
+        self.pending: list[int] = []  # openings whose edges are not both seen yet
         self.phase = None  # [a, c, peak, t_peak, count] of the opening phase under way
-        self.phases: list[list] = []
-        self.chunk_max: list[tuple] = []  # (t_first, t_last, max area) of every chunk
+        # the finished opening phases: start a, closing c, peak flow, its time, samples
+        self.ph_a, self.ph_c, self.ph_peak = array("d"), array("d"), array("d")
+        self.ph_t, self.ph_n = array("d"), array("d")
+        self.chunk_t0, self.chunk_max = array("d"), array("d")  # every chunk's first t, max area
         self.near_start: list[tuple] = []  # (t, area) of the chunks around the window start
+
+    def memory_bytes(self, steps: int, chunks: int, switches: int) -> float:
+        """What observing a run of ``steps`` steps in ``chunks`` chunks with at most
+        ``switches`` mode switches keeps (bytes): :attr:`NUMBERS_PER_OPENING` numbers an
+        opening (half the switches), :attr:`NUMBERS_PER_CHUNK` a chunk (a quarter more for
+        the arrays' growth), and the (t, area) samples of :attr:`NEAR_START` of the run and
+        of the two chunks at its ends."""
+        per_chunk = steps / max(chunks, 1)
+        numbers = self.NUMBERS_PER_OPENING * (switches / 2 + 1) + self.NUMBERS_PER_CHUNK * chunks
+        return 8.0 * (1.25 * numbers + 2 * (self.NEAR_START * steps + 2 * per_chunk))
+
+    def _phase_done(self, ph) -> None:
+        for arr, v in zip((self.ph_a, self.ph_c, self.ph_peak, self.ph_t, self.ph_n), ph):
+            arr.append(v)
 
     def __call__(self, Yk) -> None:
         R = self.rows
@@ -207,10 +281,11 @@ class PulseMetricsObserver:
         sw = Yk[R["t_switch"]] >= 0
         touched = [self.phase] if self.phase is not None else []
         for T, to_open in zip(Yk[R["t_switch"], sw].tolist(), (Yk[R["mode"], sw] > 0.5).tolist()):
-            self.switches.append((T, to_open))
             if to_open:
                 self.pending.append(len(self.opens))
                 self.opens.append(T)
+                for arr in (self.left_p, self.left_q, self.right_p, self.right_q):
+                    arr.append(math.nan)
                 if self.phase is not None and self.phase[1] is None:  # no closing: dropped
                     touched = [p for p in touched if p is not self.phase]
                 self.phase = [T, None, -math.inf, math.nan, 0]
@@ -221,14 +296,14 @@ class PulseMetricsObserver:
         # with t ≥ T (as the start of a window) and its last with t ≤ T (as the end)
         for k in list(self.pending):
             T = self.opens[k]
-            if k not in self.at_left:
+            if math.isnan(self.left_p[k]):
                 i = int(np.searchsorted(te, T, side="left"))
                 if i < len(te):
-                    self.at_left[k] = (Sp[i], Sq[i])
-            if k not in self.at_right and T <= te[-1]:
+                    self.left_p[k], self.left_q[k] = float(Sp[i]), float(Sq[i])
+            if math.isnan(self.right_p[k]) and T <= te[-1]:
                 i = int(np.searchsorted(te, T, side="right")) - 1
-                self.at_right[k] = (Sp[i], Sq[i])
-            if k in self.at_left and k in self.at_right:
+                self.right_p[k], self.right_q[k] = float(Sp[i]), float(Sq[i])
+            if not (math.isnan(self.left_p[k]) or math.isnan(self.right_p[k])):
                 self.pending.remove(k)
         # the opening phases: flow peak (first maximum) and sample count over a ≤ t ≤ c
         for ph in touched:
@@ -241,14 +316,15 @@ class PulseMetricsObserver:
                     ph[2], ph[3] = float(f[j]), float(t[j])
                 ph[4] += i1 - i0
             if c is not None and t[-1] >= c:  # every sample up to the closing is in
-                self.phases.append(ph)
+                self._phase_done(ph)
                 if ph is self.phase:
                     self.phase = None
         # the largest area: per chunk, and every sample near where the window may start
         area = self.h * np.maximum(d, 0.0)
-        self.chunk_max.append((float(t[0]), float(t[-1]), float(np.max(area))))
+        self.chunk_t0.append(float(t[0]))
+        self.chunk_max.append(float(np.max(area)))
         centre = self.t0 + (0.5 * self.duration if self.skip is None else self.skip)
-        margin = 0.01 * self.duration
+        margin = self.NEAR_START / 2 * self.duration
         if t[-1] >= centre - margin and t[0] <= centre + margin:
             self.near_start.append((t.copy(), area))
 
@@ -259,23 +335,30 @@ class PulseMetricsObserver:
             raise ValueError("PulseMetricsObserver saw no step: pass it to simulate(observe=)")
         t_end = self.last[0]
         start = self.t0 + (0.5 * (t_end - self.t0) if self.skip is None else self.skip)
-        cands = [m for t0, _, m in self.chunk_max if t0 >= start]
+        chunk_t0, chunk_max = np.asarray(self.chunk_t0), np.asarray(self.chunk_max)
+        cands = chunk_max[chunk_t0 >= start].tolist()
         for t, area in self.near_start:
             sel = area[t >= start]
             if len(sel):
                 cands.append(float(np.max(sel)))
         max_area = max(cands) * 1e6 if cands and start <= t_end else nan
-        ks = [k for k, T in enumerate(self.opens) if T >= start]
-        opens = np.array([self.opens[k] for k in ks])
+        all_opens = np.asarray(self.opens)
+        ks = np.flatnonzero(all_opens >= start)
+        opens = all_opens[ks]
         if len(opens) < 2:
             return PulseMetrics(nan, nan, nan, nan, nan, max_area, 0, (float(start), t_end))
         T0, T1 = opens[0], opens[-1]
         end = (self.S[0], self.S[1])
-        lo = self.at_left.get(ks[0], end)
-        hi = self.at_right.get(ks[-1], end)
+
+        def edge(p, q, k):  # NaN: the edge was not reached, so the run's end
+            return end if math.isnan(p[k]) else (p[k], q[k])
+
+        lo = edge(self.left_p, self.left_q, ks[0])
+        hi = edge(self.right_p, self.right_q, ks[-1])
         open_q = (hi[0] - lo[0]) / (T1 - T0)
         mean_flow = (hi[1] - lo[1]) / (T1 - T0)
-        done = [p for p in self.phases if T0 <= p[0] < T1 and p[4] >= 2]
-        peaks = np.array([p[2] for p in done])
-        skews = np.array([(p[3] - p[0]) / (p[1] - p[0]) for p in done])
+        a, c = np.asarray(self.ph_a), np.asarray(self.ph_c)
+        done = (T0 <= a) & (a < T1) & (np.asarray(self.ph_n) >= 2)
+        peaks = np.asarray(self.ph_peak)[done]
+        skews = (np.asarray(self.ph_t)[done] - a[done]) / (c[done] - a[done])
         return _metrics(opens, open_q, mean_flow, peaks, skews, max_area)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import fields
 from pathlib import Path
 
@@ -19,12 +20,113 @@ def _schemes():
     return SCHEMES
 
 
+#: The longest tube --length takes (m): its F1 = c/4L is then below 30 Hz, under any
+#: voice's F0, and the tube no longer resonates with the voice.
+MAX_TUBE_LENGTH = 3.0
+#: The largest tube cross-section --area takes (m^2): Webster's equation models plane
+#: waves, and the first cross mode of a circular tube of 2e-3 m^2 (radius 2.5 cm) is at
+#: 1.84 c / (2 pi r) = 4 kHz, the top of the spectra analysed.
+MAX_TUBE_AREA = 2e-3
+#: The most FEM elements N a coupled model takes (the thesis: 100): the compiled chunk and
+#: the carried state (2N numbers of the tract, beside the glottis') grow with N.
+MAX_ELEMENTS = 1000
+
+
+def _range(lo, hi, lo_open: bool, hi_open: bool, unit: str) -> str:
+    left = "-inf" if lo is None else f"{lo:g}"
+    right = "inf" if hi is None else f"{hi:g}"
+    return (f"{'(' if lo_open or lo is None else '['}{left}, {right}"
+            f"{')' if hi_open or hi is None else ']'} {unit}".rstrip())
+
+
+def check_number(value, option: str, unit: str, lo=None, hi=None, *, lo_open: bool = False,
+                 hi_open: bool = False, why: str = "") -> None:
+    """Refuse a numeric option that is NaN/inf or outside ``[lo, hi]`` (``lo_open``,
+    ``hi_open``: exclusive bounds; None: unbounded) with a :class:`ParameterError` naming
+    the option, its unit and the bounds (``why``: what a bound comes from); ``value`` None
+    (not given) passes."""
+    if value is None:
+        return
+    rng = _range(lo, hi, lo_open, hi_open, unit)
+    if not math.isfinite(value):
+        raise ParameterError(f"{option} {value} must be a finite number in {rng}")
+    if (lo is not None and (value <= lo if lo_open else value < lo)) or (
+            hi is not None and (value >= hi if hi_open else value > hi)):
+        raise ParameterError(f"{option} {value:g} {unit} must lie in {rng}"
+                             + (f" ({why})" if why else ""))
+
+
+def _check_options(args) -> None:
+    """Every numeric option of ``simulate`` finite and within its bounds, before any work.
+    (The upper bound of --duration is the memory the run needs: the engine's check.)"""
+    check_number(args.duration, "--duration", "s", 0.0, None, lo_open=True)
+    check_number(args.dt, "--dt", "s", 0.0, args.duration, lo_open=True,
+                 why="a step, at most the run's duration")
+    steps = int(args.duration / args.dt * (1 + 1e-12))
+    if not 1 <= args.every <= steps:
+        raise ParameterError(
+            f"--every {args.every} must lie in [1, {steps}] steps: keep every K-th step, at "
+            f"least one of the {steps} steps of --duration {args.duration:g} s at --dt "
+            f"{args.dt:g} s"
+        )
+    check_number(args.skip, "--skip", "s", 0.0, args.duration, hi_open=True,
+                 why="the transient before the metrics, shorter than --duration")
+    check_number(args.length, "--length", "m", 0.0, MAX_TUBE_LENGTH, lo_open=True,
+                 why="beyond it the tube's F1 is below 30 Hz")
+    check_number(args.area, "--area", "m^2", 0.0, MAX_TUBE_AREA, lo_open=True,
+                 why="beyond it Webster's plane waves fail below 4 kHz")
+
+
+#: The fields of a coupled model that ``--set`` may change, beside the glottis parameters.
+_MODEL_FIELDS = ("n_elements", "theta", "C_VT", "feedback", "curved")
+
+
+def _model_changes(changes: dict[str, float]) -> dict:
+    """The ``--set`` values meant for a coupled model's own fields, checked and typed: N a
+    whole number of elements in [2, MAX_ELEMENTS], theta positive, C_VT at least 0,
+    feedback and curved 0 or 1; the other model fields are not numbers."""
+    from ..coupled import CoupledModel
+
+    out = {}
+    for key, v in changes.items():
+        if key not in CoupledModel.__dataclass_fields__:
+            continue  # a glottis parameter: GlottisParameters.with_ checks it
+        if key not in _MODEL_FIELDS:
+            raise ParameterError(
+                f"--set {key}: not a number of the model; --set changes the glottis "
+                f"parameters and {', '.join(_MODEL_FIELDS)} (see --geometry, --conventions)"
+            )
+        if key == "n_elements":
+            check_number(v, "--set n_elements", "elements", 2, MAX_ELEMENTS,
+                         why="the compiled chunk grows with N; the thesis uses 100")
+            if v != int(v):
+                raise ParameterError(f"--set n_elements={v:g}: a whole number of elements")
+            out[key] = int(v)
+        elif key == "theta":
+            check_number(v, "--set theta", "", 0.0, lo_open=True,
+                         why="the normalised mouth resistance (1)")
+            out[key] = v
+        elif key == "C_VT":
+            check_number(v, "--set C_VT", "kg/(m^2 s)", 0.0)
+            out[key] = v
+        else:
+            if v not in (0.0, 1.0):
+                raise ParameterError(f"--set {key}={v:g}: 1 (on) or 0 (off)")
+            out[key] = bool(v)
+    return out
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
         help="simulate the glottis (alone or with the vocal tract); print F0, OQ, flow, skew",
         description="Simulate a preset: glottis alone (lumped flow constants) or coupled to a "
-        "Webster vocal tract (feedforward, feedback).",
+        "Webster vocal tract (feedforward, feedback). Memory: a run is estimated before it "
+        "starts (results, metrics, snapshots) and refused if it needs more than half the "
+        "memory available (MemAvailable, or a container's limit) or than "
+        "CASVOICE_MEMORY_BUDGET bytes if that is set (inf: no limit); the error names the "
+        "--duration and --every that fit. p_sub is bounded at 5000 Pa (physiological); "
+        "--set physiological=0 lifts the bound.",
     )
     preset = p.add_argument("--preset", default="glottis", help="a preset name (see presets)")
     p.add_argument(
@@ -102,8 +204,7 @@ def _simulate(args) -> int:
     from ..analysis.metrics import pulse_metrics
 
     changes = parse_assignments(args.set)
-    if args.skip is not None and not (0 <= args.skip < args.duration):
-        raise ParameterError(f"--skip {args.skip} s must lie in [0, duration = {args.duration} s)")
+    _check_options(args)
     model = get_preset(args.preset)  # an unknown name: say so first
     coupled = is_coupled(args.preset)
     tract_options = {"--geometry": args.geometry, "--wav": args.wav,
@@ -115,12 +216,15 @@ def _simulate(args) -> int:
             f"({', '.join(n for n in PRESETS if is_coupled(n))}); {args.preset!r} is the "
             "glottis alone"
         )
-    if args.every < 1:
-        raise ParameterError(f"--every {args.every}: keep every K-th step with K >= 1")
     if args.every > 1 and args.wav is not None:
         raise ParameterError(
             "--wav needs every step (--every 1): keeping every K-th step subsamples the "
             "sound without an anti-alias filter"
+        )
+    if args.every > 1 and args.plot is not None:
+        raise ParameterError(
+            "--plot needs every step (--every 1): the figure draws the waveforms and the "
+            "pulse metrics from the kept steps"
         )
     outputs = Outputs()
     outputs.add(args.out, "--out", (".npz",))
@@ -129,7 +233,7 @@ def _simulate(args) -> int:
     if coupled:
         from ..tract.geometry import load
 
-        model = model.with_(**changes)
+        model = model.with_(**{**changes, **_model_changes(changes)})
         if args.conventions is not None:
             model = model.with_(conventions=args.conventions)
         if args.geometry is not None or args.length is not None or args.area is not None:

@@ -12,13 +12,22 @@ JSON contract (``--json``): ``{"set": str, "store": path|null, "computed": int,
 "period_spread": 1, "f0_source": "openings"|"signal", "closes": bool, "min_dW1": m,
 "regime": str, "regime_k": int, "f0_feedforward_hz": Hz, "mouth_area": m^2,
 "inlet_length": m}, ...], "lock_in": {"F1_low": Hz, "F1_high": Hz, "points": int,
-"f0_low": Hz, "f0_high": Hz}|null}`` (points sorted by length; the spectra stay in the store; the
-pulse metrics are null where the glottis does not close) plus ``"plot"`` /
-``"spectrum_plot"`` paths when written.
+"f0_low": Hz, "f0_high": Hz}|null, "notes": [str, ...]}`` (points sorted by length; the
+spectra stay in the store; the pulse metrics are null where the glottis does not close) plus
+``"plot"`` / ``"spectrum_plot"`` paths when written, and with ``--mode hysteresis`` the
+chains' points and failures (``"forward"``, ``"forward_failed"``, ``"backward"``, ...).
+
+Every option and point is checked when the arguments are read (exit status 2, nothing
+written): finite, within its bounds, each tube buildable, the scheme's step condition at the
+shortest tube, and the memory of the points that run at once. Points that fail as they run
+are recorded (in the store too) and the others computed; then the exit status is 3 and
+stderr names the failed lengths.
 """
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 from ..errors import ParameterError
@@ -31,6 +40,15 @@ from ._common import (
     emit,
     save_figure,
 )
+from .glottis import MAX_ELEMENTS, MAX_TUBE_AREA, MAX_TUBE_LENGTH, check_number
+
+#: The most points --lengths takes.
+MAX_POINTS = 10_000
+#: The most worker processes --workers takes (each also needs its memory: checked).
+MAX_WORKERS = 512
+#: Memory a worker process takes before its point (bytes): Python, NumPy, SciPy, CasADi and
+#: the compiled chunk, 134 MB resident measured on x86_64 Linux, rounded up.
+WORKER_BYTES = 200e6
 
 
 def _tube_sets() -> dict:
@@ -155,15 +173,132 @@ def _parse_lengths(text: str | None):
     try:
         if len(parts) == 3:
             start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
-            if count < 1:
-                raise ValueError
-            return np.round(np.linspace(start, stop, count), 6)
-        return np.array([float(v) for v in text.split(",")])
+        else:
+            values = [float(v) for v in text.split(",")]
     except ValueError:
         raise ParameterError(
             f"--lengths expects START:STOP:COUNT (COUNT >= 1) or a comma "
             f"list of lengths in m, got {text!r}"
         ) from None
+    if len(parts) != 3:
+        if len(values) > MAX_POINTS:
+            raise ParameterError(f"--lengths gives {len(values)} lengths: at most {MAX_POINTS}")
+        return np.array(values)
+    if not 1 <= count <= MAX_POINTS:
+        raise ParameterError(f"--lengths {text}: COUNT {count} must lie in [1, {MAX_POINTS}] "
+                             "points")
+    for name, v in (("START", start), ("STOP", stop)):
+        check_number(v, f"--lengths {text}: {name}", "m", 0.0, MAX_TUBE_LENGTH, lo_open=True)
+    return np.round(np.linspace(start, stop, count), 6)
+
+
+def _check_options(args, lengths) -> None:
+    """Every numeric option finite and within its bounds, with its unit, and every point a
+    tube that can be built, before anything is run or written. ``lengths`` (m): the
+    points, parsed."""
+    from ..experiments.straight_tube import lengths_for, tube_set
+    from ..tract.geometry import EXPANSION_INLET_LENGTH, EXPANSION_TRANSITION_LENGTH
+
+    tube_set(args.set_name)  # an unknown set: named with the known ones
+    check_number(args.duration, "--duration", "s", 0.0, None, lo_open=True)
+    check_number(args.dt, "--dt", "s", 0.0, args.duration, lo_open=True,
+                 why="a step, at most the run's duration")
+    if not 2 <= args.elements <= MAX_ELEMENTS:
+        raise ParameterError(f"--elements {args.elements} must lie in [2, {MAX_ELEMENTS}] FEM "
+                             "elements (the thesis uses 100; the compiled chunk grows with N)")
+    check_number(args.mouth_area, "--mouth-area", "m^2", 0.0, MAX_TUBE_AREA, lo_open=True,
+                 why="beyond it Webster's plane waves fail below 4 kHz")
+    inlet = EXPANSION_INLET_LENGTH if args.inlet_length is None else args.inlet_length
+    # the tube is the inlet, a transition, then the mouth section: it must be longer
+    shortest = inlet + EXPANSION_TRANSITION_LENGTH
+    tubes = lengths_for(args.set_name) if lengths is None else lengths
+    if args.inlet_length is not None:
+        check_number(args.inlet_length, "--inlet-length", "m", 0.0,
+                     float(min(tubes)) - EXPANSION_TRANSITION_LENGTH, lo_open=True,
+                     hi_open=True, why=f"the inlet and the {EXPANSION_TRANSITION_LENGTH:g} m "
+                     f"transition must fit in the shortest tube, {float(min(tubes)):g} m")
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise ParameterError(f"--workers {args.workers} must lie in [1, {MAX_WORKERS}] "
+                             "processes")
+    if lengths is None:
+        return
+    for v in lengths:
+        check_number(float(v), "--lengths: the length", "m", shortest, MAX_TUBE_LENGTH,
+                     lo_open=True, why=f"longer than the inlet ({inlet:g} m) and the "
+                     f"transition ({EXPANSION_TRANSITION_LENGTH:g} m); at most "
+                     f"{MAX_TUBE_LENGTH:g} m, beyond which F1 is below 30 Hz")
+    seen = set()
+    for v in lengths:
+        if float(v) in seen:
+            raise ParameterError(f"--lengths gives {float(v):g} m twice: every tube once")
+        seen.add(float(v))
+
+
+def _check_runs(args, lengths) -> tuple[int | None, list[str]]:
+    """What every point's runs need, checked before the sweep starts: the scheme's step
+    condition at the shortest tube (its F1 is the highest), and the memory of the points
+    that run at once (the coupled run, its feed-forward twin and a worker process each)
+    against the budget. Returns ``(workers, notes)``: without --workers, as many workers as
+    the memory allows up to the CPU count (a note says so when that is fewer)."""
+    from ..engines.coupled import Y as COUPLED_Y
+    from ..engines.coupled import state_layout
+    from ..engines.driver import estimate_memory, format_bytes, memory_budget
+    from ..engines.run import N_OUTER, STEPS_INNER
+    from ..engines.scheme import STEP_OUTPUTS, get_scheme
+    from ..experiments.straight_tube import lengths_for, tube_model
+    from ..tract.resonances import dirichlet
+
+    if lengths is None:
+        lengths = lengths_for(args.set_name)
+    tube = {k: v for k, v in (("mouth_area", args.mouth_area),
+                                ("inlet_length", args.inlet_length)) if v is not None}
+    sch = get_scheme(args.scheme)
+    model = tube_model(float(min(lengths)), args.set_name, n_elements=args.elements, **tube)
+    f1 = float(dirichlet(model.system(), 1).frequencies_hz[0])
+    sch.check_step_size(args.dt, model.parameters, tract_f1_hz=f1)
+    layout = dict(steps_inner=STEPS_INNER, n_outer=N_OUTER)
+
+    def point(duration):  # a point's two runs: coupled, then its feed-forward twin
+        return (estimate_memory(duration, args.dt, 1, COUPLED_Y.size,
+                                state_size=state_layout(sch, args.elements + 1).size,
+                                snapshot_copies=3.0, **layout).total
+                + estimate_memory(duration, args.dt, 1, STEP_OUTPUTS.size,
+                                  state_size=sch.z.size, **layout).total)
+
+    if args.mode == "independent":
+        workers = min((os.cpu_count() or 1) if args.workers is None else args.workers,
+                      len(lengths))
+    else:
+        workers = 1  # the carried chains run in this process, one point at a time
+
+    def need(duration):
+        return workers * (point(duration) + WORKER_BYTES) if workers > 1 else point(duration)
+
+    budget, where = memory_budget()
+    if budget is None or need(args.duration) <= budget:
+        return args.workers, []
+    fit = int(budget // (point(args.duration) + WORKER_BYTES))
+    if args.workers is None and args.mode == "independent" and fit >= 1:
+        return fit, [f"{fit} worker(s), not {workers} (one a CPU): that many points of "
+                     f"{format_bytes(point(args.duration))} fit in the "
+                     f"{format_bytes(budget)} allowed ({where})"]
+    fixes = []
+    if need(args.dt) <= budget:  # the longest duration that fits, by bisection
+        d, bad = args.dt, args.duration
+        for _ in range(60):
+            mid = (d * bad) ** 0.5
+            d, bad = (mid, bad) if need(mid) <= budget else (d, mid)
+        fixes.append(f"--duration {d:.3g} or less")
+    if workers > 1 and fit >= 1:
+        fixes.append(f"--workers {fit}")
+    raise ParameterError(
+        f"sweep: {workers} point(s) at once of --duration {args.duration:g} s at --dt "
+        f"{args.dt:g} s need {format_bytes(need(args.duration))} "
+        f"({format_bytes(point(args.duration))} a point"
+        + (f", {format_bytes(WORKER_BYTES)} a worker process" if workers > 1 else "")
+        + f"), more than the {format_bytes(budget)} allowed ({where}); use "
+        + (" or ".join(fixes) if fixes else "a larger budget")
+    )
 
 
 def _sweep(args) -> int:
@@ -174,11 +309,11 @@ def _sweep(args) -> int:
     outputs = Outputs()
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
     outputs.add(args.spectrum_plot, "--spectrum-plot", PLOT_SUFFIXES)
-    if args.elements < 2:
-        raise ParameterError(f"--elements must be >= 2, got {args.elements}")
+    lengths = _parse_lengths(args.lengths)
+    _check_options(args, lengths)
+    workers, notes = _check_runs(args, lengths)
     tube = {k: v for k, v in (("mouth_area", args.mouth_area),
                                 ("inlet_length", args.inlet_length)) if v is not None}
-    lengths = _parse_lengths(args.lengths)
     settings = dict(duration=args.duration, dt=args.dt, scheme=args.scheme,
                     n_elements=args.elements, feedback=not args.no_feedback,
                     retry_failed=args.retry_failed, **tube)
@@ -189,18 +324,27 @@ def _sweep(args) -> int:
         lengths = lengths_for(args.set_name)
     res = straight_tube_sweep(args.set_name, lengths, args.out if mode == "independent" else
                               _chain_store(args.out, "forward", args.mode), mode=mode,
-                              workers=args.workers, **settings)
+                              workers=workers, **settings)
     chains = {}
     if args.mode == "hysteresis":
         chains["forward"] = res
         chains["backward"] = straight_tube_sweep(
             args.set_name, lengths[::-1], _chain_store(args.out, "backward", args.mode),
             mode="carry", **settings)
-        res = straight_tube_sweep(args.set_name, lengths, args.out, workers=args.workers,
+        res = straight_tube_sweep(args.set_name, lengths, args.out, workers=workers,
                                   **settings)
     elif mode == "carry":
         chains["carried"] = res
     ok = sorted((p.result for p in res.points if p.ok), key=lambda r: r["length"])
+    # every failed point, of the chains too: (where, length, error)
+    failures = [(name, p) for name, c in chains.items() if c is not res for p in c.failed]
+    failures += [(None, p) for p in res.failed]
+    if failures:
+        where = f"; they are kept in {args.out}" if args.out else ""
+        listed = ", ".join(f"{p.point['length']:g} m" + (f" ({name})" if name else "")
+                           for name, p in failures)
+        notes.append(f"{len(failures)} point(s) failed: {listed}{where}; --retry-failed "
+                     "reruns them")
     out = {
         "set": args.set_name,
         "mode": args.mode,
@@ -212,6 +356,8 @@ def _sweep(args) -> int:
     for name, c in chains.items():
         if c is not res:
             out[name] = [_public(p.result) for p in c.points if p.ok]
+            out[f"{name}_failed"] = [{"length": p.point["length"], **p.error}
+                                     for p in c.failed]
     title = f"straight tube, {args.set_name}" + (" (feed-forward)" if args.no_feedback else "")
     with outputs:
         if ok and args.plot is not None:
@@ -249,7 +395,12 @@ def _sweep(args) -> int:
         lines.append(f"  F0 locked onto F1 (within {LOCK_RTOL:.0%}) from F1 = {lock['F1_low']:.1f} "
                      f"to {lock['F1_high']:.1f} Hz ({lock['points']} tubes)")
     lines += [f"wrote {out[k]}" for k in ("plot", "spectrum_plot") if k in out]
+    out["notes"] = notes
+    lines += [f"note: {n}" for n in notes]
     emit(out, args.json, "\n".join(lines))
+    if failures:  # a result to look at: exit status 3, and what to look at on stderr
+        print(f"casvoice sweep: {notes[-1]}", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -45,10 +45,16 @@ def simulate(
     initial_mode : ``"open"``, ``"closed"``, or None to take it from the state (ΔW1 > ε)
     every : keep every ``every``-th step (long runs); ``observe``: full-rate analysis of
         each chunk, e.g. :class:`casvoice.analysis.metrics.PulseMetricsObserver`
-    state : a :class:`~.results.RunState` to continue from (another run's ``final_state``): a
-        run split in two equals the unbroken one to rounding
+    state : a :class:`~.results.RunState` to continue from (another run's ``final_state``),
+        or its ``to_json()`` dict: a run split in two equals the unbroken one to rounding. A
+        coupled model continues a coupled state only (a glottis-alone state has no tract)
     flow_cutoff : ``"eps"`` or ``"zero"``; None: the model's (``"eps"`` but for a coupled model
         with the reference conventions)
+
+    Bad arguments raise :class:`~casvoice.errors.ParameterError` naming them. A run is
+    estimated before it starts and refused if it needs more memory than its budget: half
+    the memory available, or ``CASVOICE_MEMORY_BUDGET`` bytes (see
+    :func:`~.driver.memory_budget`); the error names the duration and ``every`` that fit.
 
     See :func:`~.run.simulate_glottis` for the other arguments.
     """

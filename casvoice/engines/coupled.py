@@ -40,7 +40,7 @@ from .driver import (
     run_chunks,
     state_after,
 )
-from .results import RunState, Simulation, simulation_from
+from .results import RunState, Simulation, run_state, simulation_from
 from .run import N_OUTER, STEPS_INNER
 from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme
 from .tract_step import tract_inputs, tract_layout, tract_step
@@ -214,14 +214,16 @@ def simulate_coupled(
     if state is not None:
         if initial_mode is not None:
             raise ParameterError("give either a state to continue from, or initial_mode")
-        z = coupled_z_from(state, sch, system, dt, params.rho)
+        z = coupled_z_from(run_state(state, sch, coupled=True), sch, system, dt, params.rho)
         ZL = state_layout(sch, n)
         x0, mode0, t_begin = z[ZL["x"]], float(z[ZL["mode"]]), float(z[ZL["t"]])
     else:
         x0, t_begin = np.asarray(model.initial_state, dtype=float), 0.0
-    check_run_arguments(x0, dt, duration, sch, flow_cutoff)
-    check_memory(int(duration / dt) // max(int(every), 1), Y.size, "simulate_coupled", dt,
-                 duration)
+    check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe)
+    # the snapshots are held three times at the end: per chunk, concatenated, as ξ and μ
+    check_memory("simulate_coupled", duration, dt, every, Y.size,
+                 state_size=state_layout(sch, n).size, steps_inner=STEPS_INNER,
+                 n_outer=N_OUTER, observe=observe, snapshot_copies=3.0)
     if strict:
         sch.check_step_size(dt, params, tract_f1_hz=float(dirichlet(system, 1).frequencies_hz[0]))
     t0 = time.perf_counter()

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -57,8 +58,16 @@ class ChunkRunner:
         self.head = len(head)  # the initial point: one column of outputs
         self.every = int(every)
         self.steps_done = 0
-        kept = self.block_size if self.every == 1 else -(-self.block_size // self.every) + self.head
-        self.flat = np.empty(self.head + kept * max(n_chunks, 1))
+        n_chunks = max(n_chunks, 1)
+        if self.every == 1:
+            size = self.head + self.block_size * n_chunks
+        else:
+            # Decimated: the kept steps are those whose index in the whole run is a multiple
+            # of every, not a share of each chunk (an every longer than a chunk keeps none of
+            # most chunks): one column each, and one to spare for the rounding.
+            steps = n_chunks * (self.block_size // self.head)
+            size = self.head * (math.ceil(steps / self.every) + 2)
+        self.flat = np.empty(size)
         self.flat[: self.head] = head
         self.used = self.head
         # Decimated runs: the chunk goes to a scratch block, every K-th step on to the result.
@@ -143,25 +152,246 @@ def resolve_initial_mode(x0, params: GlottisParameters, mode=None) -> float:
     return float(mode)
 
 
-# Memory a run may take for its result arrays before it is refused up front: this share of
-# the memory available now (the rest is the interpreter, the libraries and the analysis).
+# --- memory ---------------------------------------------------------------------------
+#
+# A run is estimated before anything is compiled or allocated, and refused if it would take
+# more than its budget. What it allocates, per part:
+#
+# * kept steps: the per-step outputs (``rows`` numbers of 8 bytes a kept step) in one buffer
+#   preallocated for the longest the run can take, and, kept in full (``every`` = 1), what
+#   the analysis of the result allocates on top: :func:`~casvoice.analysis.metrics.
+#   pulse_metrics` holds a few arrays as long as the run (the flow, ΔW1, a padded copy,
+#   the window's intervals) at its peak, :data:`ANALYSIS_BYTES_PER_STEP`;
+# * computed steps, kept or not: the carried-state snapshots (one column of ``state_size``
+#   numbers every ``steps_inner`` steps, held per chunk and then concatenated: twice, three
+#   times where the coupled engine turns them into ξ and μ), the located switches of a
+#   decimated run (two lists of small arrays, concatenated at the end), and the observer's
+#   own (its ``memory_bytes(steps, chunks, switches)``);
+# * the working set of one chunk: the scratch block of a decimated run and the
+#   chunk-sized temporaries of the checks and observers.
+#
+# The number of switches is bounded by MAX_SWITCH_RATE_HZ (two a glottal period at F0 up to
+# MAX_F0_HZ; the presets' F0 stays below 300 Hz up to the p_sub bound, the tubes' below
+# 600 Hz, locked onto F1), and by one a step. Each switch of the thesis scheme can also cost
+# one extra (shortened) step, which the buffer is preallocated for.
+
+#: The largest F0 (Hz) the estimate allows for: it bounds the switches (two a period).
+MAX_F0_HZ = 2000.0
+MAX_SWITCH_RATE_HZ = 2 * MAX_F0_HZ
+#: Bytes a kept step costs the analysis of a full-rate result (pulse_metrics' temporaries),
+#: measured with tracemalloc at 36 (glottis) and 24 (coupled), rounded up
+#: (tests/test_memory_budget.py holds the estimate to the measured peak).
+ANALYSIS_BYTES_PER_STEP = 48.0
+#: Bytes a located switch costs a decimated run (time and direction, listed per chunk and
+#: concatenated at the end), and a chunk with switches (the two small arrays' headers).
+SWITCH_BYTES, SWITCH_CHUNK_BYTES = 18.0, 256.0
+#: The working set: this many chunk blocks (outputs of one chunk) and chunk-length arrays.
+WORK_BLOCKS, WORK_ARRAYS = 3, 32
+
+#: Share of the memory available a run may take, and the variable that sets the budget in
+#: bytes instead (``inf``: no limit).
 MEMORY_SHARE = 0.5
+MEMORY_BUDGET_ENV = "CASVOICE_MEMORY_BUDGET"
 
 
-def check_memory(steps: int, rows: int, label: str, dt: float, duration: float) -> None:
-    """Refuse a run whose per-step outputs would not fit in memory, before allocating."""
-    need = 8.0 * rows * (steps + 1)
+def _meminfo_available() -> float | None:
+    """MemAvailable of /proc/meminfo (bytes): free memory plus what the kernel can reclaim
+    (caches) without swapping; None where there is no such file."""
     try:
-        avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):  # not on every platform
-        return
-    if need > MEMORY_SHARE * avail:
-        raise ParameterError(
-            f"{label}: {steps:.3g} steps of dt = {dt:g} s over {duration:g} s need "
-            f"{need / 2**30:.3g} GiB for the per-step results, more than "
-            f"{MEMORY_SHARE:.0%} of the {avail / 2**30:.3g} GiB available; shorten the run or "
-            "lengthen dt"
-        )
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:  # other systems: the free pages (less than available: caches are not counted)
+        return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _cgroup_room() -> float | None:
+    """Bytes this process's cgroup (a container's limit) still allows: its limit less its
+    working set (usage less the inactive file cache, as the kernel's OOM killer sees it);
+    None without a limit. cgroup v2 first, then v1."""
+    for limit_f, usage_f, stat_f, key in (
+        ("memory.max", "memory.current", "memory.stat", "inactive_file"),
+        ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes", "memory/memory.stat",
+         "total_inactive_file"),
+    ):
+        try:
+            root = "/sys/fs/cgroup/"
+            with open(root + limit_f) as f:
+                text = f.read().strip()
+            if text == "max":
+                return None
+            limit = float(text)
+            if limit >= 2.0**60:  # v1's "no limit"
+                return None
+            with open(root + usage_f) as f:
+                usage = float(f.read())
+            inactive = 0.0
+            with open(root + stat_f) as f:
+                for line in f:
+                    name, _, value = line.partition(" ")
+                    if name == key:
+                        inactive = float(value)
+            return max(limit - (usage - inactive), 0.0)
+        except (OSError, ValueError):
+            continue
+    return None
+
+
+def memory_budget() -> tuple[float | None, str]:
+    """``(bytes, what)``: the memory a run may take, and a phrase saying where it comes from.
+
+    ``CASVOICE_MEMORY_BUDGET`` (bytes; ``inf`` for no limit) if set, else
+    :data:`MEMORY_SHARE` of the memory available now: MemAvailable of /proc/meminfo (free
+    memory and reclaimable caches), or less where a container's cgroup limit leaves less.
+    ``None`` where neither is known (no check)."""
+    text = os.environ.get(MEMORY_BUDGET_ENV)
+    if text is not None and text.strip():
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not value > 0:  # NaN included
+            raise ParameterError(
+                f"{MEMORY_BUDGET_ENV} = {text!r} must be a positive number of bytes (e.g. "
+                "8e9), or inf for no limit"
+            )
+        return value, f"the {MEMORY_BUDGET_ENV} budget"
+    avail = _meminfo_available()
+    room = _cgroup_room()
+    if room is not None and (avail is None or room < avail):
+        avail, where = room, "the container's memory limit"
+    else:
+        where = "available"
+    if avail is None:
+        return None, "unknown"
+    return MEMORY_SHARE * avail, (f"{MEMORY_SHARE:.0%} of the {format_bytes(avail)} {where}; "
+                                  f"{MEMORY_BUDGET_ENV} (bytes) sets another budget")
+
+
+def check_every(every) -> int:
+    """``every`` as an int, or :class:`ParameterError`: keep every ``every``-th step, a
+    positive whole number."""
+    if isinstance(every, (bool, np.bool_)) or not isinstance(every, (int, np.integer)) \
+            or every < 1:
+        raise ParameterError(f"every = {every!r} must be a positive whole number of steps "
+                             "(keep every every-th step; 1 keeps them all)")
+    return int(every)
+
+
+def max_switches(duration: float, dt: float) -> int:
+    """An upper bound on the mode switches of a run of ``duration`` (s) with steps of ``dt``
+    (s): two a glottal period at F0 up to :data:`MAX_F0_HZ`, at most one a step."""
+    return int(min(math.ceil(duration / dt) + 1, math.ceil(MAX_SWITCH_RATE_HZ * duration)))
+
+
+def planned_chunks(duration: float, dt: float, steps_per_chunk: int) -> int:
+    """Chunks the result buffer is preallocated for: the steps of ``duration`` (s) at ``dt``
+    (s), 1 % more (the rounding of the summed step times), one more per switch (the thesis
+    scheme's shortened switching steps; :func:`max_switches`), and two chunks."""
+    steps = duration / dt
+    extra = max(0.01 * steps, max_switches(duration, dt))
+    return math.ceil((steps + extra) / steps_per_chunk) + 2
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """What a run will allocate (bytes), by part: ``kept`` grows with the kept steps (the
+    results and their analysis), ``computed`` with every computed step whatever ``every``
+    (snapshots, switches, the observer), ``working`` is one chunk's; ``steps`` the steps the
+    run takes (at most), ``every`` as given. :attr:`total` is their sum."""
+
+    kept: float
+    computed: float
+    working: float
+    steps: int
+    every: int
+
+    @property
+    def total(self) -> float:
+        return self.kept + self.computed + self.working
+
+
+def estimate_memory(duration: float, dt: float, every: int, rows: int, *, state_size: int,
+                    steps_inner: int, n_outer: int, observe=None,
+                    snapshot_copies: float = 2.0) -> MemoryEstimate:
+    """The memory a run of ``duration`` (s) with steps of ``dt`` (s) allocates (see the
+    notes above :data:`MAX_F0_HZ`): ``rows`` outputs a step, one kept every ``every``; a
+    carried state of ``state_size`` numbers, snapshot every ``steps_inner`` steps, chunks of
+    ``steps_inner * n_outer`` steps; ``observe``'s ``memory_bytes(steps, chunks, switches)``
+    where it has one; ``snapshot_copies`` how many times the snapshots are held at once."""
+    every = check_every(every)
+    spc = steps_inner * n_outer
+    chunks = planned_chunks(duration, dt, spc)
+    steps = chunks * spc
+    block = 8.0 * rows * spc
+    if every == 1:
+        kept = (8.0 * rows + ANALYSIS_BYTES_PER_STEP) * (steps + 1)
+        switches_bytes = 0.0
+    else:
+        kept = 8.0 * rows * (math.ceil(steps / every) + 2)
+        sw = max_switches(duration, dt)
+        switches_bytes = SWITCH_BYTES * sw + SWITCH_CHUNK_BYTES * min(chunks, sw)
+    snapshots = snapshot_copies * 8.0 * state_size * n_outer * chunks
+    observer = 0.0
+    if observe is not None and hasattr(observe, "memory_bytes"):
+        observer = float(observe.memory_bytes(steps, chunks, max_switches(duration, dt)))
+    working = WORK_BLOCKS * block + WORK_ARRAYS * 8.0 * spc
+    return MemoryEstimate(kept, snapshots + switches_bytes + observer, working, steps, every)
+
+
+def check_memory(label: str, duration: float, dt: float, every: int, rows: int,
+                 **layout) -> MemoryEstimate:
+    """Estimate a run (:func:`estimate_memory`; ``layout``: its other arguments) and refuse
+    it, before any work, if it needs more than :func:`memory_budget`: the error says how much
+    it needs, how much is allowed, and how to fit (the longest duration that does, at this
+    ``dt`` and ``every``; the smallest ``every`` that does, where one does). Returns the
+    estimate."""
+    est = estimate_memory(duration, dt, every, rows, **layout)
+    budget, where = memory_budget()
+    if budget is None or est.total <= budget:
+        return est
+
+    def fits(d, k):
+        return estimate_memory(d, dt, k, rows, **layout).total <= budget
+
+    fixes = []
+    if fits(dt, every):  # the longest duration that fits: the estimate grows with it
+        d, bad = dt, duration
+        for _ in range(60):  # geometric bisection: the bounds may span decades
+            mid = math.sqrt(d * bad)
+            d, bad = (mid, bad) if fits(mid, every) else (d, mid)
+        fixes.append(f"a duration of at most {_down(d):.3g} s (--duration)")
+    top = est.steps + 1  # every beyond the run's steps keeps no step
+    if every < top and fits(duration, top):  # the smallest every that fits
+        lo, hi = every, top
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if fits(duration, mid) else (mid, hi)
+        fixes.append(f"every = {hi} or more (--every: keep one step in {hi})")
+    raise ParameterError(
+        f"{label}: {est.steps:.3g} steps of dt = {dt:g} s over duration = {duration:g} s "
+        f"(every = {est.every}) need {format_bytes(est.total)} of memory "
+        f"({format_bytes(est.kept)} for the kept steps and their analysis, "
+        f"{format_bytes(est.computed)} for what every computed step adds: snapshots, "
+        f"switches, observers), more than the {format_bytes(budget)} allowed ({where}); use "
+        + (" or ".join(fixes) if fixes else "a shorter run or a larger budget")
+    )
+
+
+def _down(x: float, digits: int = 3) -> float:
+    """``x`` > 0 rounded down to ``digits`` significant digits (an upper bound to quote)."""
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return math.floor(x / scale) * scale
+
+
+def format_bytes(n: float) -> str:
+    """A number of bytes for a message: in MiB below a GiB, else in GiB (binary units)."""
+    return f"{n / 2**20:.3g} MiB" if n < 2**30 else f"{n / 2**30:.3g} GiB"
 
 
 def _check_chunk(Yk, params: GlottisParameters, dt: float, scheme: Scheme, strict: bool,
@@ -204,9 +434,9 @@ def initial_outputs(x0, mode0: float, t0: float = 0.0) -> np.ndarray:
 
 
 def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
-                        flow_cutoff: str = "eps") -> None:
-    """Named errors for a run that cannot start: the initial state, Δt, the duration and the
-    flow convention."""
+                        flow_cutoff: str = "eps", every: int = 1, observe=None) -> None:
+    """Named errors for a run that cannot start: the initial state, Δt, the duration, the
+    flow convention, ``every`` and the observer."""
     if x0.shape != (G.N_STATE,):
         raise ParameterError(f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}")
     if not np.all(np.isfinite(x0)):
@@ -214,7 +444,8 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
         raise ParameterError(f"initial state x0 is not finite in {bad}; give finite positions "
                              "(m), velocities (m/s) and flow velocity (m/s)")
     for name, v in (("time step dt", dt), ("duration", duration)):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
+                                                                np.floating)):
             raise ParameterError(f"{name} = {v!r} must be a number of seconds")
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"time step dt = {dt!r} s must be positive")
@@ -224,6 +455,10 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
         raise ParameterError(f"duration = {duration:g} s is shorter than one step dt = {dt:g} s; "
                              "lengthen the run or shorten the step")
     scheme.check_flow_cutoff(flow_cutoff)
+    check_every(every)
+    if observe is not None and not callable(observe):
+        raise ParameterError(f"observe = {observe!r} must be callable with each chunk's "
+                             "outputs, e.g. a PulseMetricsObserver, or None")
 
 
 def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, progress,
@@ -242,15 +477,14 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     outputs up to ``duration``: analysis that must see every step (pulse metrics of a
     decimated run). The run starts at ``t0`` (s, the time in ``z``) and lasts ``duration``.
     """
-    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-        raise ParameterError(f"every = {every!r} must be a positive whole number of steps")
+    every = check_every(every)
     ny = len(y0)
     t_now = t0
     steps_per_chunk = F.size2_out(1) * (F.size1_out(1) // ny)
-    # Room for 1 % more steps, and two chunks: the thesis scheme's shortened switching steps
-    # (two a glottal period) and the rounding of the summed step times make a run take a
-    # little more than duration/dt steps, and a run that outgrows its buffer copies it.
-    chunks = math.ceil(1.01 * duration / dt / steps_per_chunk) + 2
+    # Room for the thesis scheme's shortened switching steps (one a switch) and the rounding
+    # of the summed step times, which make a run take a little more than duration/dt steps:
+    # a run that outgrew its buffer would copy it, holding both for a moment.
+    chunks = planned_chunks(duration, dt, steps_per_chunk)
     chunk = ChunkRunner(F, z, inputs, chunks, head=y0, every=every)
     t_stop = t0 + duration  # the run ends at the last step at or before t_stop
     t_end = t_stop + 1e-12 * duration
@@ -269,8 +503,9 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
                 if every > 1:
                     steps += inside.shape[1]
                     sw = inside[Y["t_switch"]] >= 0
-                    sw_t.append(inside[Y["t_switch"], sw])
-                    sw_open.append(inside[Y["mode"], sw] > 0.5)
+                    if sw.any():  # two small arrays a chunk with switches (their headers)
+                        sw_t.append(inside[Y["t_switch"], sw])
+                        sw_open.append(inside[Y["mode"], sw] > 0.5)
             bar.update(t_now - t0, f"t = {t_now:.3f} s")
     Yall = unstack(chunk.result(), ny)
     n = int(np.searchsorted(Yall[Y["t"], 1:], t_end, side="right"))

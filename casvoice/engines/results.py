@@ -14,6 +14,7 @@ from ..parameters import GlottisParameters
 from .scheme import STEP_OUTPUTS, Scheme, get_scheme
 
 Y = STEP_OUTPUTS
+_NUMBER = (int, float, np.integer, np.floating)  # a real number (a bool is refused apart)
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,67 @@ class RunState:
                 "scheme (they carry different numbers); use the same scheme"
             )
         return np.array(self.z[: scheme.z.size], dtype=float)
+
+
+def run_state(state, scheme: Scheme, coupled: bool = False) -> RunState:
+    """``state`` checked as the start of a run of ``scheme``: a :class:`RunState` (a run's
+    ``final_state``) or its :meth:`~RunState.to_json` dict, of the same scheme, with a
+    finite carried vector of the length its layout has (the glottis' ``scheme.z``; in a
+    coupled state followed by ξ and σ at ``n_nodes`` nodes and ``scheme.coupled_carry``), a
+    positive ``dt`` (s) and, with a tract, a positive ``rho`` (kg/m³). A ``coupled`` run
+    needs a coupled state: a glottis-alone state has no tract to continue. Raises
+    :class:`ParameterError` naming what is wrong; returns the :class:`RunState`."""
+    if isinstance(state, dict):
+        state = RunState.from_json(state)
+    if not isinstance(state, RunState):
+        raise ParameterError(
+            f"state must be a RunState (another run's final_state) or its to_json() dict, "
+            f"got {type(state).__name__}; to start from a 9-state (m, m/s) pass x0= (the "
+            "glottis alone) or model.with_(initial_state=...) (a coupled model)"
+        )
+    get_scheme(state.scheme)  # an unknown scheme name: named with the known ones
+    state.glottis_z(scheme)  # the same scheme
+    z = np.asarray(state.z)
+    if z.ndim != 1 or not (np.issubdtype(z.dtype, np.floating)
+                           or np.issubdtype(z.dtype, np.integer)):
+        raise ParameterError(f"state.z must be a vector of numbers, got shape {z.shape} of "
+                             f"{z.dtype}")
+    dt = state.dt
+    if isinstance(dt, bool) or not isinstance(dt, _NUMBER) or not dt > 0 \
+            or not np.isfinite(dt):
+        raise ParameterError(f"state.dt = {dt!r} s must be a positive step (the run's dt)")
+    glottis, n = scheme.z.size, state.n_nodes
+    if n is None:
+        if coupled:
+            raise ParameterError(
+                f"this state is of the glottis alone ({glottis} numbers of the {scheme.name} "
+                "scheme: no tract state ξ, σ at the nodes, no n_nodes, no rho), and a coupled "
+                "run continues a coupled run's final_state; to start the tract at rest from "
+                "this glottis state, pass model.with_(initial_state=state.x) and "
+                "initial_mode='open' if state.mode else 'closed'"
+            )
+        size, what = glottis, "its glottis alone"
+    else:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
+            raise ParameterError(f"state.n_nodes = {n!r} must be a whole number of tract "
+                                 "nodes, at least 3 (2 elements)")
+        rho = state.rho
+        if isinstance(rho, bool) or not isinstance(rho, _NUMBER) \
+                or not rho > 0 or not np.isfinite(rho):
+            raise ParameterError(f"state.rho = {rho!r} kg/m^3 must be the positive air "
+                                 "density of the run the state comes from")
+        carry = len(scheme.coupled_carry)
+        size = glottis + 2 * n + carry
+        what = (f"{glottis} for the glottis, {2 * n} for the tract's ξ and σ at its {n} "
+                f"nodes" + (f", {carry} carried by the {scheme.name} scheme" if carry else ""))
+    if z.shape[0] != size:
+        raise ParameterError(f"state.z has {z.shape[0]} numbers, and a state of the "
+                             f"{scheme.name} scheme has {size} numbers ({what})")
+    if not np.all(np.isfinite(z)):
+        raise ParameterError(f"state.z is not finite at entries "
+                             f"{np.flatnonzero(~np.isfinite(z)).tolist()[:10]}: a run state "
+                             "holds finite numbers")
+    return state
 
 
 

@@ -31,7 +31,7 @@ from .driver import (
     run_chunks,
     state_after,
 )
-from .results import RunState, Simulation, simulation_from
+from .results import RunState, Simulation, run_state, simulation_from
 from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme, scheme_names
 
 __all__ = ["SCHEMES", "STEPS_INNER", "N_OUTER", "RunState", "Simulation", "branched_step_function",
@@ -143,8 +143,16 @@ def simulate_glottis(
     observe : called with the full-rate outputs (rows :data:`~.scheme.STEP_OUTPUTS`) of the
         initial point and of each chunk, e.g.
         :class:`casvoice.analysis.metrics.PulseMetricsObserver`
-    state : a :class:`RunState` to continue from (its time, state and mode; ``x0`` and
-        ``initial_mode`` must then be None); the run lasts ``duration`` from there
+    state : a :class:`RunState` to continue from, or its ``to_json()`` dict (its time, state
+        and mode; ``x0`` and ``initial_mode`` must then be None); the run lasts ``duration``
+        from there
+
+    Memory: before anything is done the run's allocations are estimated (the results, their
+    pulse metrics, snapshots, switches, the observer's; :func:`~.driver.estimate_memory`)
+    and a run that needs more than its budget is refused with a :class:`ParameterError`
+    naming the duration and the ``every`` that fit. The budget is half the memory available
+    (MemAvailable of /proc/meminfo, or a container's limit), or the environment variable
+    ``CASVOICE_MEMORY_BUDGET`` in bytes (``inf``: no limit).
     """
     from ..presets import get_preset
 
@@ -161,11 +169,12 @@ def simulate_glottis(
     if state is not None:
         if x0 is not None or initial_mode is not None:
             raise ParameterError("give either a state to continue from, or x0/initial_mode")
-        z = state.glottis_z(sch)
+        z = run_state(state, sch).glottis_z(sch)
         x0, mode0, t0 = z[sch.z["x"]], float(z[sch.z["mode"]]), float(z[sch.z["t"]])
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
-    check_run_arguments(x0, dt, duration, sch, flow_cutoff)
-    check_memory(int(duration / dt) // every, Y.size, "simulate", dt, duration)
+    check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe)
+    check_memory("simulate", duration, dt, every, Y.size, state_size=sch.z.size,
+                 steps_inner=STEPS_INNER, n_outer=N_OUTER, observe=observe)
     if strict:
         sch.check_step_size(dt, params)
 
