@@ -155,6 +155,7 @@ def test_a_tube_branch_resumes_to_the_unbroken_one(capsys, tmp_path):
     whole, part = tmp_path / "whole.jsonl", tmp_path / "part.jsonl"
     assert main([*tube, "--out", str(whole)]) == 0
     assert main([*tube, "--out", str(part), "--max-steps", "1"]) == 3
+    capsys.readouterr()
     assert main([*tube, "--out", str(part), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["resumed"] == 2 and res["stopped"] == "range"
@@ -169,5 +170,5 @@ def test_the_sweep_drawn_under_a_tube_branch_is_not_its_out(capsys, tmp_path):
     before = sweep.read_bytes()
     code = main(["continue", "--set", "set2", "--from", "0.24", "--to", "0.235", "--sweep",
                  str(sweep), "--out", str(sweep)])
-    assert code == 2 and "is the --sweep input" in capsys.readouterr().err
+    assert code == 2 and "is the input --sweep" in capsys.readouterr().err
     assert sweep.read_bytes() == before

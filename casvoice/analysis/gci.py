@@ -162,6 +162,14 @@ def glottal_instants(flow, fs: float, f0=None) -> GlottalInstants:
         run_id.append(np.full(len(k), r))
     k = np.concatenate(gci_idx) if gci_idx else np.array([], dtype=int)
     run = np.concatenate(run_id) if run_id else np.array([], dtype=int)
+    if len(k):
+        # voiced runs a frame or two apart overlap by most of a frame, and a closure there
+        # is found by both: keep each once, in order (the pulses need increasing closures)
+        order = np.argsort(k, kind="stable")
+        k, run = k[order], run[order]
+        f_top = max(float(np.max(f0s)) for _, _, f0s in spans)
+        keep = np.concatenate([[True], np.diff(k) >= 0.25 * fs / f_top])
+        k, run = k[keep], run[keep]
     delta, dmin = _parabola(d, k) if len(k) else (np.array([]), np.array([]))
     gci = (k + 0.5 + delta) / fs
     return _pulses(flow, fs, k, gci, -dmin, run)

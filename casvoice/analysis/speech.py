@@ -27,6 +27,22 @@ The derivative is that of the flow under a running median of 1 ms (a quarter per
 each closure falls and recovers within a fraction of a millisecond, and its recovery, a
 sharp positive step, outvoted the closure in 60–64 % of the frames of the model's own radiated
 pressure at 10 kHz (all of them vote right under the median, ``tests/test_qcp.py``).
+
+Band (``band_hz``): a recording resampled above its own rate holds nothing above half that
+rate, and the all-pole fit places its spare poles in the empty band anyway (a 2 kHz file at
+10 kHz gave "formants" at 2258 Hz): resonances at or above ``band_hz`` are not formants,
+are dropped frame by frame, and a note says what was dropped.
+
+Not a voice (:func:`harmonic_contrast_db`, :data:`TONE_CONTRAST_DB`): YIN calls any periodic
+frame voiced, a pure tone included, and the all-pole fit of a sinusoid returns two poles on
+the unit circle around it (a 200 Hz tone: "F1 187, F2 216 Hz" at 2.5 Hz bandwidths). A
+voice's source is a train of pulses whose every closure excites all harmonics at once: in
+the radiated pressure the second-strongest harmonic lies within about 10 dB of the strongest
+(medians over the voiced frames: −1 to −7.5 dB on the ARCTIC excerpts, the two EGG
+recordings' microphones and the synthetic vowels of the tests; −10 dB on the EGG channels
+themselves). A pure tone has one harmonic and the rest at the noise floor (−70 dB for a
+16-bit tone, −48 dB for an 8-bit one, −27 dB with white noise only 10 dB below it). A
+recording whose median contrast is below −20 dB is refused as not voice-like.
 """
 
 from __future__ import annotations
@@ -42,10 +58,16 @@ from .iaif import iaif, integrate, lpc_formants
 from .qcp import qcp_tract
 from .voicing import Voicing, frame_starts, voicing
 
-__all__ = ["METHODS", "SpeechIAIF", "Voicing", "speech_iaif", "voicing"]
+__all__ = ["METHODS", "SpeechIAIF", "Voicing", "harmonic_contrast_db", "speech_iaif", "voicing"]
 
 #: Tract estimates of :func:`speech_iaif`.
 METHODS = ("iaif", "qcp")
+#: Median harmonic contrast (dB) below which a periodic recording is a tone, not a voice.
+TONE_CONTRAST_DB = -20.0
+#: Highest harmonic the contrast uses (Hz): a voice's harmonics are strong below it.
+CONTRAST_MAX_HZ = 4000.0
+#: Voiced frames the contrast is measured on, at most (evenly spread; its cost is per frame).
+CONTRAST_FRAMES = 100
 
 
 @dataclass
@@ -80,6 +102,40 @@ class SpeechIAIF:
         return int(self.voicing.voiced.sum())
 
 
+def harmonic_contrast_db(x, fs: float, vc: Voicing, band_hz: float = np.inf) -> np.ndarray:
+    """Per frame of ``vc``: the level of the second-strongest harmonic of the frame's F0
+    re the strongest (dB, ≤ 0; module text), NaN where unvoiced, where fewer than two
+    harmonics lie below min(:data:`CONTRAST_MAX_HZ`, 0.9 ``band_hz``, 0.45 ``fs``), and on
+    the voiced frames beyond :data:`CONTRAST_FRAMES` evenly spread ones.
+
+    The harmonics' amplitudes are a least-squares fit of a constant and cos/sin pairs at
+    k·F0 (k = 1 … K, F0 from YIN) to the frame: exact for any periodic frame, and white
+    noise adds to them only its projection on those 2K functions, a share 2K/N of its
+    energy over a frame of N samples."""
+    x = np.asarray(x, dtype=float)
+    frame = int(round(vc.frame_s * fs))
+    hop = int(round(vc.hop_s * fs))
+    starts = frame_starts(len(x), frame, hop)
+    out = np.full(len(starts), np.nan)
+    voiced = np.flatnonzero(vc.voiced)
+    if len(voiced) > CONTRAST_FRAMES:
+        voiced = voiced[np.linspace(0, len(voiced) - 1, CONTRAST_FRAMES).round().astype(int)]
+    top = min(CONTRAST_MAX_HZ, 0.9 * band_hz, 0.45 * fs)
+    t = np.arange(frame) / fs
+    for i in voiced:
+        f0 = vc.f0_hz[i]
+        k = np.arange(1, int(top // f0) + 1)
+        if len(k) < 2:
+            continue
+        ph = 2 * np.pi * f0 * np.outer(t, k)
+        basis = np.column_stack([np.ones(frame), np.cos(ph), np.sin(ph)])
+        c, *_ = np.linalg.lstsq(basis, x[starts[i] : starts[i] + frame], rcond=None)
+        energy = np.sort(c[1 : 1 + len(k)] ** 2 + c[1 + len(k) :] ** 2)
+        if energy[-1] > 0:
+            out[i] = 10 * np.log10(max(energy[-2] / energy[-1], 1e-30))
+    return out
+
+
 def _framewise(x, fs, vc: Voicing, vt_order, glottis_order, lip):
     frame = int(round(vc.frame_s * fs))
     hop = int(round(vc.hop_s * fs))
@@ -88,8 +144,14 @@ def _framewise(x, fs, vc: Voicing, vt_order, glottis_order, lip):
     for i in np.flatnonzero(vc.voiced):
         s = starts[i]
         # only the tract is kept: its passes integrate leakily (lip ≤ 0.99) in any case
-        tracts[i] = iaif(x[s : s + frame], fs, vt_order, glottis_order,
-                         None if lip is None else min(lip, 0.99), highpass_hz=0.0)
+        tracts[i] = iaif(
+            x[s : s + frame],
+            fs,
+            vt_order,
+            glottis_order,
+            None if lip is None else min(lip, 0.99),
+            highpass_hz=0.0,
+        )
     return starts, frame, hop, tracts
 
 
@@ -131,6 +193,7 @@ def speech_iaif(
     highpass_hz: float = 40.0,
     check_polarity: bool = True,
     method: str = "iaif",
+    band_hz: float | None = None,
     **voicing_options,
 ) -> SpeechIAIF:
     """Voicing, F0 and frame-wise IAIF of the pressure ``x`` recorded at ``fs`` Hz.
@@ -138,8 +201,11 @@ def speech_iaif(
     vt_order, glottis_order, lip, highpass_hz: as in :func:`casvoice.analysis.iaif.iaif`
     (lip 0.99: a microphone records the radiated pressure; 1: exact integration);
     check_polarity: flip an inverted recording (see the module text); method: the tract
-    estimate, ``"iaif"`` or ``"qcp"`` (module text); voicing_options: passed to
-    :func:`voicing`. Raises :class:`DataFileError` when no frame is voiced.
+    estimate, ``"iaif"`` or ``"qcp"`` (module text); band_hz: the highest frequency the
+    recording holds (Hz; default fs/2; :attr:`casvoice.analysis.audio.Audio.band_hz`):
+    no formant at or above it is reported (module text); voicing_options: passed to
+    :func:`voicing`. Raises :class:`DataFileError` when no frame is voiced, or when the
+    periodic frames hold a single harmonic (a tone, not a voice: module text).
     """
     if method not in METHODS:
         raise ParameterError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
@@ -151,6 +217,16 @@ def speech_iaif(
         raise DataFileError(
             f"no voiced frames: none of the {len(vc.t_s)} frames is periodic in "
             f"{voicing_options.get('fmin', 60.0):g}–{voicing_options.get('fmax', 500.0):g} Hz"
+        )
+    band = fs / 2 if band_hz is None or not band_hz < fs / 2 else float(band_hz)
+    contrast = harmonic_contrast_db(x, fs, vc, band)
+    if np.isfinite(contrast).any() and np.nanmedian(contrast) < TONE_CONTRAST_DB:
+        raise DataFileError(
+            f"not voice-like: its {int(vc.voiced.sum())} periodic frames (F0 "
+            f"{vc.f0_median_hz:.1f} Hz) hold a single harmonic — the second-strongest lies "
+            f"{-np.nanmedian(contrast):.0f} dB below the strongest (median; a voice's lie "
+            f"within about 10 dB, and more than {-TONE_CONTRAST_DB:.0f} dB is refused): a pure tone "
+            "has no formants to find"
         )
     notes: list[str] = []
     starts, frame, hop, res = _framewise(x, fs, vc, vt_order, glottis_order, lip)
@@ -176,16 +252,29 @@ def speech_iaif(
         order = vt_order or 2 * round(fs / 2000) + 4
         polys = _qcp_tracts(x, fs, vc, starts, frame, dg, order)
         dg = _inverse_filter(x, starts, frame, hop, polys, lip, fs, highpass_hz)
-        notes.append("tract by quasi-closed-phase analysis (QCP), weighted by the closures "
-                     "of the IAIF flow")
 
-    # per-frame formants from the tract polynomials (sign-independent)
+    # per-frame formants from the tract polynomials (sign-independent), below the band
     rows = []
     bws = []
+    dropped = []
     for i in np.flatnonzero(vc.voiced):
         f, b = lpc_formants(polys[i], fs)
+        keep = f < band
+        dropped.extend(f[~keep])
+        f, b = f[keep], b[keep]
         rows.append(np.pad(f[:4], (0, 4 - len(f[:4])), constant_values=np.nan))
         bws.append(np.pad(b[:4], (0, 4 - len(b[:4])), constant_values=np.nan))
+    if dropped:
+        notes.append(
+            f"the recording holds nothing above {band:g} Hz (half its own rate): "
+            f"{len(dropped)} resonances of the all-pole fit above it (median "
+            f"{np.median(dropped):.0f} Hz, {np.min(dropped):.0f}–{np.max(dropped):.0f} Hz) "
+            "are not formants and were dropped"
+        )
+    if method == "qcp":
+        notes.append(
+            "tract by quasi-closed-phase analysis (QCP), weighted by the closures of the IAIF flow"
+        )
     F, B = np.array(rows), np.array(bws)
     have = np.mean(np.isfinite(F), axis=0) >= 0.5
     formants = np.array([np.nanmedian(F[:, k]) for k in range(4) if have[k]])

@@ -8,9 +8,10 @@ presets) is filled in only when help is printed (:func:`defer_help`) or an argum
 
 Output files (:class:`Outputs`): every path is checked before any work (known extension,
 a folder that exists or can be created, and really is writable: ``os.access`` and a probe
-file, since ``os.access`` says yes to root everywhere); the files are rendered to
-temporaries beside their targets and renamed into place together at the end, so a failed
-or interrupted command writes none of them.
+file, since ``os.access`` says yes to root everywhere; not a symbolic link; not one of the
+command's inputs, by name, after resolving links, or as the same file through a hard
+link); the files are rendered to temporaries beside their targets and renamed into place
+together at the end, so a failed or interrupted command writes none of them.
 """
 
 from __future__ import annotations
@@ -130,19 +131,49 @@ def _or(suffixes) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
 
 
-def check_output_path(path: Path, option: str, suffixes: Iterable[str]) -> Path:
+def _same_file(a: Path, b: Path) -> bool:
+    """``a`` and ``b`` name one file: the same path once links are resolved, or, when both
+    exist, the same inode on the same device (a hard link has no other trace)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        sa, sb = os.stat(a), os.stat(b)
+    except OSError:  # one of them does not exist (yet): no file to share
+        return False
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def check_output_path(
+    path: Path, option: str, suffixes: Iterable[str], *, inputs: Iterable = ()
+) -> Path:
     """Raise :class:`ParameterError` unless a ``suffixes`` file can be written at ``path``.
 
     The folder must exist, or its nearest existing ancestor must be a folder in which files
     can be created (probed: ``os.access`` alone says yes to root on /proc and the like).
-    Nothing is left behind.
+    ``path`` must not be a symbolic link (one planted in a shared folder would redirect the
+    write to wherever it points), nor one of ``inputs`` (pairs ``(path, name)``, ``name``
+    the option or argument that gave it): writing there would destroy what the command
+    reads. Nothing is left behind.
     """
     path = Path(path)
     suffixes = tuple(suffixes)
     if path.suffix.lower() not in suffixes:
         raise ParameterError(f"{option} must name a {_or(suffixes)} file, got {path}")
+    if os.path.islink(path):
+        raise ParameterError(
+            f"{option} {path} is a symbolic link (to {os.readlink(path)}): refused, since a "
+            "link planted in a shared folder would redirect the write; remove it or name "
+            "another file"
+        )
     if path.is_dir():
         raise ParameterError(f"{option} {path} is a folder, not a {_or(suffixes)} file")
+    for source, name in inputs:
+        if _same_file(path, Path(source)):
+            how = "" if os.path.abspath(path) == os.path.abspath(source) else " (through a link)"
+            raise ParameterError(
+                f"{option} {path} is the input {name} {source}{how}: writing it would "
+                "destroy what the command reads; name another file"
+            )
     folder = Path(os.path.abspath(path)).parent
     while not os.path.lexists(folder):
         folder = folder.parent
@@ -177,18 +208,38 @@ class Outputs:
     that check it are content); leaving the ``with`` block normally renames them all into
     place (each rename atomic); an exception (or Ctrl-C) deletes them, and any folder
     created for them, and propagates.
+
+    The command's input files are protected: ``Outputs(inputs=[(args.file, "FILE.wav")])``
+    or :meth:`protect`; an output that is one of them is refused (:func:`check_output_path`).
     """
 
-    def __init__(self):
+    def __init__(self, inputs: Iterable = ()):
         self._targets: dict[str, str] = {}
         self._pending: list[tuple[str, Path]] = []
         self._made: list[Path] = []
+        self._inputs: list[tuple[Path, str]] = []
+        for source, name in inputs:
+            self.protect(source, name)
+
+    def protect(self, path, option: str) -> None:
+        """Refuse ``path``, an input of the command given by ``option``, as an output: now
+        for the outputs already added, later in :meth:`add` (``None``: no input)."""
+        if path is None:
+            return
+        path = Path(path)
+        for key, name in self._targets.items():
+            if _same_file(Path(key), path):
+                raise ParameterError(
+                    f"{name} {key} is the input {option} {path}: writing it would destroy "
+                    "what the command reads; name another file"
+                )
+        self._inputs.append((path, option))
 
     def add(self, path, option: str, suffixes: Iterable[str]) -> Path | None:
         """Check the output ``path`` of ``option`` (``None``: not requested) now."""
         if path is None:
             return None
-        path = check_output_path(Path(path), option, suffixes)
+        path = check_output_path(Path(path), option, suffixes, inputs=self._inputs)
         key = os.path.abspath(path)
         if key in self._targets:
             raise ParameterError(f"{self._targets[key]} and {option} both name {path}")

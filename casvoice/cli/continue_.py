@@ -41,7 +41,6 @@ when interrupted, the points kept; 2 for bad arguments, nothing touched.
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -118,19 +117,13 @@ def _check_numbers(args) -> None:
 
 
 def _check_out(args, inputs=()) -> None:
-    """``--out``: a .jsonl file that can be written, no symbolic link, none of the inputs."""
+    """``--out``: a .jsonl file that can be written, no symbolic link, none of the
+    ``inputs`` (pairs (path, option))."""
     if args.out is None:
         if args.restart:
             raise ParameterError("--restart needs --out (the branch file to start afresh)")
         return
-    check_output_path(args.out, "--out", (".jsonl",))
-    if os.path.islink(args.out):
-        raise ParameterError(f"--out {args.out} is a symbolic link: name the file itself "
-                             "(a link could redirect the branch onto another file)")
-    for option, path in inputs:
-        if os.path.exists(args.out) and os.path.samefile(args.out, path):
-            raise ParameterError(f"--out {args.out} is the {option} input {path}: the branch "
-                                 "file must be another file")
+    check_output_path(args.out, "--out", (".jsonl",), inputs=inputs)
 
 
 def _open_store(args, meta: dict):
@@ -162,7 +155,8 @@ def _events_of(rows: list, parameter: str, extra=None) -> list:
     events = []
     for r in rows:
         if r.get("label"):
-            e = {"type": r["label"], "value": r["value"], "converged": bool(r.get("converged", True))}
+            e = {"type": r["label"], "value": r["value"],
+                 "converged": r.get("converged") is not False}
             if extra is not None:
                 e.update(extra(r))
             events.append(e)
@@ -227,7 +221,7 @@ def _continue(args) -> int:
                 "multipliers_abs": [float(a) for a in np.abs(pt.multipliers[:6])],
                 "regime": "periodic" if m.min_dW1 <= eps else "periodic-no-closure",
                 "label": pt.label,
-                "converged": None,
+                "converged": pt.converged,
                 "x": [float(v) for v in pt.x],
                 "restart": None if restart is None
                 else {**restart.to_json(), "level": level_box["level"]},
@@ -259,10 +253,6 @@ def _continue(args) -> int:
                 args.parameter, args.start, args.stop, params, level=level_box["level"],
                 ds=args.ds, ds_max=args.ds_max, max_steps=args.max_steps, on_point=on_point,
                 restart=restart)
-            for e in branch.events:  # whether each location met its tolerance
-                for r in rows[resumed:]:
-                    if r["label"] == e.kind and r["value"] == float(e.mu):
-                        r["converged"] = bool(e.converged)
             stopped, message = branch.stopped, branch.message
             if store is not None and stopped != "interrupted":
                 last = next((r["value"] for r in reversed(store.points("period-1"))
@@ -340,7 +330,7 @@ def _continue_tube(args) -> int:
     outputs = Outputs()
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
     outputs.add(args.out, "--out", (".jsonl",))
-    _check_out(args, [("--sweep", path) for path in (args.sweep or [])])
+    _check_out(args, [(path, "--sweep") for path in (args.sweep or [])])
     meta = {"model": "tube", "set": args.tube_set, "parameter": parameter, "from": args.start,
             "direction": 1 if args.stop > args.start else -1, "length": args.length, **shape,
             "level": args.level, "ds": settings["ds"], "ds_max": settings["ds_max"]}
@@ -379,7 +369,7 @@ def _continue_tube(args) -> int:
             "periods_s": periods,
             "branch": current["name"],
             "label": pt.label,
-            "converged": None,
+            "converged": pt.converged,
             "x": [float(v) for v in pt.x],
             "restart": None if restart is None else {
                 **restart.to_json(), "level": fam.level, "rearm": fam.rearm,
@@ -392,12 +382,6 @@ def _continue_tube(args) -> int:
     def family_of(rec) -> CoupledFamily:
         return CoupledFamily(make, rec["level"], rec["rearm"], relevels=rec["relevels"],
                              steps_before=rec["steps_before"])
-
-    def mark_converged(branch, first):
-        for e in branch.events:
-            for r in rows[first:]:
-                if r["label"] == e.kind and r["value"] == float(e.mu):
-                    r["converged"] = bool(e.converged)
 
     def record_stop(name, stopped, message):
         if store is not None and stopped != "interrupted":
@@ -422,11 +406,9 @@ def _continue_tube(args) -> int:
                 restart = CoupledRestart(Restart.from_json(rec), rec["level"], rec["rearm"],
                                          rec["relevels"], rec["steps_before"])
                 store.expect("period-1", plan.pending)
-            first = len(rows)
             branch, fam = continue_tube_orbits(
                 args.tube_set, args.start, args.stop, parameter=parameter,
                 length=args.length, **shape, **settings, on_point=on_point, restart=restart)
-            mark_converged(branch, first)
             stopped, message = branch.stopped, branch.message
             record_stop("period-1", stopped, message)
         if args.doubled and stopped != "interrupted":
@@ -452,7 +434,6 @@ def _continue_tube(args) -> int:
                 pt = Point(x=x, mu=r["value"], tangent=np.zeros(x.size + 1), multipliers=None,
                            stable=None, s=0.0, label="period-doubling")
                 event = Event("period-doubling", r["value"], pt, 0.0, (r["value"], r["value"]))
-                first = len(rows)
                 try:
                     b2 = continue_doubled_orbits(fam, event, (args.start, args.stop),
                                                  max_steps=args.max_steps, on_point=on_point,
@@ -461,7 +442,6 @@ def _continue_tube(args) -> int:
                     doubled.append({"from": r["value"], "stopped": "error", "message": str(exc)})
                     record_stop(name, "error", str(exc))
                     continue
-                mark_converged(b2, first)
                 doubled.append({"from": r["value"], "stopped": b2.stopped, "message": b2.message})
                 record_stop(name, b2.stopped, b2.message)
                 if b2.stopped == "interrupted":

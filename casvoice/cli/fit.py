@@ -13,21 +13,42 @@ H1), "rms_db", "rms_db_start", "fitted", "fitted_max_hz"} | null,
 "identifiability": {"singular_values", "directions", "std_log", "prior_std_log",
 "interval_95": {name: [lo, hi]}, "determined": {name: bool}, "noise_scale"},
 "weights": {...}, "check": {"f0_hz", "oq", "f0_error_rel", "oq_error", "passed"} | null,
+"egg": the EGG's block as in ``casvoice iaif`` (``--egg-channel``, ``--egg``, or a channel
+detected as an EGG) | null, "model_vs_egg": {"oq_event", "egg_oq", "oq_error", "closes",
+"tolerance", "passed"} | null (the fitted glottis' own open quotient against the EGG's),
 "polarity_flipped": bool, "method": "qcp"|"iaif" (the tract estimate), "notes": [str],
 "success": bool, "iterations": int,
 "evaluations": int, "seconds": s}`` plus ``"plot"`` with ``--plot``.
 
 Exit status 2, nothing written, for an unreadable file, no voiced frames, too few regular
-cycles, a bad option; 3 when the fit ran but the check failed (F0 off by more than 1 % or
-OQ by more than 0.05): the answer is printed, and says so.
+cycles, a bad option; 3 when the fit ran but did not succeed: the check failed (F0 off by
+more than 1 % or OQ by more than 0.05), or IPOPT did not report success and no check
+confirmed the answer (``--no-check``), or the fitted glottis' open quotient lies more than
+:data:`EGG_OQ_TOLERANCE` from the EGG's. The answer is printed, and says so (one warning
+line on stderr).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import sys
 from pathlib import Path
 
 from ..errors import ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, parse_assignments, save_figure
+from ._recording import (
+    add_egg_options,
+    add_recording_options,
+    egg_of,
+    read_recording,
+    recording_options,
+    resolve_channels,
+)
+
+#: How far the fitted glottis' own open quotient (ΔW1 > ε) may lie from the EGG's (the
+#: contact truth) before the fit is reported as not reproducing the voice.
+EGG_OQ_TOLERANCE = 0.08
 
 GLOTTIS_PRESETS = ("glottis", "glottis-asym", "glottis-stiff")
 
@@ -39,49 +60,114 @@ def register(sub) -> None:
         "filtered flow of a recording FILE.wav, with IPOPT and exact gradients",
     )
     p.add_argument("file", type=Path, metavar="FILE.wav", help="the recording")
-    p.add_argument("--preset", default="glottis", choices=GLOTTIS_PRESETS,
-                   help="the glottis to start from (default glottis)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="change a start parameter (SI units), repeatable")
-    p.add_argument("--free", default="k_scale,g,C_iner",
-                   help="comma list from p_sub, k_scale, f1,f2 (together), g, b, C_iner, "
-                   "C_g (default k_scale,g,C_iner)")
-    p.add_argument("--p-sub", type=float, default=None, metavar="PA",
-                   help="a calibration: the subglottal pressure (Pa) to hold")
-    p.add_argument("--mean-flow", type=float, default=None, metavar="L/S",
-                   help="a calibration: the mean glottal flow in L/s, fitted (free p_sub "
-                   "for it to act)")
+    p.add_argument(
+        "--preset",
+        default="glottis",
+        choices=GLOTTIS_PRESETS,
+        help="the glottis to start from (default glottis)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="change a start parameter (SI units), repeatable",
+    )
+    p.add_argument(
+        "--free",
+        default="k_scale,g,C_iner",
+        help="comma list from p_sub, k_scale, f1,f2 (together), g, b, C_iner, "
+        "C_g (default k_scale,g,C_iner)",
+    )
+    p.add_argument(
+        "--p-sub",
+        type=float,
+        default=None,
+        metavar="PA",
+        help="a calibration: the subglottal pressure (Pa) to hold",
+    )
+    p.add_argument(
+        "--mean-flow",
+        type=float,
+        default=None,
+        metavar="L/S",
+        help="a calibration: the mean glottal flow in L/s, fitted (free p_sub for it to act)",
+    )
     p.add_argument("--cycles", type=int, default=8, help="cycles averaged into the target (8)")
-    p.add_argument("--spectrum", type=float, default=None, metavar="DB",
-                   help="also fit the spectrum envelope (harmonic levels re H1) with this "
-                   "rms tolerance in dB, e.g. 1")
-    p.add_argument("--spectrum-max-hz", type=float, default=1000.0, metavar="HZ",
-                   help="highest harmonic the envelope term uses (1000: above, inverse "
-                   "filtering tilts the envelope by several dB)")
-    p.add_argument("--prior-factor", type=float, default=3.0,
-                   help="prior width of each free quantity: a factor at one standard "
-                   "deviation around the start (3)")
+    p.add_argument(
+        "--spectrum",
+        type=float,
+        default=None,
+        metavar="DB",
+        help="also fit the spectrum envelope (harmonic levels re H1) with this "
+        "rms tolerance in dB, e.g. 1",
+    )
+    p.add_argument(
+        "--spectrum-max-hz",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="highest harmonic the envelope term uses (1000: above, inverse "
+        "filtering tilts the envelope by several dB)",
+    )
+    p.add_argument(
+        "--prior-factor",
+        type=float,
+        default=3.0,
+        help="prior width of each free quantity: a factor at one standard "
+        "deviation around the start (3)",
+    )
     p.add_argument("--dt", type=float, default=2e-5, help="the model's step in s (2e-5)")
-    p.add_argument("--no-check", action="store_true",
-                   help="skip the simulation of the fitted parameters")
+    p.add_argument(
+        "--no-check", action="store_true", help="skip the simulation of the fitted parameters"
+    )
     r = p.add_argument_group("recording")
-    r.add_argument("--channel", type=int, default=None, metavar="K",
-                   help="channel, 0-based (default the mean)")
-    r.add_argument("--start", type=float, default=None, metavar="S", help="start in s")
-    r.add_argument("--end", type=float, default=None, metavar="E", help="end in s")
-    r.add_argument("--fs", type=float, default=10000.0, help="analysis rate in Hz (10000)")
-    r.add_argument("--order", type=int, default=None, metavar="N",
-                   help="tract LPC order (2 fs/2000 + 4)")
-    r.add_argument("--method", choices=("qcp", "iaif"), default="qcp",
-                   help="the tract estimate: quasi-closed-phase analysis (default) or IAIF")
-    r.add_argument("--lip", type=float, default=None,
-                   help="lip-radiation coefficient in (0, 1]; 1 (default) integrates exactly")
-    r.add_argument("--fmin", type=float, default=60.0, help="lowest F0 searched, Hz (60)")
-    r.add_argument("--fmax", type=float, default=500.0, help="highest F0 searched, Hz (500)")
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
-                   help="measured and fitted pulses, and the intervals of the free quantities")
+    add_recording_options(r, method="qcp", lip="1")
+    add_egg_options(r)
+    p.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE.png",
+        help="measured and fitted pulses, and the intervals of the free quantities",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_fit)
+
+
+#: The fit's own numeric options: (lowest, highest, lowest excluded, what they must be).
+_BOUNDS = {
+    "cycles": (1, 100, False, "a number of cycles in 1 … 100 (averaged into the target)"),
+    "spectrum": (
+        0.0,
+        100.0,
+        True,
+        "a positive tolerance in dB, at most 100 (the rms of the envelope term)",
+    ),
+    "prior_factor": (
+        1.0,
+        100.0,
+        True,
+        "a factor in (1, 100] (the prior's width at one standard deviation)",
+    ),
+    "dt": (1e-6, 1e-4, False, "a step in [1e-06, 0.0001] s (below 1 µs a fit takes hours)"),
+    "p_sub": (
+        0.0,
+        10000.0,
+        True,
+        "a pressure in (0, 10000] Pa (human subglottal pressures stay below about 6 kPa)",
+    ),
+    "mean_flow": (0.0, 2.0, True, "a flow in (0, 2] L/s (a glottis passes at most about 1 L/s)"),
+}
+
+
+def _check_bounds(args) -> None:
+    """Each of :data:`_BOUNDS` given is finite and within its bounds, or ParameterError."""
+    for name, (lo, hi, strict, what) in _BOUNDS.items():
+        v = getattr(args, name)
+        if v is None:
+            continue
+        if not (math.isfinite(v) and (lo < v if strict else lo <= v) and v <= hi):
+            raise ParameterError(f"--{name.replace('_', '-')} must be {what}, got {v:g}")
 
 
 def _options(args):
@@ -91,47 +177,59 @@ def _options(args):
     free = check_free(s.strip() for s in args.free.split(",") if s.strip())
     if args.p_sub is not None and "p_sub" in free:
         raise ParameterError("--p-sub holds p_sub at a calibrated value; do not also free it")
-    if args.mean_flow is not None and not args.mean_flow > 0:
-        raise ParameterError(f"--mean-flow must be positive (L/s), got {args.mean_flow:g}")
-    if not 1 <= args.cycles <= 100:
-        raise ParameterError(f"--cycles must lie in 1 … 100, got {args.cycles}")
-    if not args.fs >= 4000:
-        raise ParameterError(f"--fs must be at least 4000 Hz, got {args.fs:g}")
-    if args.lip is not None and not 0 < args.lip <= 1:
-        raise ParameterError(f"--lip must lie in (0, 1], got {args.lip:g}")
-    if not 0 < args.dt <= 1e-4:
-        raise ParameterError(f"--dt must lie in (0, 1e-4] s, got {args.dt:g}")
-    if args.spectrum is not None and not args.spectrum > 0:
-        raise ParameterError(f"--spectrum must be a positive tolerance in dB, got "
-                             f"{args.spectrum:g}")
-    if not args.spectrum_max_hz > 0:
-        raise ParameterError(f"--spectrum-max-hz must be positive, got {args.spectrum_max_hz:g}")
-    weights = FitWeights(prior_factor=args.prior_factor, spectrum=args.spectrum,
-                         spectrum_max_hz=args.spectrum_max_hz)
-    iaif = {"vt_order": args.order, "lip": 1.0 if args.lip is None else args.lip,
-            "method": args.method, "fmin": args.fmin, "fmax": args.fmax}
-    return free, weights, iaif
+    _check_bounds(args)
+    opts = recording_options(args, lip=1.0, method="qcp")
+    lo = 2 * opts.fmin
+    if not (math.isfinite(args.spectrum_max_hz) and lo <= args.spectrum_max_hz <= opts.fs / 2):
+        raise ParameterError(
+            f"--spectrum-max-hz must lie in [{lo:g}, {opts.fs / 2:g}] Hz, got "
+            f"{args.spectrum_max_hz:g}: from the second harmonic of the lowest F0 searched "
+            "(2 --fmin) to half the analysis rate"
+        )
+    weights = FitWeights(
+        prior_factor=args.prior_factor, spectrum=args.spectrum, spectrum_max_hz=args.spectrum_max_hz
+    )
+    return free, weights, opts
 
 
 def _fit(args) -> int:
     from ..parameters import GLOTTIS_PRESETS as PRE
 
-    outputs = Outputs()
+    outputs = Outputs(inputs=[(args.file, "FILE.wav"), (args.egg, "--egg")])
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
-    free, weights, iaif = _options(args)
+    free, weights, opts = _options(args)
+    channels = resolve_channels(args.file, args, opts)
+    opts = dataclasses.replace(opts, channel=channels.sound)
     changes = parse_assignments(args.set)
     if args.p_sub is not None:
         changes["p_sub"] = args.p_sub
-    params = PRE[args.preset].parameters.with_(**changes)
+    params = PRE[args.preset].parameters.with_(**changes).validated()
 
-    from ..analysis.audio import read_audio
     from ..inverse.recording_fit import fit_recording
 
-    audio = read_audio(args.file, channel=args.channel, start=args.start, end=args.end,
-                       rate=args.fs)
-    rf = fit_recording(audio, params, free, cycles=args.cycles, weights=weights, dt=args.dt,
-                       mean_flow=None if args.mean_flow is None else args.mean_flow * 1e-3,
-                       check=not args.no_check, iaif_options=iaif)
+    audio = read_recording(args.file, opts)
+    # the EGG first: a bad EGG channel is refused before minutes of fitting
+    egg, egg_block, _ = egg_of(args.file, channels, audio, opts, args)
+    if channels.detected:
+        audio.notes.insert(0, channels.detected)
+    if weights.spectrum is not None and weights.spectrum_max_hz > audio.band_hz:
+        # harmonics above the recording's own band are not in it
+        audio.notes.append(
+            f"--spectrum-max-hz {weights.spectrum_max_hz:g} Hz lowered to "
+            f"{audio.band_hz:g} Hz, the top of the recording's band"
+        )
+        weights = dataclasses.replace(weights, spectrum_max_hz=audio.band_hz)
+    rf = fit_recording(
+        audio,
+        params,
+        free,
+        cycles=args.cycles,
+        weights=weights,
+        dt=args.dt,
+        mean_flow=None if args.mean_flow is None else args.mean_flow * 1e-3,
+        check=not args.no_check,
+        iaif_options=opts.iaif_options(audio),
+    )
     fit, tg = rf.fit, rf.target
     target = tg.to_dict()
     target["start_s"] += audio.start
@@ -158,6 +256,8 @@ def _fit(args) -> int:
         "identifiability": fit.identifiability.to_dict(),
         "weights": vars(fit.weights),
         "check": rf.check,
+        "egg": egg_block,
+        "model_vs_egg": None if egg is None else _model_vs_egg(fit, egg_block),
         "polarity_flipped": rf.flipped,
         "method": rf.iaif.method,
         "notes": rf.notes,
@@ -174,7 +274,46 @@ def _fit(args) -> int:
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
     emit(out, args.json, _text(out, fit))
-    return 0 if (rf.check is None or rf.check["passed"]) else 3
+    versus = out["model_vs_egg"]
+    if versus is not None and not versus["passed"]:
+        print(
+            f"casvoice fit: warning: the fitted glottis is open {versus['oq_event']:.3f} of "
+            f"each period, the EGG {versus['egg_oq']:.3f} (more than "
+            f"{EGG_OQ_TOLERANCE:g} apart): the fit does not reproduce the folds' contact",
+            file=sys.stderr,
+        )
+        return 3
+    if rf.check is not None:
+        if not rf.check["passed"]:
+            print(
+                "casvoice fit: warning: the fitted parameters' simulation does not give the "
+                "measured F0 and OQ back (check FAILED): look at the result before using it",
+                file=sys.stderr,
+            )
+            return 3
+        return 0
+    if not fit.success:
+        worse = " (worse than its start)" if fit.shape_rms > fit.shape_rms_start else ""
+        print(
+            "casvoice fit: warning: IPOPT did not report success and no check ran "
+            f"(--no-check): shape rms {fit.shape_rms:.3f} against {fit.shape_rms_start:.3f} at "
+            f"the start{worse}; look at the result before using it",
+            file=sys.stderr,
+        )
+        return 3
+    return 0
+
+
+def _model_vs_egg(fit, egg_block: dict) -> dict:
+    """The fitted glottis' own open quotient (the share of the period with ΔW1 > ε, 1
+    without closure) against the EGG's median OQ: an independent check, since the EGG is
+    not read by the detector the fit was aimed with."""
+    egg_oq = egg_block["oq"]["median"]
+    err = None if (egg_oq is None or fit.oq_event is None) else fit.oq_event - egg_oq
+    return {"oq_event": fit.oq_event, "egg_oq": egg_oq, "oq_error": err,
+            "closes": fit.oq_event is not None and fit.oq_event < 1.0,
+            "tolerance": EGG_OQ_TOLERANCE,
+            "passed": err is not None and abs(err) <= EGG_OQ_TOLERANCE}
 
 
 def _text(out, fit) -> str:
@@ -192,21 +331,26 @@ def _text(out, fit) -> str:
     ]
     sp = out["spectrum"]
     if sp is not None:
-        lines.append(f"  spectrum envelope (harmonics 2–{len(sp['target_db']) + 1} re H1): rms "
-                     f"{sp['rms_db']:.2f} dB (start {sp['rms_db_start']:.2f} dB), "
-                     + ("fitted" if sp["fitted"] else "not fitted (--spectrum DB fits it)"))
+        lines.append(
+            f"  spectrum envelope (harmonics 2–{len(sp['target_db']) + 1} re H1): rms "
+            f"{sp['rms_db']:.2f} dB (start {sp['rms_db_start']:.2f} dB), "
+            + ("fitted" if sp["fitted"] else "not fitted (--spectrum DB fits it)")
+        )
     lines += [
         "  free (start → fitted, 95 % interval, by the data or the prior):",
     ]
     for k, v in fit.free.items():
         lo, hi = idf.interval[k]
-        lines.append(f"    {k:8s} {fit.start[k]:11.4g} → {v:11.4g}   [{lo:.4g}, {hi:.4g}]  "
-                     + ("data" if idf.determined[k] else "prior"))
+        lines.append(
+            f"    {k:8s} {fit.start[k]:11.4g} → {v:11.4g}   [{lo:.4g}, {hi:.4g}]  "
+            + ("data" if idf.determined[k] else "prior")
+        )
     sv = ", ".join(f"{s:.3g}" for s in idf.singular_values)
     lines.append(f"  singular values (relative): {sv}")
     weakest = idf.directions[-1]
-    lines.append("  least determined direction: "
-                 + ", ".join(f"{k} {v:+.2f}" for k, v in weakest.items()))
+    lines.append(
+        "  least determined direction: " + ", ".join(f"{k} {v:+.2f}" for k, v in weakest.items())
+    )
     chk = out["check"]
     if chk is not None:
         if chk["f0_hz"] is None:
@@ -218,11 +362,23 @@ def _text(out, fit) -> str:
                 f"({100 * chk['f0_error_rel']:+.2f} %), OQ = {oq}: "
                 + ("passed" if chk["passed"] else "FAILED (F0 within 1 %, OQ within 0.05)")
             )
+    versus = out.get("model_vs_egg")
+    if versus is not None:
+        eg = out["egg"]
+        lines.append(
+            f"  against the EGG ({eg['cycles']} cycles, OQ {eg['oq']['median']:.3f}, "
+            f"{eg['oq']['q1']:.3f}–{eg['oq']['q3']:.3f}): the fitted glottis is open "
+            f"{versus['oq_event']:.3f} of each period"
+            + ("" if versus["closes"] else " (it never closes)") + ": "
+            + ("passed" if versus["passed"] else f"FAILED (within {versus['tolerance']:g})")
+        )
     lines.append(f"  simulate with: casvoice simulate {out['simulate_args']}")
     lines += [f"  note: {n}" for n in out["notes"]]
-    lines.append(f"  {out['iterations']} IPOPT iterations, {out['evaluations']} orbit "
-                 f"evaluations, {out['seconds']:.1f} s"
-                 + ("" if out["success"] else " (IPOPT did not report success)"))
+    lines.append(
+        f"  {out['iterations']} IPOPT iterations, {out['evaluations']} orbit "
+        f"evaluations, {out['seconds']:.1f} s"
+        + ("" if out["success"] else " (IPOPT did not report success)")
+    )
     if "plot" in out:
         lines.append(f"wrote {out['plot']}")
     return "\n".join(lines)

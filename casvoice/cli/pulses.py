@@ -15,8 +15,17 @@ JSON contracts (``--json``):
   opening instants of the recovered flow, from the file's start; every GCI found, the GOIs of
   the whole pulses), "voice_quality": {name: median}, "voice_quality_iqr": {name: IQR} (OQ,
   ClQ, SQ, NAQ, QOQ per cycle; H1H2_db, hrf_childers_db, hrf_amplitude_db per voiced frame;
-  null where none; see ``casvoice.analysis.voice_quality``)}`` plus ``"out"``,
-  ``"flow_wav"``, ``"plot"`` when written.
+  null where none; see ``casvoice.analysis.voice_quality``), "egg": null | {"gci_s": [s],
+  "goi_s": [s] (EGG time, from the file's start, not delay-corrected), "oq": {"median",
+  "q1", "q3", "per_cycle"} (DECOM: GOI to the next GCI over the period), "cq":
+  {"criterion", "median", "q1", "q3"}, "polarity": "positive"|"inverted", "f0_hz", "cycles",
+  "source": {"channel": K} | {"file": str}, "detected": str|null (the features that found
+  the EGG channel), "delay_s": s (acoustic GCI minus EGG GCI), "acoustic_vs_egg":
+  {"gci_error_ms", "goi_error_ms", "oq_error": {"median", "q1", "q3", "median_abs"},
+  "matched_cycles", "egg_cycles", "matched_share", "delay_s"}, "notes": [str]}}`` plus
+  ``"out"``, ``"flow_wav"``, ``"plot"`` when written. A channel that looks like an EGG
+  (:func:`casvoice.analysis.egg.looks_like_egg`) of a 2-channel file given without
+  ``--channel`` is read as the EGG, never averaged into the sound.
 * ``pulsefit`` → ``{"free": [...], "parameters": {name: SI}, "start": {name: SI},
   "rms_rel": float, "rms_rel_start": float, "singular_values": [...], "unique": bool,
   "null_direction": {name: float}, "amplitude_m": m, "open_time_s": s, "lf": {"tp", "te",
@@ -25,14 +34,26 @@ JSON contracts (``--json``):
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from ..errors import ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, save_figure
+from ._recording import (
+    NAMES,
+    add_egg_options,
+    add_recording_options,
+    check_fs,
+    egg_of,
+    read_recording,
+    recording_options,
+    resolve_channels,
+)
 
 #: Options that only apply to a recording (``casvoice iaif FILE.wav``).
-_FILE_ONLY = ("channel", "start", "end", "order", "glottis_order", "lip", "method", "out",
-              "flow_wav")
+_FILE_ONLY = tuple(n for n in NAMES if n != "fs") + ("out", "flow_wav", "egg_channel", "egg")
+#: Simulated time of a coupled run (s): the analysis needs 0.1 s; 10 s is minutes of work.
+_DURATION_S = (0.1, 10.0)
 
 
 def register(sub) -> None:
@@ -74,29 +95,9 @@ def register(sub) -> None:
         help="mouth pressure (no lip radiation to undo; default) or the derivative "
         "of the mouth flow (lip radiation 0.97 undone)",
     )
-    p.add_argument("--fs", type=float, default=10000.0, help="analysis rate in Hz (10000)")
-    f = p.add_argument_group("recording (with FILE.wav)")
-    f.add_argument(
-        "--channel", type=int, default=None, metavar="K", help="channel, 0-based (default mean)"
-    )
-    f.add_argument("--start", type=float, default=None, metavar="S", help="start in s")
-    f.add_argument("--end", type=float, default=None, metavar="E", help="end in s")
-    f.add_argument(
-        "--order", type=int, default=None, metavar="N", help="tract LPC order (2 fs/2000 + 4)"
-    )
-    f.add_argument(
-        "--glottis-order",
-        type=int,
-        default=None,
-        metavar="G",
-        help="glottal LPC order of the 2nd pass (2 fs/4000)",
-    )
-    f.add_argument("--lip", type=float, default=None,
-                   help="lip-radiation coefficient in (0, 1] (0.99); 1 integrates exactly")
-    f.add_argument("--method", choices=("iaif", "qcp"), default=None,
-                   help="the tract estimate: IAIF (default) or quasi-closed-phase analysis")
-    f.add_argument("--fmin", type=float, default=60.0, help="lowest F0 searched, Hz (60)")
-    f.add_argument("--fmax", type=float, default=500.0, help="highest F0 searched, Hz (500)")
+    f = p.add_argument_group("recording (with FILE.wav; --fs also without)")
+    add_recording_options(f, method="iaif", lip="0.99", fs_help=", also of a coupled run")
+    add_egg_options(f)
     f.add_argument(
         "--out",
         type=Path,
@@ -164,8 +165,13 @@ def _iaif(args) -> int:
 
     outputs = Outputs()
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
-    if not args.duration > 0.1:
-        raise ParameterError(f"--duration must exceed 0.1 s for the analysis, got {args.duration}")
+    args.fs = check_fs(args.fs)
+    lo, hi = _DURATION_S
+    if not (math.isfinite(args.duration) and lo < args.duration <= hi):
+        raise ParameterError(
+            f"--duration {args.duration:g} s must lie in ({lo:g}, {hi:g}] s: "
+            "the second half is analysed, and longer runs take minutes"
+        )
     model = get_preset(args.preset).with_(geometry=load(args.geometry))
     sim = simulate_coupled(model, duration=args.duration)
     res, _, ug = simulation_iaif(sim, args.fs, args.source)
@@ -265,38 +271,25 @@ def _pulsefit(args) -> int:
 
 def _iaif_file(args) -> int:
     """``casvoice iaif FILE.wav``: voicing, F0 and frame-wise IAIF of a recording."""
-    outputs = Outputs()
+    import dataclasses
+
+    outputs = Outputs(inputs=[(args.file, "FILE.wav"), (args.egg, "--egg")])
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
     outputs.add(args.out, "--out", (".npz",))
     outputs.add(args.flow_wav, "--flow-wav", (".wav",))
-    if not args.fs >= 4000:
-        raise ParameterError(f"--fs must be at least 4000 Hz for formants, got {args.fs:g}")
-    if args.lip is not None and not 0 < args.lip <= 1:
-        raise ParameterError(f"--lip must lie in (0, 1], got {args.lip:g}")
-    for name in ("order", "glottis_order"):
-        v = getattr(args, name)
-        if v is not None and not 1 <= v <= 60:
-            raise ParameterError(f"--{name.replace('_', '-')} must lie in 1 … 60, got {v}")
+    opts = recording_options(args, lip=0.99, method="iaif")
+    channels = resolve_channels(args.file, args, opts)
+    opts = dataclasses.replace(opts, channel=channels.sound)
 
-    from ..analysis.audio import read_audio
     from ..analysis.speech import speech_iaif
     from ..analysis.voice_quality import voice_quality
 
-    audio = read_audio(
-        args.file, channel=args.channel, start=args.start, end=args.end, rate=args.fs
-    )
-    res = speech_iaif(
-        audio.samples,
-        audio.rate,
-        vt_order=args.order,
-        glottis_order=args.glottis_order,
-        lip=0.99 if args.lip is None else args.lip,
-        method=args.method or "iaif",
-        fmin=args.fmin,
-        fmax=args.fmax,
-    )
-    notes = audio.notes + res.notes
+    audio = read_recording(args.file, opts)
+    res = speech_iaif(audio.samples, audio.rate, **opts.iaif_options(audio))
     vq = voice_quality(res.flow, res.fs, res.voicing)
+    _, egg_block, egg_notes = egg_of(args.file, channels, audio, opts, args, vq.instants)
+    notes = ([channels.detected] if channels.detected else []) + audio.notes + res.notes
+    notes += egg_notes
     frames = res.voicing.frames()
     for fr in frames:
         fr["t_s"] = audio.start + fr["t_s"]
@@ -315,6 +308,7 @@ def _iaif_file(args) -> int:
         "goi_s": (audio.start + vq.instants.goi_s).tolist(),
         "voice_quality": vq.median(),
         "voice_quality_iqr": vq.iqr(),
+        "egg": egg_block,
     }
     with outputs:
         t = audio.t
@@ -346,7 +340,8 @@ def _iaif_file(args) -> int:
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
     ch = "mean of channels" if audio.channel == "mean" else f"channel {audio.channel}"
-    lines = [
+    lines = [channels.detected] if channels.detected else []
+    lines += [
         f"IAIF of {args.file} ({ch}, {out['start_s']:.3f}–{out['end_s']:.3f} s, "
         f"{audio.rate:g} Hz): {res.voiced_frames} of {len(frames)} frames voiced",
         f"  F0 = {res.f0_hz:.1f} Hz (median over voiced frames)",
@@ -360,10 +355,35 @@ def _iaif_file(args) -> int:
         f"  {len(out['gci_s'])} glottal closures, {len(vq.instants)} whole pulses; median (IQR):"
     )
     lines += [f"    {k:16s} {med[k]:8.3f}  ({iqr[k]:.3f})" for k in med if med[k] is not None]
-    lines += [f"  note: {n}" for n in notes]
+    if egg_block is not None:
+        lines += _egg_lines(egg_block)
+    lines += [f"  note: {n}" for n in notes if n != channels.detected]
     lines += [f"wrote {out[k]}" for k in ("out", "flow_wav", "plot") if k in out]
     emit(out, args.json, "\n".join(lines))
     return 0
+
+
+def _egg_lines(block: dict) -> list[str]:
+    """The text-mode lines of the JSON block ``egg``."""
+    oq, cq = block["oq"], block["cq"]
+    src = block["source"]
+    where = f"channel {src['channel']}" if "channel" in src else src["file"]
+    lines = [f"  EGG ({where}, {block['polarity']} polarity): {block['cycles']} cycles, F0 "
+             f"{block['f0_hz']:.1f} Hz; OQ {oq['median']:.3f} ({oq['q1']:.3f}–{oq['q3']:.3f}), "
+             f"CQ at {cq['criterion']} {cq['median']:.3f} ({cq['q1']:.3f}–{cq['q3']:.3f})"]
+    if block.get("delay_s") is not None:
+        lines.append(f"    the sound's closures come {block['delay_s'] * 1e3:.2f} ms after the "
+                     "EGG's")
+    cmp = block.get("acoustic_vs_egg")
+    if cmp:
+        def med(d, unit):
+            return "–" if d["median"] is None else f"{d['median']:+.3f}{unit}"
+
+        lines.append(
+            f"    acoustic − EGG over {cmp['matched_cycles']} of {cmp['egg_cycles']} cycles: "
+            f"GCI {med(cmp['gci_error_ms'], ' ms')}, GOI {med(cmp['goi_error_ms'], ' ms')}, "
+            f"OQ {med(cmp['oq_error'], '')}")
+    return lines
 
 
 def _recording_figure(audio, res, instants=None, span: float = 0.05):
@@ -400,8 +420,13 @@ def _recording_figure(audio, res, instants=None, span: float = 0.05):
             ms = ms[(ms >= t0) & (ms <= t1)]
             for ax in axes[1:3]:
                 for k, v in enumerate(ms):
-                    ax.axvline(v, color="C3", lw=0.7, ls=style,
-                               label=name if (k == 0 and ax is axes[1]) else None)
+                    ax.axvline(
+                        v,
+                        color="C3",
+                        lw=0.7,
+                        ls=style,
+                        label=name if (k == 0 and ax is axes[1]) else None,
+                    )
         if axes[1].get_legend_handles_labels()[0]:
             axes[1].legend(fontsize=7, loc="upper right")
     axes[2].set_xlabel("time (ms)")

@@ -151,6 +151,8 @@ class Point:
         between two of them
     steps : the regular steps taken up to this point (0 at the start)
     scale : the arclength's scales of (x, μ) on this branch (``continue_branch``'s ``scale``)
+    converged : on a located event point, whether its location met the tolerance
+        (:attr:`Event.converged`); None elsewhere
     """
 
     x: np.ndarray
@@ -166,6 +168,7 @@ class Point:
     ds_next: float | None = None
     steps: int = 0
     scale: np.ndarray | None = None
+    converged: bool | None = None
 
     @property
     def restart(self) -> Restart | None:
@@ -764,7 +767,7 @@ def continue_branch(
                 if at_end:  # the zero is the step's end point itself
                     st = nxt
                 emitted = at_end or st is cur  # (cur: a location that found nothing better)
-                st.point.label = kind
+                st.point.label, st.point.converged = kind, bool(ok)
                 if st is not cur:
                     st.point.steps = steps  # inside the step that ends at nxt
                 branch.events.append(
