@@ -350,3 +350,23 @@ def test_a_restart_goes_on_as_the_unbroken_continuation():
     with pytest.raises(ContinuationError, match="outside"):
         bad = Restart(np.array([0.6]), 2.6, np.array([0.0, 1.0]), ds=5.0)
         continue_branch(map_problem(logistic), [0.6], 2.6, ds=0.05, restart=bad)
+
+
+def test_a_restart_on_the_doubled_branch_goes_on_as_the_unbroken_one(logistic_branch):
+    """switch_period_doubling(restart=...) skips the switch and goes on along the 2-cycle
+    exactly as the unbroken branch (its period doubling at 1 + √6 after the break)."""
+    from casvoice.continuation.arclength import Restart
+
+    pd = logistic_branch.events_of("period-doubling")[0]
+    kw = dict(ds=0.02, ds_max=0.05, mu_range=(2.99, 3.5))
+    whole = switch_period_doubling(logistic, pd, 1e-3, max_steps=40, **kw)
+    first = switch_period_doubling(logistic, pd, 1e-3, max_steps=3, **kw)
+    rest = switch_period_doubling(logistic, pd, 1e-3, max_steps=40,
+                                  restart=Restart.from_json(first.points[-1].restart.to_json()),
+                                  **kw)
+    joined = first.points + rest.points
+    assert len(joined) == len(whole.points) and rest.stopped == whole.stopped == "range"
+    for a, b in zip(joined, whole.points):
+        assert a.label == b.label and abs(a.mu - b.mu) <= 1e-12
+        assert np.allclose(a.x, b.x, rtol=1e-12, atol=1e-14)
+    assert [e.kind for e in rest.events] == ["period-doubling"]

@@ -209,3 +209,31 @@ def test_too_few_cycles_is_a_clear_error(capsys):
                "0.55", "--cycles", "30"])
     assert rc == 2
     assert "consecutive glottal cycles" in capsys.readouterr().err
+
+
+def test_the_fit_reports_its_stages_and_on_a_terminal_its_evaluations():
+    """A fit takes a minute: one stderr line per stage; on a terminal the orbit evaluations
+    are rewritten in place on the stage's next line, which is ended before the next stage."""
+    import io
+
+    from casvoice.cli.fit import _StageReport
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    for stream, tty in ((Terminal(), True), (io.StringIO(), False)):
+        report = _StageReport(stream)
+        report("inverse filtering", "QCP")
+        report("fit", "IPOPT")
+        report("fit", "evaluation 1, ½‖r‖² 0.5")
+        report("fit", "evaluation 2, ½‖r‖² 0.25")
+        report("check", "simulating")
+        report.close()
+        lines = stream.getvalue().split("\n")
+        assert lines[0].endswith("inverse filtering: QCP") and lines[1].endswith("fit: IPOPT")
+        if tty:
+            assert lines[2].count("\r") == 2 and lines[2].rstrip().endswith("½‖r‖² 0.25")
+            assert lines[3].endswith("check: simulating")
+        else:
+            assert lines[2].endswith("check: simulating") and "\r" not in stream.getvalue()

@@ -410,7 +410,12 @@ def test_a_fit_ipopt_did_not_finish_exits_3(capsys, monkeypatch):
     res = json.loads(out)
     assert code == 3 and res["success"] is False and res["check"] is None
     lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("casvoice fit: warning: IPOPT did not")
+    warnings = [line for line in lines if "warning" in line]
+    assert len(warnings) == 1 and warnings[0].startswith("casvoice fit: warning: IPOPT did not")
+    # the rest of stderr is the progress: one line per stage, in order (not a terminal, so
+    # no evaluation counter), and the warning last
+    stages = [line.split("] ", 1)[1].split(":")[0] for line in lines[:-1]]
+    assert stages == ["inverse filtering", "start orbit", "fit"] and lines[-1] == warnings[0]
 
 
 # --- the closures of voiced runs a frame apart (found on s_egg_test.wav) -------------------

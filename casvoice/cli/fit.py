@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+import time
 from pathlib import Path
 
 from ..errors import ParameterError
@@ -219,17 +220,22 @@ def _fit(args) -> int:
             f"{audio.band_hz:g} Hz, the top of the recording's band"
         )
         weights = dataclasses.replace(weights, spectrum_max_hz=audio.band_hz)
-    rf = fit_recording(
-        audio,
-        params,
-        free,
-        cycles=args.cycles,
-        weights=weights,
-        dt=args.dt,
-        mean_flow=None if args.mean_flow is None else args.mean_flow * 1e-3,
-        check=not args.no_check,
-        iaif_options=opts.iaif_options(audio),
-    )
+    report = _StageReport()
+    try:
+        rf = fit_recording(
+            audio,
+            params,
+            free,
+            cycles=args.cycles,
+            weights=weights,
+            dt=args.dt,
+            mean_flow=None if args.mean_flow is None else args.mean_flow * 1e-3,
+            check=not args.no_check,
+            iaif_options=opts.iaif_options(audio),
+            progress=report,
+        )
+    finally:
+        report.close()
     fit, tg = rf.fit, rf.target
     target = tg.to_dict()
     target["start_s"] += audio.start
@@ -302,6 +308,39 @@ def _fit(args) -> int:
         )
         return 3
     return 0
+
+
+class _StageReport:
+    """Progress of a fit on stderr (it takes a minute or more): one line per stage; on a
+    terminal also the orbit evaluations of the fit, rewritten in place, with the time."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self.stage = None
+        self.inline = False
+
+    def __call__(self, stage: str, detail: str = "") -> None:
+        elapsed = time.perf_counter() - self.t0
+        if stage != self.stage:
+            self._end_inline()
+            self.stage = stage
+            self.stream.write(f"casvoice fit: [{elapsed:5.1f} s] {stage}"
+                              + (f": {detail}" if detail else "") + "\n")
+        elif self.tty:
+            self.stream.write(f"\r  [{elapsed:5.1f} s] {detail}   ")
+            self.inline = True
+        self.stream.flush()
+
+    def _end_inline(self) -> None:
+        if self.inline:
+            self.stream.write("\n")
+            self.inline = False
+
+    def close(self) -> None:
+        self._end_inline()
+        self.stream.flush()
 
 
 def _model_vs_egg(fit, egg_block: dict) -> dict:

@@ -538,7 +538,8 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
                 free=DEFAULT_FREE, *, weights: FitWeights | None = None, dt: float = 2e-5,
                 fs: float = 10000.0, x_guess=None, level: float | None = None,
                 mean_flow: float | None = None,
-                max_seconds: float = 100.0, print_level: int = 0) -> GlottisFit:
+                max_seconds: float = 100.0, print_level: int = 0,
+                on_evaluation=None) -> GlottisFit:
     """Fit the ``free`` quantities (:data:`~.fit_parameters.FREE`) of the glottis ``params``
     (default: the reference set) so that its periodic orbit matches ``target``'s pulse
     shape, F0 and OQ (module text).
@@ -550,6 +551,8 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         guess means the opening section instead. mean_flow : a calibration (m³/s), fitted as a
         term of its own; free p_sub for it to have an effect. max_seconds : the solver's
         budget over all rounds (the fit then reports its last iterate, not a success).
+        on_evaluation : called with (orbit evaluations so far in this round, ½‖r‖²) after
+        each, for progress.
         Raises :class:`ParameterError` for unknown free names or a start outside the bounds,
         :class:`CasvoiceError` when the start does not oscillate.
     """
@@ -602,7 +605,8 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         if rnd > 0 and (left < 5 or not success):
             break
         res = ipopt_least_squares(pb, z, lo + [s0 - 0.5], hi + [s0 + 0.5], A=A, lbg=lbg,
-                                  ubg=ubg, max_seconds=left, print_level=print_level)
+                                  ubg=ubg, max_seconds=left, print_level=print_level,
+                                  on_evaluation=on_evaluation)
         z, iters, evals = res.x, iters + res.iterations, evals + res.evaluations
         success = res.success
         pb.last = pb.orbits.get(z.tobytes(), pb.last)  # the solution's orbit

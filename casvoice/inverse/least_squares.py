@@ -22,9 +22,9 @@ import numpy as np
 class _Evaluations:
     """``fun(x) -> (r, J)`` with a small cache by the exact bytes of x."""
 
-    def __init__(self, fun: Callable, size: int = 8):
+    def __init__(self, fun: Callable, size: int = 8, on_evaluation: Callable | None = None):
         self.fun, self.size, self.cache = fun, size, OrderedDict()
-        self.count = 0
+        self.count, self.on_evaluation = 0, on_evaluation
 
     def __call__(self, x) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(x, float).ravel()
@@ -35,6 +35,9 @@ class _Evaluations:
             self.cache[key] = (np.asarray(r, float), np.asarray(J, float))
             if len(self.cache) > self.size:
                 self.cache.popitem(last=False)
+            if self.on_evaluation is not None:
+                r = self.cache[key][0]
+                self.on_evaluation(self.count, 0.5 * float(r @ r))
         return self.cache[key]
 
 
@@ -118,7 +121,9 @@ class LeastSquaresResult:
 def ipopt_least_squares(fun: Callable, x0, lbx, ubx, *, A=None, lbg=None, ubg=None,
                         tol: float = 1e-6, acceptable_tol: float = 1e-2,
                         max_iter: int = 40, max_seconds: float | None = None,
-                        print_level: int = 0) -> LeastSquaresResult:
+                        print_level: int = 0,
+                        on_evaluation: Callable[[int, float], None] | None = None,
+                        ) -> LeastSquaresResult:
     """Minimise ½‖r(x)‖² by IPOPT with the Gauss–Newton Hessian (see the module text).
 
     fun : x (n,) → (r (m,), J (m × n)); x0, lbx, ubx : start and bounds; A, lbg, ubg : linear
@@ -127,11 +132,12 @@ def ipopt_least_squares(fun: Callable, x0, lbx, ubx, *, A=None, lbg=None, ubg=No
     after 3 iterations whose objective changes by less than 1e-6 relative. A residual from a
     fixed-step simulation is smooth only down to its time grid's resolution, so tighter
     tolerances only spend line-search trials on rounding. max_seconds : IPOPT's wall-clock
-    limit (it then returns its last iterate, not a success).
+    limit (it then returns its last iterate, not a success). on_evaluation : called with
+    (the number of distinct evaluations so far, ½‖r‖² there) after each, e.g. for progress.
     """
     x0 = np.asarray(x0, float).ravel()
     n = len(x0)
-    ev = _Evaluations(fun)
+    ev = _Evaluations(fun, on_evaluation=on_evaluation)
     r0, _ = ev(x0)
     if not np.all(np.isfinite(r0)):
         raise ValueError("the residual is not finite at the start")

@@ -117,27 +117,40 @@ def check_by_simulation(params: GlottisParameters, target: PulseTarget, dt: floa
 def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DEFAULT_FREE,
                   *, cycles: int = 8, points: int = 100, weights: FitWeights | None = None,
                   dt: float = 2e-5, mean_flow: float | None = None, check: bool = True,
-                  check_duration: float = 0.5, iaif_options: dict | None = None
-                  ) -> RecordingFit:
+                  check_duration: float = 0.5, iaif_options: dict | None = None,
+                  progress=None) -> RecordingFit:
     """Fit the glottis ``params`` (default the reference set) to the recording ``audio``
     (module text). iaif_options : passed to :func:`~casvoice.analysis.speech.speech_iaif`
     (vt_order, glottis_order, lip, method, fmin, fmax; default method "qcp", lip 1).
     Raises :class:`DataFileError` when no voiced frame or no ``cycles`` regular cycles are
-    found."""
+    found. progress : optional ``progress(stage, detail)`` called at each stage ("inverse
+    filtering", "start orbit", "fit", "check") and after each orbit evaluation of the fit
+    (detail: the evaluation count and ½‖r‖²)."""
     from ..analysis.speech import speech_iaif
     from ..continuation.level_section import start_on_level
     from ..continuation.orbit_sensitivity import orbit_sensitivity
 
+    def say(stage, detail=""):
+        if progress is not None:
+            progress(stage, detail)
+
     params = (params or GlottisParameters()).validated()
+    say("inverse filtering", (iaif_options or {}).get("method", "qcp").upper())
     res = speech_iaif(audio.samples, audio.rate, **{"method": "qcp", "lip": 1.0,
                                                      **(iaif_options or {})})
     targets = _targets(res, cycles, points)
+    say("start orbit", "the start's periodic orbit on the level section")
     x, level = start_on_level(params, dt)
     orbit = orbit_sensitivity(params, x, (), dt, level=level)
     sign, notes = choose_polarity(targets, orbit)
     tg = targets[sign]
+    say("fit", "IPOPT on the orbit's pulse shape, F0 and OQ")
     fit = fit_glottis(tg, params, free, weights=weights, dt=dt, fs=res.fs, x_guess=orbit.x0,
-                      level=level, mean_flow=mean_flow)
+                      level=level, mean_flow=mean_flow,
+                      on_evaluation=None if progress is None else
+                      (lambda n, cost: progress("fit", f"evaluation {n}, ½‖r‖² {cost:.4g}")))
+    if check:
+        say("check", f"simulating the fitted parameters for {check_duration:g} s")
     chk = check_by_simulation(fit.params, tg, dt, check_duration) if check else None
     flipped = (sign < 0) != res.flipped  # relative to the file's own polarity
     notes = list(audio.notes) + res.notes + notes + fit.notes
