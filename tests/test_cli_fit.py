@@ -237,3 +237,14 @@ def test_the_fit_reports_its_stages_and_on_a_terminal_its_evaluations():
             assert lines[3].endswith("check: simulating")
         else:
             assert lines[2].endswith("check: simulating") and "\r" not in stream.getvalue()
+
+
+def test_one_verdict_names_every_test_the_fit_failed():
+    from casvoice.cli.fit import _verdict
+
+    ok = {"model_vs_egg": {"passed": True}, "check": {"passed": True}, "success": True}
+    assert _verdict(ok) == "reproduced (the EGG's open quotient and the check by simulation)"
+    bad = {"model_vs_egg": {"passed": False}, "check": {"passed": True}, "success": False}
+    v = _verdict(bad)
+    assert v.startswith("NOT reproduced") and "EGG" in v and "IPOPT" in v and "simulation" not in v
+    assert "nothing checked" in _verdict({"model_vs_egg": None, "check": None, "success": True})

@@ -117,3 +117,4 @@ def test_the_fit_is_checked_against_the_egg(capsys):
     assert versus["passed"] == (abs(versus["oq_error"]) <= versus["tolerance"])
     if not versus["passed"]:
         assert code == 3 and "does not reproduce the folds' contact" in captured.err
+        assert out["verdict"].startswith("NOT reproduced") and "EGG" in out["verdict"]

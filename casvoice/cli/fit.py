@@ -17,7 +17,8 @@ H1), "rms_db", "rms_db_start", "fitted", "fitted_max_hz"} | null,
 detected as an EGG) | null, "model_vs_egg": {"oq_event", "egg_oq", "oq_error", "closes",
 "tolerance", "passed"} | null (the fitted glottis' own open quotient against the EGG's),
 "polarity_flipped": bool, "method": "qcp"|"iaif" (the tract estimate), "notes": [str],
-"success": bool, "iterations": int,
+"success": bool, "verdict": str (one sentence: what failed, or what confirmed the fit),
+"iterations": int,
 "evaluations": int, "seconds": s}`` plus ``"plot"`` with ``--plot``.
 
 Exit status 2, nothing written, for an unreadable file, no voiced frames, too few regular
@@ -272,6 +273,7 @@ def _fit(args) -> int:
         "evaluations": fit.evaluations,
         "seconds": fit.seconds,
     }
+    out["verdict"] = _verdict(out)
     with outputs:
         if args.plot is not None:
             from ..inverse.fit_plots import plot_recording_fit
@@ -343,6 +345,24 @@ class _StageReport:
         self.stream.flush()
 
 
+def _verdict(out: dict) -> str:
+    """One sentence on the whole fit: what failed, or that every test it had passed (the
+    independent EGG, the check by simulation, IPOPT's convergence)."""
+    failed = []
+    versus, chk = out.get("model_vs_egg"), out["check"]
+    if versus is not None and not versus["passed"]:
+        failed.append("its glottis' contact disagrees with the EGG")
+    if chk is not None and not chk["passed"]:
+        failed.append("its simulation does not give the measured F0 and OQ back")
+    if not out["success"]:
+        failed.append("IPOPT did not converge")
+    if failed:
+        return "NOT reproduced: " + "; ".join(failed)
+    tests = (["the EGG's open quotient"] if versus is not None else []) + (
+        ["the check by simulation"] if chk is not None else [])
+    return "reproduced (" + (" and ".join(tests) or "IPOPT converged; nothing checked it") + ")"
+
+
 def _model_vs_egg(fit, egg_block: dict) -> dict:
     """The fitted glottis' own open quotient (the share of the period with ΔW1 > ε, 1
     without closure) against the EGG's median OQ: an independent check, since the EGG is
@@ -411,6 +431,7 @@ def _text(out, fit) -> str:
             + ("" if versus["closes"] else " (it never closes)") + ": "
             + ("passed" if versus["passed"] else f"FAILED (within {versus['tolerance']:g})")
         )
+    lines.append(f"  verdict: {out['verdict']}")
     lines.append(f"  simulate with: casvoice simulate {out['simulate_args']}")
     lines += [f"  note: {n}" for n in out["notes"]]
     lines.append(
