@@ -118,3 +118,55 @@ def test_the_fit_is_checked_against_the_egg(capsys):
     if not versus["passed"]:
         assert code == 3 and "does not reproduce the folds' contact" in captured.err
         assert out["verdict"].startswith("NOT reproduced") and "EGG" in out["verdict"]
+
+
+def _crossings(t, y, rising: bool):
+    """Times where y crosses 0 (upward or downward), linearly interpolated."""
+    a, b = y[:-1], y[1:]
+    i = np.flatnonzero((a < 0) & (b >= 0) if rising else (a >= 0) & (b < 0))
+    return t[i] + (t[i + 1] - t[i]) * (0 - a[i]) / (b[i] - a[i])
+
+
+def test_the_model_made_egg_closes_where_the_folds_touch():
+    """The contact depth max(0, −ΔW1) read as an EGG: DECOM's closures (the fastest gain of
+    contact) follow the instants the folds touch (ΔW1 falling through 0, found here by
+    interpolating the state) by one fixed lag, measured 157 µs (the penetration's growth
+    peaks after the touch, and the 0.08 ms smoothing), the same in every cycle to within a
+    microsecond; its F0 is the model's. Its openings (the fastest loss of contact, DECOM's
+    definition) come before the folds part (ΔW1 rising through 0), so the EGG's OQ exceeds
+    the share of the period with ΔW1 > 0 (measured 0.673 against 0.612)."""
+    import casvoice as cv
+
+    sim = cv.simulate("glottis", duration=0.6, scheme="accurate")
+    keep = sim.t >= 0.3
+    t, dw1 = sim.t[keep], sim.dW1[keep]
+    egg = egg_analysis(sim.contact_depth[keep], 1.0 / sim.dt)
+    touch, part = _crossings(t, dw1, rising=False), _crossings(t, dw1, rising=True)
+    gci = t[0] + egg.gci_s
+    nearest = touch[np.argmin(np.abs(touch[None, :] - gci[:, None]), axis=1)]
+    lag = gci - nearest
+    assert len(egg) >= 30 and np.all((lag > 0) & (lag < 0.25e-3)), lag
+    assert np.ptp(lag) < 5e-6
+    m = cv.pulse_metrics(sim)
+    assert egg.f0_hz == pytest.approx(m.f0_hz, rel=1e-3)
+    goi = t[0] + egg.goi_s
+    after = part[np.searchsorted(part, goi)]
+    assert np.all(goi < after) and np.all(goi > nearest)
+    assert np.median(egg.oq) > m.open_quotient
+
+
+def test_a_model_made_recording_with_its_egg(capsys, tmp_path):
+    """``simulate --wav F --wav-contact`` writes the mouth pressure and the contact depth
+    as two channels; ``iaif F`` finds the EGG channel by itself (as on the real recordings)
+    and its F0 is the model's."""
+    wav = tmp_path / "voice.wav"
+    assert main(["simulate", "--preset", "feedback", "--duration", "0.6", "--scheme",
+                 "accurate", "--wav", str(wav), "--wav-contact", "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    rate, x = wavfile.read(wav)
+    assert rate == 44100 and x.shape[1] == 2
+    code, out, _ = iaif(capsys, wav, "--start", "0.3")
+    assert code == 0 and out["channel"] == 0 and out["egg"]["source"] == {"channel": 1}
+    assert out["egg"]["f0_hz"] == pytest.approx(sim["f0_hz"], rel=5e-3)
+    code = main(["simulate", "--preset", "feedback", "--wav-contact"])
+    assert code == 2 and "--wav" in capsys.readouterr().err

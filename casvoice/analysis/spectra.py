@@ -46,7 +46,9 @@ def harmonic_levels(f, level, f0: float, count: int):
 
 
 def write_wav(path, t, y, dt: float, rate: int = 44100, skip: float = 0.0) -> Path:
-    """Write y(t) as 16-bit mono WAV at ``rate`` Hz, normalised to 0.9 of full scale.
+    """Write y(t) as 16-bit WAV at ``rate`` Hz, each channel normalised to 0.9 of full
+    scale: ``y`` one signal (mono) or a list of signals on the same times (one channel
+    each, in order).
 
     Resampled with ``scipy.signal.resample_poly`` (polyphase, anti-aliased); written to a
     temporary file and renamed, so nothing half-written is left behind.
@@ -54,10 +56,14 @@ def write_wav(path, t, y, dt: float, rate: int = 44100, skip: float = 0.0) -> Pa
     path = Path(path)
     if path.suffix.lower() != ".wav":
         raise ParameterError(f"--wav must name a .wav file, got {path}")
-    tu, yu = uniform(t, y, dt, start=t[0] + skip)
+    signals = [y] if np.ndim(y) == 1 else list(y)
     ratio = Fraction(rate * dt).limit_denominator(2000)
-    audio = signal.resample_poly(yu - np.mean(yu), ratio.numerator, ratio.denominator)
-    peak = np.max(np.abs(audio))
-    audio = np.zeros_like(audio) if peak == 0 else 0.9 * audio / peak
-    pcm = np.round(audio * 32767).astype(np.int16)
+    channels = []
+    for one in signals:
+        tu, yu = uniform(t, one, dt, start=t[0] + skip)
+        audio = signal.resample_poly(yu - np.mean(yu), ratio.numerator, ratio.denominator)
+        peak = np.max(np.abs(audio))
+        channels.append(np.zeros_like(audio) if peak == 0 else 0.9 * audio / peak)
+    pcm = np.round(np.column_stack(channels) * 32767).astype(np.int16)
+    pcm = pcm[:, 0] if len(channels) == 1 else pcm
     return atomic_write(path, lambda tmp: wavfile.write(tmp, rate, pcm), suffix=".wav.part")

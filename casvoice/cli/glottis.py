@@ -146,6 +146,12 @@ def register(sub) -> None:
         "unless --skip is given",
     )
     p.add_argument(
+        "--wav-contact",
+        action="store_true",
+        help="with --wav: the folds' contact depth max(0, -dW1) as channel 1, a model-made "
+        "electroglottograph beside the sound (casvoice iaif FILE.wav reads it as the EGG)",
+    )
+    p.add_argument(
         "--set",
         action="append",
         metavar="PARAM=VALUE",
@@ -216,6 +222,8 @@ def _simulate(args) -> int:
             f"({', '.join(n for n in PRESETS if is_coupled(n))}); {args.preset!r} is the "
             "glottis alone"
         )
+    if args.wav_contact and args.wav is None:
+        raise ParameterError("--wav-contact adds a channel to --wav: give --wav FILE.wav")
     if args.every > 1 and args.wav is not None:
         raise ParameterError(
             "--wav needs every step (--every 1): keeping every K-th step subsamples the "
@@ -281,9 +289,8 @@ def _simulate(args) -> int:
             from ..analysis.spectra import write_wav
 
             skip = 0.0 if args.skip is None else args.skip  # the whole run, onset included
-            outputs.write(
-                args.wav, lambda tmp: write_wav(tmp, sim.t, sim.p_mouth, sim.dt, skip=skip)
-            )
+            sound = [sim.p_mouth, sim.contact_depth] if args.wav_contact else sim.p_mouth
+            outputs.write(args.wav, lambda tmp: write_wav(tmp, sim.t, sound, sim.dt, skip=skip))
             result["wav"] = str(args.wav)
         if args.plot is not None:
             from ..plots import coupled_summary, glottis_summary

@@ -197,6 +197,15 @@ class Simulation:
         return self.params.h * np.maximum(self.dW1, 0.0)
 
     @property
+    def contact_depth(self) -> np.ndarray:
+        """The folds' contact depth max(0, −ΔW1) (m): how far the lower masses press into
+        each other (the Hertz contact's penetration, spec §2), zero while the glottis is
+        open. It rises at each closure and falls at each opening, as the contact signal of
+        an electroglottograph does: a model-made EGG (``casvoice simulate --wav F.wav
+        --wav-contact``). (The upper masses never touch at the thesis' parameters.)"""
+        return np.maximum(-self.dW1, 0.0)
+
+    @property
     def flow(self) -> np.ndarray:
         """Glottal volume flow A_o v_o (m³/s)."""
         return self.params.A_o * self.state("v_o")
