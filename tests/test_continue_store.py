@@ -6,7 +6,6 @@ The branch is the glottis' orbit in p_sub from 320 to 260 Pa through its grazing
 its last line cut as a kill leaves it) and rerun."""
 
 import json
-import os
 
 import pytest
 
@@ -94,12 +93,12 @@ def test_another_end_shortens_or_extends_the_stored_branch(capsys, tmp_path, unb
     (["--ds", "nan"], "finite"),
     (["--max-steps", "0"], "--max-steps"),
 ])
-def test_refused_arguments_leave_the_branch_file_as_it_was(capsys, tmp_path, unbroken, extra,
-                                                           msg):
+def test_refused_arguments_leave_the_branch_file_as_it_was(capsys, tmp_path, monkeypatch,
+                                                           unbroken, extra, msg):
     path, _ = unbroken
     out = tmp_path / "b.jsonl"
     out.write_bytes(path.read_bytes())
-    os.chdir(tmp_path)
+    monkeypatch.chdir(tmp_path)  # a relative --plot lands here, if anywhere
     argv = [*RUN, "--out", str(out)]
     if extra[0] == "--from":  # another start: another problem
         argv[argv.index("--from") + 1] = extra[1]
@@ -172,3 +171,30 @@ def test_the_sweep_drawn_under_a_tube_branch_is_not_its_out(capsys, tmp_path):
                  str(sweep), "--out", str(sweep)])
     assert code == 2 and "is the input --sweep" in capsys.readouterr().err
     assert sweep.read_bytes() == before
+
+
+def test_ctrl_c_keeps_the_points_exits_130_and_resumes(capsys, tmp_path, monkeypatch,
+                                                      unbroken):
+    """KeyboardInterrupt inside the corrector (as Ctrl-C lands there) after a few maps: the
+    points found are kept, the exit status is 130, and a rerun gives the unbroken branch."""
+    from casvoice.continuation import level_section
+
+    _, reference = unbroken
+    real, calls = level_section.level_map, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 40:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    out = tmp_path / "b.jsonl"
+    monkeypatch.setattr(level_section, "level_map", interrupted)
+    code, res, err = run(capsys, "--out", str(out))
+    assert code == 130 and "interrupted" in err and "rerun to resume" in err
+    kept = stored_points(out)
+    assert res["stopped"] == "interrupted" and 1 <= len(kept) < len(reference)
+    monkeypatch.setattr(level_section, "level_map", real)
+    code, res, _ = run(capsys, "--out", str(out))
+    assert code == 0 and res["resumed"] == len(kept)
+    assert_same_branch(stored_points(out), reference)

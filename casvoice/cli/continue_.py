@@ -141,9 +141,11 @@ def _finish(args, what: str, branch_stopped: str, message: str, rows: list, out_
     if branch_stopped == "range":
         return 0
     where = f" at {rows[-1]['value']:.6g}" if rows else ""
-    kept = f"; the {len(rows)} points found are kept" + (f" in {out_path}" if out_path else "")
+    kept = (f"; the {len(rows)} points found are kept in {out_path}" if out_path
+            else f"; the {len(rows)} points found are printed (--out keeps them)")
     if branch_stopped == "interrupted":
-        print(f"casvoice continue: interrupted{where}{kept}; rerun to resume", file=sys.stderr)
+        again = "; rerun to resume" if out_path else ""
+        print(f"casvoice continue: interrupted{where}{kept}{again}", file=sys.stderr)
         return 130
     print(f"casvoice continue: {what} stopped{where} before --to ({branch_stopped}): "
           f"{message}{kept}", file=sys.stderr)
