@@ -390,11 +390,11 @@ def egg_of(path, channels: Channels, audio, opts: RecordingOptions, args, instan
     block["delay_s"] = None
     notes = []
     if instants is not None and len(instants.all_gci_s):
-        shift = egg_audio.start - audio.start  # 0: the same span, sample-aligned
+        # both spans start at the same sample of the file: the times compare as they are
         try:
-            block["delay_s"] = egg_delay(egg.all_gci_s + shift, instants.all_gci_s)
+            block["delay_s"] = egg_delay(egg.all_gci_s, instants.all_gci_s)
             oq = (instants.gci_s - instants.goi_s) / instants.period_s
-            cmp = compare_with_egg(egg, instants.gci_s - shift, instants.goi_s - shift, oq,
+            cmp = compare_with_egg(egg, instants.gci_s, instants.goi_s, oq,
                                    delay_s=block["delay_s"])
             block["acoustic_vs_egg"] = cmp
             err = cmp["oq_error"]["median"]

@@ -135,7 +135,7 @@ def _open_store(args, meta: dict):
     return BranchStore(args.out, meta, replace=args.restart)
 
 
-def _finish(args, what: str, branch_stopped: str, message: str, rows: list, out_path) -> int:
+def _finish(branch_stopped: str, message: str, rows: list, out_path) -> int:
     """The exit status of a branch that ended with ``branch_stopped`` (and a line on stderr
     when it did not reach --to)."""
     if branch_stopped == "range":
@@ -147,12 +147,12 @@ def _finish(args, what: str, branch_stopped: str, message: str, rows: list, out_
         again = "; rerun to resume" if out_path else ""
         print(f"casvoice continue: interrupted{where}{kept}{again}", file=sys.stderr)
         return 130
-    print(f"casvoice continue: {what} stopped{where} before --to ({branch_stopped}): "
+    print(f"casvoice continue: the continuation stopped{where} before --to ({branch_stopped}): "
           f"{message}{kept}", file=sys.stderr)
     return 3
 
 
-def _events_of(rows: list, parameter: str, extra=None) -> list:
+def _events_of(rows: list, extra=None) -> list:
     """The located events, from the labelled points."""
     events = []
     for r in rows:
@@ -263,7 +263,7 @@ def _continue(args) -> int:
     finally:
         if store is not None:
             store.close()
-    events = _events_of(rows, args.parameter)
+    events = _events_of(rows)
     points = [printed(r) for r in rows]
     out = {"preset": args.preset, "parameter": args.parameter, "level_m": level,
            "stopped": stopped, "message": message, "points": points, "events": events,
@@ -286,7 +286,7 @@ def _continue(args) -> int:
               f"{r['regime']}" + (f"  <- {r['label']}" if r["label"] else "") for r in rows]
     lines += [f"event: {e['type']} at {args.parameter} = {e['value']:.6g}" for e in events]
     emit(out, args.json, "\n".join(lines))
-    return _finish(args, "the continuation", stopped, message, rows, args.out)
+    return _finish(stopped, message, rows, args.out)
 
 
 def _continue_tube(args) -> int:
@@ -456,7 +456,7 @@ def _continue_tube(args) -> int:
     def event_fields(r):
         return {"length": r["length"], "F1": r["F1"], "f0_hz": r["f0_hz"], "branch": r["branch"]}
 
-    events = _events_of(rows, parameter, event_fields)
+    events = _events_of(rows, event_fields)
     points = [printed(r) for r in rows]
     out = {"set": args.tube_set, "parameter": parameter, "level_m": fam.level,
            "stopped": stopped, "message": message, "points": points,
@@ -489,5 +489,5 @@ def _continue_tube(args) -> int:
     lines += [f"event: {e['type']} at {parameter} = {e['value']:.6g} (F1 {e['F1']:.1f} Hz)"
               for e in events]
     emit(out, args.json, "\n".join(lines))
-    return _finish(args, "the continuation", stopped, message,
+    return _finish(stopped, message,
                    [r for r in rows if r["branch"] == "period-1"], args.out)
