@@ -48,6 +48,12 @@ class DivergenceError(CasvoiceError):
         self.time = time
 
 
+class LevelLostError(CasvoiceError):
+    """A periodic orbit's level section ΔW1 = L is no longer crossed: the oscillation does
+    not span the level any more (it shrinks towards a Hopf point, or moved away). A branch
+    that meets it may go on on a new level through its last orbit."""
+
+
 class NoRealSolutionError(CasvoiceError):
     """An inverse problem (e.g. stiffness for target frequencies) has no real solution."""
 

@@ -411,12 +411,12 @@ def orbit_branch(branch):
     """F0 and the largest Floquet multiplier |λ_1| along a continued branch of periodic
     orbits (:func:`casvoice.continuation.continue_orbit`), with where it stopped."""
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
-    ax[0].plot(branch.values, branch.f0_hz, "o-", ms=4)
-    ax[1].plot(branch.values, branch.max_multiplier, "o-", ms=4)
+    ax[0].plot(branch.mu, branch.f0_hz, "o-", ms=4)
+    ax[1].plot(branch.mu, branch.max_multiplier, "o-", ms=4)
     ax[1].axhline(1.0, color="k", lw=0.8, ls="--")
     for a, label in zip(ax, ("F0 (Hz)", "largest |Floquet multiplier|")):
         a.set_xlabel(branch.parameter)
         a.set_ylabel(label)
-    if branch.stopped:
-        fig.suptitle(f"branch stopped {branch.stopped[:90]}", fontsize=8)
+    if branch.stopped != "range":
+        fig.suptitle(f"branch stopped {branch.message[:90]}", fontsize=8)
     return fig

@@ -7,6 +7,7 @@ import pytest
 
 from casvoice.analysis.metrics import pulse_metrics
 from casvoice.continuation.coupled_orbits import CoupledSection, coupled_orbit
+from casvoice.continuation.sections import Step, run_pass
 from casvoice.engines import simulate
 from casvoice.errors import ParameterError
 from casvoice.presets import get_preset
@@ -25,7 +26,7 @@ def test_the_map_steps_as_the_compiled_engine():
     sec = CoupledSection(m, 2e-4)
     z = start.final_state.z.copy()
     for _ in range(ref.steps):
-        z, _, _ = sec.step(z)
+        z, _, _ = sec.reference_step(z)
     np.testing.assert_allclose(z, ref.final_state.z, rtol=0,
                                atol=1e-12 * np.max(np.abs(ref.final_state.z)))
 
@@ -62,8 +63,8 @@ def test_the_uniform_shift_of_xi_is_a_symmetry():
     shifted = z.copy()
     shifted[sec.ZL["xi"]] += 0.37
     shifted[sec.ZL["sigma"]] += sec.tract.c * 0.37  # σ = μ + cξ with μ unchanged
-    a, _, _ = sec.step(z)
-    b, _, _ = sec.step(shifted)
+    a, _, _ = sec.reference_step(z)
+    b, _, _ = sec.reference_step(shifted)
     mu = lambda w: w[sec.ZL["sigma"]] - sec.tract.c * w[sec.ZL["xi"]]  # noqa: E731
     np.testing.assert_allclose(mu(b), mu(a), rtol=0, atol=1e-9 * np.max(np.abs(mu(a))))
     np.testing.assert_allclose(b[: sec.ZL["xi"].start], a[: sec.ZL["xi"].start], rtol=1e-12)
@@ -76,12 +77,34 @@ def test_section_errors():
         CoupledSection(get_preset("glottis"), 2e-4)
 
 
+class _SteppedReference:
+    """The reference pass of the section map: the values by the tract's formulas
+    (:meth:`CoupledSection.reference_step`, not the constant matrix of the fast path), and the
+    tangent's 210 columns stepped densely through them, never assembled from the structure."""
+
+    def __init__(self, sec, V):
+        self.sec, self.V, self.dt = sec, V, sec.dt
+        self.time, self.dW1, self.open_after, self.land = (sec.time, sec.dW1, sec.open_after,
+                                                           sec.land)
+
+    def step(self, z, jacobian):
+        z1, self._V_next, switched = self.sec.reference_step(z, self.V)
+        return Step(z1, switched)
+
+    def push(self, z, step):
+        self.V = self._V_next
+
+
 def test_the_structured_monodromy_equals_the_stepped_one(orbit):
     """The fast map (the tract as a constant linear map, its tangent rows by convolution,
     _LinearTract) against the reference that steps all 210 tangent columns through the
     tract's formulas: the same map and monodromy to rounding."""
     sec, s = orbit.section, orbit.s0
-    fast, ref = sec.map(s), sec.map(s, structured=False)
+    fast = sec.map(s)
+    stepped = _SteppedReference(sec, sec.carried_jacobian())
+    ps = run_pass(sec.section, stepped, sec.carried(s), tangent=stepped)
+    ref = type(fast)(ps.landing["s"], ps.period, ps.landing["ds_dz"] @ stepped.V, ps.min_dW1,
+                     ps.switches)
     assert fast.period == pytest.approx(ref.period, rel=1e-12)
     np.testing.assert_allclose(fast.s1, ref.s1, rtol=0, atol=1e-10 * np.abs(ref.s1).max())
     np.testing.assert_allclose(fast.jac, ref.jac, rtol=0, atol=1e-9 * np.abs(ref.jac).max())

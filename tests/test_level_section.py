@@ -8,8 +8,8 @@ import pytest
 from casvoice.analysis.oscillation import analyse_oscillation
 from casvoice.continuation import periodic_orbit
 from casvoice.continuation.level_section import (
-    _level_for,
     continue_level_orbits,
+    level_for,
     level_map,
     level_orbit,
     state_on_level,
@@ -26,7 +26,7 @@ def branch():
 
 def _orbit_at(params):
     sim = simulate_glottis(params, duration=0.3, scheme="accurate")
-    level = _level_for(sim, 0.15)
+    level = level_for(sim, 0.15)
     x = state_on_level(sim, level, 0.15)
     for _ in range(10):
         m = level_map(x, params, level)

@@ -87,13 +87,16 @@ def test_continuation_in_p_sub_follows_the_orbit_and_stops_at_grazing():
     from casvoice.continuation import continue_orbit
     from casvoice.parameters import GlottisParameters
 
-    b = continue_orbit("p_sub", [800.0, 760.0, 720.0])
-    assert b.stopped is None and b.values == [800.0, 760.0, 720.0]
+    with pytest.warns(DeprecationWarning, match="continue_level_orbits"):
+        b = continue_orbit("p_sub", [800.0, 760.0, 720.0])
+    assert b.stopped == "range" and list(b.mu) == [800.0, 760.0, 720.0]
     assert np.all(np.diff(b.f0_hz) < 0) and np.all(b.max_multiplier < 1)  # F0 falls with p_sub
     direct = periodic_orbit(GlottisParameters(p_sub=720.0))
     np.testing.assert_allclose(b.orbits[-1].x0, direct.x0, rtol=0, atol=1e-10 * np.max(np.abs(direct.x0)))
     # below ~290 Pa the folds still oscillate but no longer close: the branch ends there
-    low = continue_orbit("p_sub", [320.0, 300.0, 280.0])
-    assert low.values == [320.0, 300.0] and "280" in low.stopped and "closing" in low.stopped
+    with pytest.warns(DeprecationWarning):
+        low = continue_orbit("p_sub", [320.0, 300.0, 280.0])
+    assert list(low.mu) == [320.0, 300.0] and low.stopped == "error"
+    assert "280" in low.message and "closing" in low.message
     sim = simulate(GlottisParameters(p_sub=280.0), duration=0.6, scheme="accurate")
     assert not np.any(sim.switch_times > 0.4) and sim.dW1[sim.t > 0.4].min() > sim.params.eps

@@ -12,6 +12,7 @@ class Buffered:
     in a loop over steps the DM conversions of a plain call would cost more than the step."""
 
     def __init__(self, f: ca.Function):
+        self.names = [f.name_out(i) for i in range(f.n_out())]
         self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self.outs = [np.zeros(f.size_out(i), order="F") for i in range(f.n_out())]
         self._buf, self._eval = f.buffer()
@@ -25,6 +26,10 @@ class Buffered:
             a[:] = v
         self._eval()
         return [o.copy() for o in self.outs]
+
+    def named(self, *args) -> dict:
+        """The outputs by the Function's output names."""
+        return dict(zip(self.names, self(*args)))
 
 
 class SampledMinimum:

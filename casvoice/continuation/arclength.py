@@ -93,7 +93,14 @@ _REAL_TOL = 1e-9
 
 class ContinuationError(CasvoiceError):
     """A continuation cannot start or switch branches (the start does not converge, the event
-    is not a period doubling, ...), or, kept in :attr:`Branch.error`, why a branch stopped."""
+    is not a period doubling, ...), or, kept in :attr:`Branch.error`, why a branch stopped.
+
+    ``cause``: the exception a hook of the problem raised behind the last failure (e.g. a
+    :class:`~casvoice.errors.LevelLostError` from the map), or None."""
+
+    def __init__(self, message: str, cause: BaseException | None = None):
+        super().__init__(message)
+        self.cause = cause
 
 
 @dataclass(frozen=True)
@@ -153,6 +160,8 @@ class Point:
     scale : the arclength's scales of (x, μ) on this branch (``continue_branch``'s ``scale``)
     converged : on a located event point, whether its location met the tolerance
         (:attr:`Event.converged`); None elsewhere
+    orbit : the periodic orbit found here, where the engine keeps one (an object with
+        ``period`` in s and ``multipliers``, e.g. :class:`~.orbits.PeriodicOrbit`), else None
     """
 
     x: np.ndarray
@@ -169,6 +178,7 @@ class Point:
     steps: int = 0
     scale: np.ndarray | None = None
     converged: bool | None = None
+    orbit: object | None = None
 
     @property
     def restart(self) -> Restart | None:
@@ -252,6 +262,10 @@ class Branch:
         "error" (a hook raised; the exception is in ``error``)
     message : a human-readable account of the stop
     error : the exception behind a "ds_min" or "error" stop, else None (raise it to fail)
+    parameter : the continued parameter's name, where the caller gives it
+
+    The one branch type of the package: the natural-parameter continuation of
+    :func:`~.orbits.continue_orbit` returns it too (its points carry their orbits).
     """
 
     points: list[Point] = field(default_factory=list)
@@ -259,6 +273,7 @@ class Branch:
     stopped: str = ""
     message: str = ""
     error: BaseException | None = None
+    parameter: str | None = None
 
     def __len__(self) -> int:
         return len(self.points)
@@ -275,6 +290,21 @@ class Branch:
     @property
     def stable(self) -> np.ndarray:
         return np.array([p.stable for p in self.points])
+
+    @property
+    def orbits(self) -> list:
+        """The points' periodic orbits (:attr:`Point.orbit`), where the engine kept them."""
+        return [p.orbit for p in self.points]
+
+    @property
+    def f0_hz(self) -> np.ndarray:
+        """1/period of each point's orbit (Hz); needs :attr:`Point.orbit`."""
+        return np.array([1.0 / p.orbit.period for p in self.points])
+
+    @property
+    def max_multiplier(self) -> np.ndarray:
+        """|λ_1| along the branch: the orbit loses stability where it reaches 1."""
+        return np.array([abs(p.multipliers[0]) for p in self.points])
 
     def events_of(self, kind: str) -> list[Event]:
         return [e for e in self.events if e.kind == kind]
@@ -729,7 +759,7 @@ def continue_branch(
                         "ds_min",
                         f"step size below ds_min = {ds_min:g} after "
                         f"{steps} steps; last failure: {exc}",
-                        ContinuationError(str(exc)),
+                        ContinuationError(str(exc), cause=exc.__cause__),
                     )
                 continue
             steps += 1

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..coupled import CoupledModel
-from ..errors import CasvoiceError, ParameterError
+from ..errors import CasvoiceError, LevelLostError, ParameterError
 from .arclength import (
     Branch,
     ContinuationError,
@@ -41,7 +41,8 @@ from .arclength import (
     continue_branch,
     map_problem,
 )
-from .coupled_orbits import LEVEL_LOST, CoupledLevelMap, CoupledSection, coupled_orbit
+from .coupled_orbits import CoupledLevelMap, CoupledSection, coupled_orbit
+from .sections import mid_level
 
 #: Relative step of the central difference ∂P/∂μ.
 FD_STEP = 1e-5
@@ -122,7 +123,7 @@ class CoupledFamily:
         it: for a branch whose oscillation no longer spans the old level."""
         m = self.map(s, mu, False)
         eps = self.section(mu).params.eps
-        level = 0.5 * (m.min_dW1 + m.max_dW1)
+        level = mid_level([m.min_dW1, m.max_dW1])
         if not level > eps:
             raise CasvoiceError(f"no section level above eps: ΔW1 spans {m.min_dW1:.3g} to "
                                 f"{m.max_dW1:.3g} m")
@@ -266,8 +267,9 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         whole.points += pts
         whole.events += branch.events
         whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
+        lost = isinstance(getattr(branch.error, "cause", None), LevelLostError)
         if (branch.stopped != "ds_min" or fam.relevels >= MAX_RELEVELS or len(branch.points) < 2
-                or LEVEL_LOST not in branch.message):
+                or not lost):
             break
         last, before = branch.points[-1], branch.points[-2]
         steps_done = fam.steps_before + last.steps

@@ -47,16 +47,16 @@ from ..coupled import CoupledModel
 from ..engines import accurate
 from ..engines.coupled import P_LAYOUT, state_layout
 from ..engines.tract_step import factor_step, tract_inputs, tract_layout
-from ..errors import CasvoiceError, ParameterError
+from ..errors import ParameterError
 from ..layout import Layout
+from ..parameters import STATE_NAMES
 from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor, trbdf2_step
-from ._sampling import Buffered, SampledMinimum
+from ._sampling import Buffered
 from .orbits import OrbitMeasures
+from .sections import LevelSection, Step, find_orbit, mid_level, run_pass
 
 SCHEME = accurate.ACCURATE
 _CACHE: dict = {}
-#: The end of the message of a map whose orbit no longer crosses the section.
-LEVEL_LOST = "no oscillation around that level"
 
 
 def section_layout(n: int) -> Layout:
@@ -67,7 +67,7 @@ def section_layout(n: int) -> Layout:
     shift of ξ shifts σ = μ + cξ so that μ is unchanged): the shift is an exact symmetry, with
     multiplier 1, and ξ drifts by ∫μ dt/ρ... over a period wherever the mean pressure is not
     zero. So the section leaves it out, measuring ξ from its value at the glottis end."""
-    return Layout(("x", 9), ("xi", n - 1), ("mu", n))
+    return Layout(("x", STATE_NAMES), ("xi", n - 1), ("mu", n))
 
 
 def coupling_columns(ZL: Layout) -> list[int]:
@@ -136,7 +136,8 @@ def _functions(n: int, method: str):
     xi_at, mu_at = partial(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
     s_at = ca.vertcat(x_at, xi_at, mu_at)
     cross = Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
-                                  [tau, s_at, ca.densify(ca.jacobian(s_at, z))], {"cse": True}))
+                                  [tau, s_at, ca.densify(ca.jacobian(s_at, z))],
+                                  ["z", "p", "q", "L"], ["tau", "s", "ds_dz"], {"cse": True}))
     _CACHE[n, method] = (glottis, switching, cross, glottis_values, switching_values)
     return _CACHE[n, method]
 
@@ -216,7 +217,7 @@ class _LinearTract:
     computed once per section (and T^K once per period length), so a step costs a (11 × 15)
     product and a convolution of two rows, not tridiagonal solves with 210 right-hand
     sides: a map with its monodromy takes 0.05 s against 0.34 s stepping the tangent
-    (``structured=False``, kept as the reference; N = 100, feedback/oe).
+    (the dense reference of tests/test_coupled_orbits.py; N = 100, feedback/oe).
     """
 
     def __init__(self, tract: _Tract):
@@ -309,13 +310,9 @@ class CoupledSection:
             raise ParameterError(f"needs a CoupledModel, got {type(model).__name__}")
         self.model = model
         self.params = model.parameters.validated()
-        if not level > self.params.eps:
-            raise ParameterError(f"section level L = {level:g} m must lie above eps = "
-                                 f"{self.params.eps:g} m")
-        self.level, self.dt = float(level), float(dt)
-        self.rearm = self.level if rearm is None else float(rearm)
-        if not self.rearm <= self.level:
-            raise ParameterError(f"rearm = {rearm:g} m must not lie above the level {level:g} m")
+        self.section = LevelSection(float(level), None if rearm is None else float(rearm))
+        self.section.check(self.params)
+        self.level, self.rearm, self.dt = self.section.level, self.section.threshold, float(dt)
         self.system = model.system()
         self.n = self.system.n_elements + 1
         self.ZL = state_layout(SCHEME, self.n)
@@ -360,12 +357,14 @@ class CoupledSection:
 
     def _gauge(self):
         """(x, ξ, μ) at the section → s: ξ measured from ξ_0 (a constant matrix)."""
-        n = self.n
-        T = np.zeros((self.SL.size, 9 + 2 * n))
-        T[:9, :9] = np.eye(9)
-        T[self.SL["xi"], 10 : 9 + n] = np.eye(n - 1)
-        T[self.SL["xi"], 9] = -1.0
-        T[self.SL["mu"], 9 + n :] = np.eye(n)
+        n, SL = self.n, self.SL
+        full = Layout(("x", STATE_NAMES), ("xi", n), ("mu", n))  # what the crossing returns
+        T = np.zeros((SL.size, full.size))
+        T[SL["x"], full["x"]] = np.eye(G.N_STATE)
+        xi = np.arange(full.size)[full["xi"]]
+        T[SL["xi"], xi[1:]] = np.eye(n - 1)
+        T[SL["xi"], xi[0]] = -1.0
+        T[SL["mu"], full["mu"]] = np.eye(n)
         return T
 
     # ---- the map ------------------------------------------------------------------------
@@ -389,14 +388,14 @@ class CoupledSection:
         z_next[ZL["mu1_prev"]] = z[ZL["sigma"].start] - self.tract.c * z[ZL["xi"].start]
         z_next[ZL["t_prev"]] = z[ZL["t"]]  # this step's (μ_1, t): the next one's previous
 
-    def step(self, z, V=None):
+    def reference_step(self, z, V=None):
         """One coupled step from ``z`` (the tract by the engine's formulas) and, with ``V``
         (a tangent matrix), its image, stepped densely. Returns (z', V', switched). The
-        reference for the map's faster paths."""
+        reference for the map's faster paths (the tests step the dense tangent with it)."""
         ZL, g = self.ZL, SCHEME.z.size
         zg, Jr, switched = self._glottis_step(z)
         xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
-        v_old, v_new = z[ZL["v_o"]], zg[SCHEME.z["x"].start + G.V_O]
+        v_old, v_new = z[ZL["v_o"]], zg[SCHEME.z["v_o"]]
         xi_n, sigma_n = self.tract.step(xi[:, None], sigma[:, None], np.array([v_old]),
                                         np.array([v_new]))
         z_next = np.empty(ZL.size)
@@ -408,7 +407,7 @@ class CoupledSection:
             return z_next, None, switched
         Vg = np.asarray(Jr) @ V[self._cols]
         Vxi, Vsig = self.tract.step(V[ZL["xi"]], V[ZL["sigma"]], V[ZL["v_o"]],
-                                    Vg[SCHEME.z["x"].start + G.V_O])
+                                    Vg[SCHEME.z["v_o"]])
         V_next = np.empty_like(V)
         V_next[:g] = Vg
         V_next[ZL["xi"]] = Vxi
@@ -416,64 +415,72 @@ class CoupledSection:
         self._carry_values(V, V_next)
         return z_next, V_next, switched
 
-    def _fast_step(self, z, jacobian: bool = True):
+    # ---- the stepper of :func:`~.sections.run_pass` -------------------------------------
+    def time(self, z) -> float:
+        return float(z[self.ZL["t"]])
+
+    def dW1(self, z) -> float:
+        ZL = self.ZL
+        return float(G.narrow_opening(z[ZL["w11"]], z[ZL["w21"]], self.params.g))
+
+    def open_after(self, step: Step) -> bool:
+        return bool(step.z[self.ZL["mode"]] > 0.5)
+
+    def step(self, z, jacobian: bool = True) -> Step:
         """The step's value with the tract as y' = T y + u0 v_o + u1 v_o' (equal to
-        :meth:`step` to rounding), and the glottis Jacobian for :class:`_LinearTract`."""
+        :meth:`reference_step` to rounding), and, with ``jacobian``, the glottis Jacobian on
+        the coupling columns for :class:`_LinearTract`."""
         zg, Jr, switched = self._glottis_step(z, jacobian)
         lin, ZL = self.linear, self.ZL
         z_next = np.empty(ZL.size)
         z_next[: SCHEME.z.size] = zg
         z_next[self._y] = lin.T @ z[self._y] + lin.u0 * z[ZL["v_o"]] + lin.u1 * zg[ZL["v_o"]]
         self._carry_values(z, z_next)
-        return z_next, None if Jr is None else np.asarray(Jr), switched
+        return Step(z_next, switched, jac=None if Jr is None else np.asarray(Jr))
 
-    def dW1(self, z) -> float:
-        ZL = self.ZL
-        return float(G.narrow_opening(z[ZL["w11"]], z[ZL["w21"]], self.params.g))
+    def land(self, section, z) -> dict:
+        """The shortened step from ``z`` onto the level: ``tau`` (s), ``s`` the state there in
+        section coordinates and ``ds_dz`` its Jacobian w.r.t. the carried state."""
+        out = self.cross.named(z, self.p, self.q, section.level)
+        T = self._gauge()
+        return {"tau": out["tau"], "s": T @ out["s"].ravel(), "ds_dz": T @ out["ds_dz"]}
 
+    # ---- the map ------------------------------------------------------------------------
     def run_to_level(self, z, V=None, max_period: float = 0.05, require_below: bool = True,
-                     structured: bool = True):
-        """Step from ``z`` to the next upward crossing of ΔW1 = L (after ΔW1 fell below it,
-        with ``require_below``); returns a :class:`CoupledLevelMap` (``jac`` = ∂s_at/∂(start)
-        with ``V``, the start's tangent, else None). ``structured``: the tangent by :class:`_LinearTract` (else stepped
-        densely with :meth:`step`, the reference)."""
-        below = not require_below
-        lowest, switches, highest = SampledMinimum(), 0, -math.inf
-        t0 = z[self.ZL["t"]]
-        V0, jacs = V, []
-        for _ in range(int(max_period / self.dt) + 1):
-            if structured:
-                z_next, Jr, switched = self._fast_step(z, V0 is not None)
-                V_next = None
-            else:
-                z_next, V_next, switched = self.step(z, V)
-            d0, d1 = self.dW1(z), self.dW1(z_next)
-            lowest.add(d0)
-            highest = max(highest, d0)
-            if below and d0 < self.level <= d1:
-                if switched:
-                    raise CasvoiceError(f"the step that crosses ΔW1 = {self.level:g} m also "
-                                        "switches the mode: choose a level farther from eps")
-                tau, s_full, Js = self.cross(z, self.p, self.q, self.level)
-                T = self._gauge()
-                s_at = T @ s_full.ravel()
-                if structured and V0 is not None:
-                    V = self.linear.propagate(V0, jacs, self.ZL, self.tract.c)
-                J = None if V0 is None else T @ (Js @ V)
-                return CoupledLevelMap(s_at.ravel(), float(z[self.ZL["t"]] - t0 + tau.item()), J,
-                                       lowest.value(min(d0, d1)), switches, highest)
-            switches += int(switched)
-            below = below or d1 < self.rearm
-            z, V = z_next, V_next
-            if structured and V0 is not None:
-                jacs.append(Jr)
-        raise CasvoiceError(f"ΔW1 did not fall below and rise through {self.level:g} m within "
-                            f"{max_period:g} s: {LEVEL_LOST}")
+                     tangent=None) -> CoupledLevelMap:
+        """Step from ``z`` to the next upward crossing of ΔW1 = L (after ΔW1 fell below the
+        re-arm, with ``require_below``); returns a :class:`CoupledLevelMap` (``jac`` =
+        ∂s_at/∂(start) with ``V``, the start's tangent, else None). The tangent is the
+        structured one (:class:`StructuredTangent`) unless another ``tangent`` object is
+        given (one with ``push(z, step)`` and ``matrix()``, e.g. a test's dense reference)."""
+        if tangent is None and V is not None:
+            tangent = StructuredTangent(self, V)
+        ps = run_pass(self.section, self, z, tangent=tangent,
+                      max_period=max_period, armed=not require_below)
+        J = None if tangent is None else ps.landing["ds_dz"] @ tangent.matrix()
+        return CoupledLevelMap(ps.landing["s"], ps.period, J, ps.min_dW1, ps.switches,
+                               ps.max_dW1)
 
-    def map(self, s, jacobian: bool = True, structured: bool = True) -> CoupledLevelMap:
-        """P_L(s) and, with ``jacobian``, ∂P/∂s (``structured``: see :meth:`run_to_level`)."""
+    def map(self, s, jacobian: bool = True) -> CoupledLevelMap:
+        """P_L(s) and, with ``jacobian``, ∂P/∂s (the structured monodromy)."""
         V = self.carried_jacobian() if jacobian else None
-        return self.run_to_level(self.carried(np.asarray(s, float)), V, structured=structured)
+        return self.run_to_level(self.carried(np.asarray(s, float)), V)
+
+
+class StructuredTangent:
+    """The structured monodromy's tangent (:class:`_LinearTract`): the glottis Jacobian of
+    each step is kept, and the tangent is assembled once, at the crossing."""
+
+    def __init__(self, section: CoupledSection, V0):
+        self.sec, self.V0, self.jacs = section, V0, []
+
+    def push(self, z, step: Step) -> None:
+        self.jacs.append(step.jac)
+
+    def matrix(self) -> np.ndarray:
+        """The tangent at the start of the crossing step."""
+        sec = self.sec
+        return sec.linear.propagate(self.V0, self.jacs, sec.ZL, sec.tract.c)
 
 
 @dataclass
@@ -513,7 +520,7 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
     sim = simulate_coupled(model, duration=settle, dt=dt, scheme="accurate", progress=False)
     d = sim.dW1[sim.t >= settle / 2]
     if level is None:
-        level = float(0.5 * (d.min() + d.max()))
+        level = mid_level(d)
     # re-armed halfway between the level and the lowest ΔW1, or ε where the folds close: well
     # clear of the tract's ripple, and not inside the contact, whose depth changes along a
     # branch (a re-arm deeper than the next orbit's contact would skip its crossing and
@@ -525,19 +532,13 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
         s = sec.run_to_level(z, require_below=True).s1
     else:
         s = np.asarray(guess, float)
-    eye = np.eye(sec.SL.size)
-    res = np.inf
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007  (the count is reported)
+
+    def map_fn(s):
         m = sec.map(s)
-        r = m.s1 - s
-        res = float(np.linalg.norm(r) / np.linalg.norm(s))
-        if res < tol:
-            break
-        s = s - np.linalg.solve(m.jac - eye, r)
-    else:
-        raise CasvoiceError(f"Newton did not converge in {max_iter} steps (residual {res:.2e})")
-    mult = np.linalg.eigvals(m.jac)
-    mult = mult[np.argsort(-np.abs(mult))]
-    return CoupledOrbit(s, m.period, mult, m.jac, res, it, m.min_dW1,
-                        bool(m.min_dW1 <= sec.params.eps), level, sec)
+        return m.s1, m.jac, m
+
+    fix = find_orbit(map_fn, s, tol=tol, max_iter=max_iter,
+                     what="the coupled model's periodic orbit")
+    m = fix.value
+    return CoupledOrbit(fix.x, m.period, fix.multipliers, m.jac, fix.residual, fix.iterations,
+                        m.min_dW1, bool(m.min_dW1 <= sec.params.eps), level, sec)

@@ -26,120 +26,37 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
-from .. import glottis as G
-from ..engines import accurate
-from ..engines.run import step_function
-from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
-from ._sampling import Buffered, SampledMinimum
 from .arclength import Branch, EventFunction, Restart, continue_branch, map_problem
 from .orbits import OrbitMeasures
+from .sections import (
+    LevelSection,
+    SectionMap,
+    find_orbit,
+    mid_level,
+    section_map,
+    sorted_multipliers,
+)
 
-Z, Y = accurate.Z, STEP_OUTPUTS
-_CACHE: dict = {}
-
-
-def _functions():
-    """``(step_jac, plain_jacs, level_point)``, built once: the accurate step with its
-    Jacobians w.r.t. the carried state and the inputs (every step that switches); the same
-    for a step that does not switch, one function per mode, compiled (the other 99 % of
-    steps: the switch search is left out, ~15× cheaper); and the crossing of a level L of
-    ΔW1 inside a step from an open state: (τ, x there, and their Jacobians w.r.t. z, p)."""
-    if "f" not in _CACHE:
-        from ..engines.compile import compile_function
-
-        step = step_function(accurate.ACCURATE)
-        z = ca.SX.sym("z", Z.size)
-        p = ca.SX.sym("p", STEP_INPUTS.size)
-        level = ca.SX.sym("L")
-        z_next, y = step(z, p)
-        step_jac = ca.Function("step_jacs", [z, p], [z_next, y, ca.jacobian(z_next, z),
-                                                     ca.jacobian(z_next, p)], {"cse": True})
-        P, dt = G.unpack(p[STEP_INPUTS["params"]]), p[STEP_INPUTS["dt"]]
-        plain = {}
-        for mode, name in ((G.OPEN, "open"), (G.CLOSED, "closed")):
-            x_full, crossing = accurate.full_step(z, P, dt, mode=mode)
-            zn = ca.vertcat(x_full, z[Z["t"]] + dt, mode)  # in the order of Z
-            f = ca.Function(f"plain_step_jacs_{name}", [z, p],
-                            [zn, crossing, ca.densify(ca.jacobian(zn, z)),
-                             ca.densify(ca.jacobian(zn, p))], {"cse": True})
-            plain[mode] = Buffered(compile_function(f)[0])
-        x = z[Z["x"]]
-        x_full = accurate.imex_step(x, G.OPEN, dt, 0.0, P)
-        tau, x_at = accurate.switch_point(
-            x, x_full, G.OPEN, P, dt, guard=lambda X: G.openings(X, P)[0] - level)
-        level_point = ca.Function("level_point", [z, p, level],
-                                  [tau, x_at, ca.jacobian(x_at, z), ca.jacobian(x_at, p)],
-                                  {"cse": True})
-        _CACHE["f"] = (step_jac, plain, level_point)
-    return _CACHE["f"]
-
-
-@dataclass
-class LevelMap:
-    """One application of P_L: ``x1`` the state at the next crossing (m, m/s), ``period``
-    the time taken (s), ``jac_x`` = ∂x1/∂x0 (9 × 9), ``jac_p`` = ∂x1/∂p (9 × the parameter
-    vector, GlottisParameters.names() order, then Δt), ``min_dW1`` the smallest ΔW1 on the
-    way (m), ``switches`` the mode switches on the way."""
-
-    x1: np.ndarray
-    period: float
-    jac_x: np.ndarray
-    jac_p: np.ndarray
-    min_dW1: float
-    switches: int
+#: One application of P_L: ``x1``, ``period``, ``jac_x``, ``jac_p``, ``min_dW1``,
+#: ``switches`` (:class:`~.sections.SectionMap`).
+LevelMap = SectionMap
 
 
 def level_map(x0, params: GlottisParameters, level: float, dt: float = 2e-5,
-              max_period: float = 0.05) -> LevelMap:
-    """P_L from ``x0`` (a state with ΔW1 = ``level`` (m), rising; t = 0, open mode).
+              max_period: float = 0.05) -> SectionMap:
+    """P_L from ``x0`` (a state with ΔW1 = ``level`` (m), rising; t = 0, open mode): the
+    :class:`~.sections.SectionMap` of the :class:`~.sections.LevelSection` at ``level``
+    (``jac_p``: ∂x1/∂p, the parameter vector in GlottisParameters.names() order, then Δt).
 
-    Raises :class:`CasvoiceError` if ΔW1 does not fall below the level and rise through it
-    again within ``max_period`` seconds (no oscillation around that level), and
-    :class:`ParameterError` for a level at or below ε, where the section would meet the
+    Raises :class:`~casvoice.errors.LevelLostError` if ΔW1 does not fall below the level and
+    rise through it again within ``max_period`` seconds (no oscillation around that level),
+    and :class:`ParameterError` for a level at or below ε, where the section would meet the
     switching surface."""
-    params = params.validated()
-    if not level > params.eps:
-        raise ParameterError(f"section level L = {level:g} m must lie above eps = "
-                             f"{params.eps:g} m (between the extremes of ΔW1 on the orbit)")
-    step_jac, plain, level_point = _functions()
-    p = STEP_INPUTS.pack(params=params.vector(), dt=dt)
-    z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
-    Jz, Jp = np.eye(Z.size), np.zeros((Z.size, STEP_INPUTS.size))
-    below, switches = False, 0
-    lowest = SampledMinimum()
-    for _ in range(int(max_period / dt) + 1):
-        zn, crossed, jz, jp = plain[G.OPEN if z[Z["mode"]] > 0.5 else G.CLOSED](z, p)
-        if not crossed.item():  # the step as the plain (no switch) function took it
-            z_next = zn.ravel()
-            y = np.full(Y.size, -1.0)  # no switch: t_switch < 0
-        else:
-            z_next, y, jz, jp = (np.array(a) for a in step_jac(z, p))
-            z_next, y = z_next.ravel(), y.ravel()
-        d0 = G.narrow_opening(z[Z["w11"]], z[Z["w21"]], params.g)
-        d1 = G.narrow_opening(z_next[Z["w11"]], z_next[Z["w21"]], params.g)
-        lowest.add(d0)
-        crossing = below and d0 < level <= d1
-        if crossing:
-            if y[Y["t_switch"]] >= 0:
-                raise CasvoiceError(
-                    f"the step that crosses ΔW1 = {level:g} m also switches the mode: "
-                    "choose a level farther from eps")
-            tau, x_at, dxz, dxp = (np.array(a) for a in level_point(z, p, level))
-            jac_x = (dxz @ Jz)[:, Z["x"]]
-            jac_p = dxz @ Jp + dxp
-            return LevelMap(x_at.ravel(), float(z[Z["t"]] + tau.item()), jac_x, jac_p,
-                            lowest.value(min(d0, d1)), switches)
-        switches += int(y[Y["t_switch"]] >= 0)
-        below = below or d1 < level
-        Jz, Jp = jz @ Jz, jz @ Jp + jp
-        z = z_next
-    raise CasvoiceError(f"ΔW1 did not fall below and rise through {level:g} m within "
-                        f"{max_period:g} s: no oscillation around that level")
+    return section_map(LevelSection(float(level)), x0, params, dt, max_period)
 
 
 @dataclass
@@ -169,10 +86,10 @@ def state_on_level(sim, level: float, after: float) -> np.ndarray:
     return (1 - w) * sim.x[k] + w * sim.x[k + 1]
 
 
-def _level_for(sim, after: float) -> float:
-    """The mid-range of ΔW1 after ``after`` s: a section level between its extremes."""
-    d = sim.dW1[sim.t >= after]
-    return float(0.5 * (d.min() + d.max()))
+def level_for(sim, after: float) -> float:
+    """The mid-range of ΔW1 after ``after`` s of a simulation (m): a section level between
+    its extremes (:func:`~.sections.mid_level`)."""
+    return mid_level(sim.dW1[sim.t >= after])
 
 
 def start_on_level(params: GlottisParameters, dt: float = 2e-5, settle: float = 0.3):
@@ -183,7 +100,7 @@ def start_on_level(params: GlottisParameters, dt: float = 2e-5, settle: float = 
     from ..engines.run import simulate_glottis
 
     sim = simulate_glottis(params, duration=settle, scheme="accurate", dt=dt, progress=False)
-    level = _level_for(sim, settle / 2)
+    level = level_for(sim, settle / 2)
     if not level > params.eps:
         raise CasvoiceError(f"ΔW1 stays near eps = {params.eps:g} m: the folds do not "
                             "oscillate around a level above it")
@@ -244,15 +161,15 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
                                **settings), level
     sim = simulate_glottis(base, duration=settle, scheme="accurate", dt=dt, progress=False)
     if level is None:
-        level = _level_for(sim, settle / 2)
-    # Newton first, at the start value, for a good point to begin from
-    x0 = state_on_level(sim, level, settle / 2)
-    for _ in range(20):
-        m = level_map(x0, base, level, dt)
-        r = m.x1 - x0
-        if np.linalg.norm(r) < 1e-13 * np.linalg.norm(x0):
-            break
-        x0 = x0 - np.linalg.solve(m.jac_x - np.eye(G.N_STATE), r)
+        level = level_for(sim, settle / 2)
+    # Newton first, at the start value, for a good point to begin from (the corrector
+    # refines it anyway: not strict)
+    def start_map(x):
+        m = level_map(x, base, level, dt)
+        return m.x1, m.jac_x, None
+
+    x0 = find_orbit(start_map, state_on_level(sim, level, settle / 2), tol=1e-13, max_iter=20,
+                    strict=False).x
     scale = np.append(np.maximum(np.abs(x0), 1e-3 * np.max(np.abs(x0))), abs(start) or 1.0)
     branch: Branch = continue_branch(problem, x0, start, scale=scale, **settings)
     return branch, level
@@ -261,7 +178,8 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
 def level_orbit(params: GlottisParameters, x0, level: float, dt: float = 2e-5) -> LevelOrbit:
     """The orbit of a converged branch point: its map at ``x0``, period and multipliers."""
     m = level_map(x0, params, level, dt)
-    mult = np.linalg.eigvals(m.jac_x)
-    mult = mult[np.argsort(-np.abs(mult))]
-    return LevelOrbit(np.asarray(x0, float), m.period, mult, m.min_dW1,
+    return LevelOrbit(np.asarray(x0, float), m.period, sorted_multipliers(m.jac_x), m.min_dW1,
                       bool(m.min_dW1 <= params.eps), params, level)
+
+
+_level_for = level_for  # TEMPORARY: the CLI's old private use; removed when the CLI moves

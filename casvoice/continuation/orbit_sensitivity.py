@@ -28,171 +28,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from ..engines import accurate
-from ..engines.run import step_function
-from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
-from ..errors import CasvoiceError, ParameterError
+from ..errors import ParameterError
 from ..parameters import GlottisParameters
-from .level_section import level_map
-from .orbits import poincare_map
+from .sections import (
+    PARAMETER_COLUMNS,
+    TANGENT,
+    LevelSection,
+    OpeningSection,
+    find_orbit,
+    section_map,
+)
 
-Z, Y = accurate.Z, STEP_OUTPUTS
 NX = G.N_STATE
-#: Parameter vector entries (GlottisParameters.names() order) inside the step input p.
-_PARAMS = STEP_INPUTS["params"]
 _A_O = GlottisParameters.names().index("A_o")
-
-_CACHE: dict = {}
-
-
-def _functions(columns: tuple[int, ...]):
-    """``(step, cross, level)``: the accurate step with its Jacobians w.r.t. the carried
-    state and the parameters ``columns`` (indices into the parameter vector), the reopening
-    point and the crossing of a level of ΔW1 (its third input) with the same; built once per
-    set of columns (SX, not compiled). Only the columns a fit frees are differentiated: a
-    step's cost grows with their number."""
-    if columns not in _CACHE:
-        step = step_function(accurate.ACCURATE)
-        z = ca.SX.sym("z", Z.size)
-        p = ca.SX.sym("p", STEP_INPUTS.size)
-        th = p[_PARAMS]
-        wrt = ca.vertcat(*[th[i] for i in columns]) if columns else ca.SX(0, 1)
-        P, dt = G.unpack(th), p[STEP_INPUTS["dt"]]
-        z_next, y = step(z, p)
-        out = ca.vertcat(z_next, y)
-        f_step = ca.Function("step_sens", [z, p],
-                             [z_next, y, ca.jacobian(out, z), ca.jacobian(out, wrt)],
-                             {"cse": True})
-        x = z[Z["x"]]
-        x_full = accurate.imex_step(x, G.CLOSED, dt, 0.0, P)
-        tau, x_sw = accurate.switch_point(x, x_full, G.CLOSED, P, dt)
-        out = ca.vertcat(tau, x_sw)
-        f_cross = ca.Function("reopening_sens", [z, p],
-                              [out, ca.jacobian(out, z), ca.jacobian(out, wrt)], {"cse": True})
-        level = ca.SX.sym("L")
-        x_open = accurate.imex_step(x, G.OPEN, dt, 0.0, P)
-        tau, x_at = accurate.switch_point(
-            x, x_open, G.OPEN, P, dt, guard=lambda X: G.openings(X, P)[0] - level)
-        out = ca.vertcat(tau, x_at)
-        f_level = ca.Function("level_sens", [z, p, level],
-                              [out, ca.jacobian(out, z), ca.jacobian(out, wrt)], {"cse": True})
-        _CACHE[columns] = (f_step, f_cross, f_level)
-    return _CACHE[columns]
-
-
-@dataclass
-class _Pass:
-    """One pass of the map from x0: values and partial derivatives w.r.t. (x0, θ)."""
-
-    x1: np.ndarray  # state at the section's next crossing
-    D_x1: np.ndarray  # ∂x1/∂(x0, θ)   (9 × (9 + n))
-    t: np.ndarray  # sample times: step ends from 0, then the crossing T (s)
-    v: np.ndarray  # v_o at those times (m/s)
-    D_v: np.ndarray  # ∂v/∂(x0, θ)
-    period: float
-    D_period: np.ndarray
-    t_close: float | None  # None: the glottis does not close (level section only)
-    D_close: np.ndarray | None
-    t_open: float | None = None  # the reopening inside the pass (level section)
-    D_open: np.ndarray | None = None
-
-
-def _one_pass(x0, theta, columns, dt, max_period, level=None) -> _Pass:
-    if level is not None:
-        return _level_pass(x0, theta, columns, dt, level, max_period)
-    f_step, f_cross, _ = _functions(columns)
-    n = len(columns)
-    p = STEP_INPUTS.pack(params=theta, dt=dt)
-    z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
-    S = np.zeros((Z.size, NX + n))
-    S[Z["x"], :NX] = np.eye(NX)
-    iy = Z.size + np.arange(Y.size)  # rows of y in the stacked Jacobians
-    ts, vs, Dv = [0.0], [z[G.V_O]], [S[G.V_O].copy()]
-    closed_seen = False
-    t_close = D_close = None
-    for _ in range(int(max_period / dt) + 1):
-        z_next, y, jz, jp = (np.array(a) for a in f_step(z, p))
-        z_next, y = z_next.ravel(), y.ravel()
-        switched, open_after = y[Y["t_switch"]] >= 0, z_next[Z["mode"]] > 0.5
-        if closed_seen and switched and open_after:  # this step reopens: the section
-            out, dz, dth = (np.array(a) for a in f_cross(z, p))
-            D = dz @ S
-            D[:, NX:] += dth
-            T = float(z[Z["t"]] + out[0, 0])
-            D_T = D[0]  # T = t_k + τ, and t_k = k Δt depends on nothing
-            x1 = out[1:, 0]
-            ts.append(T)
-            vs.append(x1[G.V_O])
-            Dv.append(D[1 + G.V_O])
-            return _Pass(x1, D[1:], np.array(ts), np.array(vs), np.array(Dv), T, D_T,
-                         t_close, D_close)
-        J_y = jz[iy] @ S
-        J_y[:, NX:] += jp[iy]
-        S_next = jz[: Z.size] @ S
-        S_next[:, NX:] += jp[: Z.size]
-        if switched and not open_after:
-            closed_seen = True
-            t_close, D_close = float(y[Y["t_switch"]]), J_y[Y["t_switch"]]
-        z, S = z_next, S_next
-        ts.append(float(z[Z["t"]]))
-        vs.append(z[G.V_O])
-        Dv.append(S[G.V_O].copy())
-    raise CasvoiceError(f"no closing and reopening within {max_period:g} s: the glottis does "
-                        "not oscillate from this state (it stays open or closed)")
-
-
-def _level_pass(x0, theta, columns, dt, level, max_period) -> _Pass:
-    """The pass on the level section ΔW1 = ``level`` (rising; x0 on it, open): to the
-    level's next upward crossing, with the closing and reopening inside their steps."""
-    f_step, _, f_level = _functions(columns)
-    n = len(columns)
-    p = STEP_INPUTS.pack(params=theta, dt=dt)
-    g = theta[GlottisParameters.names().index("g")]
-    z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
-    S = np.zeros((Z.size, NX + n))
-    S[Z["x"], :NX] = np.eye(NX)
-    iy = Z.size + np.arange(Y.size)
-    ts, vs, Dv = [0.0], [z[G.V_O]], [S[G.V_O].copy()]
-    below = False
-    events: dict = {}
-    for _ in range(int(max_period / dt) + 1):
-        z_next, y, jz, jp = (np.array(a) for a in f_step(z, p))
-        z_next, y = z_next.ravel(), y.ravel()
-        d0 = G.narrow_opening(z[Z["w11"]], z[Z["w21"]], g)
-        d1 = G.narrow_opening(z_next[Z["w11"]], z_next[Z["w21"]], g)
-        switched = y[Y["t_switch"]] >= 0
-        if below and d0 < level <= d1:  # this step crosses the section
-            if switched:
-                raise CasvoiceError(f"the step that crosses ΔW1 = {level:g} m also switches "
-                                    "the mode: choose a level farther from eps")
-            out, dz, dth = (np.array(a) for a in f_level(z, p, level))
-            D = dz @ S
-            D[:, NX:] += dth
-            T = float(z[Z["t"]] + out[0, 0])
-            x1 = out[1:, 0]
-            ts.append(T)
-            vs.append(x1[G.V_O])
-            Dv.append(D[1 + G.V_O])
-            return _Pass(x1, D[1:], np.array(ts), np.array(vs), np.array(Dv), T, D[0],
-                         *events.get("close", (None, None)), *events.get("open", (None, None)))
-        if switched:
-            J_y = jz[iy] @ S
-            J_y[:, NX:] += jp[iy]
-            kind = "open" if z_next[Z["mode"]] > 0.5 else "close"
-            events[kind] = (float(y[Y["t_switch"]]), J_y[Y["t_switch"]])
-        below = below or d1 < level
-        S_next = jz[: Z.size] @ S
-        S_next[:, NX:] += jp[: Z.size]
-        z, S = z_next, S_next
-        ts.append(float(z[Z["t"]]))
-        vs.append(z[G.V_O])
-        Dv.append(S[G.V_O].copy())
-    raise CasvoiceError(f"ΔW1 did not fall below and rise through {level:g} m within "
-                        f"{max_period:g} s: no oscillation around that level")
 
 
 @dataclass
@@ -276,43 +127,36 @@ def orbit_sensitivity(params: GlottisParameters, x_guess, wrt: tuple[str, ...],
     x = np.asarray(x_guess, float)
     if x.shape != (NX,):
         raise ParameterError(f"x_guess must have {NX} entries, got {x.shape}")
-    history = []
-    for it in range(1, max_iter + 1):
-        if level is None:
-            x1, _, M = poincare_map(x, params, dt, max_period)
-        else:
-            m = level_map(x, params, level, dt, max_period)
-            x1, M = m.x1, m.jac_x
-        r = x1 - x
-        res = float(np.linalg.norm(r) / np.linalg.norm(x))
-        if not np.isfinite(res):
-            raise CasvoiceError("the orbit's Newton iteration produced NaN: the parameters "
-                                "drive the glottis out of the model's range")
-        if res < tol:
-            break
-        history.append(res)
-        if len(history) >= 3 and history[-1] > history[-2] > history[-3]:
-            raise CasvoiceError(f"the periodic orbit's Newton iteration diverges (residual "
-                                f"{res:.2e} after {it} steps): no orbit near the guess")
-        x = x - np.linalg.solve(M - np.eye(NX), r)
-    else:
-        raise CasvoiceError(f"the periodic orbit did not converge in {max_iter} Newton steps "
-                            f"(residual {res:.2e}): a multiplier near 1 or a poor guess")
-    ps = _one_pass(x, theta, columns, dt, max_period, level)
-    M = ps.D_x1[:, :NX]
+    section = OpeningSection() if level is None else LevelSection(float(level))
+
+    def map_fn(x):
+        m = section_map(section, x, params, dt, max_period)
+        return m.x1, m.jac_x, None
+
+    fix = find_orbit(map_fn, x, tol=tol, max_iter=max_iter)
+    x, res, it = fix.x, fix.residual, fix.iterations
+    # one more pass at the converged point carries the parameter tangent and the samples
+    m = section_map(section, x, params, dt, max_period, samples=True)
+    t, v, D_v = m.samples
+    wrt_p = [PARAMETER_COLUMNS.start + c for c in columns]  # the freed columns of p
+    x0_cols, p_cols = TANGENT["x0"], np.arange(TANGENT.size)[TANGENT["p"]][wrt_p]
+    M = m.jac_x
     # dx*/dθ = (I − M)⁻¹ ∂P/∂θ; then dq/dθ = ∂q/∂x0 dx*/dθ + ∂q/∂θ
-    dx = np.linalg.solve(np.eye(NX) - M, ps.D_x1[:, NX:])
+    dx = np.linalg.solve(np.eye(NX) - M, m.jac_p[:, wrt_p])
 
     def total(D):
-        return None if D is None else D[..., :NX] @ dx + D[..., NX:]
+        """The total derivative w.r.t. θ_wrt of a partial one over the tangent's columns."""
+        return None if D is None else D[..., x0_cols] @ dx + D[..., p_cols]
 
+    t_close, D_close = m.events.get("close", (None, None))
+    t_open, D_open = m.events.get("open", (None, None))
     A_o = theta[_A_O]
-    d_flow = A_o * total(ps.D_v)
+    d_flow = A_o * total(D_v)
     if _A_O in columns:
-        d_flow[:, columns.index(_A_O)] += ps.v
+        d_flow[:, columns.index(_A_O)] += v
     return OrbitSensitivity(
-        params=params, dt=dt, x0=x, t=ps.t, flow=A_o * ps.v, period=ps.period,
-        t_close=ps.t_close, monodromy=M, residual=res, iterations=it, wrt=tuple(wrt),
-        d_flow=d_flow, d_period=total(ps.D_period), d_close=total(ps.D_close), level=level,
-        t_open=ps.t_open, d_open=total(ps.D_open),
+        params=params, dt=dt, x0=x, t=t, flow=A_o * v, period=m.period,
+        t_close=t_close, monodromy=M, residual=res, iterations=it, wrt=tuple(wrt),
+        d_flow=d_flow, d_period=total(m.d_period), d_close=total(D_close), level=level,
+        t_open=t_open, d_open=total(D_open),
     )

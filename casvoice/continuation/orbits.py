@@ -15,70 +15,26 @@ stable when all the others lie inside the unit circle.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from ..engines import accurate
-from ..engines.run import step_function
-from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
-
-Z, Y = accurate.Z, STEP_OUTPUTS
-
-_CACHE: dict = {}
-
-
-def _functions():
-    """``(step_jac, cross)``: the accurate step with its Jacobian w.r.t. the carried state,
-    and the opening point of a step from the closed mode (τ, x_sw, ∂x_sw/∂z); built once."""
-    if "f" not in _CACHE:
-        step = step_function(accurate.ACCURATE)
-        z = ca.SX.sym("z", Z.size)
-        p = ca.SX.sym("p", STEP_INPUTS.size)
-        P, dt = G.unpack(p[STEP_INPUTS["params"]]), p[STEP_INPUTS["dt"]]
-        x = z[Z["x"]]
-        # the step that opens the glottis: from the closed mode
-        x_full = accurate.imex_step(x, G.CLOSED, dt, 0.0, P)
-        tau, x_sw = accurate.switch_point(x, x_full, G.CLOSED, P, dt)
-        cross = ca.Function("opening_point", [z, p], [tau, x_sw, ca.jacobian(x_sw, z)])
-        z_next, y = step(z, p)
-        # one evaluation gives the step and its Jacobian
-        step_jac = ca.Function("step_jac", [z, p], [z_next, y, ca.jacobian(z_next, z)],
-                               {"cse": True})
-        _CACHE["f"] = (step_jac, cross)
-    return _CACHE["f"]
+from .arclength import Branch, Point
+from .sections import OpeningSection, find_orbit, section_map
 
 
 def poincare_map(x0, params: GlottisParameters, dt: float = 2e-5, max_period: float = 0.05):
     """``(x1, T, M)``: the state at the next opening from ``x0`` (at an opening, t = 0, open
-    mode), the time taken (s) and the Jacobian ∂x1/∂x0 (9 × 9), by AD through every step.
+    mode), the time taken (s) and the Jacobian ∂x1/∂x0 (9 × 9), by AD through every step
+    (:func:`.sections.section_map` on the :class:`~.sections.OpeningSection`).
     Raises :class:`CasvoiceError` when no closing and reopening follow within ``max_period``
     seconds (F0 below 20 Hz by default)."""
-    step_jac, cross = _functions()
-    max_steps = int(max_period / dt) + 1
-    p = STEP_INPUTS.pack(params=params.validated().vector(), dt=dt)
-    # On the section ΔW1 = ε exactly: the mode is open by definition (the map starts there).
-    z = accurate.initial_z(np.asarray(x0, float), 0.0, G.OPEN)
-    J = np.eye(Z.size)
-    closed_seen = False
-    for _ in range(max_steps):
-        z_next, y, Jk = step_jac(z, p)
-        z_next, y = np.array(z_next).ravel(), np.array(y).ravel()
-        switched, open_after = y[Y["t_switch"]] >= 0, z_next[Z["mode"]] > 0.5
-        if closed_seen and switched and open_after:  # this step opens the glottis
-            tau, x_sw, dx = cross(z, p)  # dx = ∂x_sw/∂z (9 × 11)
-            M = (np.array(dx) @ J)[:, Z["x"]]
-            return np.array(x_sw).ravel(), float(z[Z["t"]] + float(tau)), M
-        if switched and not open_after:
-            closed_seen = True
-        J = np.array(Jk) @ J
-        z = z_next
-    raise CasvoiceError(f"no closing and reopening within {max_period:g} s: the glottis does "
-                        "not oscillate from this state (it stays open or closed)")
+    m = section_map(OpeningSection(), x0, params, dt, max_period)
+    return m.x1, m.period, m.jac_x
 
 
 class OrbitMeasures:
@@ -138,21 +94,15 @@ def periodic_orbit(params: GlottisParameters | None = None, x_guess=None, dt: fl
     x = np.asarray(x_guess, float)
     if x.shape != (G.N_STATE,):
         raise ParameterError(f"x_guess must have {G.N_STATE} entries, got {x.shape}")
-    iterations = 0
-    for _ in range(max_iter):
-        iterations += 1
+
+    def map_fn(x):
         x1, T, M = poincare_map(x, params, dt)
-        r = x1 - x
-        res = float(np.linalg.norm(r) / np.linalg.norm(x))
-        if res < tol:
-            break
-        x = x - np.linalg.solve(M - np.eye(G.N_STATE), r)
-    else:
-        raise CasvoiceError(f"Newton did not converge in {max_iter} steps (residual {res:.2e}); "
-                            "a multiplier near 1 (a bifurcation) or a poor guess")
-    mult = np.linalg.eigvals(M)
-    mult = mult[np.argsort(-np.abs(mult))]
-    return PeriodicOrbit(x, T, mult, M, res, iterations, params, dt)
+        return x1, M, (T, M)
+
+    fix = find_orbit(map_fn, x, tol=tol, max_iter=max_iter)
+    T, M = fix.value
+    return PeriodicOrbit(fix.x, T, fix.multipliers, M, fix.residual, fix.iterations, params,
+                         dt)
 
 
 def _state_at(sim, t):
@@ -163,39 +113,28 @@ def _state_at(sim, t):
     return x
 
 
-@dataclass
-class Branch:
-    """Orbits followed in one parameter: ``values`` where an orbit was found, in order,
-    ``orbits`` the matching :class:`PeriodicOrbit`s, and ``stopped`` why the continuation
-    ended early (None if it reached the last value)."""
-
-    parameter: str
-    values: list
-    orbits: list
-    stopped: str | None = None
-
-    @property
-    def f0_hz(self) -> np.ndarray:
-        return np.array([o.f0_hz for o in self.orbits])
-
-    @property
-    def max_multiplier(self) -> np.ndarray:
-        """|λ_1| along the branch: the orbit loses stability where it reaches 1."""
-        return np.array([abs(o.multipliers[0]) for o in self.orbits])
-
-
 def continue_orbit(parameter: str, values, params: GlottisParameters | None = None,
                    dt: float = 2e-5, tol: float = 1e-12) -> Branch:
     """Follow the periodic orbit through ``values`` of one parameter (natural-parameter
     continuation with a secant predictor: each orbit starts Newton from the extrapolation of
-    the previous two).
+    the previous two), on the opening section.
 
-    Stops, keeping what it found, where Newton fails or the orbit disappears: typically
-    where the oscillation no longer closes the glottis, a grazing of the switching surface
-    at which the Poincaré section of the opening ceases to exist, or where a multiplier
-    reaches 1. The reference glottis grazes between p_sub = 300 and 280 Pa: below, the folds
-    oscillate without closing (the smallest ΔW1 is 28 µm > ε at 280 Pa).
+    Deprecated: :func:`.level_section.continue_level_orbits` follows the orbit by arclength
+    on a level section, through the grazing where this one stops.
+
+    Returns a :class:`~.arclength.Branch` (``parameter`` named) whose points carry their
+    :class:`PeriodicOrbit` (``branch.orbits``, ``branch.f0_hz``, ``branch.max_multiplier``);
+    ``stopped`` is ``"range"`` when every value was reached, else ``"error"`` with the
+    failure in ``message`` and ``error``. It stops, keeping what it found, where Newton fails
+    or the orbit disappears: typically where the oscillation no longer closes the glottis, a
+    grazing of the switching surface at which the Poincaré section of the opening ceases to
+    exist, or where a multiplier reaches 1. The reference glottis grazes between p_sub = 300
+    and 280 Pa: below, the folds oscillate without closing (the smallest ΔW1 is 28 µm > ε at
+    280 Pa).
     """
+    warnings.warn("continue_orbit is deprecated: use casvoice.continuation."
+                  "continue_level_orbits (arclength continuation through grazings)",
+                  DeprecationWarning, stacklevel=2)
     params = (params or GlottisParameters()).validated()
     if parameter not in GlottisParameters.names():
         raise ParameterError(f"unknown parameter {parameter!r}; choose one of "
@@ -203,22 +142,26 @@ def continue_orbit(parameter: str, values, params: GlottisParameters | None = No
     values = [float(v) for v in values]
     if len(values) < 1:
         raise ParameterError("values must hold at least one parameter value")
-    branch = Branch(parameter, [], [])
+    branch = Branch(parameter=parameter)
     for v in values:
         p = params.with_(**{parameter: v})
+        orbits = branch.orbits
         try:
             p.validated()
-            if len(branch.orbits) >= 2:  # secant predictor in (value, x0)
-                (v0, o0), (v1, o1) = zip(branch.values[-2:], branch.orbits[-2:])
+            if len(orbits) >= 2:  # secant predictor in (value, x0)
+                (v0, o0), (v1, o1) = zip(branch.mu[-2:], orbits[-2:])
                 guess = o1.x0 + (o1.x0 - o0.x0) * (v - v1) / (v1 - v0)
-            elif branch.orbits:
-                guess = branch.orbits[-1].x0
+            elif orbits:
+                guess = orbits[-1].x0
             else:
                 guess = None
             orb = periodic_orbit(p, guess, dt=dt, tol=tol)
         except CasvoiceError as exc:
-            branch.stopped = f"at {parameter} = {v:g}: {exc}"
-            break
-        branch.values.append(v)
-        branch.orbits.append(orb)
+            branch.stopped, branch.message, branch.error = "error", f"at {parameter} = {v:g}: {exc}", exc
+            return branch
+        branch.points.append(Point(orb.x0, v, np.zeros(G.N_STATE + 1), orb.multipliers,
+                                   orb.stable, float(len(branch.points)),
+                                   iterations=orb.iterations, residual=orb.residual,
+                                   orbit=orb))
+    branch.stopped, branch.message = "range", f"reached {parameter} = {values[-1]:g}"
     return branch
