@@ -14,7 +14,7 @@ import numpy as np
 
 from ._generated import aerodynamics as aero
 from .errors import ParameterError
-from .parameters import THESIS_INITIAL_STATE, GlottisParameters
+from .parameters import THESIS_INITIAL_STATE, Conventions, FlowCutoff, GlottisParameters
 from .tract.fem import TractSystem, tract_system
 from .tract.geometry import TractGeometry, load
 
@@ -22,7 +22,10 @@ from .tract.geometry import TractGeometry, load
 # Y² h/(2L) with Y = 5.4e-3 m (spec §6).
 REFERENCE_PC_GAIN = 0.0817
 REFERENCE_Y = 5.4e-3
-CONVENTIONS = ("spec", "reference")
+
+
+#: The conventions by name.
+CONVENTIONS = Conventions.values()
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,10 +42,10 @@ class CoupledModel:
         Hagen–Poiseuille value (2.8), as the thesis' code does in its coupled runs; 0 turns
         it off (the thesis found it negligible, spec §8)
     pc_coupling : ``"spec"`` (c_p from the equations) or ``"reference"`` (the MATLAB code's
-        0.0817 · Y² h/(2L) in place of c_p)
+        0.0817 · Y² h/(2L) in place of c_p); kept as a :class:`Conventions` member
     conventions : ``"spec"`` or ``"reference"``: the thesis' MATLAB code's conventions at
         once: its p_c coupling, the flow stopped only where ΔW1 ≤ 0 (``flow_cutoff="zero"``)
-        and C_iner, C_VT by the trapezoid rule over the FEM nodes
+        and C_iner, C_VT by the trapezoid rule over the FEM nodes; kept as a member
     initial_state : 9 glottis states (m, m/s); the tract starts at rest
     """
 
@@ -53,20 +56,15 @@ class CoupledModel:
     theta: float = 0.06
     curved: bool = True
     C_VT: float | None = None
-    pc_coupling: str = "spec"
-    conventions: str = "spec"
+    pc_coupling: Conventions = Conventions.SPEC
+    conventions: Conventions = Conventions.SPEC
     initial_state: np.ndarray = field(default_factory=lambda: THESIS_INITIAL_STATE.copy())
     name: str = "coupled"
 
     def __post_init__(self):
-        if self.pc_coupling not in ("spec", "reference"):
-            raise ParameterError(
-                f"pc_coupling must be 'spec' or 'reference', got {self.pc_coupling!r}"
-            )
-        if self.conventions not in CONVENTIONS:
-            raise ParameterError(
-                f"conventions must be one of {CONVENTIONS}, got {self.conventions!r}"
-            )
+        # the strings users pass become members here, once (frozen: hence object.__setattr__)
+        for name in ("pc_coupling", "conventions"):
+            object.__setattr__(self, name, Conventions.parse(getattr(self, name), name))
         if int(self.n_elements) < 2:
             raise ParameterError(f"n_elements = {self.n_elements} must be at least 2")
         if not (self.theta > 0):
@@ -94,12 +92,12 @@ class CoupledModel:
     @property
     def reference(self) -> bool:
         """True with the reference code's conventions."""
-        return self.conventions == "reference"
+        return self.conventions is Conventions.REFERENCE
 
     @property
-    def flow_cutoff(self) -> str:
+    def flow_cutoff(self) -> FlowCutoff:
         """Where the flow stops: ``"eps"`` (spec, ΔW1 ≤ ε) or ``"zero"`` (reference code)."""
-        return "zero" if self.reference else "eps"
+        return FlowCutoff.ZERO if self.reference else FlowCutoff.EPS
 
     @property
     def parameters(self) -> GlottisParameters:
@@ -126,7 +124,7 @@ class CoupledModel:
         """Factor on μ_1 so that c_p · (gain μ_1) is the force per the chosen convention."""
         if not self.feedback:
             return 0.0
-        if self.pc_coupling == "spec" and not self.reference:
+        if self.pc_coupling is Conventions.SPEC and not self.reference:
             return 1.0
         p = self.parameters
         cp = aero.pc_coefficient(p.H1, p.H0, p.h, p.L)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
+from enum import Enum
 
 import numpy as np
 
@@ -39,6 +40,68 @@ THESIS_C_G = 8.22e-11
 THESIS_INLET_AREA = inlet_area_for_loss(THESIS_C_G, MU_AIR, 0.8e-3, 18e-3)
 #: The thesis' lumped inertance ρ ∫ ds/A (kg/m⁴), spec §8.
 THESIS_INERTANCE = 3.30e3
+
+
+class Choice(str, Enum):
+    """A model option with named values, as an enum of strings: each member equals (and
+    prints as) the string users pass (``FlowCutoff.ZERO == "zero"``), so strings keep
+    working; :meth:`parse` turns one into its member once, at the entry, and the code
+    branches on the members. Subclasses give each member's :attr:`meaning`."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+    @property
+    def meaning(self) -> str:
+        return ""
+
+    @classmethod
+    def values(cls) -> tuple[str, ...]:
+        """The strings of the members, in their order (for ``argparse`` choices)."""
+        return tuple(m.value for m in cls)
+
+    @classmethod
+    def parse(cls, value, name: str):
+        """The member of ``value`` (a member or its string); :class:`ParameterError` naming
+        the option ``name`` and listing the choices otherwise."""
+        try:
+            return cls(value)
+        except (ValueError, TypeError):
+            choices = ", ".join(f"{m.value!r} ({m.meaning})" if m.meaning else repr(m.value)
+                                for m in cls)
+            raise ParameterError(f"{name} must be one of {choices}; got {value!r}") from None
+
+
+class FlowCutoff(Choice):
+    """Where the glottal flow v_o is set to zero: ``EPS`` in the closed mode (ΔW1 ≤ ε, the
+    spec), ``ZERO`` only where ΔW1 ≤ 0 (the thesis' reference MATLAB code)."""
+
+    EPS = "eps"
+    ZERO = "zero"
+
+    @property
+    def meaning(self) -> str:
+        if self is FlowCutoff.EPS:
+            return "the flow stops in the closed mode, where dW1 <= eps: the spec"
+        return "the flow stops where dW1 <= 0: the thesis' reference code"
+
+
+class Conventions(Choice):
+    """Whose conventions a coupled model follows: the spec's equations, or the thesis'
+    MATLAB reference code's (``conventions``: all of them at once; ``pc_coupling``: only
+    the p_c coupling)."""
+
+    SPEC = "spec"
+    REFERENCE = "reference"
+
+    @property
+    def meaning(self) -> str:
+        if self is Conventions.SPEC:
+            return "the spec's equations"
+        return "the thesis' MATLAB reference code's"
 
 
 def _f(default: float, doc: str, lo: float | None = None, hi: float | None = None, strict=True,

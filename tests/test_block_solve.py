@@ -2,7 +2,7 @@
 
 Checked against SciPy's banded solver on random symmetric positive definite tridiagonal
 systems, including the CN matrix of the bundled tract, for block lengths that do and do not
-divide the size.
+divide the size; the full step (compiled, and in NumPy on columns) against the general one.
 """
 
 import casadi as ca
@@ -19,9 +19,10 @@ from casvoice.engines.tract_step import (
     tract_inputs,
     tract_step,
 )
+from casvoice.errors import ParameterError
 from casvoice.presets import get_preset
-from casvoice.tract import fem
 from casvoice.tract.fem import cn_matrices, ldl_factor
+from casvoice.tract.steps import FullStep, check_tract_method, get_tract_method
 
 
 def _solve(d, e, r, b):
@@ -80,11 +81,43 @@ def test_full_tract_step_equals_the_general_step(method):
     x0, m0 = rng.normal(size=n) * 1e-4, rng.normal(size=n) * 100
     c = 2 * system.arrays.rho / dt
     res = [np.array(r).ravel() for r in f(x0, m0 + c * x0, 0.3, 0.8)]
-    general = fem.cn_step if method == "cn" else fem.trbdf2_step
-    x_ref, m_ref = general(x0, m0, 0.3, 0.8, dt, system.arrays)
+    x_ref, m_ref = get_tract_method(method).step(x0, m0, 0.3, 0.8, dt, system.arrays)
     for xi_n, sig_n, mu_ends in (res[:3], res[3:]):
         np.testing.assert_allclose(xi_n, x_ref, rtol=0, atol=1e-10 * np.abs(x_ref).max())
         mu_n = sig_n - c * xi_n
         np.testing.assert_allclose(mu_n, m_ref, rtol=0, atol=1e-9 * np.abs(m_ref).max())
         np.testing.assert_allclose(mu_ends, m_ref[[0, -1]], rtol=0,
                                    atol=1e-9 * np.abs(m_ref).max())
+
+
+@pytest.mark.parametrize("method", TRACT_METHODS)
+def test_numpy_full_step_on_columns_equals_the_general_step(method):
+    """The full step in NumPy (the periodic orbits' map and its tangent), three states at
+    once as the columns of (n, 3) blocks, against the general step on each state alone."""
+    system = get_preset("feedback").system()
+    n, dt = system.n_elements + 1, 2e-5
+    step = FullStep(system.arrays, dt, method)
+    c = 2 * system.arrays.rho / dt
+    assert step.c == c
+    rng = np.random.default_rng(4)
+    X, Mu = rng.normal(size=(n, 3)) * 1e-4, rng.normal(size=(n, 3)) * 100
+    v0, v1 = np.array([0.3, -0.1, 0.0]), np.array([0.8, 0.2, 0.5])
+    xi_n, sig_n = step.step(X, Mu + c * X, v0, v1)
+    assert xi_n.shape == sig_n.shape == (n, 3)
+    for k in range(3):
+        x_ref, m_ref = get_tract_method(method).step(X[:, k], Mu[:, k], v0[k], v1[k], dt,
+                                                     system.arrays)
+        np.testing.assert_allclose(xi_n[:, k], x_ref, rtol=0, atol=1e-10 * np.abs(x_ref).max())
+        np.testing.assert_allclose(sig_n[:, k] - c * xi_n[:, k], m_ref, rtol=0,
+                                   atol=1e-9 * np.abs(m_ref).max())
+
+
+def test_tract_methods_by_name():
+    """The names users pass find the objects; another name is refused with the choices."""
+    for name in TRACT_METHODS:
+        m = get_tract_method(name)
+        assert m.name == name and get_tract_method(m) is m
+    assert get_tract_method("trbdf2").factor_step(2e-5) == pytest.approx((2 - 2**0.5) * 2e-5)
+    assert get_tract_method("cn").factor_step(2e-5) == 2e-5
+    with pytest.raises(ParameterError, match=r"unknown tract method 'be'.*\('cn', 'trbdf2'\)"):
+        check_tract_method("be")

@@ -1,5 +1,5 @@
 """Webster FEM: assembly against brute-force quadrature, Crank–Nicolson energy identities,
-temporal order, and the NumPy/CasADi paths against each other."""
+temporal order, and the NumPy/CasADi paths against each other (the steps: casvoice.tract.steps)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from casvoice.tract import fem
 from casvoice.tract.geometry import TractGeometry, uniform
+from casvoice.tract.steps import CN, TR_BDF2
 
 RHO, C = 1.2, 343.0
 
@@ -92,7 +93,7 @@ def test_lossless_cn_conserves_energy_over_1e5_steps():
     rng = np.random.default_rng(2)
     xi, mu = rng.standard_normal(101) * 1e-2, _no_mean(rng.standard_normal(101), system)
     e0 = fem.energy(xi, mu, system.arrays)
-    step = fem.CNStepper(system.arrays, 2e-5)
+    step = CN.stepper(system.arrays, 2e-5)
     for _ in range(100_000):
         xi, mu = step(xi, mu)
     drift = abs(fem.energy(xi, mu, system.arrays) / e0 - 1)
@@ -111,7 +112,7 @@ def test_resistive_cn_energy_decays_by_dissipated_work_with_variable_dt():
     for _ in range(400):
         dt = rng.uniform(2e-6, 4e-5)
         vo = rng.uniform(0, 2.0)
-        xi_n, mu_n = fem.cn_step(xi, mu, vo_prev, vo, dt, a)
+        xi_n, mu_n = CN.step(xi, mu, vo_prev, vo, dt, a)
         supplied, dissipated = fem.step_work(mu, mu_n, vo_prev, vo, dt, a)
         e_new = fem.energy(xi_n, mu_n, a)
         worst = max(worst, abs(e_new - e_prev - supplied + dissipated) / max(e_prev, e_new))
@@ -119,7 +120,7 @@ def test_resistive_cn_energy_decays_by_dissipated_work_with_variable_dt():
     assert worst < 1e-11
     # Without input, the energy decreases monotonically.
     es = [fem.energy(xi, mu, a)]
-    step = fem.CNStepper(a, 2e-5)
+    step = CN.stepper(a, 2e-5)
     for _ in range(200):
         xi, mu = step(xi, mu)
         es.append(fem.energy(xi, mu, a))
@@ -138,7 +139,7 @@ def test_cn_is_second_order_in_time():
     for n in (200, 400, 800):
         dt = T / n
         xi, mu = np.zeros(41), v.copy()
-        step = fem.CNStepper(system.arrays, dt)
+        step = CN.stepper(system.arrays, dt)
         for _ in range(n):
             xi, mu = step(xi, mu)
         errs.append(np.max(np.abs(mu - v * np.cos(w * T))))
@@ -171,7 +172,7 @@ def test_trbdf2_is_second_order_in_time():
     """The same free oscillation as for CN: the TR-BDF2 error shrinks 4× when Δt halves."""
     T, errs = 2.3e-3, []
     for n in (200, 400, 800):
-        w, v, xi, mu, _ = _free_mode(2, T / n, n, fem.trbdf2_step)
+        w, v, xi, mu, _ = _free_mode(2, T / n, n, TR_BDF2.step)
         errs.append(np.max(np.abs(mu - v * np.cos(w * T))))
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(orders - 2) < 0.1), orders
@@ -183,10 +184,10 @@ def test_trbdf2_damps_each_mode_by_its_stability_function(k):
     stability function: ~1 − 1e-5 for a resolved mode (k = 3, ωΔt ≈ 0.5), ≈ 0.03 for the
     highest mode of the grid (ωΔt ≈ 25), which Crank–Nicolson would keep at modulus one."""
     dt = 2e-5
-    w, v, xi, mu, system = _free_mode(k, dt, 1, fem.trbdf2_step)
+    w, v, xi, mu, system = _free_mode(k, dt, 1, TR_BDF2.step)
     ratio = fem.energy(xi, mu, system.arrays) / fem.energy(np.zeros(41), v, system.arrays)
     np.testing.assert_allclose(ratio, _trbdf2_amplification(w * dt) ** 2, rtol=1e-9)
-    _, _, xi_cn, mu_cn, _ = _free_mode(k, dt, 1, fem.cn_step)
+    _, _, xi_cn, mu_cn, _ = _free_mode(k, dt, 1, CN.step)
     ratio_cn = fem.energy(xi_cn, mu_cn, system.arrays) / fem.energy(np.zeros(41), v, system.arrays)
     assert abs(ratio_cn - 1) < 1e-12
     assert ratio < (0.1 if w * dt > 10 else 1)
@@ -205,7 +206,7 @@ def test_trbdf2_driven_tract_is_second_order():
         xi, mu = np.zeros(21), np.zeros(21)
         v = lambda t: np.sin(2 * np.pi * 500 * t) ** 3  # noqa: E731
         for k in range(n):
-            xi, mu = fem.trbdf2_step(xi, mu, v(k * dt), v((k + 1) * dt), dt, system.arrays)
+            xi, mu = TR_BDF2.step(xi, mu, v(k * dt), v((k + 1) * dt), dt, system.arrays)
             if (k + 1) % (n // 100) == 0:
                 out.append(mu)
         return np.array(out)
@@ -215,19 +216,45 @@ def test_trbdf2_driven_tract_is_second_order():
     assert abs(np.log2(errs[0] / errs[1]) - 2) < 0.1, errs
 
 
-def test_stepper_equals_generic_step():
+def _dense_cn(xi, mu, vo_prev, vo_new, dt, system):
+    """(3.19) as printed, with dense M, K, R and NumPy's dense solver: (Δt/2 K + 2ρ/Δt M + ρR)ξⁿ
+    = (−Δt/2 K + 2ρ/Δt M + ρR)ξⁿ⁻¹ + 2Mμⁿ⁻¹ + Δt b̄, μⁿ = 2ρ/Δt (ξⁿ − ξⁿ⁻¹) − μⁿ⁻¹."""
+    M, K, R = system.dense()
+    rho = system.rho
+    b = np.zeros(len(xi))
+    b[0] = system.arrays.a_inlet * (vo_prev + vo_new) / 2 / 2  # b_1 = A(0) v̄_o/2
+    lhs = dt / 2 * K + 2 * rho / dt * M + rho * R
+    rhs = (-dt / 2 * K + 2 * rho / dt * M + rho * R) @ xi + 2 * M @ mu + dt * b
+    xi_new = np.linalg.solve(lhs, rhs)
+    return xi_new, 2 * rho / dt * (xi_new - xi) - mu
+
+
+def test_cn_step_and_stepper_solve_3_19_as_printed():
+    """The generic step (factorising each call) and the stepper (factors cached for its Δt)
+    both equal the dense solve of (3.19)."""
     system = fem.tract_system(uniform(0.2, 2e-4), 30)
     rng = np.random.default_rng(5)
-    xi, mu = rng.standard_normal(31), rng.standard_normal(31)
-    x1, m1 = fem.cn_step(xi, mu, 0.3, 0.7, 1.7e-5, system.arrays)
-    x2, m2 = fem.CNStepper(system.arrays, 1.7e-5)(xi, mu, 0.3, 0.7)
-    assert np.allclose(x1, x2, rtol=1e-13) and np.allclose(m1, m2, rtol=1e-12)
+    xi, mu = rng.standard_normal(31) * 1e-3, rng.standard_normal(31)
+    x_ref, m_ref = _dense_cn(xi, mu, 0.3, 0.7, 1.7e-5, system)
+    for x, m in (CN.step(xi, mu, 0.3, 0.7, 1.7e-5, system.arrays),
+                 CN.stepper(system.arrays, 1.7e-5)(xi, mu, 0.3, 0.7)):
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12 * np.abs(x_ref).max())
+        np.testing.assert_allclose(m, m_ref, rtol=0, atol=1e-9 * np.abs(m_ref).max())
+
+
+def _casadi_cn_step(n):
+    """CN.step as a casadi.Function with the system arrays as inputs (any Δt)."""
+    xi, mu, v0, v1, dt = (ca.SX.sym(k, m) for k, m in
+                          (("xi", n + 1), ("mu", n + 1), ("v0", 1), ("v1", 1), ("dt", 1)))
+    arr = fem.TractArrays(*(ca.SX.sym(f, k) for f, k in zip(
+        fem.TractArrays._fields, (n + 1, n, n + 1, n, n + 1, 1, 1, 1), strict=True)))
+    return ca.Function("cn", [xi, mu, v0, v1, dt, *arr], list(CN.step(xi, mu, v0, v1, dt, arr)))
 
 
 def test_casadi_functions_match_numpy_and_are_reused_across_lengths():
     n = 50
     assemble_f = fem.casadi_assembly(n)
-    step_f = fem.casadi_cn_step(n)
+    step_f = _casadi_cn_step(n)
     rng = np.random.default_rng(6)
     for length in (0.17, 0.45):
         g = TractGeometry([0, length / 3, length], [1e-5, 3e-4, 2e-4], curvature=[0, 15, 0])
@@ -238,7 +265,7 @@ def test_casadi_functions_match_numpy_and_are_reused_across_lengths():
             assert np.allclose(np.array(got).ravel(), ref, rtol=1e-13, atol=0)
         xi, mu = rng.standard_normal(n + 1), rng.standard_normal(n + 1)
         for dt in (2e-5, 3.3e-6):
-            x_ref, m_ref = fem.cn_step(xi, mu, 0.2, 0.5, dt, system.arrays)
+            x_ref, m_ref = CN.step(xi, mu, 0.2, 0.5, dt, system.arrays)
             x_c, m_c = step_f(xi, mu, 0.2, 0.5, dt, *system.arrays)
             assert np.allclose(np.array(x_c).ravel(), x_ref, rtol=1e-11)
             assert np.allclose(np.array(m_c).ravel(), m_ref, rtol=1e-9,
@@ -250,7 +277,7 @@ def test_casadi_step_mapaccum_energy():
     n = 20
     system = fem.tract_system(uniform(0.17, 3e-4), n, theta=np.inf)
     a = system.arrays
-    step_f = fem.casadi_cn_step(n)
+    step_f = _casadi_cn_step(n)
     x = ca.SX.sym("x", 2 * (n + 1))
     xn, mn = step_f(x[: n + 1], x[n + 1:], 0, 0, 2e-5, *a)
     F = ca.Function("F", [x], [ca.vertcat(xn, mn)]).mapaccum(5000)
@@ -260,6 +287,30 @@ def test_casadi_step_mapaccum_energy():
     final = traj[:, -1]
     e0 = fem.energy(x0[: n + 1], x0[n + 1:], a)
     assert abs(fem.energy(final[: n + 1], final[n + 1:], a) / e0 - 1) < 1e-11
+
+
+def test_the_old_step_names_warn_and_still_step():
+    """fem.cn_step, trbdf2_step, CNStepper and casadi_cn_step stay for one release: each
+    warns, naming its replacement, and steps as (3.19) (TR-BDF2: as its replacement)."""
+    system = fem.tract_system(uniform(0.2, 2e-4), 12)
+    a, dt = system.arrays, 1.3e-5
+    rng = np.random.default_rng(8)
+    xi, mu = rng.standard_normal(13) * 1e-3, rng.standard_normal(13)
+    x_ref, m_ref = _dense_cn(xi, mu, 0.3, 0.7, dt, system)
+    with pytest.warns(DeprecationWarning, match="casvoice.tract.CN.step"):
+        got = [fem.cn_step(xi, mu, 0.3, 0.7, dt, a)]
+    with pytest.warns(DeprecationWarning, match=r"CN.stepper\(arrays, dt\)"):
+        got.append(fem.CNStepper(a, dt)(xi, mu, 0.3, 0.7))
+    with pytest.warns(DeprecationWarning, match="CN.step"):
+        f = fem.casadi_cn_step(12)
+    got.append([np.array(r).ravel() for r in f(xi, mu, 0.3, 0.7, dt, *a)])
+    for x, m in got:
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12 * np.abs(x_ref).max())
+        np.testing.assert_allclose(m, m_ref, rtol=0, atol=1e-9 * np.abs(m_ref).max())
+    with pytest.warns(DeprecationWarning, match="casvoice.tract.TR_BDF2.step"):
+        x, m = fem.trbdf2_step(xi, mu, 0.3, 0.7, dt, a)
+    x_new, m_new = TR_BDF2.step(xi, mu, 0.3, 0.7, dt, a)
+    assert np.array_equal(x, x_new) and np.array_equal(m, m_new)
 
 
 def test_outputs_and_simulate_shapes():
@@ -289,7 +340,7 @@ def test_energy_identity_holds_for_random_tubes(areas, eta, theta, dt, vo):
     a = fem.tract_system(g, 15, theta=theta).arrays
     rng = np.random.default_rng(0)
     xi, mu = 1e-4 * rng.standard_normal(16), rng.standard_normal(16)
-    xn, mn = fem.cn_step(xi, mu, 0.0, vo, dt, a)
+    xn, mn = CN.step(xi, mu, 0.0, vo, dt, a)
     supplied, dissipated = fem.step_work(mu, mn, 0.0, vo, dt, a)
     e0, e1 = fem.energy(xi, mu, a), fem.energy(xn, mn, a)
     assert abs(e1 - e0 - supplied + dissipated) <= 1e-10 * max(e0, e1, abs(supplied))

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
-from ..parameters import STATE_NAMES, GlottisParameters
+from ..parameters import STATE_NAMES, Conventions, FlowCutoff, GlottisParameters
 from ..presets import PRESETS, get_preset, is_coupled
 from ._common import PLOT_SUFFIXES, LazyChoices, Outputs, defer_help, emit, parse_assignments
 
@@ -177,14 +177,14 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--flow-cutoff",
-        choices=("eps", "zero"),
+        choices=FlowCutoff.values(),
         default=None,
         help="flow stops where dW1 <= eps (spec) or dW1 <= 0 (reference code) "
         "[eps; zero with --conventions reference]",
     )
     p.add_argument(
         "--conventions",
-        choices=("spec", "reference"),
+        choices=Conventions.values(),
         default=None,
         help="coupled presets: the thesis code's conventions at once (its p_c coupling, flow "
         "cutoff at dW1 = 0, C_iner and C_VT by the trapezoid over the FEM nodes) [spec]",

@@ -39,18 +39,17 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lapack
 
 from .. import glottis as G
-from .._generated import webster as W
 from ..coupled import CoupledModel
 from ..engines import accurate
 from ..engines.coupled import P_LAYOUT, state_layout
-from ..engines.tract_step import factor_step, tract_inputs, tract_layout
+from ..engines.tract_step import tract_inputs, tract_layout
 from ..errors import ParameterError
 from ..layout import Layout
 from ..parameters import STATE_NAMES
-from ..tract.fem import TractArrays, cn_matrices, cn_step, ldl_factor, trbdf2_step
+from ..tract.fem import TractArrays
+from ..tract.steps import FullStep, get_tract_method
 from ._sampling import Buffered
 from .orbits import OrbitMeasures
 from .sections import LevelSection, Step, find_orbit, mid_level, run_pass
@@ -132,7 +131,7 @@ def _functions(n: int, method: str):
     a = TractArrays(q[QL["m2_diag"]] / 2, q[QL["m2_off"]] / 2, q[QL["k_diag"]], q[QL["k_off"]],
                     q[QL["r_diag"]], q[QL["a_inlet"]], q[QL["rho"]], q[QL["ds_last"]])
     xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
-    partial = cn_step if method == "cn" else trbdf2_step
+    partial = get_tract_method(method).step
     xi_at, mu_at = partial(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
     s_at = ca.vertcat(x_at, xi_at, mu_at)
     cross = Buffered(ca.Function("coupled_level_point", [z, ps, q, level],
@@ -142,71 +141,9 @@ def _functions(n: int, method: str):
     return _CACHE[n, method]
 
 
-class _Tract:
-    """The tract's full step in NumPy, for values and for tangent matrices alike, on the
-    carried (ξ, σ = μ + cξ), c = 2ρ/Δt, with the factors of its one matrix computed once: the
-    formulas of :func:`casvoice.engines.tract_step.tract_step` (CN: ξ' = A⁻¹(2Mσ + 2ρRξ +
-    Δt b̄) − ξ, σ' = 2cξ' − σ; TR-BDF2: that with γΔt, then the BDF2 stage)."""
-
-    def __init__(self, system, dt: float, method: str):
-        a = system.arrays
-        self.method = method
-        lhs_d, lhs_o, _, _ = cn_matrices(factor_step(method, dt), a)
-        self.D, self.l = ldl_factor(lhs_d, lhs_o)
-        self.m_diag, self.m_off = np.asarray(a.m_diag), np.asarray(a.m_off)
-        self.r_last = float(a.r_diag[-1])
-        self.rho, self.a_inlet, self.dt = float(a.rho), float(a.a_inlet), float(dt)
-        self.c = 2 * self.rho / dt
-
-    def _rhs(self, xi, s):
-        """2M s + 2ρRξ (R at the mouth node), columns."""
-        r = 2 * self.m_diag[:, None] * s
-        r[1:] += 2 * self.m_off[:, None] * s[:-1]
-        r[:-1] += 2 * self.m_off[:, None] * s[1:]
-        r[-1] += 2 * self.rho * self.r_last * xi[-1]
-        return r
-
-    def _solve(self, r):
-        x, info = lapack.dpttrs(self.D, self.l, r)
-        return x
-
-    def linear(self):
-        """(T, u0, u1): the step as y' = T y + u0 v_o + u1 v_o' on y = (ξ, σ) (2n), dense,
-        from the step applied to the unit vectors (exact to rounding: the step is linear)."""
-        n = len(self.m_diag)
-        eye = np.eye(2 * n)
-        xi_n, s_n = self.step(eye[:n], eye[n:], np.zeros(2 * n), np.zeros(2 * n))
-        z = np.zeros((n, 2))
-        u_xi, u_s = self.step(z, z, np.array([1.0, 0.0]), np.array([0.0, 1.0]))
-        U = np.vstack([u_xi, u_s])
-        return np.vstack([xi_n, s_n]), U[:, 0], U[:, 1]
-
-    def step(self, xi, sigma, v0, v1):
-        """``xi``, ``sigma``: (n, k) columns; ``v0``, ``v1``: (k,) v_o at the step's start and
-        end for each column (values, or their tangents). Returns (ξ', σ')."""
-        c, h, load = self.c, self.dt, lambda v: W.inlet_load(self.a_inlet, v)
-        if self.method == "cn":
-            r = self._rhs(xi, sigma)
-            r[0] += h * load((v0 + v1) / 2)
-            xi_n = self._solve(r) - xi
-            return xi_n, 2 * c * xi_n - sigma
-        g = W.TRBDF2_GAMMA
-        cg = c / g
-        s = sigma + (cg - c) * xi
-        r = self._rhs(xi, s)
-        r[0] += g * h * load(v0 + g / 2 * (v1 - v0))
-        xi_g = self._solve(r) - xi
-        s_g = 2 * cg * xi_g - s
-        xi_h, s_h = W.bdf2_extrapolation(xi_g, xi), W.bdf2_extrapolation(s_g, s)
-        r = self._rhs(xi_h, s_h)
-        r[0] += g * h * load(v1)
-        xi_n = self._solve(r) / 2
-        return xi_n, cg * (xi_n - xi_h) + c * xi_n
-
-
 class _LinearTract:
     """The structured monodromy: the tract's step is y' = T y + u0 v_o + u1 v_o' with
-    constant T (:meth:`_Tract.linear`), and the glottis reads the tract only through the two
+    constant T (:meth:`FullStep.linear`), and the glottis reads the tract only through the two
     rows r = E y (ξ and σ at the glottis node). So the tract rows of the tangent never need
     stepping: over K steps from the start tangent Y_0,
 
@@ -220,7 +157,7 @@ class _LinearTract:
     (the dense reference of tests/test_coupled_orbits.py; N = 100, feedback/oe).
     """
 
-    def __init__(self, tract: _Tract):
+    def __init__(self, tract: FullStep):
         self.T, self.u0, self.u1 = tract.linear()
         n = self.T.shape[0] // 2
         self.rows = [0, n]  # ξ and σ at the glottis node, within y = (ξ, σ)
@@ -319,7 +256,7 @@ class CoupledSection:
         self.SL = section_layout(self.n)
         self.p = P_LAYOUT.pack(params=self.params.vector(), dt=dt, pc_gain=model.pc_gain())
         self.q = tract_inputs(self.system, dt, tract_method)
-        self.tract = _Tract(self.system, dt, tract_method)
+        self.tract = FullStep(self.system.arrays, dt, tract_method)
         self.linear = _LinearTract(self.tract)
         (self.glottis, self.switching, self.cross, self._glottis_values,
          self._switching_values) = _functions(self.n, tract_method)

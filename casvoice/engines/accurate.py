@@ -26,7 +26,7 @@ import numpy as np
 from .. import glottis as G
 from ..errors import StepSizeError
 from ..layout import Layout
-from ..parameters import STATE_NAMES
+from ..parameters import STATE_NAMES, FlowCutoff
 from .scheme import STEP_OUTPUTS, Scheme, register
 from .sx import is_constant, safe, select
 
@@ -281,7 +281,7 @@ class AccurateScheme(Scheme):
     z = Z
     coupled_carry = ("mu1_prev", "t_prev")
     tract_method = "trbdf2"
-    flow_cutoffs = ("eps",)
+    flow_cutoffs = (FlowCutoff.EPS,)
 
     def initial_z(self, x0, t0, mode0):
         return initial_z(x0, t0, mode0)

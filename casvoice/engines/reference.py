@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ..parameters import THESIS_INITIAL_STATE, GlottisParameters
+from ..parameters import THESIS_INITIAL_STATE, FlowCutoff, GlottisParameters
 from ..tract.fem import mouth_velocity
 from .coupled import CoupledSimulation
 from .run import Simulation
@@ -77,6 +77,7 @@ def simulate_reference(
     ts, xs, modes = [t], [x.copy()], [float(mode_open)]
     switches = []  # (time, to_open)
     C_g = 12 * p.mu * p.A_o * p.L2 / p.h
+    cutoff = FlowCutoff.parse(flow_cutoff, "flow_cutoff")
 
     cn = _DenseCN(tract, p.rho) if tract is not None else None
     p_c = 0.0
@@ -115,7 +116,7 @@ def simulate_reference(
         v_semi = (
             v + hstep / (p.C_iner * p.A_o) * (p.p_sub - 0.5 * p.rho * (p.A_o / p.A_m) ** 2 * v * v)
         ) / (1 + hstep * (C_g / dW1f**3 + p.C_VT) / (p.C_iner * p.A_o))
-        flowing = (mode_open and new_open) if flow_cutoff == "eps" else dW1n > 0
+        flowing = (mode_open and new_open) if cutoff is FlowCutoff.EPS else dW1n > 0
         vn = v_semi if flowing else 0.0
         if cn is not None:
             cn.step(hstep, dt, v, vn)
@@ -139,7 +140,7 @@ def simulate_reference(
         t=ts[keep], x=xs[keep], mode=modes[keep],
         switch_times=np.array([a for a, _ in sw]), switch_to_open=np.array([o for _, o in sw], bool),
         params=p, dt=dt, scheme="reference", wall_s=time.perf_counter() - wall0, compiled=False,
-        flow_cutoff=flow_cutoff,
+        flow_cutoff=cutoff,
     )
     if cn is None:
         return Simulation(**common)

@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import glottis as G
 from ..errors import ParameterError
-from ..parameters import GlottisParameters
+from ..parameters import FlowCutoff, GlottisParameters
 from .scheme import STEP_OUTPUTS, Scheme, get_scheme
 
 Y = STEP_OUTPUTS
@@ -164,7 +164,7 @@ class Simulation:
     scheme: str
     wall_s: float
     compiled: bool
-    flow_cutoff: str = "eps"
+    flow_cutoff: FlowCutoff = FlowCutoff.EPS
     every: int = 1
     steps: int = -1  # steps taken up to the duration (set by the engines)
     final_state: RunState | None = None  # the carried state at the last step
@@ -233,7 +233,7 @@ def simulation_from(Yr, params, dt, scheme: Scheme, wall, compiled, flow_cutoff,
         scheme=scheme.name,
         wall_s=wall,
         compiled=compiled,
-        flow_cutoff=flow_cutoff,
+        flow_cutoff=FlowCutoff.parse(flow_cutoff, "flow_cutoff"),
         every=every,
         steps=steps,
         **extra,

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..layout import Layout
-from ..parameters import STATE_NAMES, GlottisParameters
+from ..parameters import STATE_NAMES, FlowCutoff, GlottisParameters
 
 #: Per-step outputs of every glottis engine: the time at the step's end (s), the state there,
 #: the mode after the step (1 open, 0 closed), the change of ΔW1 over the step (m, the thesis
@@ -25,7 +25,8 @@ STEP_OUTPUTS = Layout("t", ("x", STATE_NAMES), "mode", "ddW1", "t_switch")
 #: Inputs ``p`` of a glottis step: the parameter vector (GlottisParameters.names order) and Δt.
 STEP_INPUTS = Layout(("params", GlottisParameters.names()), "dt")
 
-FLOW_CUTOFFS = ("eps", "zero")
+#: The flow conventions by name (:class:`~casvoice.parameters.FlowCutoff`).
+FLOW_CUTOFFS = FlowCutoff.values()
 
 
 class Scheme:
@@ -37,9 +38,10 @@ class Scheme:
     summary : one line for help texts
     z : layout of the carried glottis state (always has ``x``, ``t`` and ``mode``)
     coupled_carry : extra entries the coupled engine carries after the tract state
-    tract_method : the coupled engine's tract step (``"cn"``: Crank–Nicolson (3.19);
-        ``"trbdf2"``: L-stable TR-BDF2; see :mod:`.tract_step`)
-    flow_cutoffs : the flow conventions the scheme implements
+    tract_method : the name of the coupled engine's tract step
+        (:func:`casvoice.tract.steps.get_tract_method`: ``"cn"``, Crank–Nicolson (3.19);
+        ``"trbdf2"``, L-stable TR-BDF2; see :mod:`.tract_step`)
+    flow_cutoffs : the flow conventions the scheme implements (:class:`FlowCutoff` members)
     """
 
     name: str = ""
@@ -47,16 +49,18 @@ class Scheme:
     z: Layout
     coupled_carry: tuple = ()
     tract_method: str = "cn"
-    flow_cutoffs: tuple = FLOW_CUTOFFS
+    flow_cutoffs: tuple = tuple(FlowCutoff)
 
-    def check_flow_cutoff(self, flow_cutoff: str) -> None:
-        if flow_cutoff not in FLOW_CUTOFFS:
-            raise ParameterError(f"flow_cutoff must be one of {FLOW_CUTOFFS}, got {flow_cutoff!r}")
-        if flow_cutoff not in self.flow_cutoffs:
+    def check_flow_cutoff(self, flow_cutoff: str | FlowCutoff) -> FlowCutoff:
+        """The :class:`FlowCutoff` of ``flow_cutoff`` (a member or its string), if the scheme
+        implements it; :class:`ParameterError` listing the choices otherwise."""
+        cutoff = FlowCutoff.parse(flow_cutoff, "flow_cutoff")
+        if cutoff not in self.flow_cutoffs:
             raise ParameterError(
-                f"flow_cutoff={flow_cutoff!r} is not implemented in the {self.name} scheme; "
-                f"it has {self.flow_cutoffs}"
+                f"flow_cutoff={cutoff.value!r} is not implemented in the {self.name} scheme; "
+                f"it has {tuple(str(c) for c in self.flow_cutoffs)}"
             )
+        return cutoff
 
     def initial_z(self, x0, t0: float, mode0: float) -> np.ndarray:
         """The carried state at the start, from the 9 glottis states and the mode."""

@@ -11,7 +11,8 @@ Per step of length Δt:
    the interpolated state there (a shortened step) and switch the mode;
 3. advance the flow (2.12) by the semi-implicit Euler step over the step actually taken,
    using ΔW1 at the step's end; the flow is zero in the closed mode (``flow_cutoff="eps"``)
-   or, as in the reference MATLAB code, only where ΔW1 ≤ 0 (``flow_cutoff="zero"``).
+   or, as in the reference MATLAB code, only where ΔW1 ≤ 0 (``flow_cutoff="zero"``; the
+   conventions: :class:`~casvoice.parameters.FlowCutoff`).
 
 The carried state ``z`` is ``(x[9], x_prev[9], t, t_prev, mode, have_prev)``; the first step
 has no point k−1 and interpolates linearly.
@@ -25,7 +26,7 @@ import numpy as np
 from .. import glottis as G
 from ..errors import StepSizeError
 from ..layout import Layout
-from ..parameters import STATE_NAMES
+from ..parameters import STATE_NAMES, FlowCutoff
 from .scheme import STEP_OUTPUTS, Scheme, register
 from .sx import safe, select
 
@@ -101,8 +102,9 @@ def mechanics_step(z, P, dt, p_c=0.0, mode=None):
     return x8_new, switched
 
 
-def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str = "eps"):
-    """Steps 2–3: the switch (if ``switched``) and the flow; returns ``(z_next, y)``.
+def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str | FlowCutoff = "eps"):
+    """Steps 2–3: the switch (if ``switched``) and the flow (stopped as ``flow_cutoff``, a
+    :class:`~casvoice.parameters.FlowCutoff` or its string, says); returns ``(z_next, y)``.
 
     ``switched`` may be symbolic or a Python bool (the branch-specialised step of the
     coupled engine, which skips the switch-time root on the ~99.5 % of steps without one).
@@ -124,7 +126,7 @@ def finish_step(z, x8_new, switched, P, dt, flow_cutoff: str = "eps"):
 
     dW1_next = G.openings(x8_next, P)[0]
     v_semi = G.flow_semi_implicit(v, dW1_next, hstep, P)
-    if flow_cutoff == "eps":
+    if FlowCutoff.parse(flow_cutoff, "flow_cutoff") is FlowCutoff.EPS:
         flowing = ca.logic_and(mode > 0.5, mode_next > 0.5)
     else:
         flowing = dW1_next > 0
@@ -221,12 +223,10 @@ class ThesisScheme(Scheme):
         return initial_z(x0, t0, mode0)
 
     def build_step(self, P, dt, p_c=0.0, flow_cutoff="eps"):
-        self.check_flow_cutoff(flow_cutoff)
-        return build_step(P, dt, p_c, flow_cutoff)
+        return build_step(P, dt, p_c, self.check_flow_cutoff(flow_cutoff))
 
     def branched_step(self, z, ps, P, dt, p_c=0.0, flow_cutoff="eps", prefix="glottis"):
-        self.check_flow_cutoff(flow_cutoff)
-        return branched_step(z, ps, P, dt, p_c, flow_cutoff, prefix)
+        return branched_step(z, ps, P, dt, p_c, self.check_flow_cutoff(flow_cutoff), prefix)
 
     def coupled_pc(self, gain, mu1, z, layout):
         return gain * mu1

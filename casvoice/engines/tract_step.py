@@ -4,8 +4,9 @@ scheme's, and the L-stable TR-BDF2, the accurate scheme's (``scheme.tract_method
 The tract's constant data (its matrices, the LDLᵀ factors of the full step, the block
 gains) enter the compiled step as one input vector ``q``, whose layout :func:`tract_layout`
 names; :func:`tract_inputs` packs it for a :class:`~casvoice.tract.fem.TractSystem`, Δt and
-the method. :func:`tract_step` is the step on the carried pair (ξ, σ = μ + (2ρ/Δt) ξ), with
-the full step's blocked substitution (:func:`block_solve`).
+the method. :func:`tract_step` is the step on the carried pair (ξ, σ = μ + (2ρ/Δt) ξ): the
+method's own formulas (:mod:`casvoice.tract.steps`, written once for NumPy and CasADi), the
+full step read from ``q`` and solved by the blocked substitution (:func:`block_solve`).
 
 Why two methods: CN keeps every tract mode at modulus one, the ~100 modes far above what
 Δt resolves included. In the coupled map's monodromy those show up as ~30 multipliers
@@ -20,36 +21,27 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .._generated import webster as W
-from ..errors import ParameterError
 from ..layout import Layout
-from ..tract.fem import (
-    TractArrays,
-    TractSystem,
-    cn_matrices,
-    cn_step,
-    ldl_factor,
-    trbdf2_step,
-    tri_matvec,
+from ..tract.fem import TractArrays, TractSystem
+from ..tract.steps import (
+    TRACT_METHODS,
+    Carried,
+    TractMethod,
+    check_tract_method,
+    get_tract_method,
 )
+
+__all__ = ["SOLVE_BLOCK", "TRACT_METHODS", "block_gains", "block_solve", "check_tract_method",
+           "factor_step", "tract_inputs", "tract_layout", "tract_step"]
 
 # Block length of the full-step tridiagonal solve (see block_solve).
 SOLVE_BLOCK = 4
 
-#: The tract steps by name: Crank–Nicolson (3.19) and TR-BDF2 (γ = 2 − √2).
-TRACT_METHODS = ("cn", "trbdf2")
 
-
-def check_tract_method(method: str) -> None:
-    if method not in TRACT_METHODS:
-        raise ParameterError(f"unknown tract method {method!r}; choose one of {TRACT_METHODS}")
-
-
-def factor_step(method: str, dt: float) -> float:
+def factor_step(method: str | TractMethod, dt: float) -> float:
     """The step whose CN left-hand matrix a full step of ``method`` factorises: Δt for CN,
     γΔt for TR-BDF2 (both of its stages use that one matrix)."""
-    check_tract_method(method)
-    return dt if method == "cn" else W.TRBDF2_GAMMA * dt
+    return get_tract_method(method).factor_step(dt)
 
 
 def tract_layout(n_nodes: int) -> Layout:
@@ -60,7 +52,7 @@ def tract_layout(n_nodes: int) -> Layout:
                   ("l", n_nodes - 1), "c_sigma", ("g_fwd", n_nodes), ("g_bwd", n_nodes))
 
 
-def tract_inputs(system: TractSystem, dt: float, method: str = "cn") -> np.ndarray:
+def tract_inputs(system: TractSystem, dt: float, method: str | TractMethod = "cn") -> np.ndarray:
     """The tract input vector of the compiled coupled step (layout: :func:`tract_layout`).
 
     Holds 2M, K, R, the scalars (A(0), ρ, last element length), the LDLᵀ factors of the
@@ -70,8 +62,7 @@ def tract_inputs(system: TractSystem, dt: float, method: str = "cn") -> np.ndarr
     :mod:`casvoice.engines.coupled`).
     """
     a = system.arrays
-    lhs_d, lhs_o, _, _ = cn_matrices(factor_step(method, dt), a)
-    D, l = ldl_factor(lhs_d, lhs_o)
+    D, l = get_tract_method(method).full_factors(a, dt)
     g_fwd, g_bwd = block_gains(l, SOLVE_BLOCK)
     return tract_layout(len(a.m_diag)).pack(
         m2_diag=2 * a.m_diag, m2_off=2 * a.m_off, k_diag=a.k_diag, k_off=a.k_off,
@@ -108,84 +99,34 @@ def _arrays(q, n: int) -> TractArrays:
                        q[L["r_diag"]], q[L["a_inlet"]], q[L["rho"]], q[L["ds_last"]])
 
 
-def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool, method: str = "cn"):
+def tract_step(xi, sigma, v0, v1, h, q, n: int, factored: bool,
+               method: str | TractMethod = "cn"):
     """One tract step of ``method`` (:data:`TRACT_METHODS`) on the carried pair (ξ, σ = μ + cξ),
     c = 2ρ/Δt; returns (ξ', σ', μ'_ends) with μ'_ends = (μ'_1, μ'_{N+1}). ``h`` is the step
-    taken (s); ``factored`` says it is the full Δt of the factors in ``q``. CN: see
-    :func:`_cn_full`; TR-BDF2: :func:`_trbdf2_full`, and :func:`~casvoice.tract.fem.trbdf2_step`
-    for a shortened step.
+    taken (s); ``factored`` says it is the full Δt of the factors in ``q``: then the method's
+    :meth:`~casvoice.tract.steps.TractMethod.full_step` with those factors (no division),
+    else (h < Δt) back to μ and the method's general
+    :meth:`~casvoice.tract.steps.TractMethod.step`, which refactorises inside the graph.
     """
-    check_tract_method(method)
+    m = get_tract_method(method)
     L = tract_layout(n)
     c = q[L["c_sigma"]]
     if not factored:
-        step = cn_step if method == "cn" else trbdf2_step
-        xi_n, mu_n = step(xi, sigma - c * xi, v0, v1, h, _arrays(q, n))
+        xi_n, mu_n = m.step(xi, sigma - c * xi, v0, v1, h, _arrays(q, n))
         return xi_n, mu_n + c * xi_n, ca.vertcat(mu_n[0], mu_n[n - 1])
-    if method == "cn":
-        return _cn_full(xi, sigma, v0, v1, h, q, n)
-    return _trbdf2_full(xi, sigma, v0, v1, h, q, n)
+    return m.full_step(xi, sigma, v0, v1, h, _carried(q, n))
 
 
-def _solve(q, n, r):
+def _carried(q, n: int) -> Carried:
+    """The full step's data read from ``q``, solved by :func:`block_solve`."""
     L = tract_layout(n)
-    return ca.vertcat(*block_solve(r, q[L["D_inv"]], q[L["l"]], q[L["g_fwd"]], q[L["g_bwd"]],
-                                   SOLVE_BLOCK))
 
+    def solve(r):
+        return ca.vertcat(*block_solve([r[i] for i in range(n)], q[L["D_inv"]], q[L["l"]],
+                                       q[L["g_fwd"]], q[L["g_bwd"]], SOLVE_BLOCK))
 
-def _rhs(q, n, s, xi, load):
-    """2M s + 2ρR ξ (R lives at the mouth node) + ``load`` at the glottis node, as a list."""
-    L = tract_layout(n)
-    rhs = tri_matvec(q[L["m2_diag"]], q[L["m2_off"]], s)
-    rhsN = rhs[n - 1] + 2 * q[L["rho"]] * q[L["r_diag"]][n - 1] * xi[n - 1]
-    return [rhs[0] + load] + [rhs[i] for i in range(1, n - 1)] + [rhsN]
-
-
-def _cn_full(xi, sigma, v0, v1, h, q, n: int):
-    """CN step (3.19) on the carried pair (ξ, σ = μ + c ξ), c = 2ρ/Δt, with the factors of Δt.
-
-    With A = h/2 K + cM + ρR, (3.19) becomes ξ' = −ξ + A⁻¹(2Mσ + 2ρRξ + h b̄),
-    μ' = c ξ' − σ, σ' = 2c ξ' − σ: one tridiagonal product instead of two, ~13 operations a
-    node. A full step uses the factors precomputed for Δt (no division); a shortened step
-    (h < Δt) goes back to μ and takes the general step of :func:`casvoice.tract.fem.cn_step`.
-    """
-    L = tract_layout(n)
-    c = q[L["c_sigma"]]
-    xi_n = _solve(q, n, _rhs(q, n, sigma, xi, h * W.inlet_load(q[L["a_inlet"]], (v0 + v1) / 2)))
-    xi_n = xi_n - xi
-    # σ' = 2c ξ' − σ for the state; μ' = c ξ' − σ only where it is an output (glottis, mouth).
-    sigma_n = (2 * c) * xi_n - sigma
-    mu_ends = c * ca.vertcat(xi_n[0], xi_n[n - 1]) - ca.vertcat(sigma[0], sigma[n - 1])
-    return xi_n, sigma_n, mu_ends
-
-
-def _trbdf2_full(xi, sigma, v0, v1, h, q, n: int):
-    """TR-BDF2 step (γ = 2 − √2, :func:`~casvoice.tract.fem.trbdf2_step`) on (ξ, σ), with the
-    factors of γΔt for both stages.
-
-    In the stages' own carried variable s = μ + c_γ ξ, c_γ = 2ρ/(γΔt) = c/γ (so
-    s = σ + (c_γ − c) ξ): the trapezoidal stage is the CN step above with γΔt,
-    ξ_γ = A⁻¹(2Ms + 2ρRξ + γΔt b̄) − ξ, s_γ = 2c_γ ξ_γ − s; the BDF2 stage is
-    ξ' = A⁻¹(M ŝ + ρRξ̂ + (γΔt/2) b'), ŝ and ξ̂ the BDF2 extrapolations, and
-    μ' = c_γ(ξ' − ξ̂). Two tridiagonal products and two solves a step: about twice CN.
-    """
-    L = tract_layout(n)
-    g = W.TRBDF2_GAMMA
-    c = q[L["c_sigma"]]
-    cg = c / g
-    s = sigma + (cg - c) * xi
-    load_tr = g * h * W.inlet_load(q[L["a_inlet"]], v0 + g / 2 * (v1 - v0))
-    xi_g = _solve(q, n, _rhs(q, n, s, xi, load_tr)) - xi
-    s_g = (2 * cg) * xi_g - s
-    xi_h, s_h = W.bdf2_extrapolation(xi_g, xi), W.bdf2_extrapolation(s_g, s)
-    # M ŝ + ρRξ̂ = ½(2M ŝ + 2ρR ξ̂): the same right-hand side builder, halved
-    load_bdf = g * h / 2 * W.inlet_load(q[L["a_inlet"]], v1)
-    r = _rhs(q, n, s_h, xi_h, 2 * load_bdf)
-    xi_n = _solve(q, n, [ri / 2 for ri in r])
-    mu_n = cg * (xi_n - xi_h)  # = bdf2_mu_update(ξ', ξ̂, Δt, ρ)
-    sigma_n = mu_n + c * xi_n
-    mu_ends = ca.vertcat(mu_n[0], mu_n[n - 1])
-    return xi_n, sigma_n, mu_ends
+    return Carried(q[L["m2_diag"]], q[L["m2_off"]], q[L["r_diag"]][n - 1], q[L["a_inlet"]],
+                   q[L["rho"]], q[L["c_sigma"]], solve)
 
 
 def block_solve(r, Dinv, l, g_fwd, g_bwd, b: int):

@@ -2,11 +2,13 @@
 
 Pipeline: :mod:`.geometry` (constructors and name lookup of a TractGeometry; the class and
 its CSV conversion in :mod:`.tube`, the CSV text format in :mod:`.tables`, imaging slices in
-:mod:`.slices`, VocalTractLab in :mod:`.vtl`) → :mod:`.fem` (assembly (3.18), Crank–Nicolson
-(3.19)) → :mod:`.resonances` (formants, pressure modes) → :mod:`.plots`.
+:mod:`.slices`, VocalTractLab in :mod:`.vtl`) → :mod:`.fem` (assembly (3.18)) with the time
+steps of :mod:`.steps` (Crank–Nicolson (3.19) :data:`CN`, TR-BDF2 :data:`TR_BDF2`) →
+:mod:`.resonances` (formants, pressure modes) → :mod:`.plots`.
 
 Imports inside the package point one way (no cycles): tables ← tube ← {slices, vtl} ←
-geometry; fem ← resonances ← plots (fem takes any object with ``nodal()``).
+geometry; steps ← fem ← resonances ← plots (fem takes any object with ``nodal()``, steps
+any object with the fields of ``TractArrays``).
 """
 
 from .fem import (
@@ -42,17 +44,22 @@ from .geometry import (
 )
 from .resonances import Resonances, formants, quarter_wave, resonances
 from .slices import SliceResult, from_slices, process_slices
+from .steps import CN, TR_BDF2, TRACT_METHODS, TractMethod, get_tract_method
 from .vtl import from_vocaltractlab
 
 __all__ = [
+    "CN",
     "CNStepper",
     "NodalGeometry",
     "Resonances",
     "SliceResult",
     "THESIS_INERTANCE",
     "THESIS_INLET_AREA",
+    "TRACT_METHODS",
+    "TR_BDF2",
     "TractArrays",
     "TractGeometry",
+    "TractMethod",
     "TractSystem",
     "assemble",
     "casadi_assembly",
@@ -64,6 +71,7 @@ __all__ = [
     "from_centerline",
     "from_slices",
     "from_vocaltractlab",
+    "get_tract_method",
     "ldl_factor",
     "ldl_solve",
     "load",

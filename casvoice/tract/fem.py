@@ -1,4 +1,4 @@
-"""Webster FEM (spec §5): P1 assembly of M, K, R, b (3.18) and Crank–Nicolson stepping (3.19).
+"""Webster FEM (spec §5): P1 assembly of M, K, R, b (3.18); the steps (3.19) are in :mod:`.steps`.
 
 All matrices are symmetric tridiagonal and are kept as their diagonals (``*_diag``, length
 N+1) and off-diagonals (``*_off``, length N). Every formula comes from
@@ -7,13 +7,13 @@ here runs unchanged on NumPy arrays and on CasADi SX/MX vectors, so the same cod
 NumPy oracle and the compiled simulation graph:
 
 * :func:`assemble` — nodal geometry → :class:`TractArrays` (NumPy or CasADi);
-* :func:`cn_step` — one CN step with any Δt (shortened steps included), an O(N) LDLᵀ
-  ("Thomas") solve that factorises inside the graph;
-* :func:`trbdf2_step` — one L-stable TR-BDF2 step (the accurate scheme's tract step): a CN
-  stage over γΔt and a BDF2 stage with the same matrix;
-* :func:`casadi_assembly`, :func:`casadi_cn_step` — the same as ``casadi.Function`` with the
-  geometry (node positions and nodal values) as *inputs*, so one compiled function serves every
-  tube length with N elements.
+* the time steps — Crank–Nicolson (3.19) and the L-stable TR-BDF2 (the accurate scheme's
+  tract step), each written once as an object of :mod:`.steps` (``steps.CN.step``,
+  ``steps.TR_BDF2.step``: any Δt, shortened steps included, an O(N) LDLᵀ ("Thomas") solve
+  that factorises inside the graph); :func:`simulate` drives the tract with CN;
+* :func:`casadi_assembly` — the assembly as a ``casadi.Function`` with the geometry (node
+  positions and nodal values) as *inputs*, so one compiled function serves every tube length
+  with N elements.
 
 **Discrete energy.** With ρ ξ̇ = μ and M μ̇ = −K ξ − R μ + b (3.17), the quantity
 ``E = μᵀ M μ + ρ ξᵀ K ξ`` (J; the acoustic energy ∫ (A π²/(2ρc²Σ²) + ρ A ψ_s²/2) ds of the
@@ -24,15 +24,23 @@ FE field) obeys ``dE/dt = 2 μᵀ b − 2 μᵀ R μ``, and one CN step satisfie
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lapack
 
+from .._backend import pick
 from .._generated import webster as W
 from ..constants import C_AIR, RHO_AIR
+from .steps import (
+    CN,
+    TR_BDF2,
+    Stepper,
+    cn_matrices,  # noqa: F401  (its home before the steps had a module)
+    tri_matvec,
+)
 
 _CA = (ca.SX, ca.MX, ca.DM)
 
@@ -106,114 +114,37 @@ def mouth_velocity(xi_before, xi_mouth, ds_last):
     return (xi_before - xi_mouth) / ds_last
 
 
-def tri_matvec(d, e, x):
-    """y = T x for the symmetric tridiagonal T with diagonal d and off-diagonal e."""
-    cas = _is_ca(d, e, x)
-    n = _n(x)
-    y = d * x
-    upper = e * x[1:n]
-    lower = e * x[0 : n - 1]
-    return y + _cat([upper, 0.0], cas) + _cat([0.0, lower], cas)
-
-
 def ldl_factor(d, e):
     """LDLᵀ of a symmetric positive definite tridiagonal matrix: returns (D, l), O(N).
 
     NumPy input uses LAPACK ``dpttrf``; CasADi input builds the same recursion symbolically
     (``D_0 = d_0``, ``l_i = e_i/D_i``, ``D_{i+1} = d_{i+1} − l_i e_i``).
     """
-    if not _is_ca(d, e):
-        D, l, info = lapack.dpttrf(np.asarray(d, float), np.asarray(e, float))
-        if info != 0:
-            raise np.linalg.LinAlgError(f"tridiagonal matrix not positive definite (info={info})")
-        return D, l
-    n = _n(d)
-    D = [d[0]]
-    l = []
-    for i in range(n - 1):
-        l.append(e[i] / D[i])
-        D.append(d[i + 1] - l[i] * e[i])
-    return ca.vertcat(*D), ca.vertcat(*l)
+    return pick(d, e).ldl_factor(d, e)
 
 
 def ldl_solve(D, l, b):
     """Solve (L D Lᵀ) x = b for the factors of :func:`ldl_factor` (NumPy: ``dpttrs``)."""
-    if not _is_ca(D, l, b):
-        x, info = lapack.dpttrs(D, l, np.asarray(b, float))
-        return x
-    n = _n(b)
-    y = [b[0]]
-    for i in range(1, n):
-        y.append(b[i] - l[i - 1] * y[i - 1])
-    x = [None] * n
-    x[n - 1] = y[n - 1] / D[n - 1]
-    for i in range(n - 2, -1, -1):
-        x[i] = y[i] / D[i] - l[i] * x[i + 1]
-    return ca.vertcat(*x)
+    return pick(D, l, b).ldl_solve(D, l, b)
 
 
-def cn_matrices(dt, arrays: TractArrays):
-    """Diagonals of the CN matrices of (3.19): (lhs_d, lhs_o, rhs_d, rhs_o)."""
-    a = arrays
-    lhs_d = W.cn_lhs(a.k_diag, a.m_diag, a.r_diag, dt, a.rho)
-    lhs_o = W.cn_lhs(a.k_off, a.m_off, 0.0, dt, a.rho)
-    rhs_d = W.cn_rhs(a.k_diag, a.m_diag, a.r_diag, dt, a.rho)
-    rhs_o = W.cn_rhs(a.k_off, a.m_off, 0.0, dt, a.rho)
-    return lhs_d, lhs_o, rhs_d, rhs_o
+def _deprecated(old: str, new: str) -> None:
+    warnings.warn(f"casvoice.tract.fem.{old} is deprecated and will be removed in the next "
+                  f"release; use {new}", DeprecationWarning, stacklevel=3)
 
 
 def cn_step(xi, mu, vo_prev, vo_new, dt, arrays: TractArrays, factor=None):
-    """One Crank–Nicolson step (3.19) of length ``dt`` (s); NumPy or CasADi SX/MX.
-
-    ``xi`` (m²/s, velocity potential) and ``mu`` (Pa, pressure) are the nodal values at the
-    old time; ``vo_prev``, ``vo_new`` the glottal velocity v_o (m/s) at the old and new time
-    (trapezoidal load, as the reference code). ``factor`` optionally passes precomputed
-    :func:`ldl_factor` of the left-hand matrix for this ``dt`` (NumPy speed-up); otherwise the
-    factorisation is done here, O(N), so ``dt`` may change from step to step.
-    Returns ``(xi_new, mu_new)``.
-    """
-    cas = _is_ca(xi, mu, vo_prev, vo_new, dt, *arrays)
-    lhs_d, lhs_o, rhs_d, rhs_o = cn_matrices(dt, arrays)
-    n = _n(xi)
-    load = dt * W.inlet_load(arrays.a_inlet, (vo_prev + vo_new) / 2)
-    rhs = tri_matvec(rhs_d, rhs_o, xi) + 2 * tri_matvec(arrays.m_diag, arrays.m_off, mu)
-    rhs = _cat([rhs[0] + load, rhs[1:n]], cas)
-    D, l = ldl_factor(lhs_d, lhs_o) if factor is None else factor
-    xi_new = ldl_solve(D, l, rhs)
-    mu_new = W.cn_mu_update(xi_new, xi, mu, dt, arrays.rho)
-    return xi_new, mu_new
+    """Deprecated: :meth:`casvoice.tract.steps.CN.step <.steps.TractMethod.step>` (the same
+    arguments, ``dt`` called ``h``); one Crank–Nicolson step (3.19), returns (ξ', μ')."""
+    _deprecated("cn_step", "casvoice.tract.CN.step (same arguments)")
+    return CN.step(xi, mu, vo_prev, vo_new, dt, arrays, factor)
 
 
 def trbdf2_step(xi, mu, vo_prev, vo_new, dt, arrays: TractArrays, factor=None):
-    """One TR-BDF2 step (γ = 2 − √2) of (3.17) of length ``dt`` (s); NumPy or CasADi SX/MX.
-
-    A trapezoidal stage over γΔt, which is :func:`cn_step` with γΔt and v_o interpolated
-    linearly to t + γΔt, then a BDF2 stage over the whole step whose elimination of μ has the
-    same left-hand matrix (``derivations/webster.py`` §5): lhs(γΔt) ξⁿ = M(μ̂ + cξ̂) + ρRξ̂ +
-    (γΔt/2) bⁿ, c = 2ρ/(γΔt), with ŷ = :func:`~casvoice._generated.webster.bdf2_extrapolation`.
-    Second order like CN, but L-stable: modes the grid cannot resolve (ωΔt ≫ 1) are damped,
-    not kept at modulus one. Not energy-conserving: a mode loses 1 − |R(iωΔt)|² ∝ (ωΔt)⁴
-    of its energy per step; at Δt = 2e-5 s that is 6e-6 per period at 400 Hz, 3e-4 at
-    1.5 kHz and 6e-3 at 4 kHz (an added bandwidth of 0.0004, 0.07 and 3.6 Hz, far below the
-    radiation's). ``factor`` optionally
-    passes :func:`ldl_factor` of ``cn_matrices(γΔt)``'s left-hand matrix.
-    Returns ``(xi_new, mu_new)``.
-    """
-    cas = _is_ca(xi, mu, vo_prev, vo_new, dt, *arrays)
-    g = W.TRBDF2_GAMMA
-    if factor is None:
-        lhs_d, lhs_o, _, _ = cn_matrices(g * dt, arrays)
-        factor = ldl_factor(lhs_d, lhs_o)
-    xi_g, mu_g = cn_step(xi, mu, vo_prev, vo_prev + g * (vo_new - vo_prev), g * dt, arrays,
-                         factor)
-    xi_h, mu_h = W.bdf2_extrapolation(xi_g, xi), W.bdf2_extrapolation(mu_g, mu)
-    n = _n(xi)
-    c = 2 * arrays.rho / (g * dt)
-    rhs = tri_matvec(arrays.m_diag, arrays.m_off, mu_h + c * xi_h) + arrays.rho * (
-        arrays.r_diag * xi_h)
-    rhs = _cat([rhs[0] + g * dt / 2 * W.inlet_load(arrays.a_inlet, vo_new), rhs[1:n]], cas)
-    xi_new = ldl_solve(*factor, rhs)
-    return xi_new, W.bdf2_mu_update(xi_new, xi_h, dt, arrays.rho)
+    """Deprecated: :meth:`casvoice.tract.steps.TR_BDF2.step <.steps.TractMethod.step>` (the
+    same arguments); one TR-BDF2 step, returns (ξ', μ')."""
+    _deprecated("trbdf2_step", "casvoice.tract.TR_BDF2.step (same arguments)")
+    return TR_BDF2.step(xi, mu, vo_prev, vo_new, dt, arrays, factor)
 
 
 def energy(xi, mu, arrays: TractArrays):
@@ -333,55 +264,28 @@ def casadi_assembly(n_elements: int, kind=ca.SX) -> ca.Function:
 
 
 def casadi_cn_step(n_elements: int, kind=ca.SX) -> ca.Function:
-    """``webster_cn_step(xi, mu, vo_prev, vo_new, dt, m_diag, m_off, k_diag, k_off, r_diag,
-    a_inlet, rho, ds_last) -> (xi_new, mu_new)``: :func:`cn_step` as a CasADi Function, the
-    system arrays as inputs (factorised inside the graph, O(N), any Δt)."""
+    """Deprecated: build the Function from :meth:`casvoice.tract.CN.step
+    <.steps.TractMethod.step>`. ``webster_cn_step(xi, mu, vo_prev, vo_new, dt, m_diag, m_off,
+    k_diag, k_off, r_diag, a_inlet, rho, ds_last) -> (xi_new, mu_new)``."""
+    _deprecated("casadi_cn_step", "a casadi.Function of casvoice.tract.CN.step")
     n = n_elements + 1
     xi, mu = kind.sym("xi", n), kind.sym("mu", n)
     vo_prev, vo_new, dt = kind.sym("vo_prev"), kind.sym("vo_new"), kind.sym("dt")
-    arr = TractArrays(
-        kind.sym("m_diag", n),
-        kind.sym("m_off", n - 1),
-        kind.sym("k_diag", n),
-        kind.sym("k_off", n - 1),
-        kind.sym("r_diag", n),
-        kind.sym("a_inlet"),
-        kind.sym("rho"),
-        kind.sym("ds_last"),
-    )
-    xn, mn = cn_step(xi, mu, vo_prev, vo_new, dt, arr)
-    names = ["xi", "mu", "vo_prev", "vo_new", "dt", *TractArrays._fields]
-    return ca.Function(
-        "webster_cn_step",
-        [xi, mu, vo_prev, vo_new, dt, *arr],
-        [xn, mn],
-        names,
-        ["xi_new", "mu_new"],
-    )
+    arr = TractArrays(*(kind.sym(f, k) for f, k in zip(
+        TractArrays._fields, (n, n - 1, n, n - 1, n, 1, 1, 1), strict=True)))
+    xn, mn = CN.step(xi, mu, vo_prev, vo_new, dt, arr)
+    return ca.Function("webster_cn_step", [xi, mu, vo_prev, vo_new, dt, *arr], [xn, mn],
+                       ["xi", "mu", "vo_prev", "vo_new", "dt", *TractArrays._fields],
+                       ["xi_new", "mu_new"])
 
 
-class CNStepper:
-    """Fast NumPy Crank–Nicolson stepper for a fixed Δt (factorisation and matrices cached).
-
-    Same arithmetic as :func:`cn_step` (tested against it), without the generic dispatch:
-    ``xi, mu = stepper(xi, mu, vo_prev, vo_new)``.
-    """
+class CNStepper(Stepper):
+    """Deprecated: :meth:`casvoice.tract.CN.stepper(arrays, dt) <.steps.TractMethod.stepper>`,
+    the NumPy Crank–Nicolson step for a fixed Δt."""
 
     def __init__(self, arrays: TractArrays, dt: float):
-        self.arrays, self.dt = arrays, float(dt)
-        lhs_d, lhs_o, self.rhs_d, self.rhs_o = cn_matrices(self.dt, arrays)
-        self.D, self.l = ldl_factor(lhs_d, lhs_o)
-        self.m2_d, self.m2_o = 2 * arrays.m_diag, 2 * arrays.m_off
-        self.c_mu = 2 * arrays.rho / self.dt
-        self.c_load = self.dt * W.inlet_load(arrays.a_inlet, 0.5)
-
-    def __call__(self, xi, mu, vo_prev=0.0, vo_new=0.0):
-        r = self.rhs_d * xi + self.m2_d * mu
-        r[:-1] += self.rhs_o * xi[1:] + self.m2_o * mu[1:]
-        r[1:] += self.rhs_o * xi[:-1] + self.m2_o * mu[:-1]
-        r[0] += self.c_load * (vo_prev + vo_new)
-        xi_new, _ = lapack.dpttrs(self.D, self.l, r)
-        return xi_new, self.c_mu * (xi_new - xi) - mu
+        _deprecated("CNStepper", "casvoice.tract.CN.stepper(arrays, dt)")
+        super().__init__(CN, arrays, dt)
 
 
 @dataclass
@@ -412,7 +316,7 @@ def simulate(system: TractSystem, vo, dt: float, xi0=None, mu0=None,
     xi = np.zeros(n) if xi0 is None else np.array(xi0, float)
     mu = np.zeros(n) if mu0 is None else np.array(mu0, float)
     vo = np.asarray(vo, float)
-    step = CNStepper(a, dt)
+    step = CN.stepper(a, dt)
     steps = len(vo)
     p_c, p_m, v_m = np.empty(steps), np.empty(steps), np.empty(steps)
     en = np.full(steps, np.nan)
