@@ -1,6 +1,12 @@
 """casvoice: a symbolic-numeric CasADi toolkit for physical models of voice production.
 
-The public API, re-exported here; each object lives in the module its name suggests.
+The public API, re-exported here; each object lives in the module its name suggests. Public
+paths are these names (``casvoice.simulate``, ``casvoice.fit_glottis``, …), the documented
+subpackages' own (``casvoice.tract``, ``casvoice.continuation``, ``casvoice.inverse``,
+``casvoice.experiments``, ``casvoice.engines``, ``casvoice.plots``) and the modules of
+``casvoice.analysis`` (one a concept); the modules below a subpackage are its layout.
+``simulate_glottis`` and ``simulate_coupled`` are deprecated aliases of :func:`simulate`
+(a DeprecationWarning when called; removed in the next release).
 """
 
 from . import errors
@@ -26,9 +32,22 @@ _LAZY = {
     "Simulation": ("casvoice.engines", "Simulation"),
     "simulate": ("casvoice.engines", "simulate"),
     "CoupledSimulation": ("casvoice.engines.coupled", "CoupledSimulation"),
-    "simulate_coupled": ("casvoice.engines.coupled", "simulate_coupled"),
+    "RunOptions": ("casvoice.engines", "RunOptions"),
+    "ProgressBar": ("casvoice.progress", "ProgressBar"),
+    # the NumPy oracle the engines are tested against: its own algorithm and signature
     "simulate_reference": ("casvoice.engines.reference", "simulate_reference"),
+    "continue_orbit": ("casvoice.continuation", "continue_orbit"),
+    "continue_level_orbits": ("casvoice.continuation", "continue_level_orbits"),
+    "coupled_orbit": ("casvoice.continuation", "coupled_orbit"),
+    "continue_tube_orbits": ("casvoice.experiments", "continue_tube_orbits"),
     "fit_pulse": ("casvoice.inverse", "fit_pulse"),
+    "fit_glottis": ("casvoice.inverse.glottis_fit", "fit_glottis"),
+    "fit_recording": ("casvoice.inverse.recording_fit", "fit_recording"),
+    "plot_recording_fit": ("casvoice.inverse.fit_plots", "plot_recording_fit"),
+    "fit_area_function": ("casvoice.inverse.area_fit", "fit_area_function"),
+    "plot_geometry": ("casvoice.tract.plots", "plot_geometry"),
+    "plot_pressure_modes": ("casvoice.tract.plots", "plot_pressure_modes"),
+    "plot_formant_table": ("casvoice.tract.plots", "plot_formant_table"),
     "invert_stiffness": ("casvoice.inverse", "invert_stiffness"),
     "PRESETS": ("casvoice.presets", "PRESETS"),
     "STATE_NAMES": ("casvoice.parameters", "STATE_NAMES"),
@@ -37,7 +56,6 @@ _LAZY = {
     "Preset": ("casvoice.parameters", "Preset"),
     "get_preset": ("casvoice.presets", "get_preset"),
     "get_scheme": ("casvoice.engines", "get_scheme"),
-    "simulate_glottis": ("casvoice.engines", "simulate_glottis"),
     "Layout": ("casvoice.layout", "Layout"),
     "run_sweep": ("casvoice.sweeps", "run_sweep"),
     "straight_tube_sweep": ("casvoice.experiments", "straight_tube_sweep"),
@@ -46,6 +64,9 @@ _LAZY = {
     "FantPulse": ("casvoice.analysis.pulses", "FantPulse"),
     "LFPulse": ("casvoice.analysis.pulses", "LFPulse"),
     "fant_fit": ("casvoice.analysis.pulses", "fant_fit"),
+    # deprecated aliases of simulate (they warn when called): not in __all__
+    "simulate_glottis": ("casvoice.engines.run", "simulate_glottis"),
+    "simulate_coupled": ("casvoice.engines.coupled", "simulate_coupled"),
 }
 
 
@@ -77,13 +98,22 @@ __all__ = [
     "Layout",
     "LFPulse",
     "Preset",
+    "ProgressBar",
     "PulseMetrics",
+    "RunOptions",
     "Simulation",
     "continuation",
+    "continue_level_orbits",
+    "continue_orbit",
+    "continue_tube_orbits",
+    "coupled_orbit",
     "errors",
     "experiments",
     "fant_fit",
+    "fit_area_function",
+    "fit_glottis",
     "fit_pulse",
+    "fit_recording",
     "fold_modes",
     "get_preset",
     "get_scheme",
@@ -91,12 +121,14 @@ __all__ = [
     "invert_stiffness",
     "periodic_orbit",
     "plot_fold_modes",
+    "plot_formant_table",
+    "plot_geometry",
+    "plot_pressure_modes",
+    "plot_recording_fit",
     "plots",
     "pulse_metrics",
     "run_sweep",
     "simulate",
-    "simulate_coupled",
-    "simulate_glottis",
     "simulate_reference",
     "simulation_iaif",
     "straight_tube_sweep",

@@ -92,9 +92,9 @@ def bench_glottis(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
 _PEAK_SCRIPT = """
 import resource, sys, time
 from casvoice.presets import get_preset
-from casvoice.engines.coupled import simulate_coupled
+from casvoice.engines import simulate
 t = time.perf_counter()
-sim = simulate_coupled(get_preset("feedback"), duration=float(sys.argv[1]))
+sim = simulate(get_preset("feedback"), duration=float(sys.argv[1]))
 print(time.perf_counter() - t, sim.steps, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
@@ -108,15 +108,13 @@ def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
     import subprocess
     import sys
 
-    from .engines.coupled import simulate_coupled
-
     model = get_preset("feedback")
     rows = []
     d = 0.2 if quick else 1.0
     for scheme in ("thesis", "accurate"):
-        simulate_coupled(model, duration=0.01, dt=dt, scheme=scheme)  # build/compile or load
+        simulate(model, duration=0.01, dt=dt, scheme=scheme)  # build/compile or load
         best = min(
-            (simulate_coupled(model, duration=d, dt=dt, scheme=scheme) for _ in range(repeats)),
+            (simulate(model, duration=d, dt=dt, scheme=scheme) for _ in range(repeats)),
             key=lambda s: s.wall_s,
         )
         rows.append(
@@ -222,7 +220,7 @@ def _bench_iaif(repeats: int, fit: bool = True) -> dict:
     import numpy as np
     from scipy.io import wavfile
 
-    sim = simulate(get_preset("feedforward"), duration=3.0, progress=False)
+    sim = simulate(get_preset("feedforward"), duration=3.0)
     x = np.gradient(sim.mouth_flow, sim.dt)  # on the engine's grid: 50 kHz at Δt = 2e-5 s
     x = (0.8 * 32767 * x / np.max(np.abs(x))).astype(np.int16)
     with tempfile.TemporaryDirectory() as tmp:

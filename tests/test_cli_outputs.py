@@ -20,7 +20,7 @@ def no_simulation(monkeypatch):
         raise AssertionError("the output paths should have been refused before simulating")
 
     monkeypatch.setattr(casvoice.engines, "simulate", boom)
-    monkeypatch.setattr(casvoice.engines.coupled, "simulate_coupled", boom)
+    monkeypatch.setattr(casvoice.engines.coupled, "_simulate_coupled", boom)
 
 
 def run(capsys, *argv):

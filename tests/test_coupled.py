@@ -6,7 +6,6 @@ import pytest
 from casvoice.analysis.metrics import pulse_metrics
 from casvoice.analysis.spectra import spectrum
 from casvoice.engines import simulate
-from casvoice.engines.coupled import simulate_coupled
 from casvoice.engines.reference import simulate_reference
 from casvoice.errors import DivergenceError, ParameterError, StepSizeError
 from casvoice.presets import PRESETS
@@ -19,7 +18,7 @@ from casvoice.tract.resonances import resistive
 def test_compiled_coupled_thesis_matches_numpy_oracle(name):
     """Same algorithm; the oracle solves (3.19) with dense LU, the engine with banded LDLᵀ."""
     m = PRESETS[name]
-    sim = simulate_coupled(m, duration=0.1)
+    sim = simulate(m, duration=0.1)
     ref = simulate_reference(m.parameters, 0.1, 2e-5, m.initial_state,
                              tract=m.system(), pc_gain=m.pc_gain())
     t, x, mode, sig = ref.t, ref.x, ref.mode, {"p_c": ref.p_c, "p_mouth": ref.p_mouth}
@@ -35,7 +34,7 @@ def test_feedforward_glottis_equals_glottis_alone():
     """Without feedback the tract cannot act on the folds: the glottis-only run with the
     geometry's lumped constants gives the same trajectory, to rounding."""
     m = PRESETS["feedforward"]
-    cs = simulate_coupled(m, duration=0.3)
+    cs = simulate(m, duration=0.3)
     gs = simulate(m.parameters, duration=0.3, x0=m.initial_state)
     np.testing.assert_array_equal(cs.mode, gs.mode)
     np.testing.assert_allclose(cs.x, gs.x, rtol=0, atol=1e-12 * np.max(np.abs(gs.x)))
@@ -54,7 +53,7 @@ def test_discrete_power_balance(name):
     """Crank–Nicolson (the thesis scheme's tract): stored acoustic energy = work of the
     glottal flow on the tract − mouth dissipation, exactly, with the work summed from the
     per-step outputs alone (shortened steps included)."""
-    sim = simulate_coupled(PRESETS[name], duration=0.1, scheme="thesis")
+    sim = simulate(PRESETS[name], duration=0.1, scheme="thesis")
     assert abs(_numerical_loss(sim)) < 1e-9
 
 
@@ -62,8 +61,8 @@ def test_trbdf2_tract_loses_energy_only_to_unresolved_modes():
     """The accurate scheme's TR-BDF2 tract is dissipative, not conservative: the lost share
     is positive and shrinks faster than Δt² (it is the part of the closure's broadband
     excitation above what Δt resolves; measured 1.2 % at 2e-5 s, 0.14 % at 1e-5 s)."""
-    loss = [_numerical_loss(simulate_coupled(PRESETS["feedback"], duration=0.1, dt=dt,
-                                             scheme="accurate")) for dt in (2e-5, 1e-5)]
+    loss = [_numerical_loss(simulate(PRESETS["feedback"], duration=0.1, dt=dt,
+                                     scheme="accurate")) for dt in (2e-5, 1e-5)]
     assert 0 < loss[1] < loss[0] < 0.03
     assert loss[0] / loss[1] > 4
 
@@ -72,14 +71,14 @@ def test_trbdf2_tract_loses_energy_only_to_unresolved_modes():
 def uniform_feedforward():
     """Feed-forward through a uniform tube (0.17 m, 3 cm²), whose resonances are known."""
     m = PRESETS["feedforward"].with_(geometry=load("uniform", 0.17, 3e-4))
-    return simulate_coupled(m, duration=0.4, scheme="accurate")
+    return simulate(m, duration=0.4, scheme="accurate")
 
 
 def test_mouth_spectrum_is_harmonic():
     """Feed-forward through the default tract: a periodic voice, so every strong spectral
     peak of the mouth pressure lies at a multiple of F0. (The uniform 3 cm² tube's
     oscillation is slowly modulated, ~14 Hz sidebands, so it is not used here.)"""
-    sim = simulate_coupled(PRESETS["feedforward"], duration=0.5)
+    sim = simulate(PRESETS["feedforward"], duration=0.5)
     f0 = pulse_metrics(sim, skip=0.15).f0_hz
     f, level = spectrum(sim.t, sim.p_mouth, sim.dt, skip=0.15)
     df = f[1] - f[0]
@@ -112,9 +111,9 @@ def test_fast_closure_thesis_says_so_accurate_simulates():
     """A uniform 3 cm² tube with feedback closes faster than ε per reference step."""
     m = PRESETS["feedback"].with_(geometry=load("uniform", 0.17, 3e-4))
     with pytest.raises(StepSizeError, match="dt <=") as exc:
-        simulate_coupled(m, duration=0.1)
+        simulate(m, duration=0.1)
     assert exc.value.suggested_dt < 2e-5
-    sim = simulate_coupled(m, duration=0.2, scheme="accurate")
+    sim = simulate(m, duration=0.2, scheme="accurate")
     assert pulse_metrics(sim, skip=0.1).periods >= 5
     assert np.all(np.isfinite(sim.p_mouth))
 
@@ -126,24 +125,24 @@ def test_nan_in_a_coupled_run_is_reported():
     x0 = m.initial_state.copy()
     x0[5] = 1e300
     with pytest.raises(DivergenceError, match="diverged"):
-        simulate_coupled(m.with_(initial_state=x0), duration=0.01)
+        simulate(m.with_(initial_state=x0), duration=0.01)
     x0[5] = np.nan
     with pytest.raises(ParameterError, match="dw12"):
-        simulate_coupled(m.with_(initial_state=x0), duration=0.01)
+        simulate(m.with_(initial_state=x0), duration=0.01)
 
 
 def test_curvature_and_feedback_change_the_voice():
     """Feedback acts on the folds (F0 moves); the oe preset runs in both modes."""
-    ff = pulse_metrics(simulate_coupled(PRESETS["feedforward"].with_(b11=0.065, b12=0.065, b21=0.065,
-                                                                        b22=0.065), duration=0.3))
-    fb = pulse_metrics(simulate_coupled(PRESETS["feedback"], duration=0.3))
+    ff = pulse_metrics(simulate(PRESETS["feedforward"].with_(b11=0.065, b12=0.065, b21=0.065,
+                                                             b22=0.065), duration=0.3))
+    fb = pulse_metrics(simulate(PRESETS["feedback"], duration=0.3))
     assert ff.periods > 10 and fb.periods > 10
     assert abs(fb.f0_hz - ff.f0_hz) > 0.5
 
 
 def test_decimated_snapshots_match_the_signals():
     """Snapshots of the tract state (every 250 steps) agree with the per-step pressures."""
-    sim = simulate_coupled(PRESETS["feedback"], duration=0.05)
+    sim = simulate(PRESETS["feedback"], duration=0.05)
     snap = sim.snapshots
     assert len(snap["t"]) == int(0.05 / (250 * 2e-5)) and snap["mu"].shape[1] == 101
     k = np.searchsorted(sim.t, snap["t"])
@@ -160,7 +159,7 @@ def test_accurate_coupled_engine_is_second_order():
     m = PRESETS["feedback"]
 
     def positions(dt):
-        s = simulate_coupled(m, duration=0.02, dt=dt, scheme="accurate")
+        s = simulate(m, duration=0.02, dt=dt, scheme="accurate")
         return s.x[:: int(round(2e-5 / dt)), :4]
 
     ref = positions(2.5e-7)

@@ -5,7 +5,7 @@ state from length to length."""
 import numpy as np
 import pytest
 
-from casvoice.engines.coupled import simulate_coupled
+from casvoice.engines import simulate
 from casvoice.experiments.straight_tube import continue_tube_orbits, tube_model
 
 
@@ -49,8 +49,7 @@ def test_stable_points_agree_with_carried_simulations(branch):
     state = None
     for r in stable:
         model = tube_model(r["L"], "set2")
-        sim = simulate_coupled(model, duration=0.3, scheme="accurate", progress=False,
-                               state=state)
+        sim = simulate(model, duration=0.3, scheme="accurate", state=state)
         f0 = analyse_oscillation(sim, skip=0.15).f0_hz  # from the run's start
         assert f0 == pytest.approx(r["f0"], rel=5e-3), r["L"]
         state = sim.final_state
@@ -69,8 +68,7 @@ def test_past_the_fold_the_locked_oscillation_is_lost(branch):
     start = RunState("accurate", z, 2e-5, r["section"].n, float(r["section"].params.rho))
     f0 = {}
     for L in (fold.mu + 5e-4, fold.mu - 2e-3):
-        sim = simulate_coupled(tube_model(L, "set2"), duration=0.4, scheme="accurate",
-                               progress=False, state=start)
+        sim = simulate(tube_model(L, "set2"), duration=0.4, scheme="accurate", state=start)
         f0[L] = analyse_oscillation(sim, skip=0.3).f0_hz
     above, below = f0[fold.mu + 5e-4], f0[fold.mu - 2e-3]
     assert above == pytest.approx(r["f0"], rel=5e-3)
@@ -122,8 +120,7 @@ def test_the_doubled_orbit_is_the_simulated_period_two_oscillation(doubling):
     assert len(rows) >= 2 and rows[-1]["stable"]
     assert rows[-1]["L"] < pd.mu
     r = rows[-1]
-    sim = simulate_coupled(tube_model(r["L"], "set1"), duration=0.6, scheme="accurate",
-                           progress=False)
+    sim = simulate(tube_model(r["L"], "set1"), duration=0.6, scheme="accurate")
     osc = analyse_oscillation(sim, skip=0.3)
     assert osc.regime == "period-k" and osc.k == 2
     P = np.asarray(osc.periods)

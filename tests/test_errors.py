@@ -136,18 +136,14 @@ def test_run_shorter_than_a_step_is_refused():
         simulate("glottis", duration=0.2, dt=1.0)
 
 
-def test_coupled_engine_takes_a_preset_name_and_refuses_other_types():
-    from casvoice.engines import simulate_coupled
-
-    sim = simulate_coupled("feedback", duration=0.01)
+def test_simulate_takes_a_coupled_preset_name_and_refuses_other_types():
+    sim = simulate("feedback", duration=0.01)
     assert sim.p_mouth.shape == sim.t.shape and sim.model.name == "feedback"
-    for bad in (None, 3.0, GlottisParameters()):
-        with pytest.raises(ParameterError, match="CoupledModel"):
-            simulate_coupled(bad, duration=0.01)
+    for bad in (None, 3.0):
+        with pytest.raises(ParameterError, match="simulate takes.*CoupledModel"):
+            simulate(bad, duration=0.01)
     with pytest.raises(ParameterError, match="unknown preset"):
-        simulate_coupled("feedbak", duration=0.01)
-    with pytest.raises(ParameterError, match="simulate takes"):
-        simulate(None, duration=0.01)
+        simulate("feedbak", duration=0.01)
 
 
 def test_huge_runs_are_refused_up_front():

@@ -7,7 +7,7 @@ from scipy import signal
 
 from casvoice.analysis.iaif import flow_agreement, iaif, lpc, lpc_formants, simulation_iaif
 from casvoice.analysis.pulses import LFPulse
-from casvoice.engines.coupled import simulate_coupled
+from casvoice.engines import simulate
 from casvoice.errors import ParameterError
 from casvoice.presets import get_preset
 from casvoice.tract.resonances import resistive
@@ -51,7 +51,7 @@ def test_iaif_on_a_synthetic_vowel():
 
 @pytest.fixture(scope="module")
 def feedforward():
-    return simulate_coupled(get_preset("feedforward"), duration=0.6)
+    return simulate(get_preset("feedforward"), duration=0.6)
 
 
 def test_iaif_of_the_coupled_model(feedforward):

@@ -14,7 +14,7 @@ from casvoice.continuation.level_section import (
     level_orbit,
     state_on_level,
 )
-from casvoice.engines.run import simulate_glottis
+from casvoice.engines import simulate
 from casvoice.errors import CasvoiceError, ParameterError
 from casvoice.parameters import GlottisParameters
 
@@ -25,7 +25,7 @@ def branch():
 
 
 def _orbit_at(params):
-    sim = simulate_glottis(params, duration=0.3, scheme="accurate")
+    sim = simulate(params, duration=0.3, scheme="accurate")
     level = level_for(sim, 0.15)
     x = state_on_level(sim, level, 0.15)
     for _ in range(10):
@@ -74,12 +74,12 @@ def test_the_branch_crosses_the_grazing_where_simulation_stops_closing(branch):
     (g,) = br.events_of("grazing")
     assert 280 < g.mu < 290 and g.converged
     for ps, closes in ((g.mu + 5, True), (g.mu - 5, False)):
-        sim = simulate_glottis(GlottisParameters(p_sub=ps), duration=0.8, scheme="accurate")
+        sim = simulate(GlottisParameters(p_sub=ps), duration=0.8, scheme="accurate")
         assert analyse_oscillation(sim, skip=0.5).closes == closes
     below = [pt for pt in br.points if pt.mu < g.mu - 5]
     assert below and all(pt.stable for pt in br.points)
     pt = below[-1]
-    sim = simulate_glottis(GlottisParameters(p_sub=pt.mu), duration=0.8, scheme="accurate")
+    sim = simulate(GlottisParameters(p_sub=pt.mu), duration=0.8, scheme="accurate")
     f0 = 1 / level_map(pt.x, GlottisParameters(p_sub=pt.mu), level).period
     assert f0 == pytest.approx(analyse_oscillation(sim, skip=0.5).f0_hz, rel=1e-4)
 

@@ -77,10 +77,9 @@ def runs():
         "glottis": casvoice.simulate("glottis", duration=0.5),
         "glottis-asym": casvoice.simulate("glottis-asym", duration=0.5),
     }
-    from casvoice.engines.coupled import simulate_coupled
     from casvoice.presets import get_preset
 
-    out["feedback"] = simulate_coupled(get_preset("feedback"), duration=0.2)
+    out["feedback"] = casvoice.simulate(get_preset("feedback"), duration=0.2)
     return out
 
 

@@ -244,10 +244,10 @@ def _continue(args) -> int:
             elif args.level is None:
                 # the level is fixed by the first orbit (the mid-range of its ΔW1)
                 from ..continuation import level_section as LS
-                from ..engines.run import simulate_glottis
+                from ..engines import simulate
 
-                sim = simulate_glottis(params.with_(**{args.parameter: args.start}),
-                                       duration=0.3, scheme="accurate", progress=False)
+                sim = simulate(params.with_(**{args.parameter: args.start}), duration=0.3,
+                               scheme="accurate")
                 level_box["level"] = LS._level_for(sim, 0.15)
             else:
                 level_box["level"] = args.level

@@ -251,6 +251,7 @@ def _simulate(args) -> int:
         model = model.with_parameters(**changes)
         name = model.name
     from ..engines import simulate
+    from ..progress import ProgressBar
 
     observer = None
     if args.every != 1:
@@ -259,7 +260,7 @@ def _simulate(args) -> int:
         observer = PulseMetricsObserver(model.parameters, args.duration, args.skip)
     sim = simulate(model, args.duration, args.dt, args.scheme, flow_cutoff=args.flow_cutoff,
                    compile=False if args.no_compile else None, every=args.every,
-                   observe=observer)
+                   observe=observer, progress=ProgressBar())
     m = pulse_metrics(sim, skip=args.skip) if observer is None else observer.result()
     result = {
         "preset": args.preset,

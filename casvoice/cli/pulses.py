@@ -158,8 +158,9 @@ def _iaif(args) -> int:
         names = ", ".join("--" + o.replace("_", "-") for o in given)
         raise ParameterError(f"{names} apply to a recording: give FILE.wav")
     from ..analysis.iaif import flow_agreement, simulation_iaif
-    from ..engines.coupled import simulate_coupled
+    from ..engines import simulate
     from ..presets import get_preset
+    from ..progress import ProgressBar
     from ..tract.geometry import load
     from ..tract.resonances import resistive
 
@@ -173,7 +174,7 @@ def _iaif(args) -> int:
             "the second half is analysed, and longer runs take minutes"
         )
     model = get_preset(args.preset).with_(geometry=load(args.geometry))
-    sim = simulate_coupled(model, duration=args.duration)
+    sim = simulate(model, duration=args.duration, progress=ProgressBar())
     res, _, ug = simulation_iaif(sim, args.fs, args.source)
     agree = flow_agreement(res.flow, ug, res.fs)
     web = resistive(sim.system, count=4).frequencies_hz

@@ -43,6 +43,7 @@ import numpy as np
 from .. import glottis as G
 from ..coupled import CoupledModel
 from ..engines import accurate
+from ..engines.api import simulate
 from ..engines.coupled import P_LAYOUT, state_layout
 from ..engines.tract_step import tract_inputs, tract_layout
 from ..errors import ParameterError
@@ -452,9 +453,7 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
     the second half of that simulation, and the crossing re-arms halfway between the level
     and the lowest ΔW1 seen there (or ε, where the glottis closes).
     """
-    from ..engines.coupled import simulate_coupled
-
-    sim = simulate_coupled(model, duration=settle, dt=dt, scheme="accurate", progress=False)
+    sim = simulate(model, duration=settle, dt=dt, scheme="accurate")
     d = sim.dW1[sim.t >= settle / 2]
     if level is None:
         level = mid_level(d)

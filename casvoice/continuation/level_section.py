@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..engines.api import simulate
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from .arclength import Branch, EventFunction, Restart, continue_branch, map_problem
@@ -97,9 +98,7 @@ def start_on_level(params: GlottisParameters, dt: float = 2e-5, settle: float = 
     simulation of ``settle`` s: the mid-range of ΔW1 over its second half, and the state
     where ΔW1 next rises through it. Raises :class:`CasvoiceError` when the folds do not
     oscillate there."""
-    from ..engines.run import simulate_glottis
-
-    sim = simulate_glottis(params, duration=settle, scheme="accurate", dt=dt, progress=False)
+    sim = simulate(params, duration=settle, scheme="accurate", dt=dt)
     level = level_for(sim, settle / 2)
     if not level > params.eps:
         raise CasvoiceError(f"ΔW1 stays near eps = {params.eps:g} m: the folds do not "
@@ -127,8 +126,6 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
         used): no simulation, and the points are those the unbroken run would have found
         after it (the restart point itself is not among them)
     """
-    from ..engines.run import simulate_glottis
-
     params = (params or GlottisParameters()).validated()
     names = GlottisParameters.names()
     if parameter not in names:
@@ -159,7 +156,7 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
     if restart is not None:
         return continue_branch(problem, restart.x, restart.mu, restart=restart,
                                **settings), level
-    sim = simulate_glottis(base, duration=settle, scheme="accurate", dt=dt, progress=False)
+    sim = simulate(base, duration=settle, scheme="accurate", dt=dt)
     if level is None:
         level = level_for(sim, settle / 2)
     # Newton first, at the start value, for a good point to begin from (the corrector

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import glottis as G
+from ..engines.api import simulate
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from .arclength import Branch, Point
@@ -80,12 +81,9 @@ def periodic_orbit(params: GlottisParameters | None = None, x_guess=None, dt: fl
     x_guess : a state at an opening; default: the opening state after ``settle`` seconds of
         simulation from the spec §8 initial state (the attracting orbit)
     """
-    from ..engines.run import simulate_glottis
-
     params = (params or GlottisParameters()).validated()
     if x_guess is None:
-        sim = simulate_glottis(params, duration=settle, scheme="accurate", dt=dt,
-                               progress=False)
+        sim = simulate(params, duration=settle, scheme="accurate", dt=dt)
         opens = sim.switch_times[sim.switch_to_open]
         if len(opens) < 2:
             raise CasvoiceError(f"the glottis does not oscillate within {settle} s; no "

@@ -33,12 +33,16 @@ from ..tract.fem import TractSystem, mouth_velocity
 from ..tract.resonances import dirichlet
 from .compile import compile_function, unrolled_chunk
 from .driver import (
+    RunOptions,
     check_memory,
     check_run_arguments,
     initial_outputs,
     resolve_initial_mode,
     run_chunks,
+    run_options,
     state_after,
+    warn_deprecated,
+    with_run_options,
 )
 from .results import RunState, Simulation, run_state, simulation_from
 from .run import N_OUTER, STEPS_INNER
@@ -171,43 +175,16 @@ class CoupledSimulation(Simulation):
         return self.system.area[-1] * self.v_mouth
 
 
-def simulate_coupled(
-    model: CoupledModel | str,
-    duration: float = 0.5,
-    dt: float = 2e-5,
-    scheme: str | Scheme = "thesis",
-    *,
-    initial_mode: str | None = None,
-    flow_cutoff: str | None = None,
-    compile: bool | None = None,
-    strict: bool = True,
-    progress: bool | None = None,
-    every: int = 1,
-    observe=None,
-    state: RunState | None = None,
-) -> CoupledSimulation:
-    """Simulate glottis + tract from ``model.initial_state`` with the tract at rest.
-
-    model : a :class:`~casvoice.coupled.CoupledModel` or the name of a coupled preset
-    initial_mode : ``"open"``, ``"closed"``, or None to take it from the initial state
-    flow_cutoff : None takes the model's (``"zero"`` with its reference conventions)
-    every, observe : decimated results and full-rate analysis, as in
-        :func:`~.run.simulate_glottis` (the rows of :data:`Y` start with the glottis')
-    state : a :class:`~.results.RunState` to continue from, e.g. another run's ``final_state``
-        (of the same scheme; the tract's state is mapped through normalised arc length, so
-        a run on one tube can continue on another); default: ``model.initial_state`` with
-        the tract at rest
-    The other arguments are those of :func:`~.run.simulate_glottis`.
-    """
-    if isinstance(model, str):
-        from ..presets import get_preset
-
-        model = get_preset(model)
-    if not isinstance(model, CoupledModel):
-        raise ParameterError(f"simulate_coupled needs a CoupledModel or the name of a coupled "
-                             f"preset, got {type(model).__name__}")
+def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: str | Scheme,
+                      opts: RunOptions) -> CoupledSimulation:
+    """The coupled engine behind :func:`~casvoice.engines.simulate`, whose arguments these
+    are (``opts``: its keyword options): glottis + tract from ``model.initial_state`` with the
+    tract at rest, or from ``opts.state`` (of the same scheme; the tract's state is mapped
+    through normalised arc length, so a run on one tube can continue on another);
+    ``flow_cutoff`` None takes the model's (``"zero"`` with its reference conventions)."""
+    initial_mode, state, every, observe = opts.initial_mode, opts.state, opts.every, opts.observe
     params = model.parameters.validated()
-    flow_cutoff = model.flow_cutoff if flow_cutoff is None else flow_cutoff
+    flow_cutoff = model.flow_cutoff if opts.flow_cutoff is None else opts.flow_cutoff
     sch = get_scheme(scheme)
     system = model.system()
     n = system.n_elements + 1
@@ -219,15 +196,16 @@ def simulate_coupled(
         x0, mode0, t_begin = z[ZL["x"]], float(z[ZL["mode"]]), float(z[ZL["t"]])
     else:
         x0, t_begin = np.asarray(model.initial_state, dtype=float), 0.0
-    check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe)
+    check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe,
+                        progress=opts.progress)
     # the snapshots are held three times at the end: per chunk, concatenated, as ξ and μ
     check_memory("simulate_coupled", duration, dt, every, Y.size,
                  state_size=state_layout(sch, n).size, steps_inner=STEPS_INNER,
                  n_outer=N_OUTER, observe=observe, snapshot_copies=3.0)
-    if strict:
+    if opts.strict:
         sch.check_step_size(dt, params, tract_f1_hz=float(dirichlet(system, 1).frequencies_hz[0]))
     t0 = time.perf_counter()
-    F, compiled = chunk_function(sch, n, flow_cutoff, compile)
+    F, compiled = chunk_function(sch, n, flow_cutoff, opts.compile)
     if state is None:
         mode0 = resolve_initial_mode(x0, params, initial_mode)
         z = initial_state(sch, sch.initial_z(x0, 0.0, mode0), n)
@@ -246,7 +224,7 @@ def simulate_coupled(
             observe(Yk)
 
     Y_all, n_keep, _, (Z,), dec = run_chunks(
-        F, z, [p, q], y0, duration, dt, params, sch, strict, progress, label="coupled",
+        F, z, [p, q], y0, duration, dt, params, sch, opts.strict, opts.progress, label="coupled",
         every=every, observe=observed, t0=t_begin,
     )
     steps = n_keep if dec is None else dec["steps"]
@@ -278,6 +256,24 @@ def simulate_coupled(
             work_dissipated=work.dissipated,
         ),
     )
+
+
+@with_run_options
+def simulate_coupled(model: CoupledModel | str, duration: float = 0.5, dt: float = 2e-5,
+                     scheme: str | Scheme = "thesis", **options) -> CoupledSimulation:
+    """Deprecated (removed in the next release): :func:`casvoice.simulate` with the same
+    arguments, for a coupled model (``model``: a CoupledModel or the name of a coupled
+    preset; anything else is refused, as before). Emits a DeprecationWarning."""
+    warn_deprecated("simulate_coupled", "casvoice.simulate(model, ...) with the same arguments")
+    opts = run_options("simulate_coupled", options)
+    if isinstance(model, str):
+        from ..presets import get_preset
+
+        model = get_preset(model)
+    if not isinstance(model, CoupledModel):
+        raise ParameterError(f"simulate_coupled needs a CoupledModel or the name of a coupled "
+                             f"preset, got {type(model).__name__}")
+    return _simulate_coupled(model, duration, dt, scheme, opts)
 
 
 def coupled_z_from(state: RunState, scheme: Scheme, system: TractSystem, dt: float,

@@ -1,13 +1,17 @@
 """The chunk driver every engine runs on: calls a compiled chunk function until the run's
 end, writing its outputs through CasADi's zero-copy buffers, checks each chunk (divergence,
-the scheme's step condition), and the checks a run must pass before it starts (arguments,
-memory, initial mode). The engines (:mod:`.run`, :mod:`.coupled`) build on it."""
+the scheme's step condition), the options of a run (:class:`RunOptions`, declared once), and
+the checks a run must pass before it starts (arguments, memory, initial mode). The engines
+(:mod:`.run`, :mod:`.coupled`) build on it."""
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -15,8 +19,14 @@ import numpy as np
 from .. import glottis as G
 from ..errors import DivergenceError, ParameterError
 from ..parameters import STATE_NAMES, GlottisParameters
-from ..progress import Progress
+from ..progress import check_progress, open_progress
 from .scheme import STEP_OUTPUTS, Scheme
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from ..progress import ProgressBar
+    from .results import RunState
 
 Y = STEP_OUTPUTS
 
@@ -25,6 +35,52 @@ Y = STEP_OUTPUTS
 # folds overlap by ~H0 in violent but bounded runs (a uniform 3 cm² tube with feedback),
 # which the accurate engine must still be able to simulate.
 MAX_INTERPENETRATION_H0 = 2.0
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """The keyword options of a run and their defaults, declared once: what
+    :func:`~casvoice.engines.simulate` takes (and documents) after its positional arguments,
+    handed to the engines as one object."""
+
+    initial_mode: str | None = None
+    flow_cutoff: str | None = None
+    compile: bool | None = None
+    strict: bool = True
+    progress: bool | ProgressBar | Callable[[float, float], None] | None = None
+    every: int = 1
+    observe: Callable[[np.ndarray], None] | None = None
+    state: RunState | dict | None = None
+
+
+def run_options(caller: str, options: dict) -> RunOptions:
+    """``options`` (keyword arguments of ``caller``) as :class:`RunOptions`; an unknown
+    name is a TypeError, as Python's own for a function's unknown keyword."""
+    names = [f.name for f in fields(RunOptions)]
+    unknown = [k for k in options if k not in names]
+    if unknown:
+        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}; its "
+                        f"options are {', '.join(names)}")
+    return RunOptions(**options)
+
+
+def with_run_options(f):
+    """Show ``f``'s ``**options`` as the keyword-only parameters of :class:`RunOptions`
+    with their defaults, so that help(), IDEs and ``inspect.signature`` list every option
+    where it is declared once."""
+    sig = inspect.signature(f)
+    params = [p for p in sig.parameters.values() if p.kind is not p.VAR_KEYWORD]
+    params += [inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY, default=o.default,
+                                 annotation=o.type) for o in fields(RunOptions)]
+    f.__signature__ = sig.replace(parameters=params)
+    return f
+
+
+def warn_deprecated(old: str, new: str) -> None:
+    """A DeprecationWarning that ``old`` goes in the next release and ``new`` replaces it,
+    pointing at the line that called ``old`` (the caller of the function calling this)."""
+    warnings.warn(f"{old} is deprecated and will be removed in the next release; use {new}",
+                  DeprecationWarning, stacklevel=3)
 
 
 def state_after(steps: int, z0, Z, steps_inner: int, step, inputs) -> np.ndarray:
@@ -434,9 +490,10 @@ def initial_outputs(x0, mode0: float, t0: float = 0.0) -> np.ndarray:
 
 
 def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
-                        flow_cutoff: str = "eps", every: int = 1, observe=None) -> None:
+                        flow_cutoff: str = "eps", every: int = 1, observe=None,
+                        progress=None) -> None:
     """Named errors for a run that cannot start: the initial state, Δt, the duration, the
-    flow convention, ``every`` and the observer."""
+    flow convention, ``every``, the observer and the progress display."""
     if x0.shape != (G.N_STATE,):
         raise ParameterError(f"x0 must have {G.N_STATE} entries {STATE_NAMES}, got shape {x0.shape}")
     if not np.all(np.isfinite(x0)):
@@ -459,6 +516,7 @@ def check_run_arguments(x0, dt: float, duration: float, scheme: Scheme,
     if observe is not None and not callable(observe):
         raise ParameterError(f"observe = {observe!r} must be callable with each chunk's "
                              "outputs, e.g. a PulseMetricsObserver, or None")
+    check_progress(progress)
 
 
 def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, progress,
@@ -476,6 +534,8 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     ``observe(Yk)`` is called with ``y0`` (one column) and then with each chunk's full-rate
     outputs up to ``duration``: analysis that must see every step (pulse metrics of a
     decimated run). The run starts at ``t0`` (s, the time in ``z``) and lasts ``duration``.
+    ``progress`` is the caller's display (:func:`~casvoice.progress.open_progress`), told the
+    simulated time done after each chunk; None draws nothing.
     """
     every = check_every(every)
     ny = len(y0)
@@ -491,7 +551,7 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     sw_t, sw_open, steps = [], [], 0
     if observe is not None:
         observe(np.asarray(y0, float).reshape(ny, 1))
-    with Progress(duration, f"{label}[{scheme.name}]", enabled=progress) as bar:
+    with open_progress(progress, duration, f"{label}[{scheme.name}]") as bar:
         while t_now < t_stop - 1e-12 * duration:
             Yk = unstack(chunk.run(), ny)
             _check_chunk(Yk, params, dt, scheme, strict, t_stop)

@@ -1,4 +1,4 @@
-"""The glottis engine: its step functions, its compiled chunks and :func:`simulate_glottis`.
+"""The glottis engine: its step functions, its compiled chunks and its run.
 
 The schemes (:mod:`.thesis`, :mod:`.accurate`, found by name with
 :func:`~.scheme.get_scheme`) define one step as SX expressions of the carried state ``z`` and
@@ -7,8 +7,8 @@ freezes it into a ``casadi.Function`` with named slots, iterates it in chunks of
 compiles it once per model structure (cached on disk), and checks each chunk for divergence
 and for the scheme's step condition before continuing, so a bad run stops early with a
 specific error (the driver: :mod:`.driver`; the results: :mod:`.results`).
-:func:`simulate_glottis` runs the glottis alone; the coupled engine (:mod:`.coupled`) uses
-the same driver.
+:func:`~casvoice.engines.simulate` runs it (the glottis alone); the coupled engine
+(:mod:`.coupled`) uses the same driver.
 """
 
 from __future__ import annotations
@@ -24,18 +24,22 @@ from ..parameters import THESIS_INITIAL_STATE, GlottisParameters, Preset
 from . import accurate, thesis  # noqa: F401  (registers the schemes)
 from .compile import compile_function, unrolled_chunk
 from .driver import (
+    RunOptions,
     check_memory,
     check_run_arguments,
     initial_outputs,
     resolve_initial_mode,
     run_chunks,
+    run_options,
     state_after,
+    warn_deprecated,
+    with_run_options,
 )
 from .results import RunState, Simulation, run_state, simulation_from
 from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme, scheme_names
 
 __all__ = ["SCHEMES", "STEPS_INNER", "N_OUTER", "RunState", "Simulation", "branched_step_function",
-           "chunk_function", "simulate_glottis", "step_function"]
+           "chunk_function", "step_function"]
 
 #: The registered scheme names.
 SCHEMES = scheme_names()
@@ -105,65 +109,17 @@ def chunk_function(scheme: str | Scheme, flow_cutoff: str = "eps", compile: bool
     return _FUNCTION_CACHE[key]
 
 
-def simulate_glottis(
-    params: GlottisParameters | Preset | str = "glottis",
-    duration: float = 0.5,
-    dt: float = 2e-5,
-    scheme: str | Scheme = "thesis",
-    x0=None,
-    *,
-    initial_mode: str | None = None,
-    flow_cutoff: str = "eps",
-    compile: bool | None = None,
-    strict: bool = True,
-    progress: bool | None = None,
-    every: int = 1,
-    observe=None,
-    state: RunState | None = None,
-) -> Simulation:
-    """Simulate the glottis alone (lumped flow constants) from ``x0``, or from a ``state``.
-
-    Parameters
-    ----------
-    params : GlottisParameters, a glottis Preset or its name
-    duration : simulated time (s), at least one step
-    dt : time step (s); each scheme refuses a step too long for it (``StepSizeError``)
-    scheme : ``"thesis"`` (spec §4) or ``"accurate"`` (switch located inside the step), or a
-        scheme object
-    x0 : initial 9-state (m, m/s); default the preset's, or the spec §8 closed-glottis state
-    initial_mode : ``"open"``, ``"closed"``, or None to take it from ``x0`` (ΔW1 > ε)
-    flow_cutoff : ``"eps"`` (flow zero while ΔW1 ≤ ε) or ``"zero"`` (reference code: while ΔW1 ≤ 0)
-    compile : force (True) or forbid (False) C compilation; default: compile when possible
-    strict : raise :class:`StepSizeError` when the step is too long for the scheme: the
-        thesis scheme's condition on ΔW1 (checked as the run goes), the accurate scheme's
-        resolution of the fastest linear oscillation (checked before it starts)
-    progress : show a progress bar (default: on a terminal, for runs longer than 2 s)
-    every : keep every ``every``-th step in the results (long runs: memory); the switch
-        times are kept in full. Analysis of every step goes through ``observe``.
-    observe : called with the full-rate outputs (rows :data:`~.scheme.STEP_OUTPUTS`) of the
-        initial point and of each chunk, e.g.
-        :class:`casvoice.analysis.metrics.PulseMetricsObserver`
-    state : a :class:`RunState` to continue from, or its ``to_json()`` dict (its time, state
-        and mode; ``x0`` and ``initial_mode`` must then be None); the run lasts ``duration``
-        from there
-
-    Memory: before anything is done the run's allocations are estimated (the results, their
-    pulse metrics, snapshots, switches, the observer's; :func:`~.driver.estimate_memory`)
-    and a run that needs more than its budget is refused with a :class:`ParameterError`
-    naming the duration and the ``every`` that fit. The budget is half the memory available
-    (MemAvailable of /proc/meminfo, or a container's limit), or the environment variable
-    ``CASVOICE_MEMORY_BUDGET`` in bytes (``inf``: no limit).
-    """
-    from ..presets import get_preset
-
-    if isinstance(params, str):
-        params = get_preset(params)
+def _simulate_glottis(params: GlottisParameters | Preset, duration: float, dt: float,
+                      scheme: str | Scheme, x0, opts: RunOptions) -> Simulation:
+    """The glottis engine behind :func:`~casvoice.engines.simulate`, whose arguments these
+    are (``opts``: its keyword options): the glottis alone (lumped flow constants) from
+    ``x0``, or from ``opts.state``; ``params`` already a GlottisParameters or a glottis
+    Preset; ``flow_cutoff`` None is ``"eps"``."""
+    initial_mode, state, every, observe = opts.initial_mode, opts.state, opts.every, opts.observe
+    flow_cutoff = opts.flow_cutoff or "eps"
     if isinstance(params, Preset):
         default = params.initial_state if state is None else None
         params, x0 = params.parameters, (default if x0 is None else x0)
-    if not isinstance(params, GlottisParameters):
-        raise ParameterError(f"simulate_glottis needs GlottisParameters, a glottis preset or its "
-                             f"name, got {type(params).__name__}")
     params = params.validated()
     sch = get_scheme(scheme)
     if state is not None:
@@ -172,23 +128,43 @@ def simulate_glottis(
         z = run_state(state, sch).glottis_z(sch)
         x0, mode0, t0 = z[sch.z["x"]], float(z[sch.z["mode"]]), float(z[sch.z["t"]])
     x0 = np.asarray(THESIS_INITIAL_STATE if x0 is None else x0, dtype=float)
-    check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe)
+    check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe,
+                        progress=opts.progress)
     check_memory("simulate", duration, dt, every, Y.size, state_size=sch.z.size,
                  steps_inner=STEPS_INNER, n_outer=N_OUTER, observe=observe)
-    if strict:
+    if opts.strict:
         sch.check_step_size(dt, params)
 
     t_start = time.perf_counter()
-    F, compiled = chunk_function(sch, flow_cutoff, compile)
+    F, compiled = chunk_function(sch, flow_cutoff, opts.compile)
     if state is None:
         mode0, t0 = resolve_initial_mode(x0, params, initial_mode), 0.0
         z = sch.initial_z(x0, t0, mode0)
     p = STEP_INPUTS.pack(params=params.vector(), dt=dt)
     Yall, n, _, (Z,), dec = run_chunks(F, z, [p], initial_outputs(x0, mode0, t0), duration, dt,
-                                       params, sch, strict, progress, every=every,
+                                       params, sch, opts.strict, opts.progress, every=every,
                                        observe=observe, t0=t0)
     steps = n if dec is None else dec["steps"]
     z_end = state_after(steps, z, Z, STEPS_INNER, branched_step_function(sch, flow_cutoff), [p])
     return simulation_from(Yall[:, : n + 1], params, dt, sch, time.perf_counter() - t_start,
                            compiled, flow_cutoff, decimated=dec, every=every,
                            final_state=RunState(sch.name, z_end, float(dt)))
+
+
+@with_run_options
+def simulate_glottis(params: GlottisParameters | Preset | str = "glottis", duration: float = 0.5,
+                     dt: float = 2e-5, scheme: str | Scheme = "thesis", x0=None,
+                     **options) -> Simulation:
+    """Deprecated (removed in the next release): :func:`casvoice.simulate` with the same
+    arguments, for the glottis alone (``params``: GlottisParameters, a glottis Preset or its
+    name; anything else is refused, as before). Emits a DeprecationWarning."""
+    warn_deprecated("simulate_glottis", "casvoice.simulate(params, ...) with the same arguments")
+    opts = run_options("simulate_glottis", options)
+    if isinstance(params, str):
+        from ..presets import get_preset
+
+        params = get_preset(params)
+    if not isinstance(params, (GlottisParameters, Preset)):
+        raise ParameterError(f"simulate_glottis needs GlottisParameters, a glottis preset or its "
+                             f"name, got {type(params).__name__}")
+    return _simulate_glottis(params, duration, dt, scheme, x0, opts)

@@ -5,10 +5,12 @@ from .straight_tube import (
     TUBE_SETS,
     TubeSet,
     carried_point,
+    continue_tube_orbits,
+    lengths_for,
     lock_in_range,
     straight_tube_sweep,
     tube_point,
 )
 
-__all__ = ["TUBE_SETS", "TubeSet", "carried_point", "lock_in_range", "straight_tube_sweep",
-           "tube_point"]
+__all__ = ["TUBE_SETS", "TubeSet", "carried_point", "continue_tube_orbits", "lengths_for",
+           "lock_in_range", "straight_tube_sweep", "tube_point"]

@@ -25,8 +25,8 @@ from ..analysis.metrics import pulse_metrics
 from ..analysis.oscillation import analyse_oscillation
 from ..analysis.spectra import spectrum
 from ..coupled import CoupledModel
-from ..engines.coupled import simulate_coupled
-from ..engines.run import RunState, simulate_glottis
+from ..engines import simulate
+from ..engines.run import RunState
 from ..errors import ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset
@@ -173,16 +173,15 @@ def tube_point(
                        mouth_area=mouth_area, inlet_length=inlet_length)
     geometry = model.geometry
     state = None if start is None else RunState.from_json(start)
-    sim = simulate_coupled(model, duration=duration, dt=dt, scheme=scheme, progress=False,
-                           state=state)
+    sim = simulate(model, duration=duration, dt=dt, scheme=scheme, state=state)
     t0 = sim.t[0]
     skip = duration / 2  # from the run's start
     m = pulse_metrics(sim, skip=skip).to_dict()
     osc = analyse_oscillation(sim, skip=skip)
     closing = osc.closes and m["f0_hz"] is not None
     f0 = m["f0_hz"] if closing else osc.to_dict()["f0_hz"]
-    ff = simulate_glottis(model.parameters, duration=duration, dt=dt, scheme=scheme,
-                          x0=model.initial_state, progress=False)
+    ff = simulate(model.parameters, duration=duration, dt=dt, scheme=scheme,
+                  x0=model.initial_state)
     f0_ff = _f0_of(ff, skip)
     f, level = spectrum(sim.t - t0, sim.p_mouth, dt, skip=skip)
     grid = np.arange(0.0, spectrum_max_hz + spectrum_step_hz / 2, spectrum_step_hz)

@@ -1,7 +1,7 @@
 """Inverse problems on the frozen model: stiffness from natural frequencies (2.23), the flow
 constants from a target glottal pulse (spec §7)."""
 
-from .pulsefit import PulseFit, fit_pulse, pulse_flow, sine_driven_pulse
+from .pulsefit import PulseFit, fit_pulse, pulse_flow, reference_lf_target, sine_driven_pulse
 from .stiffness import (
     AdmissibleRanges,
     StiffnessResult,
@@ -15,6 +15,7 @@ __all__ = [
     "PulseFit",
     "fit_pulse",
     "pulse_flow",
+    "reference_lf_target",
     "sine_driven_pulse",
     "StiffnessResult",
     "admissible_ranges",

@@ -222,7 +222,7 @@ def reference_lf_target(tp: float = 0.7, te: float = 0.9, ta: float = 0.02):
     from ..analysis.pulses import LFPulse
     from ..engines import simulate
 
-    ref = simulate("glottis", duration=0.5, progress=False)
+    ref = simulate("glottis", duration=0.5)
     m = pulse_metrics(ref)
     A, T = m.max_area_mm2 * 1e-6 / ref.params.h, m.open_quotient / m.f0_hz
     lf = LFPulse(tp * T, te * T, ta * T, T)

@@ -100,7 +100,7 @@ def check_by_simulation(params: GlottisParameters, target: PulseTarget, dt: floa
     from ..analysis.voice_quality import simulation_voice_quality
     from ..engines import simulate
 
-    sim = simulate(params, duration=duration, dt=dt, scheme="accurate", progress=False)
+    sim = simulate(params, duration=duration, dt=dt, scheme="accurate")
     vq = simulation_voice_quality(sim)
     if len(vq.instants) == 0:
         return {"f0_hz": None, "oq": None, "f0_error_rel": None, "oq_error": None,

@@ -42,7 +42,7 @@ from .geometry import (
     uniform,
     write_csv,
 )
-from .resonances import Resonances, formants, quarter_wave, resonances
+from .resonances import Resonances, dirichlet, formants, quarter_wave, resistive, resonances
 from .slices import SliceResult, from_slices, process_slices
 from .steps import CN, TR_BDF2, TRACT_METHODS, TractMethod, get_tract_method
 from .vtl import from_vocaltractlab
@@ -65,6 +65,7 @@ __all__ = [
     "casadi_assembly",
     "casadi_cn_step",
     "cn_step",
+    "dirichlet",
     "energy",
     "expansion",
     "formants",
@@ -80,6 +81,7 @@ __all__ = [
     "process_slices",
     "quarter_wave",
     "read_csv",
+    "resistive",
     "resonances",
     "TractResponse",
     "simulate",
