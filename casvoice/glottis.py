@@ -34,6 +34,14 @@ N_STATE = X.size
 V_O = X["v_o"]
 OPEN, CLOSED = 1.0, 0.0
 
+#: Per-step outputs of every glottis engine: the time at the step's end (s), the state there,
+#: the mode after the step (1 open, 0 closed), the change of ΔW1 over the step (m, the thesis
+#: scheme's step condition) and the located switch time (s; −1 where the step did not switch).
+STEP_OUTPUTS = Layout("t", ("x", STATE_NAMES), "mode", "ddW1", "t_switch")
+
+#: Inputs ``p`` of a glottis step: the parameter vector (GlottisParameters.names order) and Δt.
+STEP_INPUTS = Layout(("params", GlottisParameters.names()), "dt")
+
 
 def unpack(pvec) -> SimpleNamespace:
     """Name the entries of a parameter vector (in :meth:`GlottisParameters.names` order).

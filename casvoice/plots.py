@@ -17,7 +17,11 @@ if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.b
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .analysis.iaif import flow_agreement, simulation_iaif  # noqa: E402
 from .analysis.metrics import pulse_metrics  # noqa: E402
+from .analysis.pulses import fant_fit as fit_fant  # noqa: E402
+from .analysis.spectra import spectrum  # noqa: E402
+from .tract.resonances import resistive  # noqa: E402
 
 
 def _window(sim, span: float | None):
@@ -114,9 +118,6 @@ def glottis_summary(sim, span: float | None = 0.05):
 def coupled_summary(sim, span: float | None = 0.03, skip: float | None = None):
     """Fig. 4.1: glottal and mouth volume flow, mouth pressure, spectra of mouth pressure
     and glottal flow (with the harmonics of F0 and the tract's resistive resonances)."""
-    from .analysis.spectra import spectrum
-    from .tract.resonances import resistive
-
     w = _window(sim, span)
     t = sim.t[w] * 1e3
     skip = 0.5 * sim.duration if skip is None else skip
@@ -347,9 +348,7 @@ def spectrum_vs_f1(result, step_hz: float = 10.0, title: str | None = None):
 def fant_fit(sim, period: int = -1):
     """Fig. 2.7: one simulated glottal pulse and the Fant (1979) pulse fitted to it by its
     opening, peak and closing instants and its peak flow."""
-    from .analysis.pulses import fant_fit as fit
-
-    pulse, d = fit(sim, period)
+    pulse, d = fit_fant(sim, period)
     fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
     t0 = pulse.T1
     ax.plot((d["t"] - t0) * 1e3, d["flow"] * 1e3, label="simulated")
@@ -365,9 +364,6 @@ def iaif_flow(sim, fs: float = 10000.0, source: str = "mouth", span: float = 0.0
     flow: both high-passed at 30 Hz, scaled to unit standard deviation, the recovered flow
     advanced by the glottis-to-mouth delay found by correlation; the title compares the IAIF
     formants with the Webster resonances (resistive mouth)."""
-    from .analysis.iaif import flow_agreement, simulation_iaif
-    from .tract.resonances import resistive
-
     res, t, ug = simulation_iaif(sim, fs, source)
     agree = flow_agreement(res.flow, ug, fs)
     a, b = agree["high_passed"]

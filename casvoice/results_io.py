@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write
+from .parameters import STATE_NAMES, GlottisParameters
 
 #: The fields every archive has, in the order of the table above.
 FIELDS = (
@@ -66,8 +67,6 @@ COUPLED_FIELDS = ("p_c", "p_mouth", "v_mouth")
 def save_npz(sim, path) -> Path:
     """Write ``sim`` to ``path`` (a ``.npz`` file; the name is used as given) atomically:
     a temporary file beside it is renamed into place, so nothing half-written is left."""
-    from .parameters import STATE_NAMES, GlottisParameters
-
     path = Path(path)
     data = {
         "t": sim.t,

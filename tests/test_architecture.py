@@ -1,4 +1,5 @@
-"""The folders point downstream: derive → model → engines → analysis → CLI.
+"""The folders point downstream: derive → model → analysis (arrays in, numbers out) → engines →
+continuation and inverse → experiments → figures → CLI.
 
 Every import between casvoice's modules is counted, those inside functions too (a lazy
 import may save start-up time, but must not hide a cycle or an upward edge).
@@ -19,9 +20,11 @@ LAYERS = [
     ("parameters",),
     ("glottis",),
     ("tract",),
+    # the analysis takes arrays (signals, a run's outputs read through the model's layouts):
+    # it needs no engine, and the engines never need it
+    ("analysis",),
     ("coupled", "presets"),
     ("engines",),
-    ("analysis",),
     ("continuation", "inverse"),
     ("experiments", "sweeps"),
     ("plots", "results_io"),

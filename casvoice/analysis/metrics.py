@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import ParameterError
-from ..glottis import narrow_opening
+from ..glottis import STEP_OUTPUTS, narrow_opening
 
 
 @dataclass(frozen=True)
@@ -198,8 +198,6 @@ class PulseMetricsObserver:
     NEAR_START = 0.02
 
     def __init__(self, params, duration: float, skip: float | None = None):
-        from ..engines.scheme import STEP_OUTPUTS
-
         for name in ("g", "A_o", "h"):
             if not isinstance(getattr(params, name, None), (int, float, np.integer, np.floating)):
                 raise ParameterError(

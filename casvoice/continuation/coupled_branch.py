@@ -40,6 +40,7 @@ from .arclength import (
     Restart,
     continue_branch,
     map_problem,
+    switch_period_doubling,
 )
 from .coupled_orbits import CoupledLevelMap, CoupledSection, coupled_orbit
 from .sections import mid_level
@@ -308,8 +309,6 @@ def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float,
     ``restart``: go on from a point of an earlier run of this doubled branch (its
     :attr:`~.arclength.Point.restart`), without switching again.
     """
-    from .arclength import switch_period_doubling
-
     if restart is None:
         x, mu = np.asarray(event.point.x, float), float(event.mu)
         _, jac, p_mu = family.map_fn(x, mu)

@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import glottis as G
 from ..engines import accurate
+from ..engines.compile import compile_function
 from ..engines.scheme import STEP_INPUTS, STEP_OUTPUTS
 from ..errors import CasvoiceError, LevelLostError, ParameterError
 from ..layout import Layout
@@ -224,8 +225,6 @@ def _glottis_functions():
     Jacobians w.r.t. the carried state z and the whole step input p (parameters, Δt)."""
     if "glottis" in _CACHE:
         return _CACHE["glottis"]
-    from ..engines.compile import compile_function
-
     z = ca.SX.sym("z", Z.size)
     p = ca.SX.sym("p", STEP_INPUTS.size)
     P, dt = G.unpack(p[STEP_INPUTS["params"]]), p[STEP_INPUTS["dt"]]

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import ParameterError
 from ..parameters import GlottisParameters, Preset
+from ..presets import get_preset
 from .driver import run_options, with_run_options
 from .run import Simulation, _simulate_glottis
 from .scheme import Scheme
@@ -86,8 +87,6 @@ def simulate(
     """
     opts = run_options("simulate", options)
     if isinstance(model, str):
-        from ..presets import get_preset
-
         model = get_preset(model)
     if isinstance(model, (GlottisParameters, Preset)):
         return _simulate_glottis(model, duration, dt, scheme, x0, opts)

@@ -29,6 +29,7 @@ from .._generated import webster as W
 from ..coupled import CoupledModel
 from ..errors import ParameterError
 from ..layout import Layout
+from ..presets import get_preset
 from ..tract.fem import TractSystem, mouth_velocity
 from ..tract.resonances import dirichlet
 from .compile import compile_function, unrolled_chunk
@@ -267,8 +268,6 @@ def simulate_coupled(model: CoupledModel | str, duration: float = 0.5, dt: float
     warn_deprecated("simulate_coupled", "casvoice.simulate(model, ...) with the same arguments")
     opts = run_options("simulate_coupled", options)
     if isinstance(model, str):
-        from ..presets import get_preset
-
         model = get_preset(model)
     if not isinstance(model, CoupledModel):
         raise ParameterError(f"simulate_coupled needs a CoupledModel or the name of a coupled "

@@ -21,6 +21,7 @@ import numpy as np
 from .. import glottis as G
 from ..errors import ParameterError
 from ..parameters import THESIS_INITIAL_STATE, GlottisParameters, Preset
+from ..presets import get_preset
 from . import accurate, thesis  # noqa: F401  (registers the schemes)
 from .compile import compile_function, unrolled_chunk
 from .driver import (
@@ -161,8 +162,6 @@ def simulate_glottis(params: GlottisParameters | Preset | str = "glottis", durat
     warn_deprecated("simulate_glottis", "casvoice.simulate(params, ...) with the same arguments")
     opts = run_options("simulate_glottis", options)
     if isinstance(params, str):
-        from ..presets import get_preset
-
         params = get_preset(params)
     if not isinstance(params, (GlottisParameters, Preset)):
         raise ParameterError(f"simulate_glottis needs GlottisParameters, a glottis preset or its "

@@ -13,17 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import glottis as G
 from ..errors import ParameterError
 from ..layout import Layout
-from ..parameters import STATE_NAMES, FlowCutoff, GlottisParameters
+from ..parameters import FlowCutoff, GlottisParameters
 
-#: Per-step outputs of every glottis engine: the time at the step's end (s), the state there,
-#: the mode after the step (1 open, 0 closed), the change of ΔW1 over the step (m, the thesis
-#: scheme's step condition) and the located switch time (s; −1 where the step did not switch).
-STEP_OUTPUTS = Layout("t", ("x", STATE_NAMES), "mode", "ddW1", "t_switch")
-
-#: Inputs ``p`` of a glottis step: the parameter vector (GlottisParameters.names order) and Δt.
-STEP_INPUTS = Layout(("params", GlottisParameters.names()), "dt")
+# The per-step outputs and inputs of every glottis engine are the model's (defined with it,
+# so that the analysis of a run's outputs needs no engine).
+STEP_INPUTS, STEP_OUTPUTS = G.STEP_INPUTS, G.STEP_OUTPUTS
 
 #: The flow conventions by name (:class:`~casvoice.parameters.FlowCutoff`).
 FLOW_CUTOFFS = FlowCutoff.values()
