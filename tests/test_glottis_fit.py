@@ -1,28 +1,28 @@
-"""The glottis fit's pieces (casvoice.inverse.{fit_parameters, least_squares, glottis_fit})
-against independent truths: finite differences of every derivative the fit uses, a least-
-squares problem with a known answer, and a round trip on the model's own pulse."""
+"""The glottis fit's pieces (casvoice.inverse.{fit_parameters, least_squares, orbit_pulse,
+glottis_residual, identifiability, glottis_fit}) against independent truths: finite
+differences of every derivative the fit uses, a least-squares problem with a known answer,
+the residual's named rows against a construction by hand, and a round trip on the model's
+own pulse."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from casvoice.analysis.gci import glottal_instants
-from casvoice.analysis.pulse_target import pulse_target
+from casvoice.analysis.pulse_target import PulseTarget, pulse_target
 from casvoice.continuation.orbit_sensitivity import orbit_sensitivity
 from casvoice.continuation.orbits import periodic_orbit
 from casvoice.engines import simulate
 from casvoice.errors import NoRealSolutionError, ParameterError
 from casvoice.glottis import natural_frequencies
 from casvoice.inverse import fit_parameters as FP
-from casvoice.inverse.glottis_fit import (
-    FitWeights,
-    affine_residual,
-    fit_glottis,
-    harmonic_levels,
-    model_pulse,
-)
+from casvoice.inverse.glottis_fit import FitWeights, affine_residual, fit_glottis, model_pulse
+from casvoice.inverse.glottis_residual import GlottisResidual
+from casvoice.inverse.identifiability import identifiability
 from casvoice.inverse.least_squares import ipopt_least_squares
+from casvoice.inverse.orbit_pulse import period_harmonic_levels
 from casvoice.parameters import GlottisParameters
 
 
@@ -157,17 +157,122 @@ def test_harmonic_levels_and_their_derivative():
     m = 100
     ph = np.arange(m) / m
     u = 3.0 * np.cos(2 * np.pi * ph + 0.3) + 0.5 * np.sin(4 * np.pi * ph) + 0.1
-    L, _ = harmonic_levels(u, np.zeros((m, 0)), 3)
+    L, _ = period_harmonic_levels(u, np.zeros((m, 0)), 3)
     assert L[0] == 0 and L[1] == pytest.approx(20 * math.log10(0.5 / 3.0), abs=1e-10)
     rng = np.random.default_rng(0)
     u = u + 0.05 * rng.standard_normal(m)
     Du = rng.standard_normal((m, 2))
-    L, dL = harmonic_levels(u, Du, 10)
+    L, dL = period_harmonic_levels(u, Du, 10)
     h = 1e-6
     for j in range(2):
-        fd = (harmonic_levels(u + h * Du[:, j], Du[:, :0], 10)[0]
-              - harmonic_levels(u - h * Du[:, j], Du[:, :0], 10)[0]) / (2 * h)
+        fd = (period_harmonic_levels(u + h * Du[:, j], Du[:, :0], 10)[0]
+              - period_harmonic_levels(u - h * Du[:, j], Du[:, :0], 10)[0]) / (2 * h)
         np.testing.assert_allclose(dL[:, j], fd, rtol=1e-5, atol=1e-6)
+
+
+def test_the_old_harmonic_levels_path_warns_and_still_works():
+    """``glottis_fit.harmonic_levels`` (renamed: spectra's harmonic_levels reads a spectrum's
+    peaks, another method) warns, names the new path, and gives the levels of a period."""
+    ph = np.arange(64) / 64
+    u = np.cos(2 * np.pi * ph) + 0.25 * np.cos(6 * np.pi * ph)
+    with pytest.warns(DeprecationWarning, match="orbit_pulse.period_harmonic_levels"):
+        from casvoice.inverse.glottis_fit import harmonic_levels
+    L, _ = harmonic_levels(u, np.zeros((64, 0)), 3)
+    assert L[2] == pytest.approx(20 * math.log10(0.25), abs=1e-10)
+
+
+# --- the residual's named rows ------------------------------------------------------------
+
+M, K = 40, 6  # the target's phases and harmonics
+
+
+@pytest.fixture
+def synthetic_residual():
+    """A residual with every term (shape, spectrum, F0, OQ, mean flow, prior) on a made-up
+    orbit, a pulse ψ²(1 − ψ) with random derivatives: no orbit is solved. Each data term is
+    off by more than its tolerance, by a different factor."""
+    T = 1 / 120.0
+    t = np.linspace(0.0, T, 401)
+    ph = t / T
+    rng = np.random.default_rng(3)
+    orb = SimpleNamespace(t=t, flow=2e-3 * ph**2 * (1 - ph), period=T, dt=t[1],
+                          d_flow=rng.standard_normal((401, 3)) * 1e-4,
+                          d_period=rng.standard_normal(3) * 1e-4)
+    phase = np.arange(M) / M
+    tg = PulseTarget(phase=phase, shape=np.sin(np.pi * phase) ** 2, spread=np.zeros(M),
+                     f0_hz=118.0, period_cv=0.0, oq=0.7, gci_s=np.zeros(9), cycles=8,
+                     harmonics_db=np.r_[0.0, -8.0, -15.0, -19.0, -24.0, -30.0])
+    # spectrum up to 500 Hz at F0 118 Hz: harmonics 2, 3, 4
+    w = FitWeights(shape=0.01, spectrum=0.5, spectrum_max_hz=500.0)
+    free = ("k_scale", "g")
+    pb = GlottisResidual(GlottisParameters(), free, tg, w, 2e-5, 1e4, np.zeros(9), 1e-4,
+                         mean_flow=4e-4)
+    pb.delta = 0.01
+    x, s, oq = np.array([0.2, -0.1]), 0.37, (0.55, rng.standard_normal(3))
+    Jf = rng.standard_normal((3, len(free)))
+    r, J = pb.evaluate(orb, Jf, x, s, oq)
+    return pb, orb, tg, w, x, s, oq, r, J
+
+
+def test_the_named_rows_partition_the_residual(synthetic_residual):
+    """Each row of the residual is one named term's, in the documented order (shape,
+    spectrum 2 … 4, F0, OQ, mean flow, prior), and holds that term computed here by hand:
+    the affine misfit by np.polyfit, the levels by np.fft."""
+    pb, orb, tg, w, x, s, (q, _), r, J = synthetic_residual
+    R = pb.rows
+    n_spec = 3
+    assert len(r) == M + n_spec + 3 + 2 and J.shape == (len(r), 3)
+    # the names cover every row once, in order
+    covered = np.concatenate([np.atleast_1d(np.arange(len(r))[R[name]]) for name in R.names])
+    np.testing.assert_array_equal(covered, np.arange(len(r)))
+    assert R.names == ("shape", "spectrum", "f0", "oq", "mean_flow", "prior")
+    # by position, as documented, each term against its own construction
+    u, _, _ = model_pulse(orb, tg.phase, s)
+    misfit = np.polyval(np.polyfit(u, tg.shape, 1), u) - tg.shape
+    np.testing.assert_allclose(r[:M], misfit / (w.shape * math.sqrt(M)), atol=1e-9)
+    A = np.abs(np.fft.fft(u))[1 : n_spec + 2]
+    levels = 20 * np.log10(A[1:] / A[0])
+    np.testing.assert_allclose(r[M : M + n_spec],
+                               (levels - tg.harmonics_db[1:4]) / (w.spectrum * math.sqrt(3)),
+                               rtol=1e-10)
+    i = M + n_spec
+    assert r[i] == pytest.approx((orb.period * tg.f0_hz - 1) / w.f0, rel=1e-12)
+    assert r[i + 1] == pytest.approx((q + pb.delta - tg.oq) / w.oq, rel=1e-12)
+    mean = np.sum(np.diff(orb.t) * (orb.flow[1:] + orb.flow[:-1]) / 2) / orb.period
+    assert r[i + 2] == pytest.approx((mean / pb.mean_flow - 1) / w.mean_flow, rel=1e-12)
+    np.testing.assert_allclose(r[i + 3 :], x / math.log(w.prior_factor), rtol=1e-12)
+    # the prior's Jacobian is the identity over ln(prior_factor), nothing on the shift
+    np.testing.assert_allclose(J[i + 3 :], np.c_[np.eye(2), np.zeros(2)] / math.log(3.0))
+
+
+def test_the_identifiability_reads_the_rows_the_residual_writes(synthetic_residual):
+    """Each data term's noise scale is its own misfit (the block's norm for the shape and
+    the spectrum) taken from the rows by position; and on a Jacobian made by hand, where
+    only F0 sees the first quantity and only the mean flow the second, the posterior's
+    standard deviations are the closed-form ones."""
+    pb, *_, r, J = synthetic_residual
+    vals = {"k_scale": 1.2, "g": 2e-4}
+    idf = identifiability(pb.rows, r, J, vals, 3.0)
+    i = M + 3
+    expect = {"shape": np.linalg.norm(r[:M]), "spectrum": np.linalg.norm(r[M:i]),
+              "f0": abs(r[i]), "oq": abs(r[i + 1]), "mean_flow": abs(r[i + 2])}
+    assert list(idf.noise_scale) == list(expect)
+    for k, v in expect.items():
+        assert v > 1 and idf.noise_scale[k] == pytest.approx(v, rel=1e-12), k
+    # the closed form: precision (a/σ)² + 1/ln(3)² per quantity
+    sp = math.log(3.0)
+    r2, J2 = np.full(len(r), 0.5), np.zeros_like(J)
+    r2[i], r2[i + 2] = 4.0, 2.0  # the F0 and mean-flow misfits widen their tolerances
+    J2[i, 0], J2[i + 2, 1] = 6.0, 3.0
+    J2[:M, 2] = 1.0  # the shift, seen by the shape only
+    J2[i + 3 :, :2] = np.eye(2) / sp
+    idf = identifiability(pb.rows, r2, J2, vals, 3.0)
+    for k, (a, noise) in {"k_scale": (6.0, 4.0), "g": (3.0, 2.0)}.items():
+        std = 1 / math.sqrt((a / noise) ** 2 + 1 / sp**2)
+        assert idf.std_log[k] == pytest.approx(std, rel=1e-10), k
+        lo, hi = idf.interval[k]
+        assert lo * hi == pytest.approx(vals[k] ** 2) and hi / lo == pytest.approx(
+            math.exp(2 * 1.96 * std))
 
 
 def test_the_targets_envelope_is_the_lf_pulses():

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import DataFileError, ParameterError
 from .gci import BASELINE_MEDIAN_S, GlottalInstants, running_median
-from .voice_quality import cycle_parameters, harmonic_amplitudes
+from .voice_quality import harmonic_amplitudes, median_oq
 
 
 @dataclass
@@ -138,8 +138,7 @@ def pulse_target(flow, fs: float, instants: GlottalInstants, cycles: int = 8,
     mean = R.mean(axis=0)
     lo, hi = mean.min(), mean.max()
     # the pulse of cycle [GCI_i, GCI_i+1] is the one that closes at GCI_i+1
-    oq = cycle_parameters(instants)["OQ"][i0 + 1 : i0 + cycles + 1]
-    oq = oq[np.isfinite(oq)]
+    oq = median_oq(instants, slice(i0 + 1, i0 + cycles + 1))
     periods = np.diff(gci)
     return PulseTarget(
         phase=phase,
@@ -147,7 +146,7 @@ def pulse_target(flow, fs: float, instants: GlottalInstants, cycles: int = 8,
         spread=R.std(axis=0) / (hi - lo),
         f0_hz=float(1.0 / periods.mean()),
         period_cv=float(periods.std() / periods.mean()),
-        oq=float(np.median(oq)) if len(oq) else None,
+        oq=oq,
         gci_s=gci,
         cycles=cycles,
         harmonics_db=harmonics,

@@ -37,7 +37,9 @@ def spectrum(t, y, dt: float, skip: float = 0.0, window: str = "hann"):
 
 
 def harmonic_levels(f, level, f0: float, count: int):
-    """Spectrum level (dB) at the harmonics k f0, k = 1 … count (peak within ±f0/4)."""
+    """Spectrum level (dB) at the harmonics k f0, k = 1 … count (peak within ±f0/4) of a
+    :func:`spectrum` ``(f, level)``: dB re the spectrum's maximum, not re H1 (for a segment's
+    amplitudes see :func:`casvoice.analysis.voice_quality.harmonic_amplitudes`)."""
     out = []
     for k in range(1, count + 1):
         sel = np.abs(f - k * f0) <= f0 / 4

@@ -59,9 +59,22 @@ def cycle_parameters(g: GlottalInstants) -> dict:
         }
 
 
+def median_oq(g: GlottalInstants, cycles: slice = slice(None)) -> float | None:
+    """The median of the detector's OQ = (GCI − GOI)/T (:func:`cycle_parameters`) over the
+    pulses ``cycles`` of ``g``; None when none of them has one."""
+    oq = cycle_parameters(g)["OQ"][cycles]
+    oq = oq[np.isfinite(oq)]
+    return float(np.median(oq)) if len(oq) else None
+
+
 def harmonic_amplitudes(x, fs: float, f0: float, count: int, periods: float = 4.0):
     """Amplitudes A_1 … A_count of ``x`` (one segment of ``periods`` periods of ``f0`` Hz,
-    or longer: its central part is used), as in the module text; NaN beyond fs/2."""
+    or longer: its central part is used), as in the module text; NaN beyond fs/2.
+
+    Made for a recorded segment, whose period need not be a whole number of samples (hence
+    the window and the peak search); a long signal's spectrum has
+    :func:`casvoice.analysis.spectra.harmonic_levels`, one exact model period
+    :func:`casvoice.inverse.orbit_pulse.period_harmonic_levels`."""
     x = np.asarray(x, dtype=float)
     n = int(round(periods * fs / f0))
     s0 = (len(x) - n) // 2
