@@ -30,7 +30,11 @@ def test_the_orbit_is_the_periodic_orbit(base):
     assert s.residual < 1e-10
     # closed at the section's end: the flow starts and ends at rest
     assert s.flow[0] == 0 and s.flow[-1] == 0
-    assert 0.4 < s.open_quotient < 0.8
+    assert 0.4 < s.event_open_quotient < 0.8
+    # equal to the share of the orbit's samples whose flow is not zero (open mode, ΔW1 > ε)
+    assert s.event_open_quotient == pytest.approx(np.mean(s.flow[:-1] != 0), abs=2 / len(s.t))
+    with pytest.warns(DeprecationWarning, match="event_open_quotient"):
+        assert s.open_quotient == s.event_open_quotient
 
 
 @pytest.mark.parametrize("name", WRT)
@@ -80,9 +84,10 @@ def test_the_level_orbit_is_the_opening_orbit(on_level, base):
         # a little (measured 7e-7 relative in the period at Δt = 2e-5 s)
         assert s.period == pytest.approx(orb.period, rel=1e-5)
         # the closed share: the same closing and reopening, seen from another section
-        assert s.open_quotient == pytest.approx(s0.open_quotient, abs=2 * s.dt / s.period)
+        assert s.event_open_quotient == pytest.approx(s0.event_open_quotient,
+                                                    abs=2 * s.dt / s.period)
     else:
-        assert s.t_close is None and s.d_close is None and s.open_quotient == 1.0
+        assert s.t_close is None and s.d_close is None and s.event_open_quotient == 1.0
 
 
 @pytest.mark.parametrize("name", ["k11", "g", "C_iner", "p_sub"])

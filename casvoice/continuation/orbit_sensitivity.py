@@ -26,6 +26,7 @@ independently recomputed orbits.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,15 +92,24 @@ class OrbitSensitivity:
         return self.t_close is not None
 
     @property
-    def open_quotient(self) -> float:
-        """The share of the period with ΔW1 > ε (the model's own definition): t_close/T on
-        the opening section, 1 − (t_open − t_close)/T on a level section, 1 without
-        closure."""
+    def event_open_quotient(self) -> float:
+        """The share of the period in the open mode, between the switching events ΔW1 = ε
+        (the model's own switching; not :attr:`~casvoice.analysis.metrics.PulseMetrics.open_quotient`,
+        which counts ΔW1 > 0, what an EGG sees): t_close/T on the opening section,
+        1 − (t_open − t_close)/T on a level section, 1 without closure."""
         if self.t_close is None:
             return 1.0
         if self.level is None:
             return self.t_close / self.period
         return 1.0 - ((self.t_open - self.t_close) % self.period) / self.period
+
+    @property
+    def open_quotient(self) -> float:
+        """Deprecated name of :attr:`event_open_quotient`."""
+        warnings.warn("OrbitSensitivity.open_quotient is deprecated: use event_open_quotient "
+                      "(ΔW1 > ε; PulseMetrics.open_quotient counts ΔW1 > 0)",
+                      DeprecationWarning, stacklevel=2)
+        return self.event_open_quotient
 
 
 def orbit_sensitivity(params: GlottisParameters, x_guess, wrt: tuple[str, ...],

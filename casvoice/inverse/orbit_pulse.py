@@ -18,7 +18,7 @@ Open quotients. Both functions here measure the detector's OQ = (GCI − GOI)/T 
   the running-median baseline, whose small effect the fit carries as an offset.
 
 Neither is the model's own open quotient, the share of the period with ΔW1 > ε
-(:attr:`OrbitSensitivity.open_quotient`), which stops at 1 at the grazing of the closure.
+(:attr:`OrbitSensitivity.event_open_quotient`), which stops at 1 at the grazing of the closure.
 
 Harmonic levels: :func:`period_harmonic_levels` takes the exact DFT of one period sampled
 uniformly, differentiable. It is not :func:`casvoice.analysis.spectra.harmonic_levels`
