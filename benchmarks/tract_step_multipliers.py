@@ -30,7 +30,7 @@ def orbit(sec, s, iters: int = 12):
 
 
 def main():
-    from casvoice.coupled import CoupledModel
+    from casvoice.coupled_model import CoupledModel
     from casvoice.experiments.straight_tube import tube_set
     from casvoice.tract import expansion
 

@@ -9,9 +9,48 @@ subpackages' own (``casvoice.tract``, ``casvoice.continuation``, ``casvoice.inve
 (a DeprecationWarning when called; removed in the next release).
 """
 
+import importlib.abc
+import importlib.util
+import sys
+import warnings
+from types import ModuleType
+
 from . import errors
 
 __version__ = "0.1.0"
+
+#: Modules that moved, old path → new (their names were shared with another module's): the
+#: old path still imports, for one release, with a DeprecationWarning.
+MOVED_MODULES = {
+    "casvoice.coupled": "casvoice.coupled_model",
+    "casvoice.tract.plots": "casvoice.tract.tract_plots",
+}
+
+
+class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Imports a moved module's old path as a view of the new module (its objects are the
+    same objects), warning once per import."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname not in MOVED_MODULES:
+            return None
+        return importlib.util.spec_from_loader(fullname, self)
+
+    def create_module(self, spec):
+        return ModuleType(spec.name)
+
+    def exec_module(self, module):
+        new = MOVED_MODULES[module.__name__]
+        warnings.warn(f"{module.__name__} moved to {new}; the old path goes in the next "
+                      "release", DeprecationWarning, stacklevel=2)
+        target = importlib.import_module(new)
+        module.__dict__.update({k: v for k, v in vars(target).items()
+                                if not k.startswith("__")})
+        module.__getattr__ = lambda name: getattr(target, name)
+
+
+if not any(isinstance(f, _MovedModules) for f in sys.meta_path):
+    sys.meta_path.append(_MovedModules())
 
 # Every public name is loaded on first use (PEP 562): ``import casvoice`` (and so the command
 # line and the sweep workers) pays only for what it touches. scipy.signal / scipy.optimize /
@@ -27,7 +66,7 @@ _LAZY = {
     "plot_fold_modes": ("casvoice.analysis.mode_plots", "plot_fold_modes"),
     "fold_modes": ("casvoice.analysis.modes", "fold_modes"),
     "periodic_orbit": ("casvoice.continuation", "periodic_orbit"),
-    "CoupledModel": ("casvoice.coupled", "CoupledModel"),
+    "CoupledModel": ("casvoice.coupled_model", "CoupledModel"),
     "SCHEMES": ("casvoice.engines", "SCHEMES"),
     "Simulation": ("casvoice.engines", "Simulation"),
     "simulate": ("casvoice.engines", "simulate"),
@@ -45,9 +84,9 @@ _LAZY = {
     "fit_recording": ("casvoice.inverse.recording_fit", "fit_recording"),
     "plot_recording_fit": ("casvoice.inverse.fit_plots", "plot_recording_fit"),
     "fit_area_function": ("casvoice.inverse.area_fit", "fit_area_function"),
-    "plot_geometry": ("casvoice.tract.plots", "plot_geometry"),
-    "plot_pressure_modes": ("casvoice.tract.plots", "plot_pressure_modes"),
-    "plot_formant_table": ("casvoice.tract.plots", "plot_formant_table"),
+    "plot_geometry": ("casvoice.tract.tract_plots", "plot_geometry"),
+    "plot_pressure_modes": ("casvoice.tract.tract_plots", "plot_pressure_modes"),
+    "plot_formant_table": ("casvoice.tract.tract_plots", "plot_formant_table"),
     "invert_stiffness": ("casvoice.inverse", "invert_stiffness"),
     "PRESETS": ("casvoice.presets", "PRESETS"),
     "STATE_NAMES": ("casvoice.parameters", "STATE_NAMES"),

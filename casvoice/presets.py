@@ -1,7 +1,7 @@
 """The one registry of named presets: the glottis alone and the glottis coupled to a tract.
 
 ``get_preset(name)`` returns a :class:`~casvoice.parameters.Preset` (glottis alone:
-parameters and initial state) or a :class:`~casvoice.coupled.CoupledModel` (glottis + tract).
+parameters and initial state) or a :class:`~casvoice.coupled_model.CoupledModel` (glottis + tract).
 Both have ``name``, ``description``, ``parameters`` and ``initial_state``, so
 :func:`casvoice.simulate` takes either, or the name. The coupled presets load their tract
 geometry, so they are built on first use (the command line starts faster without).
@@ -16,7 +16,7 @@ from .parameters import GLOTTIS_PRESETS
 
 
 def _coupled():
-    from .coupled import coupled_presets
+    from .coupled_model import coupled_presets
 
     return coupled_presets()
 
@@ -55,7 +55,7 @@ PRESETS = _Registry()
 
 def get_preset(name: str):
     """The preset called ``name`` (a glottis :class:`~casvoice.parameters.Preset` or a
-    :class:`~casvoice.coupled.CoupledModel`), with the list of names in the error."""
+    :class:`~casvoice.coupled_model.CoupledModel`), with the list of names in the error."""
     if not isinstance(name, str) or name not in PRESETS:
         raise ParameterError(f"unknown preset {name!r}; available: {', '.join(PRESETS)}")
     return PRESETS[name]

@@ -98,9 +98,9 @@ PUBLIC = {
     "casvoice.fit_recording": "casvoice.inverse.recording_fit.fit_recording",
     "casvoice.plot_recording_fit": "casvoice.inverse.fit_plots.plot_recording_fit",
     "casvoice.fit_area_function": "casvoice.inverse.area_fit.fit_area_function",
-    "casvoice.plot_geometry": "casvoice.tract.plots.plot_geometry",
-    "casvoice.plot_pressure_modes": "casvoice.tract.plots.plot_pressure_modes",
-    "casvoice.plot_formant_table": "casvoice.tract.plots.plot_formant_table",
+    "casvoice.plot_geometry": "casvoice.tract.tract_plots.plot_geometry",
+    "casvoice.plot_pressure_modes": "casvoice.tract.tract_plots.plot_pressure_modes",
+    "casvoice.plot_formant_table": "casvoice.tract.tract_plots.plot_formant_table",
     "casvoice.ProgressBar": "casvoice.progress.ProgressBar",
     "casvoice.tract.resistive": "casvoice.tract.resonances.resistive",
     "casvoice.tract.energy": "casvoice.tract.fem.energy",
@@ -163,7 +163,7 @@ def test_readme_and_notebooks_import_public_paths_only():
     assert len(sources) >= 7
     deep = {name: [p for p in _imports(code) if _deep(p)] for name, code in sources.items()}
     assert deep == {name: [] for name in sources}
-    assert _deep("casvoice.engines.coupled.simulate_coupled") and _deep("casvoice.tract.plots")
+    assert _deep("casvoice.engines.coupled.simulate_coupled") and _deep("casvoice.tract.tract_plots")
     assert not _deep("casvoice.analysis.audio.read_audio") and not _deep("casvoice.tract.load")
 
 

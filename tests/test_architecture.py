@@ -10,6 +10,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 import casvoice
 
 ROOT = Path(casvoice.__file__).parent
@@ -23,7 +25,7 @@ LAYERS = [
     # the analysis takes arrays (signals, a run's outputs read through the model's layouts):
     # it needs no engine, and the engines never need it
     ("analysis",),
-    ("coupled", "presets"),
+    ("coupled_model", "presets"),
     ("engines",),
     ("continuation", "inverse"),
     ("experiments", "sweeps"),
@@ -94,3 +96,85 @@ def test_no_import_cycles():
     for node in sorted(graph):
         if node not in state:
             visit(node, [])
+
+
+# Imports of casvoice's own modules inside functions, outside the commands (cli/, bench),
+# each with why it cannot be at the top: start-up cost that ``tests/test_startup.py``
+# guards, or a package's lazy ``__getattr__``. Anything else belongs at the module's top.
+LAZY_IMPORTS = {
+    ("casvoice.engines", "casvoice.engines.coupled"): "the package's __getattr__",
+    ("casvoice.engines.api", "casvoice.coupled_model"): "a glottis-only run loads no tract",
+    ("casvoice.engines.api", "casvoice.engines.coupled"): "a glottis-only run loads no tract",
+    ("casvoice.presets", "casvoice.coupled_model"): "`presets --show glottis` loads no tract",
+    ("casvoice.inverse.pulsefit", "casvoice.analysis.metrics"): "the `stiffness` command "
+    "loads casvoice.inverse, not the engines nor SciPy's optimisers",
+    ("casvoice.inverse.pulsefit", "casvoice.analysis.pulses"): "as above",
+    ("casvoice.inverse.pulsefit", "casvoice.engines"): "as above",
+    ("casvoice.experiments.straight_tube", "casvoice.continuation.coupled_branch"): "a sweep "
+    "worker loads no continuation",
+    ("casvoice.experiments.straight_tube", "casvoice.engines.coupled"): "the tube family "
+    "builds no compiled chunk until a sweep runs",
+}
+
+
+def _function_imports() -> set[tuple[str, str]]:
+    found = set()
+    for path in ROOT.rglob("*.py"):
+        name = _name(path)
+        if name.startswith(("casvoice.cli", "casvoice.bench")) or name == "casvoice":
+            continue
+        pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for fn in ast.walk(tree):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, ast.ImportFrom) and node.level:
+                    base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                    if not node.module:  # from . import x
+                        mod = f"{mod}.{node.names[0].name}"
+                    found.add((name, mod))
+                elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(
+                        "casvoice"):
+                    found.add((name, node.module))
+    return found
+
+
+def test_imports_inside_functions_are_the_listed_ones():
+    found = _function_imports()
+    unlisted = sorted(found - set(LAZY_IMPORTS))
+    assert not unlisted, ("imports inside functions without a reason (move them to the top, "
+                          "or list them in LAZY_IMPORTS with why):\n"
+                          + "\n".join(f"{a} -> {b}" for a, b in unlisted))
+    stale = sorted(set(LAZY_IMPORTS) - found)
+    assert not stale, f"LAZY_IMPORTS lists imports that are gone: {stale}"
+
+
+def test_module_names_are_unique_outside_the_commands():
+    """A module's name says its job: outside cli/ (named after the commands) and _generated/
+    (which mirrors derivations/), no two modules share a name."""
+    seen: dict[str, list[str]] = {}
+    for path in ROOT.rglob("*.py"):
+        rel = path.relative_to(ROOT)
+        if path.name == "__init__.py" or rel.parts[0] in ("cli", "_generated"):
+            continue
+        seen.setdefault(path.stem, []).append(str(rel))
+    shared = {k: v for k, v in seen.items() if len(v) > 1}
+    assert not shared, f"modules sharing a name: {shared}"
+
+
+def test_moved_modules_import_from_their_old_paths_with_a_warning():
+    """The modules renamed so that no two share a name still import from their old paths for
+    one release: a DeprecationWarning naming the new path, and the very same objects."""
+    import importlib
+    import sys
+
+    for old, new in casvoice.MOVED_MODULES.items():
+        sys.modules.pop(old, None)
+        with pytest.warns(DeprecationWarning, match=new.replace(".", r"\.")):
+            mod = importlib.import_module(old)
+        target = importlib.import_module(new)
+        public = [k for k in vars(target) if not k.startswith("_")]
+        assert public and all(getattr(mod, k) is getattr(target, k) for k in public)
+        sys.modules.pop(old, None)

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from casvoice.cli import main
-from casvoice.coupled import CoupledModel
+from casvoice.coupled_model import CoupledModel
 from casvoice.engines import simulate
 from casvoice.engines.reference import simulate_reference
 from casvoice.errors import ParameterError

@@ -10,7 +10,7 @@ the second half; the mean flow over the whole periods between those openings.
 import numpy as np
 import pytest
 
-from casvoice.coupled import CoupledModel
+from casvoice.coupled_model import CoupledModel
 from casvoice.engines import simulate
 from casvoice.parameters import GlottisParameters
 from casvoice.tract import TractGeometry

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from casvoice.coupled import CoupledModel
+from casvoice.coupled_model import CoupledModel
 from casvoice.engines import simulate
 from casvoice.engines.run import RunState
 from casvoice.errors import ParameterError

@@ -15,7 +15,7 @@ HEAVY = (
     "scipy.signal",
     "scipy.optimize",
     "casvoice.experiments",
-    "casvoice.coupled",
+    "casvoice.coupled_model",
     "casvoice.plots",
 )
 

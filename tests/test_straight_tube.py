@@ -82,7 +82,7 @@ def test_feed_forward_point_is_the_glottis_alone():
     """Without feedback the sweep's F0 is that of the glottis engine with the tube's lumped
     constants (the tube enters only through A_o, A_m, C_iner)."""
     from casvoice.analysis.metrics import pulse_metrics
-    from casvoice.coupled import CoupledModel
+    from casvoice.coupled_model import CoupledModel
 
     r = tube_point(0.3, duration=0.4, feedback=False)
     m = CoupledModel(glottis=TUBE_SETS["set1"].glottis, geometry=expansion(0.3))

@@ -113,6 +113,7 @@ from ..errors import DataFileError, ParameterError
 from .audio import CLIP_LIMIT
 from .gci import _parabola
 from .metrics import positive_intervals
+from .voicing import voicing
 
 __all__ = [
     "CRITERIA",
@@ -392,8 +393,6 @@ def _few_cycles(e, k, cycles, intervals, fs, fmin, fmax) -> str:
             f"fewer than {MIN_CYCLES} whole cycles in the EGG channel: {len(k)} closures in "
             f"{n / fs * 1e3:.0f} ms, {len(cycles)} cycles kept; give a longer voiced span"
         )
-    from .voicing import voicing
-
     try:
         vc = voicing(e, fs, fmin, fmax, frame_s=max(0.04, 2.0 / fmin))  # ≥ 2 periods
         periodic = int(vc.voiced.sum())

@@ -44,6 +44,7 @@ import numpy as np
 from scipy import ndimage, signal
 
 from ..errors import ParameterError
+from .voicing import Voicing, voicing
 
 #: Levels (fractions of f_ac) of the rising-edge crossings the GOI is extrapolated from.
 GOI_LEVELS = (0.1, 0.3)
@@ -131,8 +132,6 @@ def glottal_instants(flow, fs: float, f0=None) -> GlottalInstants:
         signal is one run), or ``None``: YIN (:func:`~casvoice.analysis.voicing.voicing`) on
         the flow itself, for a model's flow.
     """
-    from .voicing import Voicing, voicing
-
     flow = np.asarray(flow, dtype=float)
     if len(flow) < 8:
         raise ParameterError(f"a flow of {len(flow)} samples has no glottal cycle")

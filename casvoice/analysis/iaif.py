@@ -18,6 +18,7 @@ from scipy import signal
 from scipy.linalg import solve_toeplitz
 
 from ..errors import ParameterError
+from .spectra import uniform
 
 
 def lpc(x, order: int, window: str = "hann") -> np.ndarray:
@@ -206,8 +207,6 @@ def simulation_iaif(sim, fs: float = 10000.0, source: str = "mouth", skip: float
     ``scipy.signal.resample_poly``. Returns ``(result, t, model_flow)``: the
     :class:`IAIFResult` and the model's glottal flow A_o v_o (m³/s) on the same samples.
     """
-    from .spectra import uniform
-
     if source not in ("radiated", "mouth"):
         raise ParameterError(f"source must be 'radiated' or 'mouth', got {source!r}")
     ratio = 1.0 / (sim.dt * fs)

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .gci import GlottalInstants, glottal_instants
+from .voicing import voicing as yin
 
 CYCLE_NAMES = ("OQ", "ClQ", "SQ", "NAQ", "QOQ")
 FRAME_NAMES = ("H1H2_db", "hrf_childers_db", "hrf_amplitude_db")
@@ -148,8 +149,6 @@ def voice_quality(flow, fs: float, voicing=None, hrf_max_hz: float = 4000.0) -> 
     voicing : the recording's :class:`~casvoice.analysis.voicing.Voicing` (e.g.
         ``speech_iaif(...).voicing``); ``None``: YIN on the flow itself (a model's flow).
     """
-    from .voicing import voicing as yin
-
     vc = yin(flow, fs) if voicing is None else voicing
     g = glottal_instants(flow, fs, vc)
     return VoiceQuality(g, cycle_parameters(g), frame_parameters(flow, fs, vc, hrf_max_hz))

@@ -85,7 +85,7 @@ def _model_changes(changes: dict[str, float]) -> dict:
     """The ``--set`` values meant for a coupled model's own fields, checked and typed: N a
     whole number of elements in [2, MAX_ELEMENTS], theta positive, C_VT at least 0,
     feedback and curved 0 or 1; the other model fields are not numbers."""
-    from ..coupled import CoupledModel
+    from ..coupled_model import CoupledModel
 
     out = {}
     for key, v in changes.items():

@@ -120,7 +120,7 @@ def _geometry(args) -> int:
     g = _load(args)
     result = g.summary()
     if args.plot:
-        from ..tract.plots import plot_geometry
+        from ..tract.tract_plots import plot_geometry
 
         with outputs:
             fig = plot_geometry(g)

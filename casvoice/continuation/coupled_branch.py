@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..coupled import CoupledModel
+from ..coupled_model import CoupledModel
 from ..errors import CasvoiceError, LevelLostError, ParameterError
 from .arclength import (
     Branch,
@@ -189,7 +189,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                             ) -> tuple[Branch, CoupledFamily]:
     """Follow the coupled model's periodic orbit from μ = ``start`` towards ``stop``.
 
-    make : μ → the :class:`~casvoice.coupled.CoupledModel` at that parameter value (it may
+    make : μ → the :class:`~casvoice.coupled_model.CoupledModel` at that parameter value (it may
         raise :class:`~casvoice.errors.ParameterError` outside the model's domain: a failed
         step there, and the continuation stops with ``stopped == "ds_min"`` if it cannot get
         past it)

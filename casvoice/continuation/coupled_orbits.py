@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 
 from .. import glottis as G
-from ..coupled import CoupledModel
+from ..coupled_model import CoupledModel
 from ..engines import accurate
 from ..engines.api import simulate
 from ..engines.coupled import P_LAYOUT, state_layout
@@ -234,7 +234,7 @@ class CoupledLevelMap:
 class CoupledSection:
     """The Poincaré map of a coupled model on Σ_L, for one model, level and step.
 
-    model : a :class:`~casvoice.coupled.CoupledModel` (feedback or not); level : L (m), above
+    model : a :class:`~casvoice.coupled_model.CoupledModel` (feedback or not); level : L (m), above
     ε; dt : the accurate scheme's step (s); rearm : the crossing counts only after ΔW1 has
     fallen below this (m; default L): the tract adds ripple to ΔW1, and a ripple that dips
     just below L and rises again must not end the period (it would give a "period" of a

@@ -1,7 +1,7 @@
 """``simulate()``: one entry point for the glottis alone and the coupled model.
 
 It takes a model (:class:`~casvoice.parameters.GlottisParameters`, a glottis
-:class:`~casvoice.parameters.Preset`, a :class:`~casvoice.coupled.CoupledModel`) or a preset's
+:class:`~casvoice.parameters.Preset`, a :class:`~casvoice.coupled_model.CoupledModel`) or a preset's
 name, and returns a :class:`~.results.Simulation`; a coupled run returns its subclass
 :class:`~.coupled.CoupledSimulation`, which adds the tract's signals under the same field names.
 Its keyword options are declared once (:class:`~.driver.RunOptions`) and handed to the engine
@@ -21,7 +21,7 @@ from .run import Simulation, _simulate_glottis
 from .scheme import Scheme
 
 if TYPE_CHECKING:
-    from ..coupled import CoupledModel
+    from ..coupled_model import CoupledModel
     from .coupled import CoupledSimulation
 
 
@@ -92,7 +92,7 @@ def simulate(
         return _simulate_glottis(model, duration, dt, scheme, x0, opts)
     # The coupled engine (and the tract, SciPy's linear algebra) only when needed: the glottis
     # alone starts ~0.3 s faster from the shell.
-    from ..coupled import CoupledModel
+    from ..coupled_model import CoupledModel
     from .coupled import _simulate_coupled
 
     if isinstance(model, CoupledModel):

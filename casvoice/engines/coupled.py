@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import glottis as G
 from .._generated import webster as W
-from ..coupled import CoupledModel
+from ..coupled_model import CoupledModel
 from ..errors import ParameterError
 from ..layout import Layout
 from ..presets import get_preset

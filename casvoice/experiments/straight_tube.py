@@ -24,7 +24,7 @@ import numpy as np
 from ..analysis.metrics import pulse_metrics
 from ..analysis.oscillation import analyse_oscillation
 from ..analysis.spectra import spectrum
-from ..coupled import CoupledModel
+from ..coupled_model import CoupledModel
 from ..engines import simulate
 from ..engines.run import RunState
 from ..errors import ParameterError

@@ -33,6 +33,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
+from ..glottis import natural_frequencies
 from ..parameters import GlottisParameters
 from .stiffness import admissible_ranges, fold_masses, invert_stiffness, stiffness_rootfinder
 
@@ -86,8 +87,6 @@ def check_free(free) -> tuple[str, ...]:
 
 def start_values(base: GlottisParameters, free) -> dict[str, float]:
     """The values the free quantities have in ``base`` (f1, f2 from fold 1's springs)."""
-    from ..glottis import natural_frequencies
-
     out = {}
     for f in free:
         if f == "k_scale":

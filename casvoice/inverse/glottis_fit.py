@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis.pulse_target import PulseTarget
+from ..continuation.level_section import start_on_level
 from ..continuation.orbit_sensitivity import OrbitSensitivity
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
@@ -123,8 +124,6 @@ def _f0_matched_start(pb: GlottisResidual, free, orb0, lo, hi):
     bounds, and the orbit is settled anew there (a guess far from it would not converge).
     From the preset itself Gauss–Newton spent its iterations in backtracking on the F0
     term (README, "A female voice")."""
-    from ..continuation.level_section import start_on_level
-
     x0 = np.zeros(len(free))
     ratio = pb.target.f0_hz / orb0.f0_hz
     if abs(math.log(ratio)) < math.log(1.05):
@@ -165,8 +164,6 @@ def fit_glottis(target: PulseTarget, params: GlottisParameters | None = None,
         Raises :class:`ParameterError` for unknown free names or a start outside the bounds,
         :class:`CasvoiceError` when the start does not oscillate.
     """
-    from ..continuation.level_section import start_on_level
-
     t_start = time.perf_counter()
     base = (params or GlottisParameters()).validated()
     free = FP.check_free(free)

@@ -28,6 +28,11 @@ import numpy as np
 
 from ..analysis.audio import Audio
 from ..analysis.pulse_target import PulseTarget, pulse_target
+from ..analysis.speech import speech_iaif
+from ..analysis.voice_quality import simulation_voice_quality, voice_quality
+from ..continuation.level_section import start_on_level
+from ..continuation.orbit_sensitivity import orbit_sensitivity
+from ..engines import simulate
 from ..errors import DataFileError
 from ..parameters import GlottisParameters
 from .glottis_fit import (
@@ -62,8 +67,6 @@ class RecordingFit:
 
 
 def _targets(res, cycles, points):
-    from ..analysis.voice_quality import voice_quality
-
     out, errors = {}, []
     for sign in (1.0, -1.0):
         flow = sign * res.flow
@@ -97,9 +100,6 @@ def check_by_simulation(params: GlottisParameters, target: PulseTarget, dt: floa
     """F0 and the detector's OQ of ``params`` simulated (accurate scheme, ``duration`` s,
     the second half), against ``target``'s; ``passed`` when within :data:`CHECK_F0_REL`
     and :data:`CHECK_OQ_ABS`."""
-    from ..analysis.voice_quality import simulation_voice_quality
-    from ..engines import simulate
-
     sim = simulate(params, duration=duration, dt=dt, scheme="accurate")
     vq = simulation_voice_quality(sim)
     if len(vq.instants) == 0:
@@ -126,10 +126,6 @@ def fit_recording(audio: Audio, params: GlottisParameters | None = None, free=DE
     found. progress : optional ``progress(stage, detail)`` called at each stage ("inverse
     filtering", "start orbit", "fit", "check") and after each orbit evaluation of the fit
     (detail: the evaluation count and ½‖r‖²)."""
-    from ..analysis.speech import speech_iaif
-    from ..continuation.level_section import start_on_level
-    from ..continuation.orbit_sensitivity import orbit_sensitivity
-
     def say(stage, detail=""):
         if progress is not None:
             progress(stage, detail)
