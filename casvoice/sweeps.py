@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import DataFileError, ParameterError, WorkerError
-from .progress import Progress
+from .progress import check_progress, open_progress
 from .stores import JsonLinesStore
 
 FORMAT = "casvoice-sweep/1"
@@ -248,7 +248,7 @@ def run_sweep(
     workers: int | None = None,
     executor: cf.Executor | None = None,
     retry_failed: bool = False,
-    progress: bool | None = None,
+    progress=None,
     label: str = "sweep",
     chain: bool = False,
 ) -> SweepResult:
@@ -264,7 +264,10 @@ def run_sweep(
     workers : processes of the local pool (default: CPU count; 1 runs in this process)
     executor : a ``concurrent.futures.Executor`` to use instead of a local pool (e.g. dask's
         ``client.get_executor()``); the caller owns its lifetime
-    progress : progress bar on stderr (default: on a terminal, for sweeps over 2 s)
+    progress : the display, as for :func:`casvoice.simulate`: None (default) or False, none
+        (the caller's to choose; the command line passes a
+        :class:`~casvoice.progress.ProgressBar`, drawn on a terminal for sweeps over 2 s);
+        True, a bar on stderr; a callable ``progress(done, total)`` (points)
     chain : run the points one after the other, in the order given, in this process, and
         call ``task(**point, previous=result)`` with the result of the last point that
         succeeded before it (None for the first): a sweep that carries its state from point
@@ -283,6 +286,7 @@ def run_sweep(
             point_key(p)
         except TypeError as exc:
             raise ParameterError(f"sweep point {p!r} is not JSON-serialisable: {exc}") from None
+    check_progress(progress)
     n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if n_workers < 1:  # checked before the store is opened: a refused call leaves no file
         raise ParameterError(f"workers = {workers} must be at least 1")
@@ -311,7 +315,7 @@ def _chain(task, points, st, retry_failed, progress, label):
     results, previous, computed = dict(known), None, 0
     todo = sum(1 for p in points if not (point_key(p) in known
                                          and (known[point_key(p)].ok or not retry_failed)))
-    with Progress(todo, label, enabled=progress) as bar:
+    with open_progress(progress, todo, label) as bar:
         for p in points:
             k = point_key(p)
             rec = known.get(k)
@@ -347,7 +351,7 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label)
         if st is not None:
             st.append(rec)
 
-    with Progress(len(todo), label, enabled=progress) as bar:
+    with open_progress(progress, len(todo), label) as bar:
         if executor is None and (n_workers == 1 or len(todo) <= 1):
             for i, p in enumerate(todo):
                 keep(_run_point(task, p))

@@ -112,6 +112,8 @@ LAZY_IMPORTS = {
     ("casvoice.inverse.pulsefit", "casvoice.engines"): "as above",
     ("casvoice.experiments.straight_tube", "casvoice.continuation.coupled_branch"): "a sweep "
     "worker loads no continuation",
+    ("casvoice.experiments.straight_tube", "casvoice.continuation.arclength"): "as above",
+    ("casvoice.experiments.straight_tube", "casvoice.continuation.records"): "as above",
     ("casvoice.experiments.straight_tube", "casvoice.engines.coupled"): "the tube family "
     "builds no compiled chunk until a sweep runs",
 }

@@ -30,8 +30,8 @@ def test_continue_through_the_grazing(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--length", "0.3"], "needs --set"),
-    (["--doubled"], "needs --set"),
+    (["--length", "0.3"], "needs --case"),
+    (["--doubled"], "needs --case"),
     (["--preset", "feedback"], "glottis alone"),
     (["--parameter", "psub"], "unknown parameter"),
     (["--to", "320"], "must differ"),
@@ -60,14 +60,25 @@ def test_leaving_the_models_domain_is_a_named_stop_that_keeps_the_points(capsys,
     assert min(p["value"] for p in res["points"]) >= 0
 
 
+#: The header the release before ``--case`` wrote (``continue --set set2``) for the tube
+#: branch below, copied from such a file: files of that spelling must resume.
+OLD_TUBE_HEADER = {"model": "tube", "set": "set2", "parameter": "length", "from": 0.24,
+                   "direction": -1, "length": None, "mouth_area": 3.5e-05,
+                   "inlet_length": 0.006, "level": None, "ds": 0.02, "ds_max": 0.05}
+
+
 def test_continue_a_tube_branch(capsys, tmp_path):
-    """The coupled model in the tube length: the JSON contract, the file, the plot."""
+    """The coupled model in the tube length: the JSON contract, the file, the plot; and the
+    old spelling ``--set set2`` names the same problem as ``--case set2`` (with a note)."""
     out, png = tmp_path / "t.jsonl", tmp_path / "t.png"
-    code = main(["continue", "--set", "set2", "--from", "0.24", "--to", "0.235", "--out",
+    code = main(["continue", "--case", "set2", "--from", "0.24", "--to", "0.235", "--out",
                  str(out), "--plot", str(png), "--json"])
     assert code == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["set"] == "set2" and res["parameter"] == "length" and res["stopped"] == "range"
+    captured = capsys.readouterr()
+    assert "note" not in captured.err
+    res = json.loads(captured.out)
+    assert res["case"] == "set2" and res["parameter"] == "length" and res["stopped"] == "range"
+    assert res["set"] == "set2"  # the field's old name, kept for one release
     pts = res["points"]
     assert pts[0]["length"] == 0.24 and pts[-1]["length"] == pytest.approx(0.235)
     for p in pts:
@@ -75,9 +86,21 @@ def test_continue_a_tube_branch(capsys, tmp_path):
         # locked onto the tube: F0 just below F1 (spec §6's lock-in), a stable closing orbit
         assert 0.95 * p["F1"] < p["f0_hz"] < p["F1"] and p["stable"] and p["closes"]
     assert pts[-1]["F1"] > pts[0]["F1"]  # a shorter tube resonates higher
-    stored = [json.loads(line) for line in out.read_text().splitlines()[1:]]
+    lines = out.read_text().splitlines()
+    assert json.loads(lines[0])["meta"] == OLD_TUBE_HEADER
+    stored = [json.loads(line) for line in lines[1:]]
     assert len([r for r in stored if r["record"] == "point"]) == len(pts)
     assert png.stat().st_size > 10_000
+    # the old spelling names the same branch file: resumed as with the new, nothing computed
+    before, resumed = out.read_bytes(), {}
+    for spelling in ("--case", "--set"):
+        code = main(["continue", spelling, "set2", "--from", "0.24", "--to", "0.235", "--out",
+                     str(out), "--json"])
+        captured = capsys.readouterr()
+        assert code == 0 and out.read_bytes() == before
+        resumed[spelling] = json.loads(captured.out)
+    assert "note: --set set2" in captured.err and "--case set2" in captured.err
+    assert resumed["--set"] == resumed["--case"] and resumed["--set"]["resumed"] >= 2
 
 
 @pytest.mark.parametrize("args,msg", [
@@ -85,17 +108,32 @@ def test_continue_a_tube_branch(capsys, tmp_path):
     (["--parameter", "p_sub", "--from", "1800", "--to", "1700"], "needs the tube length"),
     (["--parameter", "length", "--length", "0.3", "--from", "0.3", "--to", "0.2"],
      "continuation parameter"),
-    (["--set", "set9", "--from", "0.3", "--to", "0.2"], "unknown tube set"),
     (["--sweep", "missing.jsonl", "--from", "0.3", "--to", "0.2"], "cannot read"),
+    (["--set", "p_sub=900", "--from", "0.3", "--to", "0.2"], "fixes its glottis"),
+    (["--assign", "p_sub=900", "--from", "0.3", "--to", "0.2"], "fixes its glottis"),
+    (["--set", "set1", "--from", "0.3", "--to", "0.2"], "two straight-tube cases"),
 ])
 def test_continue_tube_refusals(capsys, args, msg):
-    code = main(["continue", "--set", "set2", *args])
+    code = main(["continue", "--case", "set2", *args])
     assert code == 2 and msg in capsys.readouterr().err
+
+
+def test_set_without_a_value_names_the_cases(capsys):
+    """``--set set9``: neither PARAM=VALUE nor a case (the old spelling of one)."""
+    code = main(["continue", "--from", "0.3", "--to", "0.2", "--set", "set9"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--set expects PARAM=VALUE" in err and "--case (set1, set2)" in err
+
+
+def test_an_unknown_case_is_refused_with_the_known_ones(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["continue", "--case", "set9", "--from", "0.3", "--to", "0.2"])
+    assert exc.value.code == 2 and "'set1'" in capsys.readouterr().err
 
 
 def test_continue_a_tube_in_a_glottis_parameter(capsys):
     """The coupled model in p_sub at a fixed tube: locked onto F1, F0 hardly moves."""
-    code = main(["continue", "--set", "set2", "--parameter", "p_sub", "--length", "0.24",
+    code = main(["continue", "--case", "set2", "--parameter", "p_sub", "--length", "0.24",
                  "--from", "1800", "--to", "1700", "--json"])
     assert code == 0
     res = json.loads(capsys.readouterr().out)

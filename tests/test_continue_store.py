@@ -88,7 +88,7 @@ def test_another_end_shortens_or_extends_the_stored_branch(capsys, tmp_path, unb
 
 @pytest.mark.parametrize("extra,msg", [
     (["--plot", "b.txt"], "--plot must name"),
-    (["--assign", "bogus=1"], "bogus"),
+    (["--set", "bogus=1"], "bogus"),
     (["--from", "330"], "different branch"),
     (["--ds", "nan"], "finite"),
     (["--max-steps", "0"], "--max-steps"),
@@ -106,6 +106,40 @@ def test_refused_arguments_leave_the_branch_file_as_it_was(capsys, tmp_path, mon
     code = main([*argv, *extra])
     assert code == 2 and msg in capsys.readouterr().err
     assert out.read_bytes() == path.read_bytes()
+
+
+#: The header the release before ``continue --set PARAM=VALUE`` wrote for ``--assign k_H=700
+#: --assign g=3.9e-4`` (copied from such a file): its key stays "assign".
+OLD_ASSIGN_HEADER = {"model": "glottis", "preset": "glottis", "parameter": "p_sub",
+                     "from": 320.0, "direction": -1, "assign": {"g": 0.00039, "k_H": 700.0},
+                     "level": None, "ds": 0.05, "ds_max": 0.2}
+
+
+def test_set_is_the_old_assign_and_resumes_its_files(capsys, tmp_path, unbroken):
+    """``--set PARAM=VALUE`` fixes a parameter as ``--assign`` did (which is still taken, with
+    a note): the same branch file, byte for byte, and a file written with ``--assign``
+    resumes whole with ``--set``."""
+    old, new = tmp_path / "old.jsonl", tmp_path / "new.jsonl"
+    short = ["--to", "300"]
+    code, res_old, err = run(capsys, *short, "--assign", "k_H=700", "--assign", "g=3.9e-4",
+                             "--out", str(old))
+    assert code == 0 and "note: --assign is now --set" in err
+    assert json.loads(old.read_text().splitlines()[0])["meta"] == OLD_ASSIGN_HEADER
+    code, res_new, err = run(capsys, *short, "--set", "k_H=700", "--set", "g=3.9e-4",
+                             "--out", str(new))
+    assert code == 0 and "note" not in err
+    assert new.read_bytes() == old.read_bytes()
+    assert res_new["points"] == res_old["points"] and len(res_new["points"]) >= 3
+    # the parameters were applied: F0 at 320 Pa is not the default glottis' (by 0.7 Hz)
+    _, reference = unbroken
+    assert abs(res_new["points"][0]["f0_hz"] - reference[0]["f0_hz"]) > 0.5
+    before = old.read_bytes()  # the old file, resumed with the new spelling (in another order)
+    code, res, err = run(capsys, *short, "--set", "g=3.9e-4", "--set", "k_H=700", "--out",
+                         str(old))
+    assert code == 0 and "note" not in err and old.read_bytes() == before
+    assert res["resumed"] == len(res_old["points"])
+    for key in ("value", "f0_hz", "min_dW1", "label"):
+        assert [p[key] for p in res["points"]] == [p[key] for p in res_old["points"]]
 
 
 def test_files_that_are_not_this_branch_are_refused_untouched(capsys, tmp_path):
@@ -150,7 +184,7 @@ def test_a_tube_branch_resumes_to_the_unbroken_one(capsys, tmp_path):
     """The coupled model's branch (210 unknowns, the tract's scaled blocks, the section level
     and its re-arm threshold all from the store): stopped after one step and rerun, it gives
     the unbroken branch to 1e-8."""
-    tube = ["continue", "--set", "set2", "--from", "0.24", "--to", "0.235"]
+    tube = ["continue", "--case", "set2", "--from", "0.24", "--to", "0.235"]
     whole, part = tmp_path / "whole.jsonl", tmp_path / "part.jsonl"
     assert main([*tube, "--out", str(whole)]) == 0
     assert main([*tube, "--out", str(part), "--max-steps", "1"]) == 3
@@ -167,7 +201,7 @@ def test_the_sweep_drawn_under_a_tube_branch_is_not_its_out(capsys, tmp_path):
     sweep = tmp_path / "s.jsonl"
     sweep.write_text('{"format": "casvoice-sweep/1", "meta": {"task": "x"}}\n')
     before = sweep.read_bytes()
-    code = main(["continue", "--set", "set2", "--from", "0.24", "--to", "0.235", "--sweep",
+    code = main(["continue", "--case", "set2", "--from", "0.24", "--to", "0.235", "--sweep",
                  str(sweep), "--out", str(sweep)])
     assert code == 2 and "is the input --sweep" in capsys.readouterr().err
     assert sweep.read_bytes() == before

@@ -78,7 +78,7 @@ def test_lazy_choices_still_reject_unknown_values(capsys):
         main(["simulate", "--scheme", "euler"])
     assert exc.value.code == 2 and "invalid choice: 'euler'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main(["sweep", "--set", "set9"])
+        main(["sweep", "--case", "set9"])
     assert "'set1'" in capsys.readouterr().err
 
 

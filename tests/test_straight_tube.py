@@ -99,7 +99,7 @@ def run(capsys, *argv):
 
 def test_sweep_command_json_files_and_resume(capsys, tmp_path):
     store, png, spec = tmp_path / "s.jsonl", tmp_path / "f0f1.png", tmp_path / "spec.png"
-    argv = ["sweep", "--set", "set2", "--lengths", "0.2,0.4", "--duration", "0.3",
+    argv = ["sweep", "--case", "set2", "--lengths", "0.2,0.4", "--duration", "0.3",
             "--workers", "1", "--out", str(store), "--json"]
     code, out, _ = run(capsys, *argv, "--plot", str(png), "--spectrum-plot", str(spec))
     assert code == 0
@@ -111,6 +111,13 @@ def test_sweep_command_json_files_and_resume(capsys, tmp_path):
     code, out, _ = run(capsys, *argv)
     assert code == 0 and json.loads(out)["computed"] == 0  # resumed: nothing left to run
     assert np.isclose(json.loads(out)["points"][1]["f0_hz"], res["points"][1]["f0_hz"])
+    assert res["case"] == res["set"] == "set2"  # "set": the field's old name, for one release
+    # the old spelling --set set2: the same sweep (its store resumed whole), with a note
+    before, resumed = store.read_bytes(), json.loads(out)
+    old = [a if a != "--case" else "--set" for a in argv]
+    code, out, err = run(capsys, *old)
+    assert code == 0 and "note: --set set2" in err and "--case set2" in err
+    assert store.read_bytes() == before and json.loads(out) == resumed
 
 
 @pytest.mark.parametrize("args,msg", [
@@ -118,6 +125,9 @@ def test_sweep_command_json_files_and_resume(capsys, tmp_path):
     (["--out", "x.csv"], ".jsonl"),
     (["--plot", "x.txt"], ".png"),
     (["--lengths", "0.005", "--workers", "1"], "inlet"),  # refused when read, not run
+    (["--set", "p_sub=900"], "its --case (set1, set2) fixes the glottis"),
+    (["--set", "set9"], "a straight-tube case is --case (set1, set2)"),
+    (["--case", "set1", "--set", "set2"], "two straight-tube cases"),
 ])
 def test_sweep_command_errors(capsys, tmp_path, args, msg):
     code, out, err = run(capsys, "sweep", *args)
@@ -150,7 +160,7 @@ def test_a_carried_sweep_starts_each_tube_where_the_last_ended(tmp_path):
 
 def test_hysteresis_command(capsys, tmp_path):
     out = tmp_path / "h.jsonl"
-    code, text, _ = run(capsys, "sweep", "--set", "set2", "--lengths", "0.20,0.19",
+    code, text, _ = run(capsys, "sweep", "--case", "set2", "--lengths", "0.20,0.19",
                         "--duration", "0.2", "--mode", "hysteresis", "--workers", "1",
                         "--out", str(out), "--plot", str(tmp_path / "h.png"), "--json")
     assert code == 0

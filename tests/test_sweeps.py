@@ -528,13 +528,34 @@ def test_the_points_that_run_at_once_must_fit_in_memory(monkeypatch):
     from casvoice.cli import build_parser
     from casvoice.cli.sweep import _check_runs
 
+    def sweep_args(*argv):  # parsed, the case resolved as the command does (its default)
+        args = build_parser().parse_args(["sweep", *argv])
+        args.set_name = "set1"
+        return args
+
     monkeypatch.setenv("CASVOICE_MEMORY_BUDGET", "300e6")
     lengths = np.array([0.2, 0.3, 0.4])
-    args = build_parser().parse_args(["sweep", "--workers", "2"])
     with pytest.raises(ParameterError, match=r"2 point\(s\) at once .* use .*--workers 1"):
-        _check_runs(args, lengths)
+        _check_runs(sweep_args("--workers", "2"), lengths)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
-    workers, notes = _check_runs(build_parser().parse_args(["sweep"]), lengths)
+    workers, notes = _check_runs(sweep_args(), lengths)
     assert workers == 1 and "1 worker(s), not 2" in notes[0]
-    workers, notes = _check_runs(build_parser().parse_args(["sweep", "--workers", "1"]), lengths)
+    workers, notes = _check_runs(sweep_args("--workers", "1"), lengths)
     assert workers == 1 and notes == []  # one point at a time in this process: fits
+
+
+def test_the_progress_display_is_the_callers(tmp_path, capsys):
+    """No display unless asked (the library draws none); a callable receives (done, total)
+    in points, ending at the total; a bar on stderr with True; a bad value is refused before
+    any point runs (no store written)."""
+    run_sweep(square, pts(1, 2, 3), None, workers=1)
+    assert capsys.readouterr().err == ""
+    seen = []
+    run_sweep(square, pts(1, 2, 3), None, workers=1, progress=lambda d, t: seen.append((d, t)))
+    assert seen and seen[-1] == (3.0, 3.0) and all(t == 3.0 for _, t in seen)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+    run_sweep(square, pts(1, 2), None, workers=1, progress=True)
+    assert "100.0%" in capsys.readouterr().err
+    with pytest.raises(ParameterError, match="progress"):
+        run_sweep(square, pts(1), tmp_path / "s.jsonl", workers=1, progress="yes")
+    assert not (tmp_path / "s.jsonl").exists()

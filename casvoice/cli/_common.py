@@ -77,6 +77,63 @@ def parse_assignments(items: list[str] | None) -> dict[str, float]:
     return out
 
 
+# --- the straight-tube case and the parameters: --case, --set, --assign -----------------
+
+
+def tube_cases() -> list[str]:
+    """The straight-tube cases (``--case``), loaded on first use (the experiment is heavy)."""
+    from ..experiments.straight_tube import TUBE_SETS
+
+    return sorted(TUBE_SETS)
+
+
+def add_case_options(p, case_help: str, set_help: str, *, assign: bool = False) -> None:
+    """``--case CASE`` (a straight-tube case, :func:`tube_cases`), ``--set PARAM=VALUE``
+    (repeatable) and, with ``assign``, the old ``--assign PARAM=VALUE``; read them with
+    :func:`case_and_assignments`."""
+    case = p.add_argument("--case", default=None, metavar="CASE", help=case_help)
+    case.choices = LazyChoices(tube_cases)
+    p.add_argument("--set", action="append", default=None, metavar="PARAM=VALUE",
+                   help=set_help)
+    if assign:
+        p.add_argument("--assign", action="append", default=None, metavar="PARAM=VALUE",
+                       help="the old spelling of --set PARAM=VALUE (accepted in this release "
+                       "only, with a note)")
+
+
+def case_and_assignments(args) -> tuple[str | None, dict[str, float]]:
+    """``(case, assignments)`` from the options of :func:`add_case_options`.
+
+    The old spellings (``--set set1`` for ``--case set1``, ``--assign`` for ``--set``) are
+    taken for one release, each with a note on stderr. Raises :class:`ParameterError` for an
+    item of ``--set`` that is neither PARAM=VALUE nor a case, or for two cases.
+    """
+    case, items = args.case, []
+    if getattr(args, "assign", None):
+        _note(args, "--assign is now --set PARAM=VALUE (the old spelling is accepted in this "
+              "release only)")
+        items += args.assign  # before --set's: the new spelling wins
+    for item in args.set or []:
+        if "=" in item:
+            items.append(item)
+            continue
+        if item not in tube_cases():
+            raise ParameterError(
+                f"--set expects PARAM=VALUE (a glottis parameter), got {item!r}; a "
+                f"straight-tube case is --case ({', '.join(tube_cases())})")
+        _note(args, f"--set {item} names the straight-tube case, which is now --case {item} "
+              "(the old spelling is accepted in this release only)")
+        if case is not None and case != item:
+            raise ParameterError(f"--case {case} and --set {item} name two straight-tube "
+                                 "cases: give one, as --case")
+        case = item
+    return case, parse_assignments(items)
+
+
+def _note(args, text: str) -> None:
+    print(f"casvoice {args.command}: note: {text}", file=sys.stderr)
+
+
 # --- lazy parser pieces ---------------------------------------------------------------
 
 

@@ -1,11 +1,13 @@
 """``casvoice sweep``: the straight-tube F0–F1 experiment (spec §6, thesis Figs. 4.5–4.7).
 
-``casvoice sweep --set set1 --out set1.jsonl --plot f0f1.png --spectrum-plot spec.png``
+``casvoice sweep --case set1 --out set1.jsonl --plot f0f1.png --spectrum-plot spec.png``
 runs one simulation per tube length on a process pool. Each finished point is appended to
 ``--out`` at once: an interrupted sweep keeps what it finished, and the same command again
-runs only what is missing (``--retry-failed`` also reruns failed points).
+runs only what is missing (``--retry-failed`` also reruns failed points). ``--case`` names
+the case (set1, set2); the old spelling ``--set set1`` is accepted in this release, with a
+note on stderr (``--set`` is PARAM=VALUE in every command; a sweep takes none).
 
-JSON contract (``--json``): ``{"set": str, "store": path|null, "computed": int,
+JSON contract (``--json``): ``{"set": str, "case": str, "store": path|null, "computed": int,
 "failed": [{"length": m, "type": str, "message": str}, ...], "points": [{"length": m,
 "F1": Hz, "F1_resistive": Hz, "B1_resistive": Hz, "f0_hz": Hz, "open_quotient": 1,
 "mean_flow_lps": L/s, "peak_flow_lps": L/s, "pulse_skew": 1, "periods": int,
@@ -31,10 +33,13 @@ import sys
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..progress import ProgressBar
 from ._common import (
     PLOT_SUFFIXES,
     LazyChoices,
     Outputs,
+    add_case_options,
+    case_and_assignments,
     check_output_path,
     defer_help,
     emit,
@@ -77,10 +82,12 @@ def register(sub) -> None:
         parser.description += f" Sets: {sets}."
 
     defer_help(p, describe_sets)
-    tube_set = p.add_argument(
-        "--set", dest="set_name", default="set1", help="glottis and length range (default set1)"
+    add_case_options(
+        p,
+        "the straight-tube case: its glottis and length range (default set1)",
+        "not taken here: the --case fixes the glottis; the old --set set1|set2 is read as "
+        "--case (this release only, with a note)",
     )
-    tube_set.choices = LazyChoices(lambda: sorted(_tube_sets()))
     p.add_argument(
         "--lengths",
         metavar="START:STOP:COUNT",
@@ -304,6 +311,11 @@ def _check_runs(args, lengths) -> tuple[int | None, list[str]]:
 def _sweep(args) -> int:
     from ..experiments.straight_tube import straight_tube_sweep
 
+    case, assigned = case_and_assignments(args)
+    if assigned:
+        raise ParameterError(f"--set {next(iter(assigned))}=...: a sweep takes no glottis "
+                             "parameters; its --case (set1, set2) fixes the glottis")
+    args.set_name = "set1" if case is None else case
     if args.out is not None:  # append-only: every finished point is kept, not renamed at the end
         check_output_path(args.out, "--out", (".jsonl",))
     outputs = Outputs()
@@ -316,7 +328,7 @@ def _sweep(args) -> int:
                                 ("inlet_length", args.inlet_length)) if v is not None}
     settings = dict(duration=args.duration, dt=args.dt, scheme=args.scheme,
                     n_elements=args.elements, feedback=not args.no_feedback,
-                    retry_failed=args.retry_failed, **tube)
+                    retry_failed=args.retry_failed, progress=ProgressBar(), **tube)
     mode = "carry" if args.mode == "hysteresis" else args.mode
     if args.mode == "hysteresis" and lengths is None:
         from ..experiments.straight_tube import lengths_for
@@ -346,7 +358,8 @@ def _sweep(args) -> int:
         notes.append(f"{len(failures)} point(s) failed: {listed}{where}; --retry-failed "
                      "reruns them")
     out = {
-        "set": args.set_name,
+        "set": args.set_name,  # the old option's name: kept beside "case" for this release
+        "case": args.set_name,
         "mode": args.mode,
         "store": None if args.out is None else str(args.out),
         "computed": res.computed + sum(c.computed for c in chains.values() if c is not res),

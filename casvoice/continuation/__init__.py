@@ -28,9 +28,10 @@ from .arclength import (
 from .coupled_orbits import CoupledOrbit, CoupledSection, coupled_orbit
 from .level_section import continue_level_orbits, level_map
 from .orbits import PeriodicOrbit, continue_orbit, periodic_orbit, poincare_map
+from .records import BranchRecords, continue_level_branch
 from .sections import LevelSection, OpeningSection, find_orbit, section_map
 
-__all__ = ["Branch", "LevelSection", "OpeningSection", "find_orbit",
+__all__ = ["Branch", "BranchRecords", "LevelSection", "continue_level_branch", "OpeningSection", "find_orbit",
            "section_map", "ContinuationError", "CoupledOrbit", "CoupledSection",
            "EventFunction", "PeriodicOrbit", "Problem", "continue_branch",
            "continue_level_orbits", "continue_orbit", "coupled_orbit", "iterate_map",

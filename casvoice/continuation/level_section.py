@@ -177,6 +177,3 @@ def level_orbit(params: GlottisParameters, x0, level: float, dt: float = 2e-5) -
     m = level_map(x0, params, level, dt)
     return LevelOrbit(np.asarray(x0, float), m.period, sorted_multipliers(m.jac_x), m.min_dW1,
                       bool(m.min_dW1 <= params.eps), params, level)
-
-
-_level_for = level_for  # TEMPORARY: the CLI's old private use; removed when the CLI moves

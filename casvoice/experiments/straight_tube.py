@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,12 +28,15 @@ from ..analysis.spectra import spectrum
 from ..coupled_model import CoupledModel
 from ..engines import simulate
 from ..engines.run import RunState
-from ..errors import ParameterError
+from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset
 from ..sweeps import SweepResult, run_sweep
 from ..tract.geometry import EXPANSION_INLET_LENGTH, SPEC_TUBE_MOUTH_AREA, expansion
 from ..tract.resonances import first_resistive, formants
+
+if TYPE_CHECKING:
+    from ..continuation.records import BranchRecords
 
 
 @dataclass(frozen=True)
@@ -132,6 +136,123 @@ def continue_tube_orbits(set_name: str, start: float, stop: float, *,
     make = tube_family_maker(set_name, parameter, length, mouth_area=mouth_area,
                              inlet_length=inlet_length, n_elements=n_elements)
     return continue_coupled_orbits(make, start, stop, **settings)
+
+
+def continue_tube_branch(set_name: str, start: float, stop: float, *,
+                         parameter: str = "length", length: float | None = None,
+                         mouth_area: float = SPEC_TUBE_MOUTH_AREA,
+                         inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
+                         level: float | None = None, ds: float = 0.02, ds_max: float = 0.05,
+                         max_steps: int = 200, doubled: bool = False,
+                         store=None) -> BranchRecords:
+    """:func:`continue_tube_orbits` with its rows (:mod:`casvoice.continuation.records`:
+    each with the tube's ``length``, m, its ``F1``, Hz, Dirichlet mouth, its ``periods_s``
+    and ``branch``) appended to ``store`` (a
+    :class:`~casvoice.continuation.branch_store.BranchStore` of this problem, or None) as
+    they are found, and resumed from it.
+
+    doubled : also switch onto the period-2 branch at each period doubling of the period-1
+        branch and continue it within [start, stop]
+        (:func:`~casvoice.continuation.coupled_branch.continue_doubled_orbits`; its rows'
+        ``branch`` is "period-2 from MU", F0 = 2/(T1 + T2) and the multipliers are P∘P's);
+        a doubling where no doubled orbit is found is reported in
+        :attr:`~casvoice.continuation.records.BranchRecords.doubled`, and the next tried.
+    """
+    from ..continuation.arclength import Event, Point, Restart
+    from ..continuation.coupled_branch import (
+        CoupledFamily,
+        CoupledRestart,
+        continue_doubled_orbits,
+    )
+    from ..continuation.records import PERIOD_1, BranchRecords, orbit_record, record_stop
+
+    shape = {"mouth_area": mouth_area, "inlet_length": inlet_length}
+    make = tube_family_maker(set_name, parameter, length, n_elements=n_elements, **shape)
+    f1_cache: dict = {}
+
+    def f1_of(tube_length):
+        if tube_length not in f1_cache:
+            geometry = tube_model(tube_length, set_name, **shape).geometry
+            f1_cache[tube_length] = float(formants(geometry, n_elements, count=1)[0])
+        return f1_cache[tube_length]
+
+    rows: list = []
+
+    def recorder(name):
+        def on_point(pt, fam):
+            m = fam.map(pt.x, pt.mu)
+            eps = fam.section(pt.mu).params.eps
+            periods, lowest = [m.period], m.min_dW1
+            if name != PERIOD_1:  # a point of P∘P: its second period too
+                m2 = fam.map(m.s1, pt.mu, False)
+                periods, lowest = [m.period, m2.period], min(m.min_dW1, m2.min_dW1)
+            tube_length = float(pt.mu) if parameter == "length" else length
+            section = {"level": fam.level, "rearm": fam.rearm, "relevels": fam.relevels,
+                       "steps_before": fam.steps_before}
+            row = orbit_record(pt, periods, lowest, eps, section, branch=name,
+                               fields={"length": tube_length, "F1": f1_of(tube_length)})
+            rows.append(row)
+            if store is not None:
+                store.add_point(name, row)
+        return on_point
+
+    plan = None if store is None else store.plan(PERIOD_1, start, stop)
+    rows += [] if plan is None else plan.rows
+    resumed = len(rows)
+    if plan is not None and plan.done:
+        stopped, message = plan.stopped, plan.message
+        rec = next(r for r in reversed(rows) if r.get("restart"))["restart"]
+        fam = CoupledFamily(make, rec["level"], rec["rearm"], relevels=rec["relevels"],
+                            steps_before=rec["steps_before"])
+    else:
+        restart = None
+        if plan is not None and plan.restart is not None:
+            rec = plan.restart
+            restart = CoupledRestart(Restart.from_json(rec), rec["level"], rec["rearm"],
+                                     rec["relevels"], rec["steps_before"])
+            store.expect(PERIOD_1, plan.pending)
+        branch, fam = continue_tube_orbits(
+            set_name, start, stop, parameter=parameter, length=length, n_elements=n_elements,
+            **shape, level=level, ds=ds, ds_max=ds_max, max_steps=max_steps,
+            on_point=recorder(PERIOD_1), restart=restart)
+        stopped, message = branch.stopped, branch.message
+        record_stop(store, PERIOD_1, stopped, message)
+    switched: list[dict] = []
+    if doubled and stopped != "interrupted":
+        for r in [r for r in rows if r["label"] == "period-doubling"]:
+            name = f"period-2 from {r['value']:.6g}"
+            plan2 = None if store is None else store.plan_free(name, start, stop)
+            got = [] if plan2 is None else list(plan2.rows)
+            resumed += len(got)
+            rows.extend(got)
+            if plan2 is not None and plan2.done:
+                switched.append({"from": r["value"], "stopped": plan2.stopped,
+                                 "message": plan2.message})
+                continue
+            restart2 = None
+            if plan2 is not None and plan2.restart is not None:
+                restart2 = Restart.from_json(plan2.restart)
+                store.expect(name, plan2.pending)
+            # the switch needs only the located point: its state and parameter
+            x = np.asarray(r["x"], float)
+            pt = Point(x=x, mu=r["value"], tangent=np.zeros(x.size + 1), multipliers=None,
+                       stable=None, s=0.0, label="period-doubling")
+            event = Event("period-doubling", r["value"], pt, 0.0, (r["value"], r["value"]))
+            try:
+                b2 = continue_doubled_orbits(fam, event, (start, stop), max_steps=max_steps,
+                                             on_point=recorder(name), restart=restart2)
+            except CasvoiceError as exc:  # no doubled orbit found there: say so, go on
+                switched.append({"from": r["value"], "stopped": "error", "message": str(exc)})
+                record_stop(store, name, "error", str(exc))
+                continue
+            switched.append({"from": r["value"], "stopped": b2.stopped,
+                             "message": b2.message})
+            record_stop(store, name, b2.stopped, b2.message)
+            if b2.stopped == "interrupted":
+                stopped, message = "interrupted", b2.message
+                break
+    return BranchRecords(rows, stopped, message, fam.level, resumed, switched,
+                         event_fields=("length", "F1", "f0_hz", "branch"))
 
 
 def tube_point(
@@ -259,7 +380,7 @@ def straight_tube_sweep(
     workers: int | None = None,
     executor=None,
     retry_failed: bool = False,
-    progress: bool | None = None,
+    progress=None,
 ) -> SweepResult:
     """Run the experiment over ``lengths`` (m; default :func:`lengths_for`) with
     :func:`casvoice.sweeps.run_sweep`; ``store`` (a .jsonl file) keeps and resumes it.
@@ -272,6 +393,7 @@ def straight_tube_sweep(
         one before: glottis, flow, mode and tract, so that hysteresis shows; resumable, a
         resumed chain continues from the last stored point's end state). The order of a
         carried sweep is part of its identity.
+    progress : the display (:func:`casvoice.sweeps.run_sweep`'s): none by default
 
     The run settings, the tube's ``mouth_area`` and ``inlet_length`` among them, go into the
     store's header, so a rerun with other settings or another tube is refused instead of
