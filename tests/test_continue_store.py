@@ -50,6 +50,8 @@ def test_a_stopped_branch_resumes_to_the_unbroken_one(capsys, tmp_path, unbroken
     assert code == 0 and res["stopped"] == "range" and res["resumed"] == 3
     assert_same_branch(stored_points(out), reference)
     assert [p["value"] for p in res["points"]] == [r["value"] for r in stored_points(out)]
+    # the points read back print as the fresh ones do: the same fields, in the same order
+    assert len({tuple(p) for p in res["points"]}) == 1
     assert [e["type"] for e in res["events"]] == ["grazing"]
     # a third run finds the branch complete: nothing computed, nothing written
     before = out.read_bytes()

@@ -123,7 +123,9 @@ def continue_level_branch(parameter: str, start: float, stop: float, params, *,
 
     eps = params.eps
     plan = None if store is None else store.plan(PERIOD_1, start, stop)
-    rows = [] if plan is None else list(plan.rows)
+    # the glottis' rows name no branch (it has one): the store's name of it is not theirs
+    rows = [] if plan is None else [{k: v for k, v in r.items() if k != "branch"}
+                                    for r in plan.rows]
     resumed = len(rows)
     if plan is not None and plan.done:
         level = next(r["restart"]["level"] for r in reversed(rows) if r.get("restart"))
