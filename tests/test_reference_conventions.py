@@ -9,6 +9,7 @@ the second half; the mean flow over the whole periods between those openings.
 
 import numpy as np
 import pytest
+from test_thesis_code import thesis_code_cases
 
 from casvoice.coupled_model import CoupledModel
 from casvoice.engines import simulate
@@ -16,7 +17,10 @@ from casvoice.parameters import GlottisParameters
 from casvoice.tract import TractGeometry
 
 # (feedback, damping b (N s/m)) -> (F0 (Hz), mean flow (L/s)) from the thesis code in Octave
-OCTAVE = {(False, 0.1): (125.4701, 0.3524), (True, 0.065): (119.7501, 0.4142)}
+_CASES = thesis_code_cases()
+OCTAVE = {(fb, b): (float(_CASES[case]["F0_Hz"]), float(_CASES[case]["flow_lps"]))
+          for fb, b, case in ((False, 0.1, "coupled_nofb_expansion"),
+                              (True, 0.065, "coupled_fb_expansion"))}
 
 
 def _tube():
