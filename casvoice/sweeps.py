@@ -38,6 +38,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .engines.compile import RECIPES_ENV, recipes_for_children
 from .errors import DataFileError, ParameterError, WorkerError
 from .progress import check_progress, open_progress
 from .stores import JsonLinesStore
@@ -194,10 +195,12 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 @contextlib.contextmanager
 def _single_threaded_children():
     """Environment for the workers spawned inside: one thread per library, unless the user
-    set otherwise."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    set otherwise, and the compiled functions this process built (their libraries), so that
+    a worker loads them instead of building them again."""
+    saved = {k: os.environ.get(k) for k in (*_THREAD_VARS, RECIPES_ENV)}
     for k in _THREAD_VARS:
         os.environ.setdefault(k, "1")
+    os.environ[RECIPES_ENV] = recipes_for_children()
     try:
         yield
     finally:

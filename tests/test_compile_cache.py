@@ -307,3 +307,68 @@ def test_no_compiler_uses_the_same_phrase(cache, monkeypatch):
     fun = make_fun()
     with pytest.warns(RuntimeWarning, match="no C compiler.*" + re.escape(cm.SLOWER)):
         assert cm.compile_function(fun) == (fun, False)
+
+
+HANDED_DOWN = r"""
+import json, os, sys
+import numpy as np
+import casvoice.engines.coupled as C
+
+def refuse(*a, **k):
+    raise AssertionError("the worker built the step again")
+
+C.step_function = refuse  # building the chunk here would fail: it must be handed down
+F, compiled = C.chunk_function("accurate", 101)
+z = np.array(json.loads(sys.argv[1])); p = np.array(json.loads(sys.argv[2]))
+q = np.array(json.loads(sys.argv[3]))
+print(json.dumps([compiled, np.asarray(F(z, p, q)[0]).ravel().tolist()]))
+"""
+
+
+def test_a_spawned_worker_loads_the_parents_chunk_without_building_it():
+    """The sweep's workers get the libraries their parent compiled (RECIPES_ENV): a child
+    whose graph builder is disabled still gets the compiled chunk, and it computes what the
+    parent's does; a handed-down entry that fails the trust and digest checks is not loaded
+    (None: the caller builds the function itself)."""
+    import json
+
+    import numpy as np
+
+    import casvoice.engines.coupled as C
+    from casvoice.engines.coupled import P_LAYOUT, state_layout
+    from casvoice.engines.scheme import get_scheme
+
+    F, compiled = C.chunk_function("accurate", 101)
+    assert compiled and cm.recipes_for_children() != "{}"
+    rng = np.random.default_rng(1)
+    z = rng.standard_normal(state_layout(get_scheme("accurate"), 101).size) * 1e-6
+    p = rng.uniform(0.5, 1.5, F.size1_in(1))
+    q = rng.uniform(0.5, 1.5, F.size1_in(2))
+    z[state_layout(get_scheme("accurate"), 101)["mode"]] = 1.0
+    mine = np.asarray(F(z, p, q)[0]).ravel()
+    env = {**os.environ, cm.RECIPES_ENV: cm.recipes_for_children()}
+    out = subprocess.run([sys.executable, "-c", HANDED_DOWN, json.dumps(z.tolist()),
+                          json.dumps(p.tolist()), json.dumps(q.tolist())], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    compiled_child, theirs = json.loads(out.stdout.strip().splitlines()[-1])
+    assert compiled_child
+    np.testing.assert_array_equal(np.asarray(theirs), mine)
+    assert P_LAYOUT.size == F.size1_in(1)
+    # a forged entry: a file that is no library of the cache's
+    recipe = next(iter(json.loads(cm.recipes_for_children())))
+    forged = Path(os.environ.get("CASVOICE_CACHE", "")) / "not-a-library.so"
+    old = os.environ.get(cm.RECIPES_ENV)
+    saved = dict(cm._RECIPES)
+    try:
+        cm._RECIPES.clear()
+        os.environ[cm.RECIPES_ENV] = json.dumps({recipe: ["f", str(forged)]})
+        assert cm.recipe_function(recipe) is None
+        os.environ[cm.RECIPES_ENV] = "not json"
+        assert cm.recipe_function(recipe) is None
+    finally:
+        cm._RECIPES.update(saved)
+        if old is None:
+            os.environ.pop(cm.RECIPES_ENV, None)
+        else:
+            os.environ[cm.RECIPES_ENV] = old

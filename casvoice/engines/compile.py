@@ -30,6 +30,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import hashlib
+import json
 import os
 import shutil
 import stat
@@ -270,9 +271,56 @@ def _load(name: str, lib: Path) -> ca.Function | str:
     our own writes replace files atomically, never in place.
     """
     try:
-        return ca.external(name, str(lib))
+        fun = ca.external(name, str(lib))
     except (RuntimeError, OSError) as exc:
         return str(exc).strip().splitlines()[-1][:300] if str(exc).strip() else repr(exc)
+    _LOADED[name] = lib
+    return fun
+
+
+# ---- recipes: what a spawned worker may load without building the function again --------
+#: The library each compiled function of this process was loaded from, by function name.
+_LOADED: dict[str, Path] = {}
+#: Builder recipes (a builder's name and arguments, e.g. "coupled-chunk:accurate:101:...")
+#: → (function name, library) in this process.
+_RECIPES: dict[str, tuple[str, str]] = {}
+#: The environment variable through which a process hands its recipes to the processes it
+#: spawns (a sweep's workers): building the coupled chunk's graph and C source only to find
+#: its library in the cache costs a worker ~1.5 s before its first point.
+RECIPES_ENV = "CASVOICE_RECIPES"
+
+
+def remember_recipe(recipe: str, fun: ca.Function) -> None:
+    """Note that ``fun``, compiled, is what ``recipe`` builds (nothing for an interpreted
+    function)."""
+    lib = _LOADED.get(fun.name())
+    if lib is not None:
+        _RECIPES[recipe] = (fun.name(), str(lib))
+
+
+def recipe_function(recipe: str) -> ca.Function | None:
+    """The compiled function a parent process built for ``recipe`` (handed down through
+    :data:`RECIPES_ENV`), loaded after the same trust and digest checks as every cached
+    library; None when there is none or it fails them (the caller then builds it)."""
+    entry = _RECIPES.get(recipe)
+    if entry is None:
+        try:
+            entry = json.loads(os.environ.get(RECIPES_ENV) or "{}").get(recipe)
+        except (ValueError, AttributeError):
+            return None
+    if not (isinstance(entry, (list, tuple)) and len(entry) == 2):
+        return None
+    name, lib = str(entry[0]), Path(entry[1])
+    if _inspect(lib)[0] != "ok":
+        return None
+    fun = _load(name, lib)
+    return fun if isinstance(fun, ca.Function) else None
+
+
+def recipes_for_children() -> str:
+    """This process's recipes as the value of :data:`RECIPES_ENV` for the processes it
+    spawns."""
+    return json.dumps(_RECIPES)
 
 
 def _build(cc: str, src: Path, out: Path) -> str | None:

@@ -32,7 +32,7 @@ from ..layout import Layout
 from ..presets import get_preset
 from ..tract.fem import TractSystem, mouth_velocity
 from ..tract.resonances import dirichlet
-from .compile import compile_function, unrolled_chunk
+from .compile import compile_function, recipe_function, remember_recipe, unrolled_chunk
 from .driver import (
     RunOptions,
     check_memory,
@@ -143,11 +143,20 @@ def chunk_function(
     key = ("chunk", scheme, n, flow_cutoff, compile, steps_inner, n_outer)
     if key in _CACHE:
         return _CACHE[key]
+    recipe = f"coupled-chunk:{scheme}:{n}:{flow_cutoff}:{steps_inner}:{n_outer}"
+    if compile is not False:
+        # a sweep's worker: the parent built this chunk and hands its library down
+        handed = recipe_function(recipe)
+        if handed is not None:
+            _CACHE[key] = (handed, True)
+            return _CACHE[key]
     step = step_function(scheme, n, flow_cutoff)
     # The state after every inner chunk comes out too: decimated snapshots, for free.
     F = unrolled_chunk(step, steps_inner, n_outer, f"{step.name()}_{steps_inner}x{n_outer}",
                        snapshots=True)
     _CACHE[key] = compile_function(F, compile=compile)
+    if _CACHE[key][1]:
+        remember_recipe(recipe, _CACHE[key][0])
     return _CACHE[key]
 
 
