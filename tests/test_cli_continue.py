@@ -35,6 +35,7 @@ def test_continue_through_the_grazing(capsys, tmp_path):
     (["--preset", "feedback"], "glottis alone"),
     (["--parameter", "psub"], "unknown parameter"),
     (["--to", "320"], "must differ"),
+    (["--set", "p_sub=500"], "fixes the parameter the branch is continued in"),
 ])
 def test_continue_refusals(capsys, args, msg):
     argv = ["continue", "--from", "320", "--to", "300"]
@@ -88,6 +89,8 @@ def test_continue_a_tube_branch(capsys, tmp_path):
     assert pts[-1]["F1"] > pts[0]["F1"]  # a shorter tube resonates higher
     lines = out.read_text().splitlines()
     assert json.loads(lines[0])["meta"] == OLD_TUBE_HEADER
+    # byte for byte (no --set: no "assign" key), so that the old files compare equal
+    assert lines[0] == json.dumps({"format": "casvoice-branch/1", "meta": OLD_TUBE_HEADER})
     stored = [json.loads(line) for line in lines[1:]]
     assert len([r for r in stored if r["record"] == "point"]) == len(pts)
     assert png.stat().st_size > 10_000
@@ -109,8 +112,13 @@ def test_continue_a_tube_branch(capsys, tmp_path):
     (["--parameter", "length", "--length", "0.3", "--from", "0.3", "--to", "0.2"],
      "continuation parameter"),
     (["--sweep", "missing.jsonl", "--from", "0.3", "--to", "0.2"], "cannot read"),
-    (["--set", "p_sub=900", "--from", "0.3", "--to", "0.2"], "fixes its glottis"),
-    (["--assign", "p_sub=900", "--from", "0.3", "--to", "0.2"], "fixes its glottis"),
+    (["--set", "bogus=1", "--from", "0.3", "--to", "0.2"],
+     "unknown glottis parameter(s) ['bogus'] to fix in set2's glottis; known:"),
+    (["--assign", "bogus=1", "--from", "0.3", "--to", "0.2"], "unknown glottis parameter"),
+    (["--set", "p_sub=-1", "--from", "0.3", "--to", "0.2"], "p_sub = -1 is non-physical"),
+    (["--set", "C_iner=1", "--from", "0.3", "--to", "0.2"], "C_iner cannot be fixed"),
+    (["--parameter", "p_sub", "--length", "0.24", "--set", "p_sub=1700", "--from", "1800",
+      "--to", "1700"], "p_sub is the continuation parameter, and the glottis overrides fix it"),
     (["--set", "set1", "--from", "0.3", "--to", "0.2"], "two straight-tube cases"),
 ])
 def test_continue_tube_refusals(capsys, args, msg):
@@ -143,3 +151,39 @@ def test_continue_a_tube_in_a_glottis_parameter(capsys):
     assert {p["length"] for p in pts} == {0.24} and len({p["F1"] for p in pts}) == 1
     assert all(p["stable"] for p in pts)
     assert abs(pts[-1]["f0_hz"] - pts[0]["f0_hz"]) < 0.005 * pts[0]["f0_hz"]
+
+
+def test_set_with_a_case_fixes_a_parameter_of_its_glottis(capsys, tmp_path):
+    """``continue --case set2 --set p_sub=1700``: the branch of the case's glottis at 1700 Pa.
+    Its first orbit is the orbit of the continuation in p_sub at that tube (no override) at
+    1700 Pa, and not the case's own at 1800 Pa; the override is in the JSON and in the header
+    (under "assign", as the glottis' branch files keep theirs); the old ``--assign``
+    spelling names the same file and resumes it (with a note); another override, or none,
+    is refused, the file untouched."""
+    out = tmp_path / "t.jsonl"
+    tube = ["continue", "--case", "set2", "--from", "0.24", "--to", "0.238", "--out", str(out),
+            "--json"]
+    code = main([*tube, "--set", "p_sub=1700"])
+    captured = capsys.readouterr()
+    assert code == 0 and "note" not in captured.err
+    res = json.loads(captured.out)
+    assert res["set_params"] == {"p_sub": 1700.0} and res["stopped"] == "range"
+    meta = json.loads(out.read_text().splitlines()[0])["meta"]
+    assert meta == {**OLD_TUBE_HEADER, "assign": {"p_sub": 1700.0}}
+    first = {}
+    for p_sub in ("1700", "1800"):  # the orbits at 0.24 m that start a p_sub branch there
+        code = main(["continue", "--case", "set2", "--parameter", "p_sub", "--length", "0.24",
+                     "--from", p_sub, "--to", str(float(p_sub) - 10), "--json"])
+        assert code == 0
+        first[p_sub] = json.loads(capsys.readouterr().out)["points"][0]["f0_hz"]
+    assert res["points"][0]["f0_hz"] == pytest.approx(first["1700"], rel=1e-9)
+    assert abs(first["1800"] - first["1700"]) > 0.1  # Hz: the override is not lost
+    before = out.read_bytes()
+    code = main([*tube, "--assign", "p_sub=1700"])
+    captured = capsys.readouterr()
+    assert code == 0 and "note: --assign is now --set" in captured.err
+    assert out.read_bytes() == before and json.loads(captured.out)["resumed"] == len(res["points"])
+    for other in (["--set", "p_sub=1750"], []):
+        code = main([*tube, *other])
+        assert code == 2 and "different branch" in capsys.readouterr().err
+        assert out.read_bytes() == before

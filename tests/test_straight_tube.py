@@ -125,7 +125,7 @@ def test_sweep_command_json_files_and_resume(capsys, tmp_path):
     (["--out", "x.csv"], ".jsonl"),
     (["--plot", "x.txt"], ".png"),
     (["--lengths", "0.005", "--workers", "1"], "inlet"),  # refused when read, not run
-    (["--set", "p_sub=900"], "its --case (set1, set2) fixes the glottis"),
+    (["--set", "bogus=900"], "unknown glottis parameter(s) ['bogus'] to fix in set1's"),
     (["--set", "set9"], "a straight-tube case is --case (set1, set2)"),
     (["--case", "set1", "--set", "set2"], "two straight-tube cases"),
 ])
@@ -171,3 +171,133 @@ def test_hysteresis_command(capsys, tmp_path):
     assert all("end_state" not in p and "spectrum_db" not in p for p in res["points"])
     for name in ("h.jsonl", "h.forward.jsonl", "h.backward.jsonl", "h.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_glottis_overrides_are_the_glottis_the_tube_sees():
+    """``glottis={name: value}`` changes those parameters of the set's glottis and no other
+    (against the glottis built here with dataclasses.replace), in the model, in the engine's
+    parameters (beside the tube's lumped constants) and in the continuation's families;
+    without overrides the set's glottis is used as it is."""
+    from dataclasses import replace
+
+    from casvoice.experiments.straight_tube import tube_family_maker, tube_model
+
+    stiff = TUBE_SETS["set2"].glottis
+    m = tube_model(0.3, "set2", glottis={"p_sub": 900, "k11": 700.0})
+    assert m.glottis == replace(stiff, p_sub=900.0, k11=700.0)
+    assert (m.parameters.p_sub, m.parameters.k11) == (900.0, 700.0)
+    assert m.parameters.A_o == tube_model(0.3, "set2").parameters.A_o  # still the tube's
+    assert tube_model(0.3, "set2").glottis is stiff
+    assert tube_model(0.3, "set2", glottis={}).glottis is stiff
+    in_p_sub = tube_family_maker("set2", "p_sub", 0.3, glottis={"g": 3e-4})
+    assert in_p_sub(1700.0).glottis == replace(stiff, g=3e-4, p_sub=1700.0)
+    in_length = tube_family_maker("set1", glottis={"k_H": 700})
+    assert in_length(0.4).glottis == replace(TUBE_SETS["set1"].glottis, k_H=700.0)
+    assert in_length(0.4).geometry.length == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("glottis,words", [
+    ({"bogus": 1.0, "p_sub": 900}, ["unknown glottis parameter(s) ['bogus']", "known:", "k11"]),
+    ({"p_sub": -1.0}, ["p_sub = -1", "non-physical", ">= 0"]),
+    ({"p_sub": 6000.0}, ["p_sub = 6000 Pa", "physiological bound 5000 Pa"]),
+    ({"g": 0.05}, ["g = 0.05 m must be below H0"]),
+    ({"k11": "stiff"}, ["k11 = 'stiff' is not a number"]),
+    ({"A_o": 1e-4, "C_VT": 0.0}, ["A_o, C_VT cannot be fixed", "the tube sets them"]),
+])
+def test_bad_glottis_overrides_are_refused_before_any_work(tmp_path, glottis, words):
+    """Unknown names (with the known ones), the parameters the tube sets, and values the
+    glottis refuses: a ParameterError naming them, before anything runs or is written."""
+    from casvoice.errors import ParameterError
+    from casvoice.experiments.straight_tube import continue_tube_orbits
+
+    store = tmp_path / "s.jsonl"
+    for run_it in (lambda: straight_tube_sweep("set2", [0.3], store, glottis=glottis),
+                   lambda: tube_point(0.3, "set2", glottis=glottis),
+                   lambda: continue_tube_orbits("set2", 0.3, 0.29, glottis=glottis)):
+        with pytest.raises(ParameterError) as exc:
+            run_it()
+        for w in words:
+            assert w in str(exc.value), (w, str(exc.value))
+    assert not store.exists()
+
+
+def test_a_continuation_parameter_fixed_by_the_overrides_is_refused():
+    from casvoice.errors import ParameterError
+    from casvoice.experiments.straight_tube import tube_family_maker
+
+    with pytest.raises(ParameterError, match=r"p_sub is the continuation parameter.*p_sub = 900"):
+        tube_family_maker("set2", "p_sub", 0.3, glottis={"p_sub": 900, "g": 3e-4})
+    tube_family_maker("set2", "g", 0.3, glottis={"p_sub": 900})  # another one: taken
+
+
+#: The header of a sweep store as the release before the glottis overrides wrote it
+#: (``straight_tube_sweep("set2", [0.3], store, duration=0.05)``): files like it resume.
+OLD_SWEEP_HEADER = (
+    '{"format": "casvoice-sweep/1", "meta": {"experiment": "straight_tube", "set_name": '
+    '"set2", "duration": 0.05, "dt": 2e-05, "scheme": "accurate", "n_elements": 100, '
+    '"feedback": true, "mouth_area": 3.5e-05, "inlet_length": 0.006}}\n')
+
+
+def test_the_overrides_are_in_the_sweeps_header_only_when_given(tmp_path):
+    """Without overrides the header is the old one, byte for byte; with them it records
+    them, a rerun with the same ones resumes (in any order), and with other ones or none
+    the file is refused and left as it was."""
+    from casvoice.errors import DataFileError
+
+    plain, fixed = tmp_path / "plain.jsonl", tmp_path / "fixed.jsonl"
+    short = {"duration": 0.05, "workers": 1}
+    straight_tube_sweep("set2", [0.3], plain, **short, glottis={})
+    assert plain.read_text().splitlines(keepends=True)[0] == OLD_SWEEP_HEADER
+    first = straight_tube_sweep("set2", [0.3], fixed, **short, glottis={"p_sub": 1500,
+                                                                         "k_H": 700})
+    header = json.loads(fixed.read_text().splitlines()[0])["meta"]
+    assert header["glottis"] == {"k_H": 700.0, "p_sub": 1500.0}
+    assert {k: v for k, v in header.items() if k != "glottis"} == \
+        json.loads(OLD_SWEEP_HEADER)["meta"]
+    before = fixed.read_bytes()
+    again = straight_tube_sweep("set2", [0.3], fixed, **short,
+                                glottis={"k_H": 700.0, "p_sub": 1500.0})
+    assert again.computed == 0 and fixed.read_bytes() == before
+    assert again.points[0].result == first.points[0].result
+    for other in ({"p_sub": 1600, "k_H": 700}, {"p_sub": 1500}, None):
+        with pytest.raises(DataFileError, match="different sweep"):
+            straight_tube_sweep("set2", [0.3], fixed, **short, glottis=other)
+        assert fixed.read_bytes() == before
+    with pytest.raises(DataFileError, match="different sweep"):  # and the plain file the same
+        straight_tube_sweep("set2", [0.3], plain, **short, glottis={"p_sub": 1800})
+
+
+def test_sweep_set_fixes_a_parameter_of_the_cases_glottis(capsys, tmp_path):
+    """``sweep --case set1 --set p_sub=1200``: the tube's glottis is the case's at 1200 Pa.
+    Its F0 without feedback (the glottis engine with the tube's lumped constants) is that of
+    the glottis built here with p_sub = 1200, and above the case's own (800 Pa), as the
+    glottis' F0 rises with p_sub. The JSON reports the override, the header records it, the
+    same command resumes, the command without it is refused."""
+    from dataclasses import replace
+
+    from casvoice.analysis.metrics import pulse_metrics
+    from casvoice.coupled_model import CoupledModel
+
+    store = tmp_path / "s.jsonl"
+    argv = ["sweep", "--case", "set1", "--lengths", "0.2", "--duration", "0.3", "--workers",
+            "1", "--out", str(store), "--json", "--set", "p_sub=1200"]
+    code, out, err = run(capsys, *argv)
+    assert code == 0 and "note" not in err
+    res = json.loads(out)
+    assert res["set_params"] == {"p_sub": 1200.0} and res["case"] == "set1"
+
+    def feed_forward_f0(glottis):
+        m = CoupledModel(glottis=glottis, geometry=expansion(0.2))
+        g = simulate(m.parameters, duration=0.3, scheme="accurate", x0=m.initial_state)
+        return pulse_metrics(g, skip=0.15).f0_hz
+
+    own = TUBE_SETS["set1"].glottis
+    raised = feed_forward_f0(replace(own, p_sub=1200.0))
+    assert res["points"][0]["f0_feedforward_hz"] == pytest.approx(raised, rel=1e-9)
+    assert raised > feed_forward_f0(own) + 2  # 800 -> 1200 Pa: F0 up by ~5 Hz
+    assert json.loads(store.read_text().splitlines()[0])["meta"]["glottis"] == {"p_sub": 1200.0}
+    code, out, _ = run(capsys, *argv)
+    assert code == 0 and json.loads(out)["computed"] == 0
+    before = store.read_bytes()
+    code, out, err = run(capsys, *argv[:-2])  # without --set: another sweep, refused
+    assert code == 2 and "different sweep" in err and store.read_bytes() == before

@@ -465,6 +465,12 @@ def _sweep_cli(capsys, *argv):
         (["--inlet-length", "0.3"], ["--inlet-length", "shortest tube"]),
         (["--workers", "0"], ["--workers", "[1, 512]"]),
         (["--workers", "100000"], ["--workers", "[1, 512]"]),
+        # --set: a parameter of the case's glottis, checked as the glottis checks it
+        (["--set", "bogus=1"], ["unknown glottis parameter(s) ['bogus']", "known:", "p_sub"]),
+        (["--set", "p_sub=high"], ["--set p_sub", "not a number"]),
+        (["--set", "p_sub=-1"], ["p_sub = -1", "non-physical"]),
+        (["--set", "p_sub=6000"], ["p_sub = 6000 Pa", "bound 5000 Pa", "physiological=0"]),
+        (["--set", "A_m=1e-4"], ["A_m cannot be fixed", "--mouth-area"]),
     ],
 )
 def test_sweep_options_are_refused_when_read(capsys, tmp_path, monkeypatch, args, words):
@@ -530,7 +536,7 @@ def test_the_points_that_run_at_once_must_fit_in_memory(monkeypatch):
 
     def sweep_args(*argv):  # parsed, the case resolved as the command does (its default)
         args = build_parser().parse_args(["sweep", *argv])
-        args.set_name = "set1"
+        args.set_name, args.glottis = "set1", {}
         return args
 
     monkeypatch.setenv("CASVOICE_MEMORY_BUDGET", "300e6")

@@ -23,12 +23,15 @@ is checked before the file is touched; a symbolic link is refused as ``--out``. 
 are built by the library (:mod:`casvoice.continuation.records`); this module checks the
 arguments and formats them.
 
-``--set PARAM=VALUE`` fixes a parameter of the ``--preset`` (as ``simulate --set``); the old
-spellings ``--assign PARAM=VALUE`` and ``--set set1`` (for ``--case set1``) are accepted in
-this release, with a note on stderr, and name the same problem in the branch file (whose
-header keeps its keys ``assign`` and ``set``).
+``--set PARAM=VALUE`` fixes a parameter of the ``--preset`` (as ``simulate --set``), or with
+``--case`` of the case's glottis (as ``sweep --case --set``; not the continuation's own
+``--parameter``); the old spellings ``--assign PARAM=VALUE`` and ``--set set1`` (for ``--case
+set1``) are accepted in this release, with a note on stderr, and name the same problem in
+the branch file (whose header keeps its keys ``assign`` and ``set``; a tube branch's has
+``assign`` only when ``--set`` fixes some, so its files written before resume).
 
-JSON contract (``--json``): ``{"preset": str, "parameter": str, "level_m": m, "stopped": str,
+JSON contract (``--json``): ``{"preset": str, "parameter": str, "set_params": {name: SI}
+(the parameters --set fixes), "level_m": m, "stopped": str,
 "message": str, "points": [{"value": float, "f0_hz": Hz, "stable": bool, "closes": bool,
 "min_dW1": m, "multipliers_abs": [6 floats], "regime": "periodic"|"periodic-no-closure",
 "label": str|null}, ...], "events": [{"type": str, "value": float, "converged": bool}, ...]}``
@@ -77,8 +80,9 @@ def register(sub) -> None:
     p.add_argument("--preset", default="glottis", help="glottis preset (default glottis)")
     add_case_options(
         p, "a straight-tube case (set1, set2): the coupled model of spec §6",
-        "fix another parameter of the --preset (repeatable), e.g. --set g=2e-4; the old "
-        "--set set1|set2 is read as --case (this release only, with a note)", assign=True)
+        "fix another parameter of the --preset, or with --case of the case's glottis "
+        "(repeatable, SI units), e.g. --set g=2e-4; the old --set set1|set2 is read as --case "
+        "(this release only, with a note)", assign=True)
     p.add_argument("--parameter", default=None,
                    help="the parameter to continue in [p_sub; with --case: length]")
     p.add_argument("--length", type=float, default=None,
@@ -192,6 +196,9 @@ def _continue(args) -> int:
     if args.parameter not in GlottisParameters.names():
         raise ParameterError(f"unknown parameter {args.parameter!r}; choose one of "
                              f"{', '.join(GlottisParameters.names())}")
+    if args.parameter in assigned:
+        raise ParameterError(f"--set {args.parameter}=… fixes the parameter the branch is "
+                             f"continued in (--parameter {args.parameter}): drop one")
     params = get_preset(args.preset).parameters.with_(**assigned)
     params.with_(**{args.parameter: args.start}).validated()  # the start in the domain
     outputs = Outputs()
@@ -212,7 +219,8 @@ def _continue(args) -> int:
         if store is not None:
             store.close()
     rows, events, points = run.rows, run.events(), run.points()
-    out = {"preset": args.preset, "parameter": args.parameter, "level_m": run.level,
+    out = {"preset": args.preset, "parameter": args.parameter,
+           "set_params": {k: assigned[k] for k in sorted(assigned)}, "level_m": run.level,
            "stopped": run.stopped, "message": run.message, "points": points, "events": events,
            "resumed": run.resumed}
     if args.out is not None:
@@ -233,6 +241,7 @@ def _continue_tube(args, case: str, assigned: dict) -> int:
     from ..experiments.straight_tube import (
         CONTINUATION_PARAMETERS,
         continue_tube_branch,
+        glottis_overrides,
         tube_family_maker,
         tube_set,
     )
@@ -244,10 +253,7 @@ def _continue_tube(args, case: str, assigned: dict) -> int:
     if parameter not in CONTINUATION_PARAMETERS:
         raise ParameterError(f"unknown parameter {parameter!r}; choose one of "
                              f"{', '.join(CONTINUATION_PARAMETERS)}")
-    if assigned:
-        raise ParameterError(f"--set {next(iter(assigned))}=...: glottis parameters are for "
-                             f"--preset; the tube case {case} fixes its glottis (continue in "
-                             "one of them with --parameter, at a fixed --length)")
+    glottis = glottis_overrides(case, assigned)  # --set: the case's glottis, checked
     _check_numbers(args)
     shape = {"mouth_area": SPEC_TUBE_MOUTH_AREA if args.mouth_area is None else args.mouth_area,
              "inlet_length": (EXPANSION_INLET_LENGTH if args.inlet_length is None
@@ -262,7 +268,7 @@ def _continue_tube(args, case: str, assigned: dict) -> int:
     if settings["ds"] > settings["ds_max"]:
         raise ParameterError(f"--ds {settings['ds']:g} exceeds --ds-max {settings['ds_max']:g}")
     # the start in the model's domain (a named error otherwise)
-    tube_family_maker(case, parameter, args.length, **shape)(args.start)
+    tube_family_maker(case, parameter, args.length, **shape, glottis=glottis)(args.start)
     sweeps = [(path, *read_sweep(path)) for path in (args.sweep or [])]  # errors before work
     outputs = Outputs()
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
@@ -272,19 +278,22 @@ def _continue_tube(args, case: str, assigned: dict) -> int:
     meta = {"model": "tube", "set": case, "parameter": parameter, "from": args.start,
             "direction": 1 if args.stop > args.start else -1, "length": args.length, **shape,
             "level": args.level, "ds": settings["ds"], "ds_max": settings["ds_max"]}
+    if glottis:  # the glottis branch's key; only then, so that files written before resume
+        meta["assign"] = glottis
     store = _open_store(args, meta)
     try:
         run = continue_tube_branch(case, args.start, args.stop, parameter=parameter,
-                                   length=args.length, **shape, **settings,
+                                   length=args.length, **shape, glottis=glottis, **settings,
                                    doubled=args.doubled, store=store)
     finally:
         if store is not None:
             store.close()
     rows, events, points = run.rows, run.events(), run.points()
+    name = case + "".join(f", {k} = {v:g}" for k, v in glottis.items())
     # "set" is the old option's name: kept beside "case" for this release
-    out = {"set": case, "case": case, "parameter": parameter, "level_m": run.level,
-           "stopped": run.stopped, "message": run.message, "points": points,
-           "events": events, **shape, "resumed": run.resumed}
+    out = {"set": case, "case": case, "parameter": parameter, "set_params": glottis,
+           "level_m": run.level, "stopped": run.stopped, "message": run.message,
+           "points": points, "events": events, **shape, "resumed": run.resumed}
     if args.doubled:
         out["doubled"] = run.doubled
     if args.out is not None:
@@ -293,7 +302,7 @@ def _continue_tube(args, case: str, assigned: dict) -> int:
         if args.plot is not None and rows:
             from .. import plots
 
-            title = f"{case}: periodic orbits in {parameter}"
+            title = f"{name}: periodic orbits in {parameter}"
             if parameter == "length":
                 independent = [r for _, meta_, res in sweeps if meta_.get("mode") != "carry"
                                for r in res]
@@ -304,7 +313,7 @@ def _continue_tube(args, case: str, assigned: dict) -> int:
                 fig = plots.arclength_branch(points, events, parameter, title)
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
-    emit(out, args.json, _text(case, parameter, args, run, events, tube=True))
+    emit(out, args.json, _text(name, parameter, args, run, events, tube=True))
     return _finish(run.stopped, run.message, run.branch_rows(), args.out)
 
 

@@ -4,10 +4,12 @@
 runs one simulation per tube length on a process pool. Each finished point is appended to
 ``--out`` at once: an interrupted sweep keeps what it finished, and the same command again
 runs only what is missing (``--retry-failed`` also reruns failed points). ``--case`` names
-the case (set1, set2); the old spelling ``--set set1`` is accepted in this release, with a
-note on stderr (``--set`` is PARAM=VALUE in every command; a sweep takes none).
+the case (set1, set2); ``--set PARAM=VALUE`` (repeatable) fixes a parameter of the case's
+glottis, as ``simulate --set`` does the preset's (``--case set2 --set p_sub=900``); the old
+spelling ``--set set1`` of the case is accepted in this release, with a note on stderr.
 
-JSON contract (``--json``): ``{"set": str, "case": str, "store": path|null, "computed": int,
+JSON contract (``--json``): ``{"set": str, "case": str, "set_params": {name: SI}, "store":
+path|null, "computed": int,
 "failed": [{"length": m, "type": str, "message": str}, ...], "points": [{"length": m,
 "F1": Hz, "F1_resistive": Hz, "B1_resistive": Hz, "f0_hz": Hz, "open_quotient": 1,
 "mean_flow_lps": L/s, "peak_flow_lps": L/s, "pulse_skew": 1, "periods": int,
@@ -85,8 +87,8 @@ def register(sub) -> None:
     add_case_options(
         p,
         "the straight-tube case: its glottis and length range (default set1)",
-        "not taken here: the --case fixes the glottis; the old --set set1|set2 is read as "
-        "--case (this release only, with a note)",
+        "fix a parameter of the case's glottis (repeatable, SI units), e.g. --set p_sub=900; "
+        "the old --set set1|set2 is read as --case (this release only, with a note)",
     )
     p.add_argument(
         "--lengths",
@@ -260,7 +262,8 @@ def _check_runs(args, lengths) -> tuple[int | None, list[str]]:
     tube = {k: v for k, v in (("mouth_area", args.mouth_area),
                                 ("inlet_length", args.inlet_length)) if v is not None}
     sch = get_scheme(args.scheme)
-    model = tube_model(float(min(lengths)), args.set_name, n_elements=args.elements, **tube)
+    model = tube_model(float(min(lengths)), args.set_name, n_elements=args.elements,
+                       glottis=args.glottis, **tube)
     f1 = float(dirichlet(model.system(), 1).frequencies_hz[0])
     sch.check_step_size(args.dt, model.parameters, tract_f1_hz=f1)
     layout = dict(steps_inner=STEPS_INNER, n_outer=N_OUTER)
@@ -309,13 +312,11 @@ def _check_runs(args, lengths) -> tuple[int | None, list[str]]:
 
 
 def _sweep(args) -> int:
-    from ..experiments.straight_tube import straight_tube_sweep
+    from ..experiments.straight_tube import glottis_overrides, straight_tube_sweep
 
     case, assigned = case_and_assignments(args)
-    if assigned:
-        raise ParameterError(f"--set {next(iter(assigned))}=...: a sweep takes no glottis "
-                             "parameters; its --case (set1, set2) fixes the glottis")
     args.set_name = "set1" if case is None else case
+    args.glottis = glottis_overrides(args.set_name, assigned)  # --set: checked before any file
     if args.out is not None:  # append-only: every finished point is kept, not renamed at the end
         check_output_path(args.out, "--out", (".jsonl",))
     outputs = Outputs()
@@ -328,7 +329,8 @@ def _sweep(args) -> int:
                                 ("inlet_length", args.inlet_length)) if v is not None}
     settings = dict(duration=args.duration, dt=args.dt, scheme=args.scheme,
                     n_elements=args.elements, feedback=not args.no_feedback,
-                    retry_failed=args.retry_failed, progress=ProgressBar(), **tube)
+                    glottis=args.glottis, retry_failed=args.retry_failed,
+                    progress=ProgressBar(), **tube)
     mode = "carry" if args.mode == "hysteresis" else args.mode
     if args.mode == "hysteresis" and lengths is None:
         from ..experiments.straight_tube import lengths_for
@@ -360,6 +362,7 @@ def _sweep(args) -> int:
     out = {
         "set": args.set_name,  # the old option's name: kept beside "case" for this release
         "case": args.set_name,
+        "set_params": args.glottis,
         "mode": args.mode,
         "store": None if args.out is None else str(args.out),
         "computed": res.computed + sum(c.computed for c in chains.values() if c is not res),
@@ -371,7 +374,9 @@ def _sweep(args) -> int:
             out[name] = [_public(p.result) for p in c.points if p.ok]
             out[f"{name}_failed"] = [{"length": p.point["length"], **p.error}
                                      for p in c.failed]
-    title = f"straight tube, {args.set_name}" + (" (feed-forward)" if args.no_feedback else "")
+    title = (f"straight tube, {args.set_name}"
+             + "".join(f", {k} = {v:g}" for k, v in args.glottis.items())
+             + (" (feed-forward)" if args.no_feedback else ""))
     with outputs:
         if ok and args.plot is not None:
             from .. import plots

@@ -74,18 +74,68 @@ def tube_set(name: str) -> TubeSet:
         raise ParameterError(f"unknown tube set {name!r}; choose one of {sorted(TUBE_SETS)}") from None
 
 
+#: Glottis parameters the tube sets: :attr:`CoupledModel.parameters` takes A_o, A_m and
+#: C_iner (and C_VT, its Hagen–Poiseuille loss) from the geometry, so an override of them
+#: would be lost without a word; it is refused instead.
+GEOMETRY_PARAMETERS = ("A_o", "A_m", "C_iner", "C_VT")
+
+
+def glottis_overrides(set_name: str, glottis: dict | None = None) -> dict:
+    """The overrides ``glottis`` ({name: value}, SI units, of
+    :class:`~casvoice.parameters.GlottisParameters` fields; ``physiological`` too) of the
+    glottis of ``set_name``, checked, in the form the stores' headers record: sorted by
+    name, floats (``physiological`` a bool); ``{}`` for None or none.
+
+    Raises :class:`ParameterError` naming an unknown parameter (with the known ones), one
+    the tube sets (:data:`GEOMETRY_PARAMETERS`), or a value the glottis refuses (not a
+    number, non-physical, above its physiological bound:
+    :meth:`~casvoice.parameters.GlottisParameters.validated`).
+    """
+    ts = tube_set(set_name)
+    if glottis is None:
+        return {}
+    if not isinstance(glottis, dict):
+        raise ParameterError(f"glottis = {glottis!r} must be a dict {{name: value}} of glottis "
+                             "parameters (SI units)")
+    settable = [n for n in GlottisParameters.names() if n not in GEOMETRY_PARAMETERS]
+    unknown = sorted(set(glottis) - {*GlottisParameters.names(), "physiological"}, key=str)
+    if unknown:
+        raise ParameterError(f"unknown glottis parameter(s) {unknown} to fix in {set_name}'s "
+                             f"glottis; known: {', '.join(settable)}, physiological")
+    taken = [n for n in GEOMETRY_PARAMETERS if n in glottis]
+    if taken:
+        raise ParameterError(
+            f"{', '.join(taken)} cannot be fixed in {set_name}'s glottis: the tube sets them "
+            "(A_o, A_m its inlet and mouth areas, C_iner its inertance, C_VT its viscous "
+            "loss); change the tube instead (mouth_area, inlet_length: --mouth-area, "
+            "--inlet-length)")
+    ts.glottis.with_(**glottis)  # the values: numbers, physical, within their bounds
+    return {k: bool(v) if k == "physiological" else float(v) for k, v in sorted(glottis.items())}
+
+
 def tube_model(length: float, set_name: str = "set1", *, feedback: bool = True,
                n_elements: int = 100, mouth_area: float = SPEC_TUBE_MOUTH_AREA,
-               inlet_length: float = EXPANSION_INLET_LENGTH) -> CoupledModel:
-    """The coupled model of one tube: the set's glottis, the spec's tube of ``length`` (m;
-    inlet A(0) over ``inlet_length``, then ``mouth_area``, m²), N = ``n_elements``."""
+               inlet_length: float = EXPANSION_INLET_LENGTH,
+               glottis: dict | None = None) -> CoupledModel:
+    """The coupled model of one tube: the set's glottis (with the overrides ``glottis``,
+    {name: SI value}: :func:`glottis_overrides`), the spec's tube of ``length`` (m; inlet
+    A(0) over ``inlet_length``, then ``mouth_area``, m²), N = ``n_elements``."""
     if not length > inlet_length:
         raise ParameterError(f"tube length {length:g} m must exceed its inlet "
                              f"(inlet_length = {inlet_length:g} m)")
     ts = tube_set(set_name)
+    overrides = glottis_overrides(set_name, glottis)
     geometry = expansion(length, mouth_area=mouth_area, inlet_length=inlet_length)
-    return CoupledModel(glottis=ts.glottis, geometry=geometry, feedback=feedback,
-                        n_elements=n_elements, name=f"{set_name}-{length:g}m")
+    return CoupledModel(glottis=ts.glottis.with_(**overrides) if overrides else ts.glottis,
+                        geometry=geometry, feedback=feedback, n_elements=n_elements,
+                        name=f"{set_name}-{length:g}m")
+
+
+def _f1(model: CoupledModel) -> float:
+    """F1 of the model's tube (Hz; Dirichlet mouth, as Table 3.1) in the model's air (the
+    glottis' rho and c, which the tract's FEM takes too)."""
+    air = {"rho": model.glottis.rho, "c": model.glottis.c}
+    return float(formants(model.geometry, model.n_elements, count=1, **air)[0])
 
 
 #: What ``continue_tube_orbits`` can continue in: the tube length or a glottis parameter.
@@ -94,17 +144,24 @@ CONTINUATION_PARAMETERS = ("length", *GlottisParameters.names())
 
 def tube_family_maker(set_name: str, parameter: str = "length", length: float | None = None,
                       *, mouth_area: float = SPEC_TUBE_MOUTH_AREA,
-                      inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100):
-    """``make(mu) -> CoupledModel``: the straight-tube model of ``set_name`` as a function of
-    the continuation parameter (the tube length in m, or a glottis ``parameter`` at the fixed
-    tube ``length``); what :class:`~casvoice.continuation.coupled_branch.CoupledFamily`
-    takes."""
+                      inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
+                      glottis: dict | None = None):
+    """``make(mu) -> CoupledModel``: the straight-tube model of ``set_name`` (its glottis
+    with the overrides ``glottis``, {name: SI value}: :func:`glottis_overrides`) as a
+    function of the continuation parameter (the tube length in m, or a glottis
+    ``parameter`` at the fixed tube ``length``, which ``glottis`` must then not fix); what
+    :class:`~casvoice.continuation.coupled_branch.CoupledFamily` takes."""
     if parameter not in CONTINUATION_PARAMETERS:
         raise ParameterError(f"unknown parameter {parameter!r}; choose length or one of "
                              f"{GlottisParameters.names()}")
-    tube_set(set_name)  # a clear error for an unknown set
+    overrides = glottis_overrides(set_name, glottis)  # a clear error for an unknown set too
+    if parameter in overrides:
+        raise ParameterError(
+            f"{parameter} is the continuation parameter, and the glottis overrides fix it too "
+            f"({parameter} = {overrides[parameter]:g}): drop it from the overrides (--set), "
+            "the continuation sets it")
     shape = {"set_name": set_name, "mouth_area": mouth_area, "inlet_length": inlet_length,
-             "n_elements": n_elements}
+             "n_elements": n_elements, "glottis": overrides}
     if parameter == "length":
         if length is not None:
             raise ParameterError("the tube length is the continuation parameter: drop length=")
@@ -125,16 +182,17 @@ def continue_tube_orbits(set_name: str, start: float, stop: float, *,
                          parameter: str = "length", length: float | None = None,
                          mouth_area: float = SPEC_TUBE_MOUTH_AREA,
                          inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
-                         **settings):
+                         glottis: dict | None = None, **settings):
     """The branch of periodic orbits of a straight-tube model (issue 9 §5): in the tube
     length from ``start`` to ``stop`` (m), or in a glottis ``parameter`` (its SI units) at the
-    fixed tube ``length``. ``settings`` go to
+    fixed tube ``length``; ``glottis``, overrides of the set's glottis ({name: SI value},
+    :func:`tube_family_maker`). ``settings`` go to
     :func:`casvoice.continuation.coupled_branch.continue_coupled_orbits` (``ds``, ``dt``,
     ``on_point``, ``restart``, ...). Returns ``(branch, family)`` as that function does."""
     from ..continuation.coupled_branch import continue_coupled_orbits
 
     make = tube_family_maker(set_name, parameter, length, mouth_area=mouth_area,
-                             inlet_length=inlet_length, n_elements=n_elements)
+                             inlet_length=inlet_length, n_elements=n_elements, glottis=glottis)
     return continue_coupled_orbits(make, start, stop, **settings)
 
 
@@ -142,10 +200,12 @@ def continue_tube_branch(set_name: str, start: float, stop: float, *,
                          parameter: str = "length", length: float | None = None,
                          mouth_area: float = SPEC_TUBE_MOUTH_AREA,
                          inlet_length: float = EXPANSION_INLET_LENGTH, n_elements: int = 100,
+                         glottis: dict | None = None,
                          level: float | None = None, ds: float = 0.02, ds_max: float = 0.05,
                          max_steps: int = 200, doubled: bool = False,
                          store=None) -> BranchRecords:
-    """:func:`continue_tube_orbits` with its rows (:mod:`casvoice.continuation.records`:
+    """:func:`continue_tube_orbits` (``glottis``: overrides of the set's glottis, {name: SI
+    value}) with its rows (:mod:`casvoice.continuation.records`:
     each with the tube's ``length``, m, its ``F1``, Hz, Dirichlet mouth, its ``periods_s``
     and ``branch``) appended to ``store`` (a
     :class:`~casvoice.continuation.branch_store.BranchStore` of this problem, or None) as
@@ -166,14 +226,14 @@ def continue_tube_branch(set_name: str, start: float, stop: float, *,
     )
     from ..continuation.records import PERIOD_1, BranchRecords, orbit_record, record_stop
 
-    shape = {"mouth_area": mouth_area, "inlet_length": inlet_length}
+    shape = {"mouth_area": mouth_area, "inlet_length": inlet_length, "glottis": glottis}
     make = tube_family_maker(set_name, parameter, length, n_elements=n_elements, **shape)
     f1_cache: dict = {}
 
     def f1_of(tube_length):
         if tube_length not in f1_cache:
-            geometry = tube_model(tube_length, set_name, **shape).geometry
-            f1_cache[tube_length] = float(formants(geometry, n_elements, count=1)[0])
+            model = tube_model(tube_length, set_name, n_elements=n_elements, **shape)
+            f1_cache[tube_length] = _f1(model)
         return f1_cache[tube_length]
 
     rows: list = []
@@ -268,9 +328,11 @@ def tube_point(
     spectrum_max_hz: float = 4000.0,
     spectrum_step_hz: float = 10.0,
     start: dict | None = None,
+    glottis: dict | None = None,
 ) -> dict:
     """One run of the experiment: the tube of ``length`` (m), ``mouth_area`` (m²) and
-    ``inlet_length`` (m) on the set's glottis, from the default initial state with the tract
+    ``inlet_length`` (m) on the set's glottis (with the overrides ``glottis``, {name: SI
+    value}: :func:`glottis_overrides`), from the default initial state with the tract
     at rest, or from ``start`` (a :meth:`~casvoice.engines.results.RunState.to_json` dict: the
     end of another run, whose tract state is mapped onto this tube).
 
@@ -291,8 +353,7 @@ def tube_point(
     whole carried state at its end (JSON), from which the next tube of a carried sweep starts.
     """
     model = tube_model(length, set_name, feedback=feedback, n_elements=n_elements,
-                       mouth_area=mouth_area, inlet_length=inlet_length)
-    geometry = model.geometry
+                       mouth_area=mouth_area, inlet_length=inlet_length, glottis=glottis)
     state = None if start is None else RunState.from_json(start)
     sim = simulate(model, duration=duration, dt=dt, scheme=scheme, state=state)
     t0 = sim.t[0]
@@ -318,7 +379,7 @@ def tube_point(
         "length": float(length),
         "mouth_area": float(mouth_area),
         "inlet_length": float(inlet_length),
-        "F1": float(formants(geometry, n_elements, count=1)[0]),
+        "F1": _f1(model),
         "F1_resistive": f1_res,
         "B1_resistive": b1_res,
         "f0_hz": f0,
@@ -376,6 +437,7 @@ def straight_tube_sweep(
     feedback: bool = True,
     mouth_area: float = SPEC_TUBE_MOUTH_AREA,
     inlet_length: float = EXPANSION_INLET_LENGTH,
+    glottis: dict | None = None,
     mode: str = "independent",
     workers: int | None = None,
     executor=None,
@@ -393,20 +455,26 @@ def straight_tube_sweep(
         one before: glottis, flow, mode and tract, so that hysteresis shows; resumable, a
         resumed chain continues from the last stored point's end state). The order of a
         carried sweep is part of its identity.
+    glottis : overrides of the set's glottis ({name: SI value}, e.g. ``{"p_sub": 900}``:
+        :func:`glottis_overrides`), checked before anything runs or is written
     progress : the display (:func:`casvoice.sweeps.run_sweep`'s): none by default
 
     The run settings, the tube's ``mouth_area`` and ``inlet_length`` among them, go into the
-    store's header, so a rerun with other settings or another tube is refused instead of
-    mixed in. The compiled step is built once here, before the workers start,
-    which then load it from the disk cache.
+    store's header (the glottis overrides as ``"glottis"``, only when there are some: the
+    files written before they existed keep their header and resume), so a rerun with other
+    settings, another tube or other overrides is refused instead of mixed in. The compiled
+    step is built once here, before the workers start, which then load it from the disk
+    cache.
     """
-    tube_set(set_name)
+    overrides = glottis_overrides(set_name, glottis)
     if mode not in SWEEP_MODES:
         raise ParameterError(f"mode = {mode!r}: choose one of {SWEEP_MODES}")
     lengths = lengths_for(set_name) if lengths is None else np.asarray(lengths, float)
     settings = dict(set_name=set_name, duration=float(duration), dt=float(dt), scheme=scheme,
                     n_elements=int(n_elements), feedback=bool(feedback),
                     mouth_area=float(mouth_area), inlet_length=float(inlet_length))
+    if overrides:  # only then in the header: a store written without them still resumes
+        settings["glottis"] = overrides
     # Compile (or load) before forking out, so that workers never compile concurrently.
     from ..engines.coupled import chunk_function
 
