@@ -228,6 +228,10 @@ def test_a_continuation_parameter_fixed_by_the_overrides_is_refused():
     with pytest.raises(ParameterError, match=r"p_sub is the continuation parameter.*p_sub = 900"):
         tube_family_maker("set2", "p_sub", 0.3, glottis={"p_sub": 900, "g": 3e-4})
     tube_family_maker("set2", "g", 0.3, glottis={"p_sub": 900})  # another one: taken
+    # what the tube's geometry sets: a continuation in it would not change the model
+    for name in ("A_o", "A_m", "C_iner", "C_VT"):
+        with pytest.raises(ParameterError, match="set by the tube's geometry"):
+            tube_family_maker("set2", name, 0.3)
 
 
 #: The header of a sweep store as the release before the glottis overrides wrote it

@@ -151,6 +151,11 @@ def tube_family_maker(set_name: str, parameter: str = "length", length: float | 
     function of the continuation parameter (the tube length in m, or a glottis
     ``parameter`` at the fixed tube ``length``, which ``glottis`` must then not fix); what
     :class:`~casvoice.continuation.coupled_branch.CoupledFamily` takes."""
+    if parameter in GEOMETRY_PARAMETERS:
+        raise ParameterError(
+            f"{parameter} is set by the tube's geometry (A_o, A_m its inlet and mouth areas, "
+            "C_iner and C_VT from its shape): continue in the length, or change the tube "
+            "(mouth_area, inlet_length)")
     if parameter not in CONTINUATION_PARAMETERS:
         raise ParameterError(f"unknown parameter {parameter!r}; choose length or one of "
                              f"{GlottisParameters.names()}")
