@@ -302,22 +302,101 @@ def bench_sweep(quick: bool = False) -> dict:
             "simulation_s": sim, "ratio": wall / sim}
 
 
+#: A fresh process that runs tube points of set 1 (argv: first, count, of the set's lengths)
+#: one after the other, and prints how long the points took (its imports and compiled
+#: functions not counted): the machine's own work unit for the scaling baseline.
+_TUBE_POINTS = """
+import sys, time
+from casvoice.experiments.straight_tube import lengths_for, tube_point
+import casvoice.engines.coupled as C, casvoice.engines.run as R
+C.chunk_function("accurate", 101); R.chunk_function("accurate")
+first, count, total = (int(a) for a in sys.argv[1:4])
+lengths = lengths_for("set1", total)[first:first + count]
+tube_point(length=float(lengths[0]), set_name="set1")  # its first run's one-off costs
+t0 = time.perf_counter()
+for L in lengths:
+    tube_point(length=float(L), set_name="set1")
+print(time.perf_counter() - t0)
+"""
+
+
+def _concurrently(argvs) -> tuple[float, list[str]]:
+    """Wall time (s) of the processes ``python *argv`` for each of ``argvs``, all at once,
+    and the last line each printed."""
+    import os
+    import subprocess
+    import sys
+
+    # one thread per numerical library in each, as a sweep's workers run (two processes of
+    # two busy-waiting OpenBLAS threads each on two cores would measure the oversubscription)
+    env = {**os.environ, **{k: os.environ.get(k, "1") for k in ("OMP_NUM_THREADS",
+                                                                "OPENBLAS_NUM_THREADS",
+                                                                "MKL_NUM_THREADS")}}
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, *a], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=env) for a in argvs]
+    last = []
+    for pr, a in zip(procs, argvs):
+        out, err = pr.communicate()
+        if pr.returncode != 0:
+            raise subprocess.CalledProcessError(pr.returncode, a, out, err)
+        last.append((out.strip().splitlines() or [""])[-1])
+    return time.perf_counter() - t0, last
+
+
+def bench_workers(quick: bool = False) -> dict:
+    """How a sweep scales to two workers, beside how the machine itself scales on the same
+    work. The baseline: the time one process takes to compute all the tubes' points against
+    the slower of two processes computing half each at once (the points alone: no start-up,
+    no function building; caches, memory bandwidth, a VM's neighbours all in it). The sweep:
+    ``casvoice sweep --case set1`` with ``--workers 1`` against ``--workers 2``, end to end
+    (fresh processes: imports, compiled functions, store and pool included). ``share``: the
+    sweep's speedup over the machine's (the goal: ≥ 0.85)."""
+    import tempfile
+
+    from .experiments.straight_tube import lengths_for
+
+    n = 16 if quick else len(lengths_for("set1"))
+    half = n // 2
+    # the machine's scaling of the points' computation alone (no start-up, no build): one
+    # process's points against the slower of two processes running half each, at once
+    one = float(_concurrently([["-c", _TUBE_POINTS, "0", str(n), str(n)]])[1][0])
+    two = max(float(t) for t in _concurrently([
+        ["-c", _TUBE_POINTS, "0", str(half), str(n)],
+        ["-c", _TUBE_POINTS, str(half), str(n - half), str(n)]])[1])
+    lengths = lengths_for("set1", n)
+    spec = f"{lengths[0]:g}:{lengths[-1]:g}:{n}"  # the same lengths as the baseline's
+    sweeps = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for w in (1, 2):
+            sweeps[w] = _concurrently([["-m", "casvoice", "sweep", "--case", "set1",
+                                        "--lengths", spec, "--workers", str(w), "--out",
+                                        f"{tmp}/w{w}.jsonl", "--json"]])[0]
+    machine_speedup, sweep_speedup = one / two, sweeps[1] / sweeps[2]
+    return {"points": n, "one_process_s": one, "two_processes_s": two,
+            "machine_speedup": machine_speedup, "sweep_1_worker_s": sweeps[1],
+            "sweep_2_workers_s": sweeps[2], "sweep_speedup": sweep_speedup,
+            "share": sweep_speedup / machine_speedup}
+
+
 def format_table(result: dict) -> str:
     m = result["machine"]
     lines = [
-        f"machine: {m['cpu']} ({m['cores']} cores), Python {m['python']}, CasADi {m['casadi']}",
-        f"glottis alone, dt = {result['dt_s']:g} s",
-        f"  {'engine':42s} {'us/step':>9s} {'x real time':>12s} {'x NumPy':>9s} {'1 s takes':>10s}",
-    ]
-    for r in result["glottis"]:
+        f"machine: {m['cpu']} ({m['cores']} cores), Python {m['python']}, CasADi {m['casadi']}"]
+    if "glottis" in result:
+        lines += [f"glottis alone, dt = {result['dt_s']:g} s",
+                  f"  {'engine':42s} {'us/step':>9s} {'x real time':>12s} {'x NumPy':>9s} "
+                  f"{'1 s takes':>10s}"]
+    for r in result.get("glottis", ()):
         lines.append(
             f"  {r['engine']:42s} {r['us_per_step']:9.3f} {r['realtime_factor']:12.1f} "
             f"{r['speedup_vs_numpy']:9.1f} {1e3 / r['realtime_factor']:8.1f} ms"
         )
-    lines.append(
-        "  first run (build + compile, or load from cache): "
-        + ", ".join(f"{k} {v:.2f} s" for k, v in result["first_run_s"].items())
-    )
+    if "first_run_s" in result:
+        lines.append(
+            "  first run (build + compile, or load from cache): "
+            + ", ".join(f"{k} {v:.2f} s" for k, v in result["first_run_s"].items())
+        )
     if "coupled" in result:
         c = result["coupled"]
         lines.append(f"coupled glottis + oe tract (feedback), dt = {result['dt_s']:g} s")
@@ -352,6 +431,15 @@ def format_table(result: dict) -> str:
         lines.append(f"straight-tube sweep, set 1, {w['points']} tubes on {w['workers']} workers: "
                      f"{w['wall_s']:.1f} s, {w['ratio']:.1f}x its simulations' "
                      f"{w['simulation_s']:.1f} s")
+    if "workers" in result:
+        w = result["workers"]
+        lines.append(
+            f"two workers, {w['points']} tubes of set 1: the machine itself "
+            f"{w['machine_speedup']:.2f}x (the points in one process {w['one_process_s']:.1f} s,"
+            f" in two at once {w['two_processes_s']:.1f} s); casvoice sweep end to end "
+            f"{w['sweep_speedup']:.2f}x "
+            f"({w['sweep_1_worker_s']:.1f} s with 1 worker, {w['sweep_2_workers_s']:.1f} s "
+            f"with 2): {w['share']:.2f} of the machine's")
     if "shell" in result:
         sh = result["shell"]
         r = sh["simulate"]

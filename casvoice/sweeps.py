@@ -26,6 +26,7 @@ import concurrent.futures as cf
 import contextlib
 import ctypes
 import functools
+import importlib
 import json
 import math
 import multiprocessing
@@ -126,8 +127,12 @@ class SweepStore(JsonLinesStore):
         self.records[point_key(rec.point)] = rec
 
 
-def _run_point(task: Callable[..., dict], point: dict) -> PointResult:
-    """Worker side: run one point, turning any exception into a failed record."""
+def _run_point(task: Callable[..., dict], point: dict, recipes: str | None = None) -> PointResult:
+    """Worker side: run one point, turning any exception into a failed record. ``recipes``:
+    the compiled functions the sweep's process built (:data:`RECIPES_ENV`), for a worker
+    started before they were."""
+    if recipes and recipes != "{}":
+        os.environ[RECIPES_ENV] = recipes
     t0 = time.perf_counter()
     try:
         result = task(**point)
@@ -254,6 +259,7 @@ def run_sweep(
     progress=None,
     label: str = "sweep",
     chain: bool = False,
+    prepare: Callable[[], object] | None = None,
 ) -> SweepResult:
     """Run ``task(**point)`` for every point; returns a :class:`SweepResult`.
 
@@ -280,6 +286,11 @@ def run_sweep(
     Ctrl-C stops the sweep: finished points are in the store, pending ones are cancelled,
     and ``KeyboardInterrupt`` propagates.
 
+    prepare : work this process does before the points can run (e.g. building the compiled
+        functions the task uses), called once after the store is opened and while the local
+        pool's workers start (their imports take a second or two): the functions it
+        compiles are handed to the workers, which load them instead of building them.
+
     The workers are spawned: a script that starts a sweep must do so under
     ``if __name__ == "__main__":``, or every worker runs the script again.
     """
@@ -303,10 +314,12 @@ def run_sweep(
                              "it takes no executor")
     with SweepStore(store, meta) if store is not None else contextlib.nullcontext() as st:
         if chain:
+            if prepare is not None:
+                prepare()
             results, computed = _chain(task, points, st, retry_failed, progress, label)
         else:
             results, computed = _sweep(
-                task, points, st, n_workers, executor, retry_failed, progress, label
+                task, points, st, n_workers, executor, retry_failed, progress, label, prepare
             )
     return SweepResult([results[point_key(p)] for p in points], computed=computed, meta=meta)
 
@@ -334,7 +347,14 @@ def _chain(task, points, st, retry_failed, progress, label):
     return results, computed
 
 
-def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label):
+def _warm(module: str) -> None:
+    """Worker side, at its start: import the task's module (casvoice, NumPy, SciPy, CasADi:
+    a second or two) while the sweep's process prepares."""
+    importlib.import_module(module)
+
+
+def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
+           prepare=None):
     """The body of :func:`run_sweep` with the store open: returns (results by key, number
     of points computed now)."""
     known = st.records if st is not None else {}
@@ -356,6 +376,8 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label)
 
     with open_progress(progress, len(todo), label) as bar:
         if executor is None and (n_workers == 1 or len(todo) <= 1):
+            if prepare is not None and todo:
+                prepare()
             for i, p in enumerate(todo):
                 keep(_run_point(task, p))
                 bar.update(i + 1, f"{i + 1}/{len(todo)}")
@@ -370,7 +392,19 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label)
                 initargs=(os.getpid(),),
             )
             with _single_threaded_children():  # workers start at submit
-                futures = [ex.submit(_run_point, task, p) for p in todo]
+                if prepare is not None:
+                    try:
+                        if own:  # start the workers now: they import while this prepares
+                            module = getattr(getattr(task, "func", task), "__module__", None)
+                            for _ in range(min(n_workers, len(todo))):
+                                ex.submit(_warm, module or "casvoice")
+                        prepare()
+                    except BaseException:
+                        if own:
+                            ex.shutdown(wait=False, cancel_futures=True)
+                        raise
+                recipes = recipes_for_children()
+                futures = [ex.submit(_run_point, task, p, recipes) for p in todo]
             kept: set = set()
             try:
                 for i, fut in enumerate(cf.as_completed(futures)):

@@ -116,6 +116,7 @@ LAZY_IMPORTS = {
     ("casvoice.experiments.straight_tube", "casvoice.continuation.records"): "as above",
     ("casvoice.experiments.straight_tube", "casvoice.engines.coupled"): "the tube family "
     "builds no compiled chunk until a sweep runs",
+    ("casvoice.experiments.straight_tube", "casvoice.engines.run"): "as above",
 }
 
 

@@ -329,7 +329,7 @@ def test_a_spawned_worker_loads_the_parents_chunk_without_building_it():
     """The sweep's workers get the libraries their parent compiled (RECIPES_ENV): a child
     whose graph builder is disabled still gets the compiled chunk, and it computes what the
     parent's does; a handed-down entry that fails the trust and digest checks is not loaded
-    (None: the caller builds the function itself)."""
+    (None: the caller builds the function itself), nor does it fall back on anything else."""
     import json
 
     import numpy as np
@@ -364,11 +364,36 @@ def test_a_spawned_worker_loads_the_parents_chunk_without_building_it():
         cm._RECIPES.clear()
         os.environ[cm.RECIPES_ENV] = json.dumps({recipe: ["f", str(forged)]})
         assert cm.recipe_function(recipe) is None
-        os.environ[cm.RECIPES_ENV] = "not json"
-        assert cm.recipe_function(recipe) is None
+        os.environ[cm.RECIPES_ENV] = "not json"  # ignored: the cache's own index decides
+        f = cm.recipe_function(recipe)
+        assert f is None or f.name() == F.name()
     finally:
         cm._RECIPES.update(saved)
         if old is None:
             os.environ.pop(cm.RECIPES_ENV, None)
         else:
             os.environ[cm.RECIPES_ENV] = old
+
+
+def test_a_later_process_loads_the_chunk_from_the_cache_index_without_building_it():
+    """With no parent to hand it down, a process with the same code finds the chunk in the
+    cache's recipe index (its graph is never built); with compiling off it is not loaded
+    from there (the caller builds the interpreted function, as compile_function would)."""
+    import casvoice.engines.coupled as C
+
+    F, compiled = C.chunk_function("accurate", 101)  # writes the index where the cache is shared
+    assert compiled
+    env = {k: v for k, v in os.environ.items() if k != cm.RECIPES_ENV}
+    code = ("import casvoice.engines.coupled as C\n"
+            "def refuse(*a, **k):\n    raise AssertionError('built')\n"
+            "C.step_function = refuse\n"
+            "F, ok = C.chunk_function('accurate', 101)\nprint(ok)\n")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "True", out.stderr
+    recipe = next(k for k in cm._RECIPES if k.startswith("coupled-chunk:accurate:101:"))
+    os.environ["CASVOICE_NO_COMPILE"] = "1"
+    try:
+        assert cm.recipe_function(recipe) is None
+    finally:
+        del os.environ["CASVOICE_NO_COMPILE"]

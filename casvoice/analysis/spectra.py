@@ -10,7 +10,6 @@ from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 from scipy.io import wavfile
 
 from ..atomic import atomic_write
@@ -25,12 +24,35 @@ def uniform(t, y, dt: float, start: float | None = None):
     return tu, np.interp(tu, t, y)
 
 
+def periodogram(x, fs: float, window: str = "hann"):
+    """``(f (Hz), P)``: the one-sided power spectrum of ``x`` (its mean removed) sampled at
+    ``fs`` Hz under ``window`` ("hann", periodic, or "boxcar"; any other name of
+    ``scipy.signal.get_window``): ``scipy.signal.periodogram(x, fs, window,
+    scaling="spectrum")`` to rounding (tests/test_spectra.py), on NumPy's FFT alone. Why
+    not SciPy's: importing scipy.signal costs a sweep's worker 0.8–1.3 s before its first
+    point, and every map point is such a worker's."""
+    x = np.asarray(x, float)
+    n = len(x)
+    if window == "hann":  # periodic ("fftbins"), as scipy.signal.get_window gives it
+        w = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
+    elif window == "boxcar":
+        w = np.ones(n)
+    else:
+        from scipy import signal  # only here: see above
+
+        w = signal.get_window(window, n)
+    X = np.fft.rfft(w * (x - np.mean(x)))
+    P = np.abs(X) ** 2 / np.sum(w) ** 2
+    P[1 : n // 2 + (n % 2)] *= 2  # one-sided: every bin but DC and (n even) Nyquist twice
+    return np.fft.rfftfreq(n, 1.0 / fs), P
+
+
 def spectrum(t, y, dt: float, skip: float = 0.0, window: str = "hann"):
     """Power spectrum of y(t) after ``skip`` seconds: ``(f (Hz), level (dB re max))``."""
     tu, yu = uniform(t, y, dt, start=t[0] + skip)
     if len(yu) < 16:
         raise ParameterError(f"too short a signal for a spectrum after skipping {skip} s")
-    f, P = signal.periodogram(yu - np.mean(yu), fs=1.0 / dt, window=window, scaling="spectrum")
+    f, P = periodogram(yu - np.mean(yu), 1.0 / dt, window)
     with np.errstate(divide="ignore"):
         level = 10 * np.log10(P / np.max(P))
     return f, level
@@ -63,6 +85,8 @@ def write_wav(path, t, y, dt: float, rate: int = 44100, skip: float = 0.0) -> Pa
     channels = []
     for one in signals:
         tu, yu = uniform(t, one, dt, start=t[0] + skip)
+        from scipy import signal  # its import is a second: only when audio is written
+
         audio = signal.resample_poly(yu - np.mean(yu), ratio.numerator, ratio.denominator)
         peak = np.max(np.abs(audio))
         channels.append(np.zeros_like(audio) if peak == 0 else 0.9 * audio / peak)

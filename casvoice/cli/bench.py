@@ -41,6 +41,7 @@ def _bench(args) -> int:
         bench_orbits,
         bench_shell,
         bench_sweep,
+        bench_workers,
         format_table,
     )
 
@@ -48,6 +49,7 @@ def _bench(args) -> int:
     result["coupled"] = bench_coupled(quick=args.quick, dt=args.dt)
     result["orbits"] = bench_orbits(quick=args.quick)
     result["sweep"] = bench_sweep(quick=args.quick)
+    result["workers"] = bench_workers(quick=args.quick)
     if not args.no_shell:
         result["shell"] = bench_shell(quick=args.quick)
     emit(result, args.json, format_table(result))

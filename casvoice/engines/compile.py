@@ -290,24 +290,71 @@ _RECIPES: dict[str, tuple[str, str]] = {}
 RECIPES_ENV = "CASVOICE_RECIPES"
 
 
+_FINGERPRINT: list[str] = []
+
+
+def code_fingerprint() -> str:
+    """What a recipe's function depends on besides its arguments: the bytes of casvoice's
+    own source (every module: any change of the code that builds a graph invalidates every
+    recipe), CasADi's version, the compiler and its flags, and the CPU (SHA-256, hex)."""
+    if not _FINGERPRINT:
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parents[1]
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+        h.update(" ".join([ca.__version__, str(c_compiler()), *CFLAGS, cpu_tag()]).encode())
+        _FINGERPRINT.append(h.hexdigest())
+    return _FINGERPRINT[0]
+
+
+def _recipe_index(recipe: str, shared: Path) -> Path:
+    """The cache's index file of ``recipe`` for this code (:func:`code_fingerprint`)."""
+    key = hashlib.sha256((recipe + "\0" + code_fingerprint()).encode()).hexdigest()[:24]
+    return shared / f"recipe-{key}.json"
+
+
+def _compiling() -> bool:
+    return os.environ.get("CASVOICE_NO_COMPILE", "") not in ("1", "true", "yes")
+
+
 def remember_recipe(recipe: str, fun: ca.Function) -> None:
     """Note that ``fun``, compiled, is what ``recipe`` builds (nothing for an interpreted
-    function)."""
+    function): for this process's children (:data:`RECIPES_ENV`) and, when its library is
+    in the shared cache, in the cache's index, for later processes."""
     lib = _LOADED.get(fun.name())
-    if lib is not None:
-        _RECIPES[recipe] = (fun.name(), str(lib))
+    if lib is None:
+        return
+    _RECIPES[recipe] = (fun.name(), str(lib))
+    shared, writable, _ = _shared_cache()
+    if shared is not None and writable and lib.parent == shared:
+        with contextlib.suppress(OSError):
+            _atomic_write(_recipe_index(recipe, shared),
+                          json.dumps({"name": fun.name(), "library": lib.name}).encode())
 
 
 def recipe_function(recipe: str) -> ca.Function | None:
-    """The compiled function a parent process built for ``recipe`` (handed down through
-    :data:`RECIPES_ENV`), loaded after the same trust and digest checks as every cached
-    library; None when there is none or it fails them (the caller then builds it)."""
+    """The compiled function built for ``recipe`` before — by this process, by a parent
+    (handed down through :data:`RECIPES_ENV`) or by any earlier process with this very code
+    (the cache's index, :func:`code_fingerprint`) — loaded after the same trust and digest
+    checks as every cached library, without building its graph or its C source (seconds
+    for the coupled chunk); None when there is none, it fails them, or compiling is off
+    (``CASVOICE_NO_COMPILE``): the caller then builds the function."""
+    if not _compiling():
+        return None
     entry = _RECIPES.get(recipe)
     if entry is None:
         try:
             entry = json.loads(os.environ.get(RECIPES_ENV) or "{}").get(recipe)
         except (ValueError, AttributeError):
-            return None
+            entry = None
+    if entry is None:
+        shared, _, _ = _shared_cache()
+        if shared is not None:
+            state, data = _read_trusted(_recipe_index(recipe, shared))
+            with contextlib.suppress(ValueError, AttributeError, TypeError, KeyError):
+                if state == "ok":
+                    d = json.loads(data)
+                    entry = (str(d["name"]), str(shared / Path(str(d["library"])).name))
     if not (isinstance(entry, (list, tuple)) and len(entry) == 2):
         return None
     name, lib = str(entry[0]), Path(entry[1])

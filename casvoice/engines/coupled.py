@@ -238,7 +238,8 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
         every=every, observe=observed, t0=t_begin,
     )
     steps = n_keep if dec is None else dec["steps"]
-    z_end = state_after(steps, z, Z, STEPS_INNER, step_function(sch, n, flow_cutoff), [p, q])
+    z_end = state_after(steps, z, Z, STEPS_INNER, lambda: step_function(sch, n, flow_cutoff),
+                        [p, q])
     Yr = Y_all[:, : n_keep + 1]
     return simulation_from(
         Yr,

@@ -86,10 +86,15 @@ def warn_deprecated(old: str, new: str) -> None:
 def state_after(steps: int, z0, Z, steps_inner: int, step, inputs) -> np.ndarray:
     """The carried state after ``steps`` steps of a run from ``z0``: the snapshot ``Z`` (one
     column every ``steps_inner`` steps) at or before it, then single ``step`` calls (the
-    same step the chunks inline, interpreted: at most ``steps_inner`` − 1 of them)."""
+    same step the chunks inline, interpreted: at most ``steps_inner`` − 1 of them).
+    ``step``: the step function, or a callable without arguments that builds it (only
+    called when single steps are needed: building the graph costs ~0.5 s)."""
     j = steps // steps_inner
     z = np.array(z0, dtype=float) if j == 0 else np.array(Z[:, j - 1], dtype=float)
-    for _ in range(steps - j * steps_inner):
+    rest = steps - j * steps_inner
+    if rest and not isinstance(step, ca.Function):
+        step = step()
+    for _ in range(rest):
         z = np.array(step(z, *inputs)[0], dtype=float).ravel()
     return z
 

@@ -23,7 +23,7 @@ from ..errors import ParameterError
 from ..parameters import THESIS_INITIAL_STATE, GlottisParameters, Preset
 from ..presets import get_preset
 from . import accurate, thesis  # noqa: F401  (registers the schemes)
-from .compile import compile_function, unrolled_chunk
+from .compile import compile_function, recipe_function, remember_recipe, unrolled_chunk
 from .driver import (
     RunOptions,
     check_memory,
@@ -103,10 +103,17 @@ def chunk_function(scheme: str | Scheme, flow_cutoff: str = "eps", compile: bool
     scheme = get_scheme(scheme).name
     key = ("chunk", scheme, flow_cutoff, compile)
     if key not in _FUNCTION_CACHE:
+        recipe = f"glottis-chunk:{scheme}:{flow_cutoff}:{STEPS_INNER}:{N_OUTER}"
+        handed = None if compile is False else recipe_function(recipe)  # a sweep's worker
+        if handed is not None:
+            _FUNCTION_CACHE[key] = (handed, True)
+            return _FUNCTION_CACHE[key]
         step = branched_step_function(scheme, flow_cutoff)
         F = unrolled_chunk(step, STEPS_INNER, N_OUTER, f"{step.name()}_{STEPS_INNER}x{N_OUTER}",
                            snapshots=True)
         _FUNCTION_CACHE[key] = compile_function(F, compile=compile)
+        if _FUNCTION_CACHE[key][1]:
+            remember_recipe(recipe, _FUNCTION_CACHE[key][0])
     return _FUNCTION_CACHE[key]
 
 
@@ -146,7 +153,8 @@ def _simulate_glottis(params: GlottisParameters | Preset, duration: float, dt: f
                                        params, sch, opts.strict, opts.progress, every=every,
                                        observe=observe, t0=t0)
     steps = n if dec is None else dec["steps"]
-    z_end = state_after(steps, z, Z, STEPS_INNER, branched_step_function(sch, flow_cutoff), [p])
+    z_end = state_after(steps, z, Z, STEPS_INNER, lambda: branched_step_function(sch, flow_cutoff),
+                        [p])
     return simulation_from(Yall[:, : n + 1], params, dt, sch, time.perf_counter() - t_start,
                            compiled, flow_cutoff, decimated=dec, every=every,
                            final_state=RunState(sch.name, z_end, float(dt)))

@@ -480,20 +480,27 @@ def straight_tube_sweep(
                     mouth_area=float(mouth_area), inlet_length=float(inlet_length))
     if overrides:  # only then in the header: a store written without them still resumes
         settings["glottis"] = overrides
-    # Compile (or load) before forking out, so that workers never compile concurrently.
-    from ..engines.coupled import chunk_function
+    def prepare():
+        """Compile (or load) the coupled chunk and the feed-forward twin's glottis chunk
+        once, here, while the workers start: they then load them, handed down, and never
+        compile concurrently."""
+        from ..engines.coupled import chunk_function
+        from ..engines.run import chunk_function as glottis_chunk_function
 
-    chunk_function(scheme, n_elements + 1)
+        chunk_function(scheme, n_elements + 1)
+        glottis_chunk_function(scheme)
+
     points = [{"length": float(v)} for v in lengths]
     meta = {"experiment": "straight_tube", **settings}
     if mode == "carry":
         meta.update(mode="carry", order=[p["length"] for p in points])
         return run_sweep(functools.partial(carried_point, **settings), points, store,
                          meta=meta, retry_failed=retry_failed, progress=progress,
-                         label=f"straight tube [{set_name}, carried]", chain=True)
+                         label=f"straight tube [{set_name}, carried]", chain=True,
+                         prepare=prepare)
     return run_sweep(functools.partial(tube_point, **settings), points, store, meta=meta,
                      workers=workers, executor=executor, retry_failed=retry_failed,
-                     progress=progress, label=f"straight tube [{set_name}]")
+                     progress=progress, label=f"straight tube [{set_name}]", prepare=prepare)
 
 
 #: How a sweep starts each tube: from the default state, or from the previous tube's end.
