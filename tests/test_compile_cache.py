@@ -356,7 +356,8 @@ def test_a_spawned_worker_loads_the_parents_chunk_without_building_it():
     np.testing.assert_array_equal(np.asarray(theirs), mine)
     assert P_LAYOUT.size == F.size1_in(1)
     # a forged entry: a file that is no library of the cache's
-    recipe = next(iter(json.loads(cm.recipes_for_children())))
+    recipe = next(k for k in json.loads(cm.recipes_for_children())
+                  if k.startswith("coupled-chunk:accurate:101:"))
     forged = Path(os.environ.get("CASVOICE_CACHE", "")) / "not-a-library.so"
     old = os.environ.get(cm.RECIPES_ENV)
     saved = dict(cm._RECIPES)

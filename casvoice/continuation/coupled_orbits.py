@@ -44,8 +44,8 @@ from .. import glottis as G
 from ..coupled_model import CoupledModel
 from ..engines import accurate
 from ..engines.api import simulate
-from ..engines.coupled import P_LAYOUT, state_layout
-from ..engines.tract_step import tract_inputs, tract_layout
+from ..engines.coupled import P_LAYOUT, bind, state_layout
+from ..engines.tract_step import tract_layout
 from ..errors import ParameterError
 from ..layout import Layout
 from ..parameters import STATE_NAMES
@@ -251,12 +251,10 @@ class CoupledSection:
         self.section = LevelSection(float(level), None if rearm is None else float(rearm))
         self.section.check(self.params)
         self.level, self.rearm, self.dt = self.section.level, self.section.threshold, float(dt)
-        self.system = model.system()
-        self.n = self.system.n_elements + 1
+        self.run = bind(model, dt, tract_method)  # what the engine's run of it reads
+        self.system, self.n, self.p, self.q = self.run.system, self.run.n, self.run.p, self.run.q
         self.ZL = state_layout(SCHEME, self.n)
         self.SL = section_layout(self.n)
-        self.p = P_LAYOUT.pack(params=self.params.vector(), dt=dt, pc_gain=model.pc_gain())
-        self.q = tract_inputs(self.system, dt, tract_method)
         self.tract = FullStep(self.system.arrays, dt, tract_method)
         self.linear = _LinearTract(self.tract)
         (self.glottis, self.switching, self.cross, self._glottis_values,

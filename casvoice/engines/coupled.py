@@ -185,6 +185,39 @@ class CoupledSimulation(Simulation):
         return self.system.area[-1] * self.v_mouth
 
 
+@dataclass(frozen=True)
+class BoundRun:
+    """A coupled model bound to a step: what its compiled steps read, packed once — the
+    engine's runs and the periodic orbits' sections (:mod:`casvoice.continuation.
+    coupled_orbits`) both start from it, so that the two never pack the model differently.
+
+    model; system : its assembled tract; dt : the step (s); tract_method : the tract step's
+    name; p : the step's input vector (:data:`P_LAYOUT`); q : the tract's
+    (:func:`~.tract_step.tract_layout`)."""
+
+    model: CoupledModel
+    system: TractSystem
+    dt: float
+    tract_method: str
+    p: np.ndarray
+    q: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """The tract's nodes, N + 1."""
+        return self.system.n_elements + 1
+
+
+def bind(model: CoupledModel, dt: float, tract_method: str, system: TractSystem | None = None
+         ) -> BoundRun:
+    """:class:`BoundRun` of ``model`` with step ``dt`` (s) and the tract step
+    ``tract_method`` (``system``: its tract if already assembled)."""
+    system = model.system() if system is None else system
+    p = P_LAYOUT.pack(params=model.parameters.vector(), dt=dt, pc_gain=model.pc_gain())
+    return BoundRun(model, system, float(dt), str(tract_method), p,
+                    tract_inputs(system, dt, tract_method))
+
+
 def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: str | Scheme,
                       opts: RunOptions) -> CoupledSimulation:
     """The coupled engine behind :func:`~casvoice.engines.simulate`, whose arguments these
@@ -221,8 +254,8 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
         z = initial_state(sch, sch.initial_z(x0, 0.0, mode0), n)
     ZL = state_layout(sch, n)
     c_sigma = 2 * params.rho / dt
-    p = P_LAYOUT.pack(params=params.vector(), dt=dt, pc_gain=model.pc_gain())
-    q = tract_inputs(system, dt, sch.tract_method)
+    run = bind(model, dt, sch.tract_method, system)
+    p, q = run.p, run.q
     xi0, mu0 = z[ZL["xi"]], z[ZL["sigma"]] - c_sigma * z[ZL["xi"]]
     y0 = np.concatenate([initial_outputs(x0, mode0, t_begin),
                          [mu0[0], mu0[-1], mouth_velocity(xi0[-2], xi0[-1], system.arrays.ds_last)]])
