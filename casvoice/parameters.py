@@ -46,7 +46,8 @@ class Choice(str, Enum):
     """A model option with named values, as an enum of strings: each member equals (and
     prints as) the string users pass (``FlowCutoff.ZERO == "zero"``), so strings keep
     working; :meth:`parse` turns one into its member once, at the entry, and the code
-    branches on the members. Subclasses give each member's :attr:`meaning`."""
+    branches on the members. Subclasses say what each member means (:attr:`meaning`) in a
+    ``_meanings()`` mapping, value → text."""
 
     def __str__(self) -> str:
         return self.value
@@ -54,9 +55,14 @@ class Choice(str, Enum):
     def __format__(self, spec: str) -> str:
         return format(self.value, spec)
 
+    @classmethod
+    def _meanings(cls) -> dict[str, str]:
+        return {}
+
     @property
     def meaning(self) -> str:
-        return ""
+        """What the member means, in a few words (shown with the choices)."""
+        return type(self)._meanings().get(self.value, "")
 
     @classmethod
     def values(cls) -> tuple[str, ...]:
@@ -82,11 +88,10 @@ class FlowCutoff(Choice):
     EPS = "eps"
     ZERO = "zero"
 
-    @property
-    def meaning(self) -> str:
-        if self is FlowCutoff.EPS:
-            return "the flow stops in the closed mode, where dW1 <= eps: the spec"
-        return "the flow stops where dW1 <= 0: the thesis' reference code"
+    @classmethod
+    def _meanings(cls) -> dict[str, str]:
+        return {"eps": "the flow stops in the closed mode, where dW1 <= eps: the spec",
+                "zero": "the flow stops where dW1 <= 0: the thesis' reference code"}
 
 
 class Conventions(Choice):
@@ -97,11 +102,9 @@ class Conventions(Choice):
     SPEC = "spec"
     REFERENCE = "reference"
 
-    @property
-    def meaning(self) -> str:
-        if self is Conventions.SPEC:
-            return "the spec's equations"
-        return "the thesis' MATLAB reference code's"
+    @classmethod
+    def _meanings(cls) -> dict[str, str]:
+        return {"spec": "the spec's equations", "reference": "the thesis' MATLAB reference code's"}
 
 
 def _f(default: float, doc: str, lo: float | None = None, hi: float | None = None, strict=True,
