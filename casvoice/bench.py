@@ -210,7 +210,7 @@ def bench_shell(quick: bool = False, repeats: int = 3) -> dict:
 
 def _bench_iaif(repeats: int, fit: bool = True) -> dict:
     """``casvoice iaif FILE.wav --json`` on 3 s of a 50 kHz vowel (the issue's target: ≤ 2 s),
-    in a fresh process, with IAIF (the default) and with ``--method qcp --lip 1``. The vowel
+    in a fresh process, with QCP (the default) and with ``--method iaif --lip 0.99``. The vowel
     is the model's: ``feedforward``/oe, its radiated pressure (the mouth flow's derivative)
     on the engine's 50 kHz grid, 16-bit. Then ``casvoice fit`` on the same file (QCP, the
     issue's target: ≤ 2 min on 2 cores), once, unless ``fit`` is False."""
@@ -228,10 +228,10 @@ def _bench_iaif(repeats: int, fit: bool = True) -> dict:
         wavfile.write(path, round(1 / sim.dt), x)
         argv = ["-m", "casvoice", "iaif", path, "--json"]
         wall, _ = _time_process(argv, repeats)
-        qcp_wall, _ = _time_process([*argv, "--method", "qcp", "--lip", "1"], repeats)
+        iaif_wall, _ = _time_process([*argv, "--method", "iaif", "--lip", "0.99"], repeats)
         # the fit takes seconds to tens of seconds: once, whatever `repeats`
         row = {"command": "casvoice iaif vowel50k.wav --json", "audio_s": 3.0,
-               "rate_hz": round(1 / sim.dt), "wall_s": wall, "qcp_wall_s": qcp_wall,
+               "rate_hz": round(1 / sim.dt), "wall_s": wall, "iaif_wall_s": iaif_wall,
                "fit": None}
         if fit:
             # exit 3 would be a fit whose check failed, which the row reports
@@ -459,8 +459,8 @@ def format_table(result: dict) -> str:
             )
         ia = sh["iaif"]
         lines.append(f"  {ia['command']} ({ia['audio_s']:g} s at {ia['rate_hz'] / 1e3:g} kHz, "
-                     f"the model's vowel): {ia['wall_s']:.2f} s; with --method qcp --lip 1: "
-                     f"{ia['qcp_wall_s']:.2f} s")
+                     f"the model's vowel): {ia['wall_s']:.2f} s (QCP, the default); with "
+                     f"--method iaif --lip 0.99: {ia['iaif_wall_s']:.2f} s")
         fr = ia["fit"]
         if fr is not None:
             lines.append(f"  {fr['command']} (the same vowel; QCP, IPOPT and the check): "

@@ -449,3 +449,19 @@ def test_the_reader_names_the_file_for_any_failure(tmp_path):
     path.write_bytes(bytes(b))
     with pytest.raises(DataFileError, match=f"{path} is not a readable WAV"):
         read_audio(path)
+
+
+def test_both_file_modes_share_one_default_analysis(capsys):
+    """``iaif FILE`` and ``fit FILE`` default to the same analysis (QCP, exact integration:
+    the one the EGG scores chose); their --help say so."""
+    from casvoice.cli import build_parser, main
+    from casvoice.cli._recording import DEFAULT_LIP, DEFAULT_METHOD
+
+    assert (DEFAULT_METHOD, DEFAULT_LIP) == ("qcp", 1.0)
+    for command in ("iaif", "fit"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert "quasi-closed-phase analysis (QCP) (default)" in text and "(1); 1" in text
+    code = main(["iaif", str(DATA / "aaaa02_excerpt.wav"), "--json"])
+    assert code == 0 and json.loads(capsys.readouterr().out)["method"] == "qcp"

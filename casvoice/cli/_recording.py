@@ -39,6 +39,10 @@ F0_LOW_HZ, F0_HIGH_HZ = 40.0, 2000.0
 MAX_ORDER = 60
 MAX_CHANNEL = 65534
 _METHOD_HELP = {"iaif": "IAIF", "qcp": "quasi-closed-phase analysis (QCP)"}
+#: The one default analysis of a recording, for ``iaif FILE`` and ``fit FILE`` alike: QCP
+#: with exact integration, chosen by the scores against the EGG of real voices
+#: (``docs/egg-scores.md``, ``benchmarks/egg_scores.py``).
+DEFAULT_METHOD, DEFAULT_LIP = "qcp", 1.0
 
 
 def add_recording_options(group, *, method: str, lip: str, fs_help: str = "") -> None:

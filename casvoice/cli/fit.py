@@ -40,6 +40,8 @@ from pathlib import Path
 from ..errors import ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, parse_assignments, save_figure
 from ._recording import (
+    DEFAULT_LIP,
+    DEFAULT_METHOD,
     add_egg_options,
     add_recording_options,
     egg_of,
@@ -123,7 +125,7 @@ def register(sub) -> None:
         "--no-check", action="store_true", help="skip the simulation of the fitted parameters"
     )
     r = p.add_argument_group("recording")
-    add_recording_options(r, method="qcp", lip="1")
+    add_recording_options(r, method=DEFAULT_METHOD, lip=f"{DEFAULT_LIP:g}")
     add_egg_options(r)
     p.add_argument(
         "--plot",
@@ -180,7 +182,7 @@ def _options(args):
     if args.p_sub is not None and "p_sub" in free:
         raise ParameterError("--p-sub holds p_sub at a calibrated value; do not also free it")
     _check_bounds(args)
-    opts = recording_options(args, lip=1.0, method="qcp")
+    opts = recording_options(args, lip=DEFAULT_LIP, method=DEFAULT_METHOD)
     lo = 2 * opts.fmin
     if not (math.isfinite(args.spectrum_max_hz) and lo <= args.spectrum_max_hz <= opts.fs / 2):
         raise ParameterError(

@@ -40,6 +40,8 @@ from pathlib import Path
 from ..errors import ParameterError
 from ._common import PLOT_SUFFIXES, Outputs, audio_fields, emit, save_figure
 from ._recording import (
+    DEFAULT_LIP,
+    DEFAULT_METHOD,
     NAMES,
     add_egg_options,
     add_recording_options,
@@ -96,7 +98,8 @@ def register(sub) -> None:
         "of the mouth flow (lip radiation 0.97 undone)",
     )
     f = p.add_argument_group("recording (with FILE.wav; --fs also without)")
-    add_recording_options(f, method="iaif", lip="0.99", fs_help=", also of a coupled run")
+    add_recording_options(f, method=DEFAULT_METHOD, lip=f"{DEFAULT_LIP:g}",
+                          fs_help=", also of a coupled run")
     add_egg_options(f)
     f.add_argument(
         "--out",
@@ -278,7 +281,7 @@ def _iaif_file(args) -> int:
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
     outputs.add(args.out, "--out", (".npz",))
     outputs.add(args.flow_wav, "--flow-wav", (".wav",))
-    opts = recording_options(args, lip=0.99, method="iaif")
+    opts = recording_options(args, lip=DEFAULT_LIP, method=DEFAULT_METHOD)
     channels = resolve_channels(args.file, args, opts)
     opts = dataclasses.replace(opts, channel=channels.sound)
 
