@@ -468,8 +468,8 @@ def straight_tube_sweep(
     store's header (the glottis overrides as ``"glottis"``, only when there are some: the
     files written before they existed keep their header and resume), so a rerun with other
     settings, another tube or other overrides is refused instead of mixed in. The compiled
-    step is built once here, before the workers start, which then load it from the disk
-    cache.
+    steps are built (or loaded) once here, while the workers start, and handed to them
+    (:func:`casvoice.sweeps.run_sweep`'s ``prepare``).
     """
     overrides = glottis_overrides(set_name, glottis)
     if mode not in SWEEP_MODES:
