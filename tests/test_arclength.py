@@ -104,7 +104,9 @@ def test_fold_of_cycles_of_the_bautin_normal_form(poincare):
 
 
 def test_folds_of_a_circle_with_both_predictors_and_scaling():
-    """x² + (μ/10)² = 1 : folds at μ = ±10 where x = 0; the loop is followed around."""
+    """x² + (μ/10)² = 1 : folds at μ = ±10 where x = 0; the loop is followed around, and
+    the continuation stops where it comes back to its start ("loop"), after one turn: an
+    arclength of 2π in the scaled variables (x, μ/10), to within a step."""
 
     def residual(x, mu):
         return (
@@ -124,9 +126,10 @@ def test_folds_of_a_circle_with_both_predictors_and_scaling():
             scale=[1.0, 10.0],
             predictor=predictor,
         )
-        assert branch.stopped == "max_steps"
+        assert branch.stopped == "loop" and "first point" in branch.message
+        assert branch.points[-1].s == pytest.approx(TWO_PI, abs=0.2)
         folds = [e.mu for e in branch.events_of("fold")]
-        assert len(folds) >= 2
+        assert len(folds) == 2
         assert np.allclose(np.abs(folds), 10.0, rtol=0, atol=1e-9), folds
         assert np.all(np.abs(branch.x[:, 0] ** 2 + (branch.mu / 10) ** 2 - 1) < 1e-12)
 
@@ -370,3 +373,25 @@ def test_a_restart_on_the_doubled_branch_goes_on_as_the_unbroken_one(logistic_br
         assert a.label == b.label and abs(a.mu - b.mu) <= 1e-12
         assert np.allclose(a.x, b.x, rtol=1e-12, atol=1e-14)
     assert [e.kind for e in rest.events] == ["period-doubling"]
+
+
+def test_a_resumed_closed_branch_still_closes():
+    """The circle stopped after 10 steps and resumed from its last point (the restart carries
+    the branch's first point, through JSON as a store keeps it): it closes at the same place
+    as the unbroken run."""
+    from casvoice.continuation.arclength import Restart
+
+    def residual(x, mu):
+        return (np.array([x[0] ** 2 + (mu / 10) ** 2 - 1]), np.array([[2 * x[0]]]),
+                np.array([mu / 50]))
+
+    settings = dict(ds=0.05, ds_max=0.2, scale=[1.0, 10.0])
+    whole = continue_branch(residual, [1.0], 0.0, max_steps=60, **settings)
+    first = continue_branch(residual, [1.0], 0.0, max_steps=10, **settings)
+    assert first.stopped == "max_steps"
+    restart = Restart.from_json(first.points[-1].restart.to_json())
+    rest = continue_branch(residual, restart.x, restart.mu, max_steps=60, restart=restart,
+                           **settings)
+    assert whole.stopped == rest.stopped == "loop"
+    assert rest.points[-1].mu == pytest.approx(whole.points[-1].mu, abs=1e-12)
+    assert len(first.points) + len(rest.points) == len(whole.points)

@@ -159,7 +159,7 @@ def _open_store(args, meta: dict):
 def _finish(branch_stopped: str, message: str, rows: list, out_path) -> int:
     """The exit status of a branch that ended with ``branch_stopped`` (and a line on stderr
     when it did not reach --to)."""
-    if branch_stopped == "range":
+    if branch_stopped in ("range", "loop"):  # complete: the end of the range, or closed
         return 0
     where = f" at {rows[-1]['value']:.6g}" if rows else ""
     kept = (f"; the {len(rows)} points found are kept in {out_path}" if out_path

@@ -162,6 +162,8 @@ class Point:
         (:attr:`Event.converged`); None elsewhere
     orbit : the periodic orbit found here, where the engine keeps one (an object with
         ``period`` in s and ``multipliers``, e.g. :class:`~.orbits.PeriodicOrbit`), else None
+    origin : the branch's first point (x, μ), which a restart carries on so that a closed
+        branch is still found to close (None: unknown)
     """
 
     x: np.ndarray
@@ -179,6 +181,7 @@ class Point:
     scale: np.ndarray | None = None
     converged: bool | None = None
     orbit: object | None = None
+    origin: np.ndarray | None = None
 
     @property
     def restart(self) -> Restart | None:
@@ -188,7 +191,8 @@ class Point:
             return None
         return Restart(np.asarray(self.x, float), float(self.mu),
                        np.asarray(self.tangent, float), self.ds_next, self.s, self.steps,
-                       None if self.scale is None else np.asarray(self.scale, float))
+                       None if self.scale is None else np.asarray(self.scale, float),
+                       None if self.origin is None else np.asarray(self.origin, float))
 
 
 @dataclass(frozen=True)
@@ -209,13 +213,18 @@ class Restart:
     s: float = 0.0
     steps: int = 0
     scale: np.ndarray | None = None
+    origin: np.ndarray | None = None
 
     def to_json(self) -> dict:
-        """The restart as JSON values (floats written exactly: ``json`` uses ``repr``)."""
-        return {"x": [float(v) for v in self.x], "mu": float(self.mu),
-                "tangent": [float(v) for v in self.tangent], "ds": float(self.ds),
-                "s": float(self.s), "steps": int(self.steps),
-                "scale": None if self.scale is None else [float(v) for v in self.scale]}
+        """The restart as JSON values (floats written exactly: ``json`` uses ``repr``); the
+        origin only where known (a record written before it existed reads the same)."""
+        d = {"x": [float(v) for v in self.x], "mu": float(self.mu),
+             "tangent": [float(v) for v in self.tangent], "ds": float(self.ds),
+             "s": float(self.s), "steps": int(self.steps),
+             "scale": None if self.scale is None else [float(v) for v in self.scale]}
+        if self.origin is not None:
+            d["origin"] = [float(v) for v in self.origin]
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> Restart:
@@ -224,7 +233,8 @@ class Restart:
             return cls(np.asarray(d["x"], float), float(d["mu"]),
                        np.asarray(d["tangent"], float), float(d["ds"]), float(d["s"]),
                        int(d["steps"]),
-                       None if d.get("scale") is None else np.asarray(d["scale"], float))
+                       None if d.get("scale") is None else np.asarray(d["scale"], float),
+                       None if d.get("origin") is None else np.asarray(d["origin"], float))
         except (KeyError, TypeError, ValueError) as exc:
             raise ContinuationError(f"not a continuation restart record ({exc})") from None
 
@@ -258,7 +268,8 @@ class Branch:
     stopped : why it ended: "range" (μ reached an end of ``mu_range``, the last point is on
         it), "max_steps", "ds_min" (the corrector failed at every step size down to
         ``ds_min``; ``message`` names the last failure), "event" (a terminal user event),
-        "callback" (``on_point`` returned False), "interrupted" (KeyboardInterrupt) or
+        "callback" (``on_point`` returned False), "interrupted" (KeyboardInterrupt),
+        "loop" (the branch came back to its first point: it is closed, and complete) or
         "error" (a hook raised; the exception is in ``error``)
     message : a human-readable account of the stop
     error : the exception behind a "ds_min" or "error" stop, else None (raise it to fail)
@@ -408,6 +419,23 @@ def _is_torus(lam: np.ndarray) -> bool:
 # the engine
 
 
+def _closes(origin, a, b) -> bool:
+    """Whether the step from state ``a`` to ``b`` passes through the branch's first point
+    ``origin`` (scaled): it lies within a tenth of the step's length of the chord, between
+    its ends, and the branch has gone at least twice that far. A smooth branch passing its start again does so within
+    κh²/8 of the chord (κ its curvature, h the step): the tenth of h holds it for κh < 0.8."""
+    if origin is None:
+        return False
+    ab = b.z - a.z
+    h = float(np.linalg.norm(ab))
+    if h == 0 or b.point.s < 2 * h:
+        return False
+    lam = float((origin - a.z) @ ab) / h**2
+    if not 0.0 <= lam <= 1.0:
+        return False
+    return bool(np.linalg.norm(a.z + lam * ab - origin) < 0.1 * h)
+
+
 class _StepFailure(Exception):
     """The corrector failed at this step size: retry with a smaller one."""
 
@@ -425,6 +453,7 @@ class _State:
 class _Engine:
     def __init__(self, problem, n, scale, tol, max_newton, max_turn, detect, locate_tol):
         self.problem, self.n, self.scale = problem, n, scale
+        self.origin = None  # the branch's first point, scaled (see _closes)
         self.tol, self.max_newton, self.locate_tol = tol, max_newton, locate_tol
         self.cos_turn = math.cos(max_turn)
         self.detect = tuple(k for k in BIFURCATIONS if k in detect)
@@ -536,6 +565,7 @@ class _Engine:
             label=label,
             iterations=iterations,
             residual=float(np.max(np.abs(r))) if r.size else 0.0,
+            origin=None if self.origin is None else self.origin * self.scale,
         )
         tests = dict(user)
         if "fold" in self.detect:
@@ -698,6 +728,7 @@ def continue_branch(
         jz = eng.jac_z(jx, jmu)
         t0 = np.linalg.svd(jz)[2][-1]  # the null vector, whatever the start (a fold included)
         t0 = -t0 if t0 @ hint < 0 else t0
+        eng.origin = z.copy()
         cur = eng.state(z, r, jx, jmu, t0, 0.0, it)
     else:
         # the stored point is on the branch: evaluate it (no Newton step, which would move it
@@ -716,6 +747,8 @@ def continue_branch(
         except _StepFailure as exc:
             raise ContinuationError(f"the restart point cannot be evaluated: {exc}") from exc
         t_ref = np.asarray(restart.tangent, float).reshape(n + 1) / scale
+        if restart.origin is not None:
+            eng.origin = np.asarray(restart.origin, float).reshape(n + 1) / scale
         cur = eng.state(z, r, jx, jmu, t_ref / np.linalg.norm(t_ref), float(restart.s), 0)
         ds, steps = float(restart.ds), int(restart.steps)
 
@@ -827,6 +860,10 @@ def continue_branch(
             prev, cur = cur, nxt
             if end == "range":
                 return finish("range", f"mu reached {cur.point.mu:.10g}, an end of mu_range")
+            if _closes(eng.origin, prev, cur):
+                return finish("loop", f"the branch came back to its first point (mu = "
+                                      f"{eng.origin[-1] * scale[-1]:.10g}) after arclength "
+                                      f"{cur.point.s:.6g}: it is closed")
         return finish("max_steps", f"max_steps = {max_steps} steps taken")
     except KeyboardInterrupt as exc:
         return finish("interrupted", f"interrupted after {len(branch.points)} points", exc)
