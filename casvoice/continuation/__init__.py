@@ -13,6 +13,8 @@
 * :mod:`.coupled_orbits`: orbits of the coupled glottis + tract model and their monodromy;
 * :mod:`.coupled_branch`: their branches in one parameter (the tube length of the F0–F1
   experiment, or a glottis parameter) and the period-2 branches at period doublings.
+* :mod:`.records`: the rows of a branch as the commands print and store them, and the
+  glottis' branch with its store (:func:`~.records.continue_level_branch`).
 """
 
 from .arclength import (
