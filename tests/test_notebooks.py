@@ -1,29 +1,73 @@
-"""Every notebook in notebooks/ runs top to bottom (short runs: CASVOICE_FAST=1)."""
+"""Every notebook in notebooks/ runs top to bottom (short runs: CASVOICE_FAST=1), and what it
+prints and draws is what the repository stores, so a reader browsing it sees current outputs.
 
+The stored outputs are written by ``python notebooks/execute.py`` (the same execution as here);
+a change of the code that changes a printed number beyond rounding, or a figure that appears or
+goes, fails this test until the outputs are stored again.
+"""
+
+import sys
 from pathlib import Path
 
 import pytest
 
 nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
+pytest.importorskip("nbclient")
+pytest.importorskip("matplotlib_inline")
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+sys.path.insert(0, str(NOTEBOOK_DIR))
+import execute  # noqa: E402  (notebooks/execute.py: the one way the notebooks are run)
+
+NOTEBOOKS = execute.NOTEBOOKS
+
+
+def _error_outputs(nb):
+    return [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+            if o.output_type == "error"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path, monkeypatch):
-    monkeypatch.setenv("CASVOICE_FAST", "1")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    nb = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
-    )
-    client.execute()
-    errors = [
-        o
-        for c in nb.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-        if o.output_type == "error"
-    ]
-    assert not errors
+def test_notebook_runs_and_matches_its_stored_outputs(path):
+    stored = nbformat.read(path, as_version=4)
+    assert any(c.get("outputs") for c in stored.cells if c.cell_type == "code"), (
+        f"{path.name} is stored without outputs: python notebooks/execute.py {path.name}")
+    assert not _error_outputs(stored)
+    fresh = execute.execute(path)
+    assert not _error_outputs(fresh)
+    diff = execute.differences(stored, fresh)
+    assert not diff, (f"{path.name}: the stored outputs are stale (python notebooks/execute.py "
+                      f"{path.name}):\n" + "\n".join(diff))
+
+
+def test_comparison_tells_rounding_from_change():
+    """The comparison itself, on outputs written here: the same result printed on another
+    machine (a last digit at a rounding boundary, a residual at rounding level, another wall
+    time) agrees; a changed value, word or a figure gone does not."""
+    v4 = nbformat.v4
+
+    def nb(*outputs):
+        cell = v4.new_code_cell("x")
+        cell.outputs = list(outputs)
+        return v4.new_notebook(cells=[cell])
+
+    def out(text):
+        return v4.new_output("stream", name="stdout", text=text)
+
+    fig = v4.new_output("display_data", data={"image/png": "AAAA", "text/plain": "<Figure>"})
+    base = nb(out("F0 = 118.25 Hz after 4 steps (residual 3.1e-13)\nwall time 12.0 ms\n"), fig)
+    same = nb(out("F0 = 118.26 Hz after 4 steps (residual 8.0e-14)\nwall time 35.5 ms\n"), fig)
+    moved = nb(out("F0 = 119.30 Hz after 4 steps (residual 3.1e-13)\nwall time 12.0 ms\n"), fig)
+    reworded = nb(out("F0 = 118.25 Hz after 4 Newton steps (residual 3.1e-13)\nwall time 12 ms\n"),
+                  fig)
+    no_figure = nb(out("F0 = 118.25 Hz after 4 steps (residual 3.1e-13)\nwall time 12.0 ms\n"))
+    assert execute.differences(base, same) == []
+    # the kernel cuts a stream where timing says, and a temporary folder is new at each run
+    split = nb(out("F0 = 118.25 Hz after 4 steps "), out("(residual 3.1e-13)\nwall time 1 ms\n"),
+               fig)
+    assert execute.differences(base, split) == []
+    tmp = execute.tempfile.gettempdir()
+    assert execute.differences(nb(out(f"refused: {tmp}/tmpab12cd/set1.jsonl\n")),
+                               nb(out(f"refused: {tmp}/tmpZZ99yy/set1.jsonl\n"))) == []
+    for changed in (moved, reworded, no_figure):
+        assert execute.differences(base, changed)
