@@ -342,9 +342,10 @@ def parameter_label(name: str) -> str:
     return name
 
 
-# Initial state of spec §8 (closed glottis), in the package's state order:
-# (w11, w12, w21, w22, dw11, dw12, dw21, dw22, v_o)   [m, m/s, m/s]
+#: The glottis' state in the package's order: the fold displacements w11, w12, w21, w22 (m),
+#: their velocities dw11 … dw22 (m/s) and the glottal flow velocity v_o (m/s).
 STATE_NAMES = ("w11", "w12", "w21", "w22", "dw11", "dw12", "dw21", "dw22", "v_o")
+#: Initial state of spec §8 (closed glottis), in the order of :data:`STATE_NAMES` (m, m/s).
 THESIS_INITIAL_STATE = np.array(
     [3.4388213e-4, -1.3732215e-4, -3.4388213e-4, 1.3732215e-4,
      0.0792975, -0.0334912, -0.0792975, 0.0334912, 0.0]

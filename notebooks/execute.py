@@ -7,8 +7,9 @@ The stored outputs are those of the short runs (``CASVOICE_FAST=1``), executed e
 ``tests/test_notebooks.py`` executes them; that test runs every notebook again and fails when
 what it prints or draws no longer matches what is stored, so the stored outputs cannot drift
 from the code. What only this machine decides is left out: the stderr stream (progress bars,
-compile notes) and the cells' timing metadata; a printed line that says ``wall time`` is
-compared as present, not by its number. The documentation site runs the notebooks again at
+compile notes) and the cells' timing metadata; a printed line that says ``wall time``, or
+``differs between machines`` (a chaotic run: its last bits of rounding grow to the whole
+signal), is compared as present, not by its words and numbers. The documentation site runs the notebooks again at
 build time.
 """
 
@@ -67,6 +68,9 @@ def _coalesced(outputs):
     return out
 
 
+#: Words that mark a printed line as this machine's: compared as present only.
+MACHINE_DEPENDENT = ("wall time", "differs between machines")
+
 _NUMBER = re.compile(r"[-+−]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 
 
@@ -118,7 +122,7 @@ def differences(stored, fresh):
             continue
         for o_s, o_f in zip(s.outputs, f.outputs):
             for line_s, line_f in zip(_text(o_s).splitlines(), _text(o_f).splitlines()):
-                if "wall time" in line_s and "wall time" in line_f:
+                if any(w in line_s and w in line_f for w in MACHINE_DEPENDENT):
                     continue
                 words_s, words_f = _NUMBER.sub("#", line_s), _NUMBER.sub("#", line_f)
                 printed = _NUMBER.findall(line_s)

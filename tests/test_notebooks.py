@@ -43,7 +43,8 @@ def test_notebook_runs_and_matches_its_stored_outputs(path):
 def test_comparison_tells_rounding_from_change():
     """The comparison itself, on outputs written here: the same result printed on another
     machine (a last digit at a rounding boundary, a residual at rounding level, another wall
-    time) agrees; a changed value, word or a figure gone does not."""
+    time, a chaotic run's line marked as the machine's) agrees; a changed value, word or a
+    figure gone does not."""
     v4 = nbformat.v4
 
     def nb(*outputs):
@@ -66,6 +67,9 @@ def test_comparison_tells_rounding_from_change():
     split = nb(out("F0 = 118.25 Hz after 4 steps "), out("(residual 3.1e-13)\nwall time 1 ms\n"),
                fig)
     assert execute.differences(base, split) == []
+    chaos = nb(out("chaotic (differs between machines) at 3 points: lambda 69 to 105\n"))
+    assert execute.differences(chaos, nb(out("chaotic (differs between machines) at 2 points: "
+                                             "lambda 88 to 91\n"))) == []
     tmp = execute.tempfile.gettempdir()
     assert execute.differences(nb(out(f"refused: {tmp}/tmpab12cd/set1.jsonl\n")),
                                nb(out(f"refused: {tmp}/tmpZZ99yy/set1.jsonl\n"))) == []

@@ -1,7 +1,8 @@
 """A real browser looks at the built documentation site (issue 20, item 5).
 
 Headless Chromium (Debian's ``chromium``, driven by Playwright) opens the site's front page, one
-notebook page and the report, over HTTP from localhost as a reader's browser would. Each page
+notebook page, the report's page (which embeds it) and the report itself
+(``casvoice-report.html``), over HTTP from localhost as a reader's browser would. Each page
 must load without a console error, an uncaught exception or a failed request; every image on it
 must have loaded (a decoded size) and must not be blank (its rendered pixels vary), and the page's
 own screenshot must not be blank. The screenshots are kept in ``docs/_build/screenshots`` for a
@@ -54,13 +55,14 @@ def _pages():
                     "python -m sphinx -W -b html docs docs/_build/html")
     notebooks = sorted(p for p in SITE.rglob("*.html")
                        if p.stem.startswith("01_glottis"))
-    reports = sorted(p for p in SITE.rglob("*.html")
-                     if p.name == "report.html" and "_sources" not in p.parts)
     assert notebooks, f"no page of notebooks/01_glottis.ipynb under {SITE}"
-    assert reports, f"no report.html under {SITE}: the docs build runs `casvoice report`"
+    for page in ("report.html", "casvoice-report.html"):
+        assert (SITE / page).is_file(), (f"no {page} under {SITE}: the docs build runs "
+                                         "`casvoice report` (CASVOICE_DOCS_REPORT=skip skips it)")
     return [("front", Path("index.html")),
             ("notebook", notebooks[0].relative_to(SITE)),
-            ("report", reports[0].relative_to(SITE))]
+            ("report page", Path("report.html")),
+            ("report", Path("casvoice-report.html"))]
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +121,7 @@ def test_blank_detector_tells_blank_from_drawn():
     assert _grey_std(png(False)) < BLANK_STD < _grey_std(png(True))
 
 
-@pytest.mark.parametrize("which", ["front", "notebook", "report"])
+@pytest.mark.parametrize("which", ["front", "notebook", "report page", "report"])
 def test_page_loads_clean_and_its_images_are_drawn(which, server, browser):
     page_path = dict(_pages())[which]
     page = browser.new_page(viewport={"width": 1280, "height": 900})
@@ -138,7 +140,7 @@ def test_page_loads_clean_and_its_images_are_drawn(which, server, browser):
     page.wait_for_load_state("networkidle")
 
     SHOTS.mkdir(parents=True, exist_ok=True)
-    shot = page.screenshot(path=str(SHOTS / f"{which}.png"), full_page=True)
+    shot = page.screenshot(path=str(SHOTS / f"{which.replace(' ', '-')}.png"), full_page=True)
     assert _grey_std(shot) > BLANK_STD, f"{page_path}: the page renders blank"
 
     images = page.locator("img")

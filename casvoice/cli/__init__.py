@@ -2,8 +2,9 @@
 
 Every subcommand module exposes ``register(subparsers)``; a handler takes the parsed
 arguments and returns an exit status from :data:`EXIT_STATUSES` (printed in every
-``--help``). A :class:`casvoice.errors.CasvoiceError` (bad input, no solution, diverging run)
-prints one line to stderr and exits with status 2; Ctrl-C exits with 130.
+``--help``, after the command's outputs: :mod:`.outputs_help`). A
+:class:`casvoice.errors.CasvoiceError` (bad input, no solution, diverging run) prints one line
+to stderr and exits with status 2; Ctrl-C exits with 130.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 import textwrap
 
 from ..errors import CasvoiceError
+from . import outputs_help
 
 #: The exit statuses of every command (the README has the same table).
 EXIT_STATUSES = (
@@ -33,12 +35,20 @@ EXIT_EPILOG = "exit status:\n" + "\n".join(
 
 
 class _Formatter(argparse.HelpFormatter):
-    """argparse's formatter, but the exit-status table keeps its lines."""
+    """argparse's formatter, but the exit-status table keeps its lines and the outputs
+    section is laid out by :func:`outputs_help.layout`; each section of an epilog (they are
+    separated by blank lines) on its own."""
 
     def _fill_text(self, text, width, indent):
-        if text.startswith("exit status:"):
-            return "".join(indent + line for line in text.splitlines(keepends=True))
-        return super()._fill_text(text, width, indent)
+        parts = []
+        for part in text.split("\n\n"):
+            if part.startswith("exit status:"):
+                parts.append("".join(indent + line for line in part.splitlines(keepends=True)))
+            elif part.startswith(outputs_help.HEADING):
+                parts.append(outputs_help.layout(part, width, indent))
+            else:
+                parts.append(super()._fill_text(part, width, indent))
+        return "\n\n".join(parts)
 
 
 # Subcommand modules, in the order their commands appear in --help.
@@ -62,11 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         mod.register(sub)
-    for command in sub.choices.values():  # one table of exit statuses, in every --help
-        if command.epilog and EXIT_EPILOG not in command.epilog:
-            command.epilog = command.epilog.rstrip() + "\n\n" + EXIT_EPILOG
-        else:
-            command.epilog = EXIT_EPILOG
+    for name, command in sub.choices.items():
+        # what the command prints and writes, then one table of exit statuses, in every --help
+        if EXIT_EPILOG in (command.epilog or ""):
+            continue  # an alias of a command already done
+        sections = [command.epilog.rstrip()] if command.epilog else []
+        sections += [outputs_help.epilog(name) or "", EXIT_EPILOG]
+        command.epilog = "\n\n".join(s for s in sections if s)
         if command.formatter_class is argparse.HelpFormatter:
             command.formatter_class = _Formatter
     return parser

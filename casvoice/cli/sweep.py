@@ -74,7 +74,8 @@ def register(sub) -> None:
     # the tube sets live with the experiment (scipy.signal, the tract): listed on demand only
     p = sub.add_parser(
         "sweep",
-        help="straight-tube F0-F1 sweep (spec §6), on a process pool, resumable",
+        help="the thesis' straight-tube F0-F1 experiment (its Figs. 4.5-4.7: F0 against the "
+        "tube's first resonance F1), on a process pool, resumable",
         description="F0 against the tube resonance F1: one coupled simulation per tube "
         "length, feedback on.",
     )
@@ -127,7 +128,7 @@ def register(sub) -> None:
         default=None,
         metavar="M2",
         help="the tube's area after the expansion in m^2 (default: the oe tract's mouth area "
-        "A_m = 3.5e-5, as spec §6 prescribes)",
+        "A_m = 3.5e-5: the tube loads the glottis as that tract does)",
     )
     p.add_argument(
         "--inlet-length",

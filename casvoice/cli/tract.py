@@ -42,7 +42,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "formants",
         help="Webster resonances (formants) of a vocal tract",
-        description="Formants of the Webster FEM (spec §5).",
+        description="Formants of the Webster FEM (the thesis' Chapter 3, Table 3.1).",
     )
     _add_geometry_args(p)
     p.add_argument("--uncurved", action="store_true", help="ignore the curvature (Σ ≡ 1)")
