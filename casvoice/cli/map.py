@@ -16,7 +16,19 @@ JSON contract (``--json``): ``{"model": {"case", "preset", "tract", "glottis_onl
 "lyapunov_spread": 1/s, "lyapunov_crossings": int, "section_level_m": m,
 "lyapunov_note": str|null, "F1": Hz, "length": m (a --case only)}, ...], "failed": [{"x",
 "y", "type", "message"}, ...], "notes": [str, ...]}`` (points row by row, y outer; null
-where a quantity does not apply) plus ``"plot"`` when written. ``--curves`` is a later item.
+where a quantity does not apply) plus ``"plot"`` when written.
+
+``--curves`` (a coupled model) adds ``"curves": [{"type": "grazing"|"fold"|"period-doubling",
+"points": [[x, y], ...], "start": [x, y], "stops": [{"direction": -1|1, "stopped": str,
+"message": str, "points": int}, ...], "marks": [{"name", "value", "point": [x, y]}]}, ...]``
+and ``"curves_from": {"along": axis name, "at": SI, "branch_stopped": str, "branch_message":
+str, "events": [{"type", "value", "used"}], "failed": [{"type", "start", "message"}]}``: the
+one-parameter branch of the orbit along ``--curves-along`` (from its axis' START to STOP) at
+``--curves-at`` on the other axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1)
+and period doubling (−1) it locates continued in both parameters across the map
+(:func:`casvoice.experiments.map_curves.bounding_curves`). A curve's ``stopped`` is
+``range`` where it left the map (its last point on the edge), else the continuation's reason.
+A curve that does not start, or stops before the map's edge, makes the exit status 3.
 
 Every option and the grid's corners are checked before anything is run or written (exit 2);
 points that fail as they run are recorded and the others computed, then the exit status is
@@ -44,18 +56,10 @@ from ._common import (
 from .glottis import check_number
 from .sweep import MAX_WORKERS
 
-OUTPUTS_HELP = (
-    "Outputs per point: x, y (the axes' units); regime (periodic, periodic-no-closure, "
-    "period-k, quasi-periodic, irregular, steady, chaotic) and regime_k (the repeat k); "
-    "regime_signal (the regime of the signal alone); f0_hz (Hz, 1/the mean interval between "
-    "openings, so a period-k point reads its cycle rate); orbit_period_s (s, the whole "
-    "orbit's period); closes; open_quotient (1); min_dW1 (m); lyapunov (1/s, the largest "
-    "Lyapunov exponent of the Poincare map, flow direction excluded: < 0 stable periodic, "
-    "~0 torus, > 0 chaos) with lyapunov_spread (1/s, its convergence over the last half of "
-    "the crossings) and lyapunov_crossings; section_level_m (m); F1 (Hz) and length (m) "
-    "with --case. A point is chaotic when lyapunov exceeds its spread (a repeating signal "
-    "too: a thin chaotic band); an irregular one quasi-periodic when |lyapunov| is within "
-    "it."
+#: What a point's regime means (its outputs, with units, are in the "outputs:" section).
+REGIME_HELP = (
+    "A point is chaotic when its lyapunov exceeds its spread (a repeating signal too: a thin "
+    "chaotic band); an irregular one quasi-periodic when |lyapunov| is within it."
 )
 
 
@@ -64,7 +68,7 @@ def register(sub) -> None:
         "map",
         help="regime map over two parameters (regime, F0, OQ, Lyapunov exponent), resumable",
         description="A regime map: one simulation per point of a grid over two parameters, "
-        "the glottis alone or coupled, on a process pool. " + OUTPUTS_HELP,
+        "the glottis alone or coupled, on a process pool. " + REGIME_HELP,
     )
     case = p.add_argument("--case", default=None, metavar="CASE",
                           help="a straight-tube case (set1, set2): its glottis on its tube")
@@ -105,6 +109,19 @@ def register(sub) -> None:
     p.add_argument("--retry-failed", action="store_true", help="rerun failed points")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
                    help="the map: regimes coloured, F0 contours (Hz), failed points marked")
+    p.add_argument("--curves", action="store_true",
+                   help="coupled: the bounding curves (grazing, fold, period doubling) "
+                   "continued in both parameters from the events of a one-parameter branch, "
+                   "in the JSON and drawn over --plot (after the map, in this process)")
+    p.add_argument("--curves-along", choices=("x", "y"), default="y",
+                   help="the axis the one-parameter branch runs along, from its START to its "
+                   "STOP [y]")
+    p.add_argument("--curves-at", type=float, default=None, metavar="VALUE",
+                   help="the other axis' value on that branch (SI) [its middle]")
+    p.add_argument("--curves-stop-after", choices=("grazing", "fold", "period-doubling"),
+                   default=None, metavar="TYPE",
+                   help="end that branch at its first event of TYPE (grazing, fold, "
+                   "period-doubling), e.g. fold: where a locked branch ends [the whole axis]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_map)
 
@@ -131,6 +148,13 @@ def _map(args) -> int:
         raise ParameterError("--no-feedback needs a coupled model (--case, --tract or a "
                              "coupled preset); the glottis alone has no tract to feed back")
     check_map(model, x, y)  # the grid against the model: before any file
+    curves_at = None
+    if args.curves:
+        from ..experiments.map_curves import check_curves
+
+        curves_at = check_curves(model, x, y, args.curves_along, args.curves_at)
+    elif args.curves_at is not None or args.curves_stop_after is not None:
+        raise ParameterError("--curves-at and --curves-stop-after need --curves")
     if args.out is not None:  # append-only: every finished point is kept as it comes
         check_output_path(args.out, "--out", (".jsonl",))
     outputs = Outputs()
@@ -145,14 +169,24 @@ def _map(args) -> int:
                       retry_failed=args.retry_failed, progress=ProgressBar())
     points = [_public(r) for r in rmap.points]
     failed = [{"x": p.point["x"], "y": p.point["y"], **p.error} for p in rmap.failed]
+    failed_note = None
     if failed:
         where = f"; they are kept in {args.out}" if args.out else ""
-        notes.append(f"{len(failed)} point(s) failed: "
-                     + ", ".join(f"({f['x']:g}, {f['y']:g})" for f in failed)
-                     + f"{where}; --retry-failed reruns them")
+        failed_note = (f"{len(failed)} point(s) failed: "
+                       + ", ".join(f"({f['x']:g}, {f['y']:g})" for f in failed)
+                       + f"{where}; --retry-failed reruns them")
+        notes.append(failed_note)
     out = {"model": model.to_json(), "x": x.to_json(), "y": y.to_json(),
            "start_from": args.start_from, "store": None if args.out is None else str(args.out),
            "computed": rmap.computed, "points": points, "failed": failed}
+    curves = None
+    if args.curves:
+        from ..experiments.map_curves import bounding_curves
+
+        curves = bounding_curves(model, x, y, along=args.curves_along, at=curves_at,
+                                 dt=args.dt, stop_after=args.curves_stop_after)
+        out["curves"], out["curves_from"] = curves.to_json(), curves.summary()
+        notes += _curve_notes(curves)
     title = (f"regime map, {model.describe()}"
              + "".join(f", {k} = {v:g}" for k, v in model.fixed.items()))
     with outputs:
@@ -160,6 +194,8 @@ def _map(args) -> int:
             from .. import plots
 
             fig = plots.regime_map(rmap, title)
+            if curves is not None:
+                draw_curves(fig.axes[0], out["curves"])
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
     out["notes"] = notes
@@ -175,13 +211,60 @@ def _map(args) -> int:
                      f"{_fmt(r['open_quotient'], '6.3f')} {lam:>18s}  {regime}")
     lines += [f"  {f['x']:14.6g} {f['y']:14.6g} failed: {f['type']}: {f['message']}"
               for f in failed]
+    for c in out.get("curves", []):
+        ends = ", ".join(f"{st['stopped']}" for st in c["stops"])
+        lines.append(f"  curve {c['type']}: {len(c['points'])} points from ({c['start'][0]:g}, "
+                     f"{c['start'][1]:g}); ends: {ends}")
     lines += [f"wrote {out['plot']}"] if "plot" in out else []
     lines += [f"note: {n}" for n in notes]
     emit(out, args.json, "\n".join(lines))
     if failed:
-        print(f"casvoice map: {notes[-1]}", file=sys.stderr)
+        print(f"casvoice map: {failed_note}", file=sys.stderr)
+    if curves is not None and _curve_notes(curves):
+        print(f"casvoice map: --curves: {'; '.join(_curve_notes(curves))}", file=sys.stderr)
         return 3
-    return 0
+    return 3 if failed else 0
+
+
+def _curve_notes(curves) -> list[str]:
+    """What went short in ``--curves``: curves that did not start, or stopped before the
+    map's edge, and a branch that found no event."""
+    notes = [f"the {f['type']} curve from ({f['start'][0]:g}, {f['start'][1]:g}) did not "
+             f"start: {f['message']}" for f in curves.failed]
+    for c in curves.curves:
+        for st in c.stops:
+            if st["stopped"] != "range":
+                notes.append(f"the {c.type} curve from ({c.start[0]:g}, {c.start[1]:g}) "
+                             f"stopped inside the map ({st['stopped']}): {st['message']}")
+    if curves.branch_stopped == "error":
+        notes.append(curves.branch_message)
+    return notes
+
+
+#: How each curve type is drawn over a map.
+CURVE_STYLES = {"grazing": dict(color="k", ls="--", lw=1.8),
+                "fold": dict(color="k", ls="-", lw=2.2),
+                "period-doubling": dict(color="m", ls="-.", lw=1.8)}
+
+
+def draw_curves(ax, curves: list[dict]) -> None:
+    """The ``curves`` (the JSON's) over the map's axes, with a legend of their types beside
+    the regimes' (the start of each marked with a dot)."""
+    first = ax.get_legend()
+    seen = {}
+    for c in curves:
+        pts = c["points"]
+        if not pts:
+            continue
+        style = CURVE_STYLES.get(c["type"], dict(color="k", lw=1.5))
+        (line,) = ax.plot([p[0] for p in pts], [p[1] for p in pts], **style)
+        ax.plot(*c["start"], "o", color=style["color"], ms=4)
+        seen.setdefault(c["type"], line)
+    if seen:
+        if first is not None:
+            ax.add_artist(first)
+        ax.legend(list(seen.values()), list(seen), fontsize=8, loc="lower left",
+                  bbox_to_anchor=(1.01, 0.0), title="curves")
 
 
 def _public(r: dict) -> dict:

@@ -288,10 +288,13 @@ convergence; lyapunov_crossings; section_level_m (m): the level section's L (glo
 lyapunov_note: why λ is missing
   - with --case: F1 (Hz) and length (m), the tube's
 - failed ([{x, y, type, message}]); notes; plot: the file written
+- with --curves: curves ([{type (grazing, fold, period-doubling), points: [[x, y], ...] in \
+the axes' units, start, stops: [{direction, stopped, message}], marks}]) and curves_from (the \
+one-parameter branch they start from, its events, the curves that did not start)
 files:
 - --out FILE.jsonl: every finished point as one JSON line (with its end state); a rerun \
 resumes from it
-- --plot FILE.png (.pdf, .svg): the regimes coloured, F0 contours (Hz), failed points marked
+- --plot FILE.png (.pdf, .svg): the regimes coloured, F0 contours (Hz), failed points marked, the --curves drawn over them
 """
 
 OUTPUTS["orbit"] = """\

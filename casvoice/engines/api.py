@@ -43,15 +43,13 @@ def simulate(
         ``model.initial_state`` with the tract at rest
     duration : simulated time (s), at least one step
     dt : time step (s); each scheme refuses a step too long for it (``StepSizeError``)
-    scheme : ``"thesis"`` (spec §4) or ``"accurate"`` (switches located inside the step), or
-        a scheme object
-    x0 : initial 9-state of the glottis (m, m/s); default the preset's, or the spec §8
-        closed-glottis state. For a coupled model, pass ``model.with_(initial_state=...)``.
+    scheme : ``"thesis"`` (the thesis' algorithm: fixed-step RK4, the mode frozen in a step)
+        or ``"accurate"`` (switches located inside the step), or a scheme object
+    x0 : initial 9-state of the glottis (m, m/s); default the preset's, or the thesis'
+        closed-glottis initial state. For a coupled model, pass ``model.with_(initial_state=...)``.
 
     Other Parameters
     ----------------
-    The keyword options, declared in :class:`~.driver.RunOptions`:
-
     initial_mode : ``"open"``, ``"closed"``, or None to take it from the initial state
         (ΔW1 > ε)
     flow_cutoff : ``"eps"`` (flow zero while ΔW1 ≤ ε) or ``"zero"`` (reference code: while
@@ -77,7 +75,8 @@ def simulate(
         (a glottis-alone state has no tract); its tract's state is mapped through the
         normalised arc length, so a run on one tube can continue on another
 
-    Bad arguments raise :class:`~casvoice.errors.ParameterError` naming them. Memory: before
+    The keyword options above are declared in :class:`~.driver.RunOptions`. Bad arguments
+    raise :class:`~casvoice.errors.ParameterError` naming them. Memory: before
     anything is done the run's allocations are estimated (the results, their pulse
     metrics, snapshots, switches, the observer's; :func:`~.driver.estimate_memory`) and a
     run that needs more than its budget is refused with a ParameterError naming the

@@ -1,7 +1,9 @@
 """Experiments of the thesis built from the engines: each defines its sweep points, the task
 run at every point (a picklable function of JSON values) and what is recorded."""
 
-from .regime_map import Axis, MapModel, RegimeMap, asymmetric, regime_map
+# (the function regime_map stays in its module: exported here, its name would hide the module
+# casvoice.experiments.regime_map; it is casvoice.regime_map at the top level)
+from .regime_map import Axis, MapModel, RegimeMap, asymmetric
 from .straight_tube import (
     TUBE_SETS,
     TubeSet,
@@ -15,4 +17,4 @@ from .straight_tube import (
 
 __all__ = ["TUBE_SETS", "Axis", "MapModel", "RegimeMap", "TubeSet", "asymmetric",
            "carried_point", "continue_tube_orbits", "lengths_for", "lock_in_range",
-           "regime_map", "straight_tube_sweep", "tube_point"]
+           "straight_tube_sweep", "tube_point"]

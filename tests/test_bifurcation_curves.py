@@ -1,0 +1,258 @@
+"""Bifurcation curves in two parameters (casvoice.continuation.bifurcation_curves,
+casvoice.experiments.map_curves, ``casvoice map --curves``): known closed forms on small
+maps (fast), and on set 2's coupled model the curves against the one-parameter continuation
+at another pressure and against the regions of maps simulated independently (slow)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from casvoice.cli import main
+from casvoice.continuation import continue_branch, map_problem
+from casvoice.continuation.bifurcation_curves import (
+    CurveError,
+    DefiningSystem,
+    continue_curve,
+)
+from casvoice.errors import ParameterError
+from casvoice.experiments import regime_map as rm
+
+
+# ---- closed forms ---------------------------------------------------------------------------
+def cusp(x, a, b, jacobian=True):
+    """x' = x + a + b x − x³: its fixed points fold where b = 3x², a = −2x³, on the cusp
+    27 a² = 4 b³."""
+    x0 = x[0]
+    return np.array([x0 + a + b * x0 - x0**3]), (np.array([[1 + b - 3 * x0**2]])
+                                                  if jacobian else None)
+
+
+def quadratic(x, a, b, jacobian=True):
+    """x' = a − x² + b x: its fixed point's multiplier −2x + b is −1 where
+    a = (3 + 2b − b²)/4."""
+    x0 = x[0]
+    return np.array([a - x0**2 + b * x0]), (np.array([[b - 2 * x0]]) if jacobian else None)
+
+
+def one_parameter_events(fn, b, x0, a0, a_range):
+    """The one-parameter branch of fn in a at fixed b, by the engine (its own test functions:
+    the tangent for a fold, the multipliers for a period doubling)."""
+    def map_fn(x, mu):
+        p, j = fn(x, mu, b)
+        return p, j, np.array([1.0])
+
+    return continue_branch(map_problem(map_fn), [x0], a0, ds=0.02, mu_range=a_range,
+                           max_steps=500).events
+
+
+def test_fold_curve_is_the_cusp_and_meets_the_one_parameter_fold():
+    (start,) = [e for e in one_parameter_events(cusp, 1.0, -1.2, -1.0, (-1, 1))
+                if e.kind == "fold" and e.mu > 0]
+    system = DefiningSystem("fold", cusp, 1, (1e-6, 1e-6))
+    curve = continue_curve(system, start.point.x, start.mu, 1.0, a_range=(-2, 2),
+                           b_range=(0.2, 2.5), ds=0.05, ds_max=0.1, max_steps=200, tol=1e-12,
+                           marks=[("b", 2.0)])
+    a, b = np.array(curve.points).T
+    assert len(a) > 20 and np.ptp(b) > 2.0
+    np.testing.assert_allclose(27 * a**2, 4 * b**3, atol=1e-9)  # on the cusp, all along
+    assert [s["stopped"] for s in curve.stops] == ["range", "range"]
+    assert min(b) == pytest.approx(0.2, abs=1e-9) and max(b) == pytest.approx(2.5, abs=1e-9)
+    # at another b the one-parameter branch's fold is the curve's point there
+    (mark,) = curve.at("b", 2.0)
+    folds = [e.mu for e in one_parameter_events(cusp, 2.0, -2.0, -2.0, (-2, 2))
+             if e.kind == "fold"]
+    assert min(abs(f - mark[0]) for f in folds) < 1e-9
+    assert mark[0] == pytest.approx(2 * (2 / 3) ** 1.5, rel=1e-10)  # a = −2x³, x = −√(b/3)
+
+
+def test_period_doubling_curve_has_its_closed_form():
+    (start,) = [e for e in one_parameter_events(quadratic, 0.0, 0.0, 0.0, (-1, 1))
+                if e.kind == "period-doubling"]
+    assert start.mu == pytest.approx(0.75, abs=1e-10)
+    curve = continue_curve(DefiningSystem("period-doubling", quadratic, 1, (1e-6, 1e-6)),
+                           start.point.x, start.mu, 0.0, a_range=(-2, 2), b_range=(-0.5, 0.5),
+                           ds=0.05, ds_max=0.1, max_steps=200, tol=1e-12)
+    a, b = np.array(curve.points).T
+    assert np.ptp(b) == pytest.approx(1.0)
+    np.testing.assert_allclose(a, (3 + 2 * b - b**2) / 4, atol=1e-10)
+    for x, ab in zip(curve.states, curve.points):  # the multiplier itself is −1 there
+        assert quadratic(x, *ab)[1][0, 0] == pytest.approx(-1.0, abs=1e-9)
+
+
+def test_grazing_curve_follows_its_condition_through_a_turn():
+    """A condition g(x) = x² − b on the fixed point x = 2a of x' = x/2 + a: the curve
+    b = 4a², which turns back in b at a = 0 (the engine steps through the turn)."""
+    def half(x, a, b, jacobian=True):
+        return 0.5 * x + a, (0.5 * np.eye(1) if jacobian else None)
+
+    def graze(x, a, b, gradient=True):
+        return x[0] ** 2 - b, (np.array([2 * x[0]]) if gradient else None)
+
+    curve = continue_curve(DefiningSystem("grazing", half, 1, (1e-6, 1e-6), grazing=graze),
+                           [1.0], 0.5, 1.0, a_range=(-1, 1), b_range=(0, 3), ds=0.05,
+                           ds_max=0.1, max_steps=200, tol=1e-12)
+    a, b = np.array(curve.points).T
+    assert a.min() < -0.8 and a.max() > 0.8  # both arms of the parabola
+    np.testing.assert_allclose(b, 4 * a**2, atol=1e-10)
+
+
+def test_bad_curves_are_refused_by_name():
+    with pytest.raises(ParameterError, match="unknown curve type 'torus'.*grazing"):
+        DefiningSystem("torus", cusp, 1, (1e-6, 1e-6))
+    with pytest.raises(ParameterError, match="grazing function"):
+        DefiningSystem("grazing", cusp, 1, (1e-6, 1e-6))
+    with pytest.raises(CurveError, match="start b = 3 lies outside"):
+        continue_curve(DefiningSystem("fold", cusp, 1, (1e-6, 1e-6)), [-0.5], 0.3, 3.0,
+                       b_range=(0, 2))
+
+
+def test_cli_curves_checked_before_work(capsys):
+    """--curves on the glottis alone, and a --curves-at off the axis: exit 2, named."""
+    code = main(["map", "--preset", "glottis", "--glottis-only", "--x", "p_sub=300:800:2",
+                 "--y", "Q=1:1.1:2", "--curves"])
+    assert code == 2 and "needs a coupled model" in capsys.readouterr().err
+    code = main(["map", "--case", "set2", "--x", "p_sub=1700:1900:2", "--y",
+                 "length=0.186:0.176:2", "--curves", "--curves-at", "2000"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--curves-at 2000 Pa" in err and "[1700, 1900]" in err
+    code = main(["map", "--case", "set2", "--x", "p_sub=1700:1900:2", "--y",
+                 "length=0.186:0.176:2", "--curves-at", "1800"])
+    assert code == 2 and "need --curves" in capsys.readouterr().err
+
+
+# ---- set 2's coupled model ------------------------------------------------------------------
+X = rm.Axis("p_sub", 1700.0, 1900.0, 3)
+SET2 = rm.MapModel(case="set2")
+
+
+@pytest.fixture(scope="module")
+def set2_curves():
+    """The branch in the length at 1800 Pa down to its fold, and the grazing and fold curves
+    from its two events across p_sub 1700–1900 Pa, each located at 1850 Pa too."""
+    from casvoice.experiments.map_curves import bounding_curves
+
+    return bounding_curves(SET2, X, rm.Axis("length", 0.186, 0.174, 5), at=1800.0,
+                           stop_after="fold", marks=[("p_sub", 1850.0)])
+
+
+@pytest.mark.slow
+def test_set2_curves_cross_the_map(set2_curves):
+    kinds = [c.type for c in set2_curves.curves]
+    assert kinds == ["grazing", "fold"], (kinds, set2_curves.failed)
+    for c in set2_curves.curves:
+        assert [s["stopped"] for s in c.stops] == ["range", "range"], c.stops
+        p, L = np.array(c.points).T
+        assert p.min() == pytest.approx(1700) and p.max() == pytest.approx(1900)
+        assert np.all(np.diff(L[np.argsort(p)]) < 0)  # shorter tubes at higher pressure
+
+
+@pytest.mark.slow
+def test_set2_curves_meet_the_one_parameter_events_at_another_pressure(set2_curves):
+    """At p_sub = 1850 Pa (not where the curves started) the one-parameter continuation in
+    the length locates its grazing and fold: the curves pass through them to 1e-4."""
+    from casvoice.experiments.straight_tube import continue_tube_orbits
+
+    br, _ = continue_tube_orbits("set2", 0.186, 0.17, glottis={"p_sub": 1850.0},
+                                 on_point=lambda pt, fam: pt.label != "fold", max_steps=30)
+    events = {e.kind: e.mu for e in br.events}
+    for c in set2_curves.curves:
+        (at,) = c.at("p_sub", 1850.0)  # the curve's point there, located on it
+        assert at[1] == pytest.approx(events[c.type], rel=1e-4), c.type
+
+
+@pytest.fixture(scope="module")
+def carried_rows():
+    """Maps of one row each at 1750 and 1850 Pa: the length from 0.188 down to 0.174 m in
+    2 mm cells, each point from its neighbour's end state (``--start-from neighbour``), so
+    that the row follows the locked oscillation from the long tubes as far as it exists. (An
+    independent map cannot show the fold, and shows the grazing only where its default state
+    runs onto the locked orbit: in the bistable strip it lands on the quasi-periodic
+    oscillation around 450 Hz instead.)"""
+    row = rm.Axis("length", 0.188, 0.174, 8)
+    rows = {}
+    for p in (1750.0, 1850.0):
+        rmap = rm.regime_map(SET2, row, rm.Axis("p_sub", p, p, 1), start_from="neighbour")
+        assert not rmap.failed
+        rows[p] = sorted(rmap.points, key=lambda r: -r["x"])  # the chain's order
+    return rows, 0.002
+
+
+def _curve_length(curve, p_sub):
+    p, L = np.array(curve.points).T
+    order = np.argsort(p)
+    return float(np.interp(p_sub, p[order], L[order]))
+
+
+@pytest.mark.slow
+def test_set2_grazing_curve_bounds_the_closing_region_of_carried_maps(set2_curves,
+                                                                       carried_rows):
+    """Along the carried rows the folds close down to the grazing curve and not below it:
+    the curve lies within one grid cell of the middle of the cell where closure ends."""
+    (grazing,) = [c for c in set2_curves.curves if c.type == "grazing"]
+    rows, cell = carried_rows
+    for p, pts in rows.items():
+        closes = [r["closes"] for r in pts]
+        k = closes.index(False)  # the first point, from the long tubes, that does not close
+        assert k > 0 and all(closes[:k]), (p, closes)
+        boundary = 0.5 * (pts[k - 1]["x"] + pts[k]["x"])
+        assert abs(_curve_length(grazing, p) - boundary) <= cell, (p, closes, boundary)
+
+
+@pytest.mark.slow
+def test_set2_fold_curve_ends_the_locked_region_of_carried_maps(set2_curves, carried_rows):
+    """The carried rows keep the lock onto F1 down to the fold curve and lose it below: F0
+    drops (by a factor of about four, onto the unlocked oscillation) within one grid cell of
+    the curve's length."""
+    (fold,) = [c for c in set2_curves.curves if c.type == "fold"]
+    rows, cell = carried_rows
+    for p, pts in rows.items():
+        f0 = np.array([r["f0_hz"] for r in pts])
+        jumps = np.flatnonzero(np.diff(f0) < -0.02 * f0[:-1])
+        assert jumps.size, (p, f0)
+        k = int(jumps[0])
+        assert np.all(np.abs(np.diff(f0[: k + 1])) < 0.02 * f0[:k])  # one smooth locked run
+        boundary = 0.5 * (pts[k]["x"] + pts[k + 1]["x"])
+        assert abs(_curve_length(fold, p) - boundary) <= cell, (p, f0, boundary)
+
+def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys):
+    """The command's wiring with the map and the curves stood in for (their physics is in the
+    slow tests below): the contract's ``curves`` in the JSON, drawn over --plot, exit 3 and a
+    line on stderr when a curve stops inside the map."""
+    import json
+
+    from casvoice.continuation.bifurcation_curves import Curve
+    from casvoice.experiments import map_curves
+    from casvoice.sweeps import PointResult, SweepResult
+
+    x, y = rm.Axis("p_sub", 1700.0, 1900.0, 2), rm.Axis("length", 0.188, 0.176, 2)
+    point = {"regime": "periodic", "regime_k": 1, "f0_hz": 470.0, "closes": True,
+             "lyapunov": -100.0, "lyapunov_spread": 1.0, "open_quotient": 0.6}
+    sweep = SweepResult([PointResult({"x": vx, "y": vy}, "ok", {"x": vx, "y": vy, **point})
+                         for vy in y.values() for vx in x.values()])
+    monkeypatch.setattr(rm, "regime_map", lambda model, x, y, *a, **k: rm.RegimeMap(
+        x, y, model, "independent", sweep))
+    calls = []
+
+    def fake_curves(model, x, y, *, along, at, dt, stop_after):
+        calls.append((along, at, stop_after))
+        c = Curve("fold", ("p_sub", "length"), [(1700.0, 0.1837), (1900.0, 0.1756)],
+                  start=(1800.0, 0.1796), stops=[
+                      {"direction": -1, "stopped": "range", "message": "", "points": 1},
+                      {"direction": 1, "stopped": stop, "message": "why", "points": 1}])
+        return map_curves.MapCurves("length", at, [c], "range", "", [], [])
+
+    monkeypatch.setattr(map_curves, "bounding_curves", fake_curves)
+    args = ["map", "--case", "set2", "--x", "p_sub=1700:1900:2", "--y",
+            "length=0.188:0.176:2", "--curves", "--json"]
+    for stop, status in (("range", 0), ("ds_min", 3)):
+        plot = tmp_path / f"{stop}.png"
+        assert main([*args, "--plot", str(plot)]) == status
+        captured = capsys.readouterr()
+        out = json.loads(captured.out)
+        (c,) = out["curves"]
+        assert c["type"] == "fold" and c["points"] == [[1700.0, 0.1837], [1900.0, 0.1756]]
+        assert out["curves_from"]["along"] == "length" and out["curves_from"]["at"] == 1800.0
+        assert plot.read_bytes()[:4] == b"\x89PNG"
+        assert ("stopped inside the map (ds_min): why" in captured.err) == (status == 3)
+    assert calls == [("y", 1800.0, None)] * 2  # the branch along y, at the middle of x
