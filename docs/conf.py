@@ -62,7 +62,7 @@ casvoice_toctree = [
                    "notebooks/06_recording_fit", "notebooks/07_regime_maps"]),
     ("Results", ["report", "glottis", "tract", "coupled", "straight-tubes", "continuation",
                  "maps", "recordings", "egg-scores", "fitting", "leaky-glottis", "speed"]),
-    ("Reference", ["api"]),
+    ("Reference", ["api", "model-spec"]),
     ("Development", ["architecture", "testing", "dependencies", "status"]),
 ]
 
