@@ -127,6 +127,7 @@ def test_folds_of_a_circle_with_both_predictors_and_scaling():
             predictor=predictor,
         )
         assert branch.stopped == "loop" and "first point" in branch.message
+        assert branch.end_mu == 0.0  # the first point's parameter, where it closes
         assert branch.points[-1].s == pytest.approx(TWO_PI, abs=0.2)
         folds = [e.mu for e in branch.events_of("fold")]
         assert len(folds) == 2

@@ -234,3 +234,30 @@ def test_ctrl_c_keeps_the_points_exits_130_and_resumes(capsys, tmp_path, monkeyp
     code, res, _ = run(capsys, "--out", str(out))
     assert code == 0 and res["resumed"] == len(kept)
     assert_same_branch(stored_points(out), reference)
+
+
+@pytest.mark.slow
+def test_a_tube_branch_resumed_where_its_section_moved_is_the_unbroken_one(capsys,
+                                                                            tmp_path):
+    """Set 2 from 0.186 m moves its section past its torus (issue 19 item 4). Stopped by
+    --max-steps at the point where it moved and rerun, it gives the unbroken branch: the
+    same points (lengths to 1e-12 m, F0 to 1e-9) and end."""
+    tube = ["continue", "--case", "set2", "--from", "0.186", "--to", "0.16", "--json"]
+
+    def go(path, *extra):
+        code = main([*tube, "--out", str(path), *extra])
+        return code, json.loads(capsys.readouterr().out)
+
+    code, whole = go(tmp_path / "whole.jsonl")
+    assert code == 0 and "re-levelled" in whole["message"]
+    rows = [r["restart"] for r in stored_points(tmp_path / "whole.jsonl") if r["restart"]]
+    steps = [(r["steps"] + r["steps_before"], r["level"]) for r in rows]
+    moved = next(s for (s, a), (_, b) in zip(steps, steps[1:]) if a != b)
+    cut = tmp_path / "cut.jsonl"
+    assert go(cut, "--max-steps", str(moved))[0] == 3
+    code, resumed = go(cut)
+    assert code == 0 and resumed["stopped"] == whole["stopped"] and resumed["resumed"] > 0
+    assert len(resumed["points"]) == len(whole["points"])
+    for a, b in zip(resumed["points"], whole["points"]):
+        assert a["value"] == pytest.approx(b["value"], abs=1e-12)
+        assert a["f0_hz"] == pytest.approx(b["f0_hz"], rel=1e-9)

@@ -128,3 +128,38 @@ def test_the_doubled_orbit_is_the_simulated_period_two_oscillation(doubling):
     assert sim_pair.sum() == pytest.approx(sum(r["periods"]), rel=5e-4)
     for pair in (sim_pair, np.array(r["periods"])):
         assert abs(pair[0] - pair[1]) > 0.01 * pair.mean()
+
+
+@pytest.mark.slow
+def test_set2_goes_on_past_its_torus_to_the_second_harmonics_lock():
+    """Set 2 from 0.195 m to 0.16 m (issue 19 item 4). The branch used to stop just past its
+    torus, at 0.1827 m, ``ds_min``: the section's level had come to the orbit's largest
+    ΔW1 (no switch on those orbits), its "second fold" there the orbit touching the
+    section. It now moves its section before that, goes back up the unstable side to a
+    fold, down again, and reaches the range's end on a stable closing orbit with 2F0 ≈ F1,
+    the second harmonic on the resonance: a run started on that orbit keeps its F0
+    (within 0.5 %), F1 (the tube's, from its FEM) is 2F0 within 5 %."""
+    from casvoice.analysis.oscillation import analyse_oscillation
+    from casvoice.engines.results import RunState
+    from casvoice.tract.resonances import formants
+
+    rows = []
+
+    def on_point(pt, fam):
+        rows.append({"L": pt.mu, "f0": 1 / fam.map(pt.x, pt.mu).period, "stable": pt.stable,
+                     "s": pt.x, "section": fam.section(pt.mu)})
+
+    br, _ = continue_tube_orbits("set2", 0.195, 0.16, on_point=on_point, max_steps=300)
+    assert br.stopped == "range" and "re-levelled" in br.message, br.message
+    kinds = [e.kind for e in br.events]
+    assert "torus" in kinds and kinds.count("fold") >= 2, kinds
+    r = rows[-1]
+    assert 0.16 <= r["L"] < 0.1601 and r["stable"]  # the range's end, located to 0.05 mm
+    z = r["section"].carried(r["s"])
+    start = RunState("accurate", z, 2e-5, r["section"].n, float(r["section"].params.rho))
+    model = tube_model(0.16, "set2")
+    sim = simulate(model, duration=0.3, scheme="accurate", state=start)
+    assert analyse_oscillation(sim, skip=0.1).f0_hz == pytest.approx(r["f0"], rel=5e-3)
+    f1 = formants(model.geometry, model.n_elements, count=1, rho=model.glottis.rho,
+                  c=model.glottis.c)[0]
+    assert f1 / r["f0"] == pytest.approx(2.0, rel=0.05)

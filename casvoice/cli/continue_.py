@@ -42,11 +42,16 @@ its old name, for one release) replaces ``"preset"``, each point also has ``leng
 have regime "period-2", F0 = 2/(T1 + T2) and the multipliers of P∘P), each event
 ``length``, ``F1``, ``f0_hz`` and ``branch``; with ``--doubled``, ``"doubled": [{"from",
 "stopped", "message"}, ...]``; ``"resumed"``: the points read from ``--out`` (0 for a new
-branch). Exit status (the table of ``casvoice --help``): 0 when the branch reached ``--to``;
-3 when it stopped before (the corrector failed down to the smallest step, e.g. where the
-parameter leaves the model's domain; --max-steps): the points found are printed and kept in
-``--out``, and one line on stderr says why; 130 when interrupted, the points kept; 2 for bad
-arguments, nothing touched.
+branch). ``"stopped"`` is one of ``range`` (it reached ``--to``), ``loop`` (it came back to
+its first point: closed), ``hopf`` (the oscillation's amplitude went to zero: the orbit
+collapses onto the steady state, a Hopf point, estimated in ``"message"``), ``max_steps``,
+``ds_min`` (the corrector failed down to the smallest step; ``"message"`` names the last
+failure), ``event``, ``callback``, ``interrupted`` or ``error``. Exit status (the table of
+``casvoice --help``): 0 when the branch is complete (``range``, ``loop``, ``hopf``); 3 when
+it stopped before (e.g. where the parameter leaves the model's domain; --max-steps; a
+stored point to resume from that cannot be evaluated): the points found are printed and
+kept in ``--out``, and one line on stderr says why; 130 when interrupted, the points kept;
+2 for bad arguments or a start with no orbit, nothing found.
 """
 
 from __future__ import annotations
@@ -156,10 +161,16 @@ def _open_store(args, meta: dict):
     return BranchStore(args.out, meta, replace=args.restart)
 
 
+#: The stops at which a branch is complete: its end is --to ("range") or a physical end of
+#: the branch, the first point again ("loop") or the orbit collapsing onto the steady
+#: state ("hopf"). Every other stop keeps its points and exits 3.
+COMPLETE = ("range", "loop", "hopf")
+
+
 def _finish(branch_stopped: str, message: str, rows: list, out_path) -> int:
     """The exit status of a branch that ended with ``branch_stopped`` (and a line on stderr
     when it did not reach --to)."""
-    if branch_stopped in ("range", "loop"):  # complete: the end of the range, or closed
+    if branch_stopped in COMPLETE:  # the end of the range, closed, or a Hopf point
         return 0
     where = f" at {rows[-1]['value']:.6g}" if rows else ""
     kept = (f"; the {len(rows)} points found are kept in {out_path}" if out_path

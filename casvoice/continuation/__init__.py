@@ -15,6 +15,8 @@
   experiment, or a glottis parameter) and the period-2 branches at period doublings.
 * :mod:`.records`: the rows of a branch as the commands print and store them, and the
   glottis' branch with its store (:func:`~.records.continue_level_branch`).
+* :mod:`.ends`: where a branch on a level section must move its section (the level near
+  the orbit's extremes), and its physical end at a Hopf point (the amplitude going to zero).
 """
 
 from .arclength import (

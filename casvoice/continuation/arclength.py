@@ -89,6 +89,9 @@ BIFURCATIONS = ("fold", "period-doubling", "torus")
 # eigvals of a real matrix returns exact conjugate pairs and exactly zero imaginary parts for
 # real eigenvalues; the tolerance is for eigenvalues from other sources (Arnoldi, say).
 _REAL_TOL = 1e-9
+#: A corrector whose steps stop shrinking below this many times ``tol`` has converged as far
+#: as the residual's rounding allows (a step that grows above it is divergence).
+ROUNDING_FLOOR = 10.0
 
 
 class ContinuationError(CasvoiceError):
@@ -269,11 +272,16 @@ class Branch:
         it), "max_steps", "ds_min" (the corrector failed at every step size down to
         ``ds_min``; ``message`` names the last failure), "event" (a terminal user event),
         "callback" (``on_point`` returned False), "interrupted" (KeyboardInterrupt),
-        "loop" (the branch came back to its first point: it is closed, and complete) or
-        "error" (a hook raised; the exception is in ``error``)
+        "loop" (the branch came back to its first point: it is closed, and complete),
+        "error" (a hook raised; the exception is in ``error``) or, set by the callers that
+        follow orbits (:mod:`.level_section`, :mod:`.coupled_branch`), "hopf" (the
+        oscillation's amplitude went to zero: the orbit collapses onto the steady state,
+        the branch's physical end; see :mod:`.ends`)
     message : a human-readable account of the stop
     error : the exception behind a "ds_min" or "error" stop, else None (raise it to fail)
     parameter : the continued parameter's name, where the caller gives it
+    end_mu : the parameter value of a physical end: the Hopf point's estimate of a "hopf"
+        stop, the first point's of a "loop"; else None
 
     The one branch type of the package: the natural-parameter continuation of
     :func:`~.orbits.continue_orbit` returns it too (its points carry their orbits).
@@ -285,6 +293,7 @@ class Branch:
     message: str = ""
     error: BaseException | None = None
     parameter: str | None = None
+    end_mu: float | None = None
 
     def __len__(self) -> int:
         return len(self.points)
@@ -525,6 +534,11 @@ class _Engine:
             # second step may still exceed the first (which only corrects the predictor, in
             # the max-norm of the scaled variables): growth counts from the third on.
             if it > 1 and step > last and step > self.tol:
+                if last <= ROUNDING_FLOOR * self.tol * (1.0 + np.max(np.abs(z))):
+                    # stagnating, not diverging: the steps are at the residual's rounding
+                    # floor (an orbit near a Hopf point, whose map's Jacobian grows as its
+                    # amplitude shrinks): z is as converged as the map allows
+                    return z, r, jx, jmu, it
                 raise _StepFailure(f"Newton diverges (step {last:.3g} -> {step:.3g})")
             z, last, it = z - dz, step, it + 1
 
@@ -861,6 +875,7 @@ def continue_branch(
             if end == "range":
                 return finish("range", f"mu reached {cur.point.mu:.10g}, an end of mu_range")
             if _closes(eng.origin, prev, cur):
+                branch.end_mu = float(eng.origin[-1] * scale[-1])
                 return finish("loop", f"the branch came back to its first point (mu = "
                                       f"{eng.origin[-1] * scale[-1]:.10g}) after arclength "
                                       f"{cur.point.s:.6g}: it is closed")

@@ -45,7 +45,6 @@ import numpy as np
 
 from ..errors import CasvoiceError, ParameterError
 from .arclength import Branch, EventFunction, Problem, continue_branch
-from .sections import SampledMinimum
 
 #: The curves this module continues: the event kinds of a one-parameter branch they start
 #: from (:mod:`.coupled_branch`'s "grazing" user event, the engine's "fold" and
@@ -385,21 +384,47 @@ class CoupledPlane:
         return m.s1, m.jac
 
     def grazing(self, s, a, b, gradient=True):
-        """(min over the orbit of ΔW1 − ε (m), its gradient in s or None). The minimum is the
-        parabola through the lowest sample and its two neighbours
-        (:class:`~._sampling.SampledMinimum`); its gradient is that parabola's, from the
-        tangents at the three samples (the envelope theorem, to the grid's resolution)."""
+        """(min over the orbit of ΔW1 − ε (m), its gradient in s or None). The minimum is
+        that of the cubic through the two samples that bracket dΔW1/dt = 0, with ΔW1 and its
+        time derivative at both (:func:`_bracketing_cubic`); its gradient is that cubic's at
+        the minimum's fixed instant, from the tangents at the two samples (the envelope
+        theorem). Unlike a parabola through the three lowest samples, the cubic's minimum
+        and its gradient stay continuous when the lowest sample moves to the next step, so
+        that the curve's defining system has no kinks there."""
         sec = self.section(a, b)
-        eps = sec.params.eps
-        if not gradient:
-            return self.map(s, a, b, False).min_dW1 - eps, None
-        return _grazing_with_gradient(sec, np.asarray(s, float), eps)
+        return _grazing(sec, np.asarray(s, float), sec.params.eps, gradient)
 
 
-def _grazing_with_gradient(sec, s, eps):
-    """(min ΔW1 − ε, ∂/∂s) of one pass of ``sec`` from ``s`` (see CoupledPlane.grazing)."""
+def _bracketing_cubic(d, r, dt, k):
+    """The minimum of ΔW1 near the lowest sample ``k`` of the samples ``d`` (m), with their
+    time derivatives ``r`` (m/s) and the step ``dt`` (s): on the step [j, j + 1] where
+    dΔW1/dt changes sign, the cubic Hermite interpolant c(τ) = h00 d_j + h10 dt r_j + h01
+    d_j+1 + h11 dt r_j+1 has its minimum at τ* ∈ [0, 1]. Returns (j, (h00, h10, h01, h11)
+    at τ*): the minimum is that combination. At a sample (r = 0 there) both steps' cubics
+    give that sample's value and weight, so the minimum and its weights are continuous as
+    the bracket moves on."""
+    j = k if r[k] < 0 else k - 1
+    if not 0 <= j < len(d) - 1:
+        raise CasvoiceError("ΔW1's minimum lies at the pass' end: no grazing function")
+    d0, d1, m0, m1 = d[j], d[j + 1], dt * r[j], dt * r[j + 1]
+    # c'(τ) = A τ² + B τ + C; the minimum is its root in [0, 1] where c'' = 2Aτ + B > 0
+    A, B, C = 6 * d0 + 3 * m0 - 6 * d1 + 3 * m1, -6 * d0 - 4 * m0 + 6 * d1 - 2 * m1, m0
+    roots = [t.real for t in np.roots([A, B, C]) if abs(t.imag) < 1e-12] if abs(A) > 0 \
+        else ([-C / B] if B != 0 else [])
+    inside = [t for t in roots if -1e-12 <= t <= 1 + 1e-12 and 2 * A * t + B >= 0]
+    if not inside:
+        raise CasvoiceError("dΔW1/dt does not change sign on the step by the lowest sample: "
+                            "no grazing function")
+    t = min(max(inside[0], 0.0), 1.0)
+    return j, (2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t, -2 * t**3 + 3 * t**2, t**3 - t**2)
+
+
+def _grazing(sec, s, eps, gradient=True):
+    """(min ΔW1 − ε, ∂/∂s or None) of one pass of ``sec`` from ``s`` (CoupledPlane.grazing)."""
     from .coupled_orbits import StructuredTangent
     from .sections import run_pass
+
+    ZL = sec.ZL
 
     class Recording(StructuredTangent):
         def __init__(self, section, V0):
@@ -410,39 +435,42 @@ def _grazing_with_gradient(sec, s, eps):
             super().push(z, step)
             self.zs.append(np.asarray(z, float).copy())
 
-    V0 = sec.carried_jacobian()
-    rec = Recording(sec, V0)
-    ps = run_pass(sec.section, sec, sec.carried(s), tangent=rec)
-    d = [sec.dW1(z) for z in rec.zs] + [sec.dW1(ps.z_last)]
-    lows = SampledMinimum()
-    best = None
-    for j, v in enumerate(d):  # the sampled minimum as run_pass finds it, with its index
-        before = len(lows.lows)
-        lows.add(v)
-        if len(lows.lows) > before:
-            low = (lows.lows[-1], j - 1)
-            if best is None or low[0] < best[0]:
-                best = low
-    if best is None:
-        raise CasvoiceError("ΔW1 has no local minimum on the orbit: no grazing function")
-    (v, lo, hi), k = best
-    if not 1 <= k <= len(rec.zs) - 1:
-        raise CasvoiceError("ΔW1's lowest sample is at the pass' end: no grazing function")
-    value = lows.value(math.nan)
-    ZL = sec.ZL
+    class Samples:  # the states only: the steps are taken without their Jacobians
+        def __init__(self):
+            self.zs = []
 
-    def grad(j):  # ∂ΔW1(z_j)/∂s = ∂(w21 − w11)/∂s
-        V = sec.linear.propagate(V0, rec.jacs[:j], ZL, sec.tract.c)
-        return V[ZL["w21"]] - V[ZL["w11"]]
+        def push(self, z, step):
+            self.zs.append(np.asarray(z, float).copy())
 
-    u, D = hi - lo, lo - 2 * v + hi
-    if D > 0:
-        c_lo = (2 * u * D + u * u) / (8 * D * D)
-        c_hi = -(2 * u * D - u * u) / (8 * D * D)
-        c_v = 1.0 - u * u / (4 * D * D)
-        g = c_v * grad(k) + c_lo * grad(k - 1) + c_hi * grad(k + 1)
+    class ValuesOnly:  # the stepper, asked for no Jacobians whatever run_pass asks for
+        def __getattr__(self, name):
+            return getattr(sec, name)
+
+        def step(self, z, jacobian):
+            return sec.step(z, False)
+
+    if gradient:
+        V0 = sec.carried_jacobian()
+        rec = Recording(sec, V0)
+        ps = run_pass(sec.section, sec, sec.carried(s), tangent=rec)
     else:
-        g = grad(k)
+        rec = Samples()
+        ps = run_pass(sec.section, ValuesOnly(), sec.carried(s), tangent=rec)
+    zs = [*rec.zs, np.asarray(ps.z_last, float)]
+    d = np.array([sec.dW1(z) for z in zs])
+    r = np.array([z[ZL["dw21"]] - z[ZL["dw11"]] for z in zs])  # dΔW1/dt (m/s)
+    k = int(np.argmin(d[1:-1])) + 1
+    j, w = _bracketing_cubic(d, r, sec.dt, k)
+    value = w[0] * d[j] + w[1] * sec.dt * r[j] + w[2] * d[j + 1] + w[3] * sec.dt * r[j + 1]
+    if not gradient:
+        return float(value - eps), None
+
+    def grad(i):  # ∂ΔW1(z_i)/∂s and ∂(dΔW1/dt)(z_i)/∂s
+        V = sec.linear.propagate(V0, rec.jacs[:i], ZL, sec.tract.c)
+        return V[ZL["w21"]] - V[ZL["w11"]], V[ZL["dw21"]] - V[ZL["dw11"]]
+
+    (gd0, gr0), (gd1, gr1) = grad(j), grad(j + 1)
+    g = w[0] * gd0 + w[1] * sec.dt * gr0 + w[2] * gd1 + w[3] * sec.dt * gr1
     return float(value - eps), np.asarray(g, float).ravel()
 
 

@@ -37,7 +37,7 @@ from ..stores import JsonLinesStore
 
 FORMAT = "casvoice-branch/1"
 #: Stops a rerun with the same settings would meet again at the same point: not retried.
-FINAL_STOPS = ("ds_min", "error", "event", "loop")
+FINAL_STOPS = ("ds_min", "error", "event", "loop", "hopf")
 #: Keys of a point record that are the store's, not the printed point's.
 STORE_KEYS = ("record", "branch_index", "x", "restart", "converged")
 

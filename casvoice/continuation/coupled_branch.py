@@ -33,6 +33,7 @@ import numpy as np
 
 from ..coupled_model import CoupledModel
 from ..errors import CasvoiceError, LevelLostError, ParameterError
+from ._blas import single_threaded
 from .arclength import (
     Branch,
     ContinuationError,
@@ -43,6 +44,14 @@ from .arclength import (
     switch_period_doubling,
 )
 from .coupled_orbits import CoupledLevelMap, CoupledSection, coupled_orbit
+from .ends import (
+    MAX_PERIOD_CHANGE,  # noqa: F401  (its home was here: the docstrings name it)
+    RELEVEL_MARGIN,
+    HopfWatch,
+    margin,
+    orient,
+)
+from .ends import period_jump as _period_jump
 from .sections import mid_level
 
 #: Relative step of the central difference ∂P/∂μ.
@@ -55,13 +64,12 @@ FD_STEP = 1e-5
 #: down, the parameter steers the arclength (steps of ~2 % of the length), and a fold, where
 #: the parameter turns back, is still passed, by smaller steps.
 STATE_SHARE = 0.1
-#: The largest relative change of the period between consecutive points (see
-#: :meth:`CoupledFamily.accept`).
-MAX_PERIOD_CHANGE = 0.05
-#: How many times a branch may move to a new section level after the corrector failed.
-MAX_RELEVELS = 4
-#: The least share of the parameter in the last tangent (scaled) for a re-levelled restart.
-MIN_RELEVEL_SLOPE = 0.5
+#: How many times a branch may move to a new section level: where the section's margin on
+#: the orbit falls below :data:`~.ends.RELEVEL_MARGIN`, or after the corrector failed
+#: because the orbit stopped crossing the level.
+MAX_RELEVELS = 40
+#: The arclength step (scaled) of the probe that orients a re-levelled segment's tangent.
+PROBE_STEP = 1e-4
 
 
 class CoupledFamily:
@@ -139,14 +147,6 @@ class CoupledFamily:
         return self.map(s, mu).min_dW1 - self.section(mu).params.eps
 
 
-def _period_jump(t0: float, t1: float, what: str, why: str) -> str | None:
-    """A rejection message if the period ``t1`` (s) differs from ``t0`` by more than
-    :data:`MAX_PERIOD_CHANGE`, else None."""
-    if abs(t1 - t0) > MAX_PERIOD_CHANGE * t0:
-        return f"the {what} jumped from {t0 * 1e3:.4g} to {t1 * 1e3:.4g} ms: {why}"
-    return None
-
-
 def _scale(s0: np.ndarray, SL, start: float, ds_dmu: np.ndarray | None = None) -> np.ndarray:
     """The arclength's scales (see the module text). With ``ds_dmu``, the first orbit's
     sensitivity to μ, each block is further weighted down until it moves along that first
@@ -167,6 +167,33 @@ def _scale(s0: np.ndarray, SL, start: float, ds_dmu: np.ndarray | None = None) -
     return sc
 
 
+def _relevel(fam: CoupledFamily, s, mu: float, tangent, start: float):
+    """Move the branch at its point (s, μ) (section coordinates of ``fam``; ``tangent``, its
+    unit tangent there in the caller's units) to a new section through that orbit
+    (:meth:`CoupledFamily.relevel`). Returns ``(family, s_new, tangent_new)``: the new
+    family, the point on it, and the start tangent there (the null vector of [P_s − I, P_μ],
+    caller's units) signed to go on the way the branch went, judged by the parameter and
+    the period (:func:`~.ends.orient`)."""
+    new, s_new = fam.relevel(s, mu)
+    s, tangent = np.asarray(s, float), np.asarray(tangent, float)
+    mu_scale = abs(start) or 1.0
+
+    def probe(family, x, d):
+        d = PROBE_STEP * d / np.linalg.norm(d / sc)
+        m0 = family.map(x, mu, False)
+        m1 = family.map(x + d[:-1], mu + d[-1], False)
+        return np.array([d[-1] / mu_scale, (m1.period - m0.period) / m0.period])
+
+    sc = np.append(np.ones(s.size), mu_scale)
+    forward = probe(fam, s, tangent)
+    _, jac, p_mu = new.map_fn(s_new, mu)
+    ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
+    sc = _scale(s_new, new.section(mu).SL, start, ds_dmu)
+    jz = np.hstack([(jac - np.eye(jac.shape[0])) * sc[:-1], (p_mu * sc[-1])[:, None]])
+    null = np.linalg.svd(jz)[2][-1] * sc
+    return new, s_new, orient(null, forward, lambda d: probe(new, s_new, d))
+
+
 @dataclass(frozen=True)
 class CoupledRestart:
     """Where an interrupted coupled branch goes on: the
@@ -181,11 +208,13 @@ class CoupledRestart:
     steps_before: int = 0
 
 
+@single_threaded()  # small dense linear algebra: see ._blas
 def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float, stop: float,
                             *, dt: float = 2e-5, level: float | None = None,
                             settle: float = 0.4, ds: float = 0.02, ds_max: float = 0.05,
                             ds_min: float = 1e-5, max_steps: int = 200,
                             on_point=None, restart: CoupledRestart | None = None,
+                            name: str = "the parameter", amplitudes=(),
                             ) -> tuple[Branch, CoupledFamily]:
     """Follow the coupled model's periodic orbit from μ = ``start`` towards ``stop``.
 
@@ -205,13 +234,20 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
     and the last :class:`CoupledFamily` (its cached maps give each point's period and min
     ΔW1).
 
-    Where the corrector fails down to ``ds_min`` because the oscillation no longer spans the
-    level (it shrinks towards a Hopf point, say), the branch moves to a new section through
-    its last orbit (:meth:`CoupledFamily.relevel`) and goes on in the direction it was going,
-    at most :data:`MAX_RELEVELS` times and not near a fold (where that direction is no
-    guide, :data:`MIN_RELEVEL_SLOPE`); ``branch.message`` says where. Points of
+    Where the section's margin on the orbit (:func:`~.ends.margin`: the level's distance
+    from the extremes of ΔW1, the re-arm's from its minimum) falls below
+    :data:`~.ends.RELEVEL_MARGIN` at a point, or the corrector fails down to ``ds_min``
+    because the orbit no longer crosses the level, the branch moves to a new section through
+    that orbit (:meth:`CoupledFamily.relevel`) and goes on the way it was going (the new
+    tangent signed by the parameter and the period, :func:`~.ends.orient`, so also at a
+    fold), at most :data:`MAX_RELEVELS` times; ``branch.message`` says where. Points of
     different segments have their state on different sections (their period, multipliers
-    and parameter are section-independent).
+    and parameter are section-independent). Where the oscillation's amplitude goes to zero
+    (:class:`~.ends.HopfWatch`) the branch ends, ``stopped == "hopf"``, with the Hopf
+    point's estimate in ``branch.end_mu`` and the message.
+    name : the parameter's name in the messages; amplitudes : with ``restart``, the (μ,
+        max − min ΔW1 in m) of the earlier run's points that steps went on from, in order
+        (what its Hopf test saw), so that a resumed branch ends where the unbroken one does
 
     restart : go on from a point of an earlier run of the same branch (a
         :class:`CoupledRestart` built from a point and the family ``on_point`` was given with
@@ -239,59 +275,112 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         point_restart = restart.point
         s0, mu0 = point_restart.x, point_restart.mu
     continuing = restart is not None  # whether a point of this branch came before
+    hopf = HopfWatch(name)
+    for mu, amplitude in amplitudes:
+        hopf.add(mu, amplitude)
+    tangent = None  # the oriented start tangent of a re-levelled segment
     while True:
+        if point_restart is not None and fam.relevels < MAX_RELEVELS:
+            # resumed where the unbroken run moved its section: move it here too
+            try:
+                m = fam.map(point_restart.x, point_restart.mu, False)
+                if margin(m.min_dW1, m.max_dW1, fam.level, fam.rearm) < RELEVEL_MARGIN:
+                    fam, s0, tangent = _relevel(fam, point_restart.x, point_restart.mu,
+                                                point_restart.tangent, start)
+                    fam.steps_before = restart.steps_before + point_restart.steps
+                    mu0, point_restart = point_restart.mu, None
+                    notes.append(f"re-levelled to ΔW1 = {fam.level * 1e3:.4g} mm at {mu0:.6g}")
+            except (CasvoiceError, np.linalg.LinAlgError):  # no orbit there: the restart says so
+                pass
         problem = map_problem(fam.map_fn, events=[EventFunction("grazing", fam.grazing)],
                               accept=fam.accept)
-        if point_restart is None:
-            _, jac, p_mu = fam.map_fn(s0, mu0)
-            ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
-            scale = _scale(s0, fam.section(mu0).SL, start, ds_dmu)
-        else:
-            scale = point_restart.scale
+        ended: dict = {}
+        skip = [continuing and point_restart is None]
+
+        def watch(pt, f=fam, skip=skip, ended=ended):
+            if skip[0]:  # a re-levelled segment's first point: the last one's orbit again
+                skip[0] = False
+                return True
+            if on_point is not None and on_point(pt, f) is False:
+                return False
+            if pt.ds_next is None or pt.label is not None:
+                return True  # a located event inside a step: no step goes on from it
+            m = f.map(pt.x, pt.mu, False)
+            hopf.add(pt.mu, m.max_dW1 - m.min_dW1)
+            why = hopf.end()
+            if why:
+                ended["hopf"] = why
+                return False
+            if (margin(m.min_dW1, m.max_dW1, f.level, f.rearm) < RELEVEL_MARGIN
+                    and f.relevels < MAX_RELEVELS and pt.steps > 0):
+                ended["relevel"] = pt
+                return False
+            return True
+
         try:
+            if point_restart is None:
+                _, jac, p_mu = fam.map_fn(s0, mu0)
+                ds_dmu = -np.linalg.solve(jac - np.eye(jac.shape[0]), p_mu)
+                scale = _scale(s0, fam.section(mu0).SL, start, ds_dmu)
+            else:
+                scale = point_restart.scale
             branch = continue_branch(
-                problem, s0, mu0, direction=direction, ds=ds, ds_min=ds_min, ds_max=ds_max,
+                problem, s0, mu0, direction=direction if tangent is None else 1,
+                ds=ds, ds_min=ds_min, ds_max=ds_max,
                 mu_range=(lo, hi), max_steps=max_steps - fam.steps_before,
-                scale=scale, tol=1e-7,
-                on_point=None if on_point is None else (lambda pt, f=fam: on_point(pt, f)),
-                locate_tol=1e-7, restart=point_restart)
-        except ContinuationError as exc:
+                scale=scale, tol=1e-7, on_point=watch, locate_tol=1e-7,
+                restart=point_restart, tangent=tangent)
+        except (CasvoiceError, np.linalg.LinAlgError) as exc:
+            # a segment that cannot start: the first is no branch (no solution there); a
+            # later one (re-levelled, or resumed) ends the branch with the points found kept
             if not continuing:
                 raise
             why = f"after {notes[-1]}: {exc}" if notes else str(exc)
-            whole.stopped, whole.message, whole.error = "ds_min", why, exc
+            whole.stopped, whole.message = "ds_min", why
+            whole.error = exc if isinstance(exc, ContinuationError) else ContinuationError(
+                why, cause=exc)
             break
         # a re-levelled segment begins with the point the last one ended on: not twice (a
         # restart's segment begins after its restart point)
         pts = branch.points[1:] if continuing and point_restart is None else branch.points
-        continuing, point_restart = True, None
+        continuing, point_restart, tangent = True, None, None
         whole.points += pts
         whole.events += branch.events
         whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
+        whole.end_mu = branch.end_mu
+        if branch.stopped == "max_steps":  # counted over every section, not this one's
+            whole.message = f"max_steps = {max_steps} steps taken"
+        if "hopf" in ended:
+            whole.stopped, whole.message, whole.error = "hopf", ended["hopf"], None
+            whole.end_mu = hopf.estimate()
+            break
         lost = isinstance(getattr(branch.error, "cause", None), LevelLostError)
-        if (branch.stopped != "ds_min" or fam.relevels >= MAX_RELEVELS or len(branch.points) < 2
-                or not lost):
+        if "relevel" in ended:
+            last = ended["relevel"]
+        elif (branch.stopped == "ds_min" and lost and fam.relevels < MAX_RELEVELS
+              and len(branch.points) >= 2):
+            last = branch.points[-1]
+        else:
             break
-        last, before = branch.points[-1], branch.points[-2]
         steps_done = fam.steps_before + last.steps
-        t = last.tangent / scale
-        if abs(t[-1]) < MIN_RELEVEL_SLOPE * np.linalg.norm(t):
-            # near a fold the parameter's direction is no guide: a restart there would walk
-            # the branch back the way it came
-            break
         try:
-            fam, s0 = fam.relevel(last.x, last.mu)
-        except CasvoiceError:
+            fam, s0, tangent = _relevel(fam, last.x, last.mu, last.tangent, start)
+        except (CasvoiceError, np.linalg.LinAlgError) as exc:
+            if "relevel" in ended:  # the section was due to move and could not: say why
+                whole.stopped, whole.message = "ds_min", (
+                    f"the section could not move off the orbit's extremes at {last.mu:.6g}: "
+                    f"{exc}")
+                whole.error = ContinuationError(whole.message, cause=exc)
             break
         fam.steps_before = steps_done
         mu0 = last.mu
-        direction = 1 if last.mu > before.mu else -1
         notes.append(f"re-levelled to ΔW1 = {fam.level * 1e3:.4g} mm at {mu0:.6g}")
     if notes:
         whole.message += " (" + "; ".join(notes) + ")"
     return whole, fam
 
 
+@single_threaded()  # small dense linear algebra: see ._blas
 def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float, float], *,
                             amplitude: float = 2e-3, ds: float = 0.01, ds_max: float = 0.03,
                             ds_min: float = 1e-5, max_steps: int = 100,

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import level_section as LS
-from .arclength import Restart
+from .arclength import ContinuationError, Restart
 from .branch_store import printed
 
 #: The name of the period-1 branch in the rows and the store (doubled branches:
@@ -98,6 +98,18 @@ class BranchRecords:
         return [r for r in self.rows if r.get("branch", PERIOD_1) == name]
 
 
+def stored_amplitudes(rows: list[dict], orbit_map) -> list[tuple[float, float]]:
+    """(value, max − min ΔW1 in m) of the stored rows a step went on from (those with a
+    ``restart``), by ``orbit_map(row)`` (the map of the row's orbit on its section): what a
+    resumed branch's Hopf test (:class:`~.ends.HopfWatch`) saw before the break."""
+    out = []
+    for r in rows:
+        if r.get("restart"):
+            m = orbit_map(r)
+            out.append((float(r["value"]), float(m.max_dW1 - m.min_dW1)))
+    return out
+
+
 def record_stop(store, name: str, stopped: str, message: str) -> None:
     """Record in ``store`` (None: none) how a run of branch ``name`` ended, at its last
     point to go on from; not an interruption, which a rerun resumes."""
@@ -130,23 +142,38 @@ def continue_level_branch(parameter: str, start: float, stop: float, params, *,
     if plan is not None and plan.done:
         level = next(r["restart"]["level"] for r in reversed(rows) if r.get("restart"))
         return BranchRecords(rows, plan.stopped, plan.message, level, resumed)
-    restart = None
+    restart, amplitudes = None, []
     if plan is not None and plan.restart is not None:
         restart = Restart.from_json(plan.restart)
         level = plan.restart["level"]
         store.expect(PERIOD_1, plan.pending)
+        amplitudes = stored_amplitudes(rows, lambda r: LS.level_map(
+            np.asarray(r["x"], float), params.with_(**{parameter: r["value"]}),
+            r["restart"]["level"]))
     elif level is None:
         _, level = LS.start_on_level(params.with_(**{parameter: start}), dt=2e-5, settle=0.3)
 
     def on_point(pt):
-        m = LS.level_map(pt.x, params.with_(**{parameter: float(pt.mu)}), level)
-        row = orbit_record(pt, [m.period], m.min_dW1, eps, {"level": level})
+        orbit = pt.orbit  # on the level the branch was on there (it moves it where needed)
+        section = {"level": orbit.level}
+        if orbit.steps_before:  # on a later level: where a restart goes on counting
+            section["steps_before"] = orbit.steps_before
+        row = orbit_record(pt, [orbit.period], orbit.min_dW1, eps, section)
         rows.append(row)
         if store is not None:
             store.add_point(PERIOD_1, row)
 
-    branch, level = LS.continue_level_orbits(
-        parameter, start, stop, params, level=level, ds=ds, ds_max=ds_max,
-        max_steps=max_steps, on_point=on_point, restart=restart)
+    try:
+        branch, level = LS.continue_level_orbits(
+            parameter, start, stop, params, level=level, ds=ds, ds_max=ds_max,
+            max_steps=max_steps, on_point=on_point, restart=restart, amplitudes=amplitudes,
+            steps_before=0 if restart is None else plan.restart.get("steps_before", 0))
+    except ContinuationError as exc:
+        if restart is None:  # the start: no branch there
+            raise
+        # the stored point to go on from cannot be evaluated: the branch ends there, its
+        # points kept (a stop, not a usage error)
+        record_stop(store, PERIOD_1, "error", str(exc))
+        return BranchRecords(rows, "error", str(exc), level, resumed)
     record_stop(store, PERIOD_1, branch.stopped, branch.message)
     return BranchRecords(rows, branch.stopped, branch.message, level, resumed)

@@ -198,7 +198,7 @@ def continue_tube_orbits(set_name: str, start: float, stop: float, *,
 
     make = tube_family_maker(set_name, parameter, length, mouth_area=mouth_area,
                              inlet_length=inlet_length, n_elements=n_elements, glottis=glottis)
-    return continue_coupled_orbits(make, start, stop, **settings)
+    return continue_coupled_orbits(make, start, stop, name=parameter, **settings)
 
 
 def continue_tube_branch(set_name: str, start: float, stop: float, *,
@@ -229,7 +229,13 @@ def continue_tube_branch(set_name: str, start: float, stop: float, *,
         CoupledRestart,
         continue_doubled_orbits,
     )
-    from ..continuation.records import PERIOD_1, BranchRecords, orbit_record, record_stop
+    from ..continuation.records import (
+        PERIOD_1,
+        BranchRecords,
+        orbit_record,
+        record_stop,
+        stored_amplitudes,
+    )
 
     shape = {"mouth_area": mouth_area, "inlet_length": inlet_length, "glottis": glottis}
     make = tube_family_maker(set_name, parameter, length, n_elements=n_elements, **shape)
@@ -270,16 +276,25 @@ def continue_tube_branch(set_name: str, start: float, stop: float, *,
         fam = CoupledFamily(make, rec["level"], rec["rearm"], relevels=rec["relevels"],
                             steps_before=rec["steps_before"])
     else:
-        restart = None
+        restart, amplitudes = None, []
         if plan is not None and plan.restart is not None:
             rec = plan.restart
             restart = CoupledRestart(Restart.from_json(rec), rec["level"], rec["rearm"],
                                      rec["relevels"], rec["steps_before"])
             store.expect(PERIOD_1, plan.pending)
+            families: dict = {}
+
+            def orbit_map(r):  # the stored orbit on its own section
+                key = (r["restart"]["level"], r["restart"]["rearm"])
+                if key not in families:
+                    families[key] = CoupledFamily(make, *key)
+                return families[key].map(np.asarray(r["x"], float), r["value"], False)
+
+            amplitudes = stored_amplitudes(plan.rows, orbit_map)
         branch, fam = continue_tube_orbits(
             set_name, start, stop, parameter=parameter, length=length, n_elements=n_elements,
             **shape, level=level, ds=ds, ds_max=ds_max, max_steps=max_steps,
-            on_point=recorder(PERIOD_1), restart=restart)
+            on_point=recorder(PERIOD_1), restart=restart, amplitudes=amplitudes)
         stopped, message = branch.stopped, branch.message
         record_stop(store, PERIOD_1, stopped, message)
     switched: list[dict] = []
