@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..coupled_model import CoupledModel
-from ..errors import CasvoiceError, LevelLostError, ParameterError
+from ..errors import CasvoiceError, ParameterError
 from ._blas import single_threaded
 from .arclength import (
     Branch,
@@ -48,8 +48,10 @@ from .ends import (
     MAX_PERIOD_CHANGE,  # noqa: F401  (its home was here: the docstrings name it)
     RELEVEL_MARGIN,
     HopfWatch,
+    join_segment,
     margin,
     orient,
+    relevel_point,
 )
 from .ends import period_jump as _period_jump
 from .sections import mid_level
@@ -344,23 +346,10 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         # restart's segment begins after its restart point)
         pts = branch.points[1:] if continuing and point_restart is None else branch.points
         continuing, point_restart, tangent = True, None, None
-        whole.points += pts
-        whole.events += branch.events
-        whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
-        whole.end_mu = branch.end_mu
-        if branch.stopped == "max_steps":  # counted over every section, not this one's
-            whole.message = f"max_steps = {max_steps} steps taken"
-        if "hopf" in ended:
-            whole.stopped, whole.message, whole.error = "hopf", ended["hopf"], None
-            whole.end_mu = hopf.estimate()
+        if join_segment(whole, branch, pts, max_steps, ended, hopf):
             break
-        lost = isinstance(getattr(branch.error, "cause", None), LevelLostError)
-        if "relevel" in ended:
-            last = ended["relevel"]
-        elif (branch.stopped == "ds_min" and lost and fam.relevels < MAX_RELEVELS
-              and len(branch.points) >= 2):
-            last = branch.points[-1]
-        else:
+        last = relevel_point(branch, ended, fam.relevels, MAX_RELEVELS)
+        if last is None:
             break
         steps_done = fam.steps_before + last.steps
         try:

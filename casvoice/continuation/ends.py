@@ -120,3 +120,37 @@ def orient(null: np.ndarray, forward: np.ndarray, probe) -> np.ndarray:
     tangent on the old section. On a new section the state's coordinates differ, so the
     old tangent cannot orient the new one; the parameter alone cannot at a fold."""
     return null if float(np.dot(probe(null), forward)) >= 0 else -null
+
+
+def join_segment(whole, segment, points, max_steps: int, ended: dict, hopf) -> bool:
+    """Append one section's ``segment`` (a :class:`~.arclength.Branch`; its ``points`` that
+    are new) to the ``whole`` branch, which takes the segment's stop, and say whether the
+    branch ended there at a Hopf point (``ended["hopf"]``: the whole branch then ends
+    ``hopf`` at ``hopf.estimate()``). ``max_steps`` counts over every section, not one's."""
+    whole.points += points
+    whole.events += segment.events
+    whole.stopped, whole.message, whole.error = segment.stopped, segment.message, segment.error
+    whole.end_mu = segment.end_mu
+    if segment.stopped == "max_steps":
+        whole.message = f"max_steps = {max_steps} steps taken"
+    if "hopf" in ended:
+        whole.stopped, whole.message, whole.error = "hopf", ended["hopf"], None
+        whole.end_mu = hopf.estimate()
+        return True
+    return False
+
+
+def relevel_point(segment, ended: dict, relevels: int, max_relevels: int):
+    """The point where the section moves next, or None when the branch ends: the point that
+    came too near the orbit's extremes (``ended["relevel"]``), or the segment's last point
+    where its level was lost (a ``ds_min`` stop whose cause is a
+    :class:`~casvoice.errors.LevelLostError`), while ``relevels < max_relevels``."""
+    from ..errors import LevelLostError
+
+    if "relevel" in ended:
+        return ended["relevel"]
+    lost = isinstance(getattr(segment.error, "cause", None), LevelLostError)
+    if (segment.stopped == "ds_min" and lost and relevels < max_relevels
+            and len(segment.points) >= 2):
+        return segment.points[-1]
+    return None

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..engines.api import simulate
-from ..errors import CasvoiceError, LevelLostError, ParameterError
+from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from .arclength import (
     Branch,
@@ -39,7 +39,15 @@ from .arclength import (
     continue_branch,
     map_problem,
 )
-from .ends import RELEVEL_MARGIN, HopfWatch, margin, orient, period_jump
+from .ends import (
+    RELEVEL_MARGIN,
+    HopfWatch,
+    join_segment,
+    margin,
+    orient,
+    period_jump,
+    relevel_point,
+)
 from .orbits import OrbitMeasures
 from .sections import (
     LevelSection,
@@ -290,25 +298,12 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
             notes = []
             break
         pts = branch.points if first or restart is not None else branch.points[1:]
-        whole.points += pts
-        whole.events += branch.events
-        whole.stopped, whole.message, whole.error = branch.stopped, branch.message, branch.error
-        whole.end_mu = branch.end_mu
         whole.parameter = parameter
         first, restart, tangent = False, None, None
-        if branch.stopped == "max_steps":  # counted over every level, not this one's
-            whole.message = f"max_steps = {max_steps} steps taken"
-        if "hopf" in ended:
-            whole.stopped, whole.message, whole.error = "hopf", ended["hopf"], None
-            whole.end_mu = hopf.estimate()
+        if join_segment(whole, branch, pts, max_steps, ended, hopf):
             break
-        lost = isinstance(getattr(branch.error, "cause", None), LevelLostError)
-        if "relevel" in ended:
-            last = ended["relevel"]
-        elif (branch.stopped == "ds_min" and lost and relevels < MAX_RELEVELS
-              and len(branch.points) >= 2):
-            last = branch.points[-1]
-        else:
+        last = relevel_point(branch, ended, relevels, MAX_RELEVELS)
+        if last is None:
             break
         try:
             level, x0, tangent = relevel(level, last.x, last.mu, last.tangent)
