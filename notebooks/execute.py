@@ -1,6 +1,6 @@
 """Execute the notebooks and store their outputs, so a reader browsing the repository sees them.
 
-    python notebooks/execute.py            # all six, in place
+    python notebooks/execute.py            # every notebook here, in place
     python notebooks/execute.py 03_coupled.ipynb
 
 The stored outputs are those of the short runs (``CASVOICE_FAST=1``), executed exactly as
@@ -9,8 +9,8 @@ what it prints or draws no longer matches what is stored, so the stored outputs 
 from the code. What only this machine decides is left out: the stderr stream (progress bars,
 compile notes) and the cells' timing metadata; a printed line that says ``wall time``, or
 ``differs between machines`` (a chaotic run: its last bits of rounding grow to the whole
-signal), is compared as present, not by its words and numbers. The documentation site runs the notebooks again at
-build time.
+signal), is compared as present, not by its words and numbers. The documentation site runs
+the notebooks again at build time.
 """
 
 import os
@@ -114,13 +114,13 @@ def differences(stored, fresh):
     if len(stored.cells) != len(fresh.cells):
         out.append(f"{len(stored.cells)} cells stored, {len(fresh.cells)} run")
     for i, s, f in cells:
-        s.outputs, f.outputs = _coalesced(s.outputs), _coalesced(f.outputs)
-        kinds_s = [(o.output_type, sorted(o.get("data", {}))) for o in s.outputs]
-        kinds_f = [(o.output_type, sorted(o.get("data", {}))) for o in f.outputs]
+        outs_s, outs_f = _coalesced(s.outputs), _coalesced(f.outputs)
+        kinds_s = [(o.output_type, sorted(o.get("data", {}))) for o in outs_s]
+        kinds_f = [(o.output_type, sorted(o.get("data", {}))) for o in outs_f]
         if kinds_s != kinds_f:
             out.append(f"cell {i}: outputs stored {kinds_s}, run {kinds_f}")
             continue
-        for o_s, o_f in zip(s.outputs, f.outputs):
+        for o_s, o_f in zip(outs_s, outs_f):
             for line_s, line_f in zip(_text(o_s).splitlines(), _text(o_f).splitlines()):
                 if any(w in line_s and w in line_f for w in MACHINE_DEPENDENT):
                     continue
