@@ -45,6 +45,9 @@ import numpy as np
 
 from ..errors import CasvoiceError, ParameterError
 from .arclength import Branch, EventFunction, Problem, continue_branch
+from .coupled_branch import FD_STEP, _period_jump, _scale
+from .coupled_orbits import CoupledSection, StructuredTangent
+from .sections import run_pass
 
 #: The curves this module continues: the event kinds of a one-parameter branch they start
 #: from (:mod:`.coupled_branch`'s "grazing" user event, the engine's "fold" and
@@ -353,8 +356,6 @@ class CoupledPlane:
         self._maps: OrderedDict = OrderedDict()
 
     def section(self, a: float, b: float):
-        from .coupled_orbits import CoupledSection
-
         key = (float(a), float(b))
         if key not in self._sections:
             try:
@@ -421,8 +422,6 @@ def _bracketing_cubic(d, r, dt, k):
 
 def _grazing(sec, s, eps, gradient=True):
     """(min ΔW1 − ε, ∂/∂s or None) of one pass of ``sec`` from ``s`` (CoupledPlane.grazing)."""
-    from .coupled_orbits import StructuredTangent
-    from .sections import run_pass
 
     ZL = sec.ZL
 
@@ -480,8 +479,6 @@ def coupled_scale(s0, SL, t, ab_scale) -> np.ndarray:
     it moves along the curve's first tangent ``t`` (n + 2, in the caller's units) at most
     :data:`~.coupled_branch.STATE_SHARE` as much as the two parameters together; the
     parameters by ``ab_scale`` (their spans in a map)."""
-    from .coupled_branch import _scale
-
     n = s0.size
     ab_scale = np.asarray(ab_scale, float)
     motion = float(np.linalg.norm(t[n:] / ab_scale)) or 1.0
@@ -503,8 +500,6 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
     ``settings`` go to :func:`continue_curve` (``ds``, ``ds_max``, ``max_steps``, ...). A point
     whose period jumps by more than :data:`~.coupled_branch.MAX_PERIOD_CHANGE` is rejected
     (the corrector found another orbit)."""
-    from .coupled_branch import FD_STEP, _period_jump
-
     fd = FD_STEP if fd_step is None else float(fd_step)
     plane = CoupledPlane(make, level, rearm, dt)
     s0 = np.asarray(s0, float)

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import LevelLostError
+
 #: The least distance (as a share of max ΔW1 − min ΔW1 on the orbit) of the section level
 #: from the orbit's extremes, and of the re-arm from its minimum, before the branch moves
 #: to the orbit's mid-range. Set 2's branch lost its section at a margin of 0 (the level at
@@ -145,8 +147,6 @@ def relevel_point(segment, ended: dict, relevels: int, max_relevels: int):
     came too near the orbit's extremes (``ended["relevel"]``), or the segment's last point
     where its level was lost (a ``ds_min`` stop whose cause is a
     :class:`~casvoice.errors.LevelLostError`), while ``relevels < max_relevels``."""
-    from ..errors import LevelLostError
-
     if "relevel" in ended:
         return ended["relevel"]
     lost = isinstance(getattr(segment.error, "cause", None), LevelLostError)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..continuation.bifurcation_curves import CURVE_TYPES, Curve, CurveError, coupled_curve
+from ..continuation.coupled_branch import continue_coupled_orbits
 from ..errors import CasvoiceError, ParameterError
 from .regime_map import Axis, MapModel
 
@@ -112,8 +113,6 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
     on_point : ``on_point(curve_type, x, y)`` for every point of the branch (type "branch")
         and of the curves as found (e.g. progress)
     """
-    from ..continuation.coupled_branch import continue_coupled_orbits
-
     at = check_curves(model, x, y, along, at, types)
     model.check_axes(x, y)
     a, o = (x, y) if along == "x" else (y, x)
