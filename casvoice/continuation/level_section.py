@@ -317,8 +317,8 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
         mu0, relevels, steps_before = last.mu, relevels + 1, steps_before + last.steps
         notes.append(f"{level * 1e3:.4g} mm at {parameter} = {mu0:.6g}")
     if notes:
-        whole.message += (f" (the section moved {len(notes)} times, last to ΔW1 = "
-                          f"{notes[-1]})")
+        times = "once" if len(notes) == 1 else f"{len(notes)} times"
+        whole.message += f" (the section moved {times}, last to ΔW1 = {notes[-1]})"
     return whole, level
 
 
