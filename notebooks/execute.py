@@ -18,6 +18,7 @@ import re
 import sys
 import tempfile
 from pathlib import Path
+from unittest import mock
 
 import nbclient
 import nbformat
@@ -35,18 +36,10 @@ def execute(path, timeout=900):
     """The notebook at ``path`` run top to bottom in a fresh kernel, outputs normalised (stderr
     and timing metadata removed). Raises nbclient's CellExecutionError on a failing cell."""
     nb = nbformat.read(path, as_version=4)
-    saved = {k: os.environ.get(k) for k in ENVIRONMENT}
-    os.environ.update(ENVIRONMENT)
-    try:
+    with mock.patch.dict(os.environ, ENVIRONMENT):  # the kernel inherits it; restored after
         nbclient.NotebookClient(nb, timeout=timeout, kernel_name="python3", record_timing=False,
                                 resources={"metadata": {"path": str(Path(path).parent)}}
                                 ).execute()
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     for cell in nb.cells:
         if cell.cell_type == "code":
             cell.outputs = _coalesced([o for o in cell.outputs

@@ -37,7 +37,6 @@ values: "max_steps", "ds_min" with the last failure, "error", "interrupted", "ca
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -45,7 +44,7 @@ import numpy as np
 
 from ..errors import CasvoiceError, ParameterError
 from .arclength import Branch, EventFunction, Problem, continue_branch
-from .coupled_branch import FD_STEP, _period_jump, _scale
+from .coupled_branch import FD_STEP, SectionCache, _period_jump, _scale
 from .coupled_orbits import CoupledSection, StructuredTangent
 from .sections import run_pass
 
@@ -352,32 +351,14 @@ class CoupledPlane:
 
     def __init__(self, make: Callable, level: float, rearm: float, dt: float = 2e-5):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
-        self._sections: OrderedDict = OrderedDict()
-        self._maps: OrderedDict = OrderedDict()
+        self._cache = SectionCache(make, level, rearm, dt, sections=12, maps=24)
 
-    def section(self, a: float, b: float):
-        key = (float(a), float(b))
-        if key not in self._sections:
-            try:
-                model = self.make(*key)
-            except ParameterError as exc:  # out of the model's domain: a failed step
-                raise CasvoiceError(str(exc)) from None
-            self._sections[key] = CoupledSection(model, self.level, self.dt, rearm=self.rearm)
-            if len(self._sections) > 12:
-                self._sections.popitem(last=False)
-        return self._sections[key]
+    def section(self, a: float, b: float) -> CoupledSection:
+        return self._cache.section((float(a), float(b)))
 
     def map(self, s, a: float, b: float, jacobian: bool = True):
         """The :class:`~.coupled_orbits.CoupledLevelMap` from s at (a, b) (cached)."""
-        key = (np.asarray(s, float).tobytes(), float(a), float(b))
-        hit = self._maps.get(key)
-        if hit is not None and (hit.jac is not None or not jacobian):
-            return hit
-        m = self.section(a, b).map(s, jacobian=jacobian)
-        self._maps[key] = m
-        if len(self._maps) > 24:
-            self._maps.popitem(last=False)
-        return m
+        return self._cache.map(s, (float(a), float(b)), jacobian)
 
     def evaluate(self, s, a, b, jacobian=True):
         """(P, P_s) for :class:`DefiningSystem`."""

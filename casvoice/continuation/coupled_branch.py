@@ -52,6 +52,7 @@ from .ends import (
     margin,
     orient,
     relevel_point,
+    section_stuck,
 )
 from .ends import period_jump as _period_jump
 from .sections import mid_level
@@ -74,10 +75,46 @@ MAX_RELEVELS = 40
 PROBE_STEP = 1e-4
 
 
+class SectionCache:
+    """The coupled model's sections and their maps at parameter values ``key`` (a tuple),
+    built by ``make(*key) -> CoupledModel`` on the fixed section (``level``, ``rearm``, m;
+    ``dt``, s), the oldest dropped first once ``sections`` (``maps``) are kept: the corrector,
+    the event test and the finite differences ask for the same ones."""
+
+    def __init__(self, make: Callable, level: float, rearm: float, dt: float, *,
+                 sections: int = 6, maps: int = 12):
+        self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
+        self.kept = (int(sections), int(maps))
+        self._sections: OrderedDict = OrderedDict()
+        self._maps: OrderedDict = OrderedDict()
+
+    def section(self, key: tuple) -> CoupledSection:
+        if key not in self._sections:
+            try:
+                model = self.make(*key)
+            except ParameterError as exc:  # out of the model's domain: a failed step
+                raise CasvoiceError(str(exc)) from None
+            self._sections[key] = CoupledSection(model, self.level, self.dt, rearm=self.rearm)
+            if len(self._sections) > self.kept[0]:
+                self._sections.popitem(last=False)
+        return self._sections[key]
+
+    def map(self, s, key: tuple, jacobian: bool = True) -> CoupledLevelMap:
+        full = (np.asarray(s, float).tobytes(), *key)
+        hit = self._maps.get(full)
+        if hit is not None and (hit.jac is not None or not jacobian):
+            return hit
+        m = self.section(key).map(s, jacobian=jacobian)
+        self._maps[full] = m
+        if len(self._maps) > self.kept[1]:
+            self._maps.popitem(last=False)
+        return m
+
+
 class CoupledFamily:
     """The coupled model along a parameter: ``make(mu) -> CoupledModel`` and the fixed
-    section (``level``, ``rearm``, m; ``dt``, s). Sections and maps are cached, since the
-    corrector, the event test and the finite difference ask for the same ones.
+    section (``level``, ``rearm``, m; ``dt``, s). Sections and maps are cached
+    (:class:`SectionCache`).
 
     ``relevels`` counts the sections the branch moved through before this one, and
     ``steps_before`` the continuation steps it took on them (what a restart on this section
@@ -87,31 +124,13 @@ class CoupledFamily:
                  dt: float = 2e-5, *, relevels: int = 0, steps_before: int = 0):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
         self.relevels, self.steps_before = int(relevels), int(steps_before)
-        self._sections: OrderedDict = OrderedDict()
-        self._maps: OrderedDict = OrderedDict()
+        self._cache = SectionCache(make, level, rearm, dt)
 
     def section(self, mu: float) -> CoupledSection:
-        mu = float(mu)
-        if mu not in self._sections:
-            try:
-                model = self.make(mu)
-            except ParameterError as exc:  # out of the model's domain: a failed step
-                raise CasvoiceError(str(exc)) from None
-            self._sections[mu] = CoupledSection(model, self.level, self.dt, rearm=self.rearm)
-            if len(self._sections) > 6:
-                self._sections.popitem(last=False)
-        return self._sections[mu]
+        return self._cache.section((float(mu),))
 
     def map(self, s, mu: float, jacobian: bool = True) -> CoupledLevelMap:
-        key = (np.asarray(s, float).tobytes(), float(mu))
-        hit = self._maps.get(key)
-        if hit is not None and (hit.jac is not None or not jacobian):
-            return hit
-        m = self.section(mu).map(s, jacobian=jacobian)
-        self._maps[key] = m
-        if len(self._maps) > 12:
-            self._maps.popitem(last=False)
-        return m
+        return self._cache.map(s, (float(mu),), jacobian)
 
     def map_fn(self, s, mu):
         """(P, ∂P/∂s, ∂P/∂μ) for :func:`~.arclength.map_problem`; ∂P/∂μ by central difference."""
@@ -355,11 +374,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         try:
             fam, s0, tangent = _relevel(fam, last.x, last.mu, last.tangent, start)
         except (CasvoiceError, np.linalg.LinAlgError) as exc:
-            if "relevel" in ended:  # the section was due to move and could not: say why
-                whole.stopped, whole.message = "ds_min", (
-                    f"the section could not move off the orbit's extremes at {last.mu:.6g}: "
-                    f"{exc}")
-                whole.error = ContinuationError(whole.message, cause=exc)
+            section_stuck(whole, ended, f"{last.mu:.6g}", exc)
             break
         fam.steps_before = steps_done
         mu0 = last.mu

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LevelLostError
+from .arclength import ContinuationError
 
 #: The least distance (as a share of max ΔW1 − min ΔW1 on the orbit) of the section level
 #: from the orbit's extremes, and of the re-arm from its minimum, before the branch moves
@@ -154,3 +155,13 @@ def relevel_point(segment, ended: dict, relevels: int, max_relevels: int):
             and len(segment.points) >= 2):
         return segment.points[-1]
     return None
+
+
+def section_stuck(whole, ended: dict, where: str, exc: Exception) -> None:
+    """The section could not be moved (``exc``) at ``where`` (the parameter's value, as
+    text): where it was due to move (``ended["relevel"]``), the ``whole`` branch stops
+    ``ds_min`` saying why; otherwise it keeps the stop of its last segment."""
+    if "relevel" in ended:
+        whole.stopped, whole.message = "ds_min", (
+            f"the section could not move off the orbit's extremes at {where}: {exc}")
+        whole.error = ContinuationError(whole.message, cause=exc)

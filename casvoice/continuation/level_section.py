@@ -47,6 +47,7 @@ from .ends import (
     orient,
     period_jump,
     relevel_point,
+    section_stuck,
 )
 from .orbits import OrbitMeasures
 from .sections import (
@@ -308,11 +309,7 @@ def continue_level_orbits(parameter: str, start: float, stop: float,
         try:
             level, x0, tangent = relevel(level, last.x, last.mu, last.tangent)
         except (CasvoiceError, np.linalg.LinAlgError) as exc:
-            if "relevel" in ended:  # the level was due to move and could not: say why
-                whole.stopped, whole.message = "ds_min", (
-                    f"the section could not move off the orbit's extremes at {parameter} = "
-                    f"{last.mu:.6g}: {exc}")
-                whole.error = ContinuationError(whole.message, cause=exc)
+            section_stuck(whole, ended, f"{parameter} = {last.mu:.6g}", exc)
             break
         mu0, relevels, steps_before = last.mu, relevels + 1, steps_before + last.steps
         notes.append(f"{level * 1e3:.4g} mm at {parameter} = {mu0:.6g}")
