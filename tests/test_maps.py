@@ -269,18 +269,20 @@ def test_cli_json_and_plot_from_the_store(glottis_map, tmp_path, capsys):
 # ---- coupled -----------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_coupled_point_lyapunov_matches_the_coupled_orbit():
-    """set2 on a 0.30 m tube with feedback: λ against log|λ1|/T of the coupled orbit's
-    multipliers (Newton on the same level section, the structured monodromy's eigenvalues)."""
+    """set2 on a 0.30 m tube with feedback: λ of the map point (the compiled tangent run)
+    against log|λ1|/T of the coupled orbit's multipliers (Newton on a level section, the
+    structured monodromy's eigenvalues: no tangent run)."""
     from casvoice.continuation import coupled_orbit
 
     r = rm.map_point(1800.0, 0.30, model=rm.MapModel(case="set2").to_json(),
                      axes=["p_sub", "length"], periods=40)
     assert r["regime"] == "periodic" and r["F1"] == pytest.approx(291.4, abs=1)
+    assert r["lyapunov_method"] == "tangent" and r["section_level_m"] is None
     m = rm.MapModel(case="set2").build({"p_sub": 1800.0, "length": 0.30})
-    orb = coupled_orbit(m, level=r["section_level_m"])
+    orb = coupled_orbit(m)
     truth = math.log(abs(orb.multipliers[0])) / orb.period
     # The tract's modes give several multipliers of nearly one modulus (0.7885, 0.7881 and
-    # below), between which one tangent vector beats: the estimate converges as 1/n,
-    # measured -78.7, -78.5, -75.4 /s at 20, 40, 80 crossings against -69.5 /s.
-    assert r["lyapunov"] < 0
-    assert r["lyapunov"] == pytest.approx(truth, rel=0.15)
+    # below), between which one tangent vector beats: the estimate converges as 1/n
+    # (tests/test_tangent.py), measured −72.5 1/s at 40 periods against −69.4.
+    assert r["lyapunov"] < -r["lyapunov_spread"] < 0
+    assert r["lyapunov"] == pytest.approx(truth, rel=0.08)

@@ -13,8 +13,8 @@ JSON contract (``--json``): ``{"model": {"case", "preset", "tract", "glottis_onl
 "computed": int, "points": [{"x", "y" (the axes' units), "regime": str, "regime_k": int,
 "regime_signal": str, "f0_hz": Hz, "f0_source": "openings"|"signal", "orbit_period_s": s,
 "closes": bool, "open_quotient": 1, "min_dW1": m, "periods": int, "lyapunov": 1/s,
-"lyapunov_spread": 1/s, "lyapunov_crossings": int, "section_level_m": m,
-"lyapunov_note": str|null, "F1": Hz, "length": m (a --case only)}, ...], "failed": [{"x",
+"lyapunov_spread": 1/s, "lyapunov_crossings": int, "lyapunov_method":
+"section"|"tangent"|null, "section_level_m": m|null, "lyapunov_note": str|null, "F1": Hz, "length": m (a --case only)}, ...], "failed": [{"x",
 "y", "type", "message"}, ...], "notes": [str, ...]}`` (points row by row, y outer; null
 where a quantity does not apply) plus ``"plot"`` when written.
 

@@ -284,8 +284,10 @@ signal's own regime)
 signal (glossary), f0_source says which; orbit_period_s (s): the whole orbit's period, k/F0
   - closes; open_quotient (1, the model's OQ, glossary); min_dW1 (m); periods
   - lyapunov (1/s): the Lyapunov exponent (glossary); lyapunov_spread (1/s): its \
-convergence; lyapunov_crossings; section_level_m (m): the level section's L (glossary); \
-lyapunov_note: why λ is missing
+convergence; lyapunov_crossings; lyapunov_method: section (the glottis alone: the \
+level-section map's Jacobian) or tangent (a coupled model: the flow's linearisation with \
+the flow direction removed); section_level_m (m): the level section's L (glossary), null \
+with tangent; lyapunov_note: why λ is missing
   - with --case: F1 (Hz) and length (m), the tube's
 - failed ([{x, y, type, message}]); notes; plot: the file written
 - with --curves: curves ([{type (grazing, fold, period-doubling), points: [[x, y], ...] in \

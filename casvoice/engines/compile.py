@@ -386,6 +386,21 @@ def _build(cc: str, src: Path, out: Path) -> str | None:
     return None
 
 
+def recipe_compiled(recipe: str, build, compile: bool | None = None) -> tuple[ca.Function, bool]:
+    """``(function, compiled?)`` that ``recipe`` names: the library built for it before
+    (:func:`recipe_function`: a sweep's worker loads its parent's), else ``build()`` (a
+    callable returning the graph) compiled by :func:`compile_function` and remembered for
+    this process' children and later processes."""
+    if compile is not False:
+        handed = recipe_function(recipe)
+        if handed is not None:
+            return handed, True
+    out = compile_function(build(), compile=compile)
+    if out[1]:
+        remember_recipe(recipe, out[0])
+    return out
+
+
 def compile_function(fun: ca.Function, *, compile: bool | None = None) -> tuple[ca.Function, bool]:
     """Compile ``fun`` to a cached shared library; returns ``(function, compiled?)``.
 

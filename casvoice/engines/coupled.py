@@ -33,7 +33,7 @@ from ..presets import get_preset
 from ..tract.fem import TractSystem, mouth_velocity
 from ..tract.resonances import dirichlet
 from ..tract.steps import get_tract_method
-from .compile import compile_function, recipe_function, remember_recipe, unrolled_chunk
+from .compile import recipe_compiled, unrolled_chunk
 from .driver import (
     RunOptions,
     check_memory,
@@ -49,6 +49,7 @@ from .driver import (
 from .results import RunState, Simulation, run_state, simulation_from
 from .run import N_OUTER, STEPS_INNER
 from .scheme import STEP_INPUTS, STEP_OUTPUTS, Scheme, get_scheme
+from .sx import data_inputs
 from .tract_step import tract_inputs, tract_layout, tract_step
 
 #: Per-step outputs: the glottis' (:data:`~.scheme.STEP_OUTPUTS`), then the supraglottal
@@ -118,7 +119,7 @@ def step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.
                 f"tract_{'full' if factored else 'short'}",
                 [z, zgn, yg, q],
                 [ca.vertcat(zgn, xi_n, sigma_n, *carry), ca.vertcat(yg, mu_ends, v_mouth)],
-                {"cse": True},
+                data_inputs(4, (3,)),  # q: the tract's precomputed arrays
             )
         )
     tract = ca.Function.if_else("tract", outs[0], outs[1])  # cond → shortened-step branch
@@ -149,7 +150,8 @@ def _staged_full_tract(sch: Scheme, n: int, ZL: Layout, QL: Layout) -> ca.Functi
     carry = sch.coupled_carry_next(sigma[0] - q[QL["c_sigma"]] * xi[0], z, ZL)
     v_mouth = mouth_velocity(xi_n[n - 2], xi_n[n - 1], q[QL["ds_last"]])
     return ca.Function("tract_full", [z, zgn, yg, q],
-                       [ca.vertcat(zgn, xi_n, sigma_n, *carry), ca.vertcat(yg, mu_ends, v_mouth)])
+                       [ca.vertcat(zgn, xi_n, sigma_n, *carry), ca.vertcat(yg, mu_ends, v_mouth)],
+                       {"is_diff_in": [True, True, True, False]})
 
 
 def chunk_function(
@@ -167,19 +169,15 @@ def chunk_function(
     if key in _CACHE:
         return _CACHE[key]
     recipe = f"coupled-chunk:{scheme}:{n}:{flow_cutoff}:{steps_inner}:{n_outer}"
-    if compile is not False:
-        # a sweep's worker: the parent built this chunk and hands its library down
-        handed = recipe_function(recipe)
-        if handed is not None:
-            _CACHE[key] = (handed, True)
-            return _CACHE[key]
-    step = step_function(scheme, n, flow_cutoff)
-    # The state after every inner chunk comes out too: decimated snapshots, for free.
-    F = unrolled_chunk(step, steps_inner, n_outer, f"{step.name()}_{steps_inner}x{n_outer}",
-                       snapshots=True)
-    _CACHE[key] = compile_function(F, compile=compile)
-    if _CACHE[key][1]:
-        remember_recipe(recipe, _CACHE[key][0])
+
+    def build():
+        step = step_function(scheme, n, flow_cutoff)
+        # The state after every inner chunk comes out too: decimated snapshots, for free.
+        return unrolled_chunk(step, steps_inner, n_outer,
+                              f"{step.name()}_{steps_inner}x{n_outer}", snapshots=True)
+
+    # a sweep's worker: the parent built this chunk and hands its library down
+    _CACHE[key] = recipe_compiled(recipe, build, compile)
     return _CACHE[key]
 
 

@@ -23,7 +23,7 @@ from ..errors import ParameterError
 from ..parameters import THESIS_INITIAL_STATE, GlottisParameters, Preset
 from ..presets import get_preset
 from . import accurate, thesis  # noqa: F401  (registers the schemes)
-from .compile import compile_function, recipe_function, remember_recipe, unrolled_chunk
+from .compile import recipe_compiled, unrolled_chunk
 from .driver import (
     RunOptions,
     check_memory,
@@ -104,16 +104,13 @@ def chunk_function(scheme: str | Scheme, flow_cutoff: str = "eps", compile: bool
     key = ("chunk", scheme, flow_cutoff, compile)
     if key not in _FUNCTION_CACHE:
         recipe = f"glottis-chunk:{scheme}:{flow_cutoff}:{STEPS_INNER}:{N_OUTER}"
-        handed = None if compile is False else recipe_function(recipe)  # a sweep's worker
-        if handed is not None:
-            _FUNCTION_CACHE[key] = (handed, True)
-            return _FUNCTION_CACHE[key]
-        step = branched_step_function(scheme, flow_cutoff)
-        F = unrolled_chunk(step, STEPS_INNER, N_OUTER, f"{step.name()}_{STEPS_INNER}x{N_OUTER}",
-                           snapshots=True)
-        _FUNCTION_CACHE[key] = compile_function(F, compile=compile)
-        if _FUNCTION_CACHE[key][1]:
-            remember_recipe(recipe, _FUNCTION_CACHE[key][0])
+
+        def build():
+            step = branched_step_function(scheme, flow_cutoff)
+            return unrolled_chunk(step, STEPS_INNER, N_OUTER,
+                                  f"{step.name()}_{STEPS_INNER}x{N_OUTER}", snapshots=True)
+
+        _FUNCTION_CACHE[key] = recipe_compiled(recipe, build, compile)
     return _FUNCTION_CACHE[key]
 
 

@@ -31,6 +31,7 @@ from ..tract.steps import (
     get_tract_method,
     solve_stage,
 )
+from .sx import data_inputs
 
 __all__ = ["SOLVE_BLOCK", "TRACT_METHODS", "block_gains", "block_solve", "check_tract_method",
            "factor_step", "stage_function", "tract_inputs", "tract_layout", "tract_step"]
@@ -151,7 +152,8 @@ def stage_function(n: int) -> ca.Function:
         x, p, k = ca.SX.sym("x", n), ca.SX.sym("p", n), ca.SX.sym("k", 8)
         q = ca.SX.sym("q", tract_layout(n).size)
         y1, y2 = solve_stage(_carried(q, n), x, p, [k[i] for i in range(8)])
-        _STAGES[n] = ca.Function(f"tract_stage_{n}", [x, p, k, q], [y1, y2], {"cse": True})
+        _STAGES[n] = ca.Function(f"tract_stage_{n}", [x, p, k, q], [y1, y2],
+                                 data_inputs(4, (3,)))
     return _STAGES[n]
 
 

@@ -14,21 +14,19 @@ exponent of the Poincaré map** (1/s):
   sweeps do: F0 from the openings where the glottis closes in every period, else from the
   signal ΔW1 (:func:`~casvoice.analysis.oscillation.analyse_oscillation`, which also gives
   the regime of the signal, ``regime_signal``);
-* from the same state at the end of the transient, the Poincaré map on the level section
-  Σ_L = {ΔW1 = L, rising} (L the mid-range of ΔW1 in the window above ε, the lowest ΔW1
-  or ε where the folds close, re-armed halfway down to that, as
-  :func:`~casvoice.continuation.coupled_orbit` re-arms) is iterated with
-  its Jacobian by AD through the located switches (the graph of the Floquet multipliers:
-  :func:`~casvoice.continuation.sections.section_map` for the glottis alone,
-  :class:`~casvoice.continuation.coupled_orbits.CoupledSection` with the structured tangent
-  for the coupled model). One tangent vector is pushed through it and renormalised at every
-  crossing; :data:`ALIGN_CROSSINGS` crossings turn it onto the leading direction, then the
-  estimate is λ = Σ log r_i / Σ T_i over at least ``periods`` crossings (r_i the growth of
-  the vector, T_i the crossing's return time, s). The flow direction is excluded by the map
-  itself (it maps it to the section: multiplier 0). λ < 0 on a stable periodic orbit (it is
+* from the same state at the end of the transient, the **largest Lyapunov exponent of the
+  Poincaré map** λ (1/s, the flow direction excluded; :mod:`casvoice.continuation.lyapunov`):
+  for the glottis alone by the Poincaré map on the level section Σ_L = {ΔW1 = L, rising}
+  (L the mid-range of ΔW1 in the window above ε, the lowest ΔW1 or ε where the folds close,
+  re-armed halfway down to that) iterated with its Jacobian, one tangent vector over at
+  least ``periods`` crossings after :data:`ALIGN_CROSSINGS`; for the coupled model by the
+  compiled tangent run (the engine's step with its forward derivative, one tangent vector,
+  the flow direction and the state's exact symmetries divided out every 250 steps) over
+  ``periods`` cycles after :data:`ALIGN_CROSSINGS` (``section_level_m`` is then None).
+  Both differentiate through the located switches. λ < 0 on a stable periodic orbit (it is
   log|λ1|/T there, λ1 the largest Floquet multiplier), ≈ 0 on a torus, > 0 for chaos.
-  ``lyapunov_spread`` is its convergence: the largest distance of the running estimate
-  Σ_{i≤n} log r_i / Σ_{i≤n} T_i from the final one over the last half of the crossings.
+  ``lyapunov_spread`` is its convergence: the largest distance of the running estimate from
+  the final one over the last half of the run; ``lyapunov_method`` says which estimate.
 
 The map's ``regime`` (:data:`MAP_REGIMES`) is the signal's, except where λ decides: where the
 signal is not periodic (``irregular`` or ``quasi-periodic``), ``chaotic`` where λ exceeds its
@@ -57,12 +55,20 @@ import numpy as np
 
 from ..analysis.metrics import pulse_metrics
 from ..analysis.oscillation import REGIMES, analyse_oscillation
-from ..continuation.coupled_orbits import CoupledSection
-from ..continuation.sections import GlottisStepper, LevelSection, mid_level, run_pass, section_map
+from ..continuation.lyapunov import (
+    ALIGN_CROSSINGS,
+    MAX_RETURN_S,
+    MIN_PERIODS,
+    section_lyapunov,
+    tangent_lyapunov,
+    tangent_scales,
+)
+from ..continuation.sections import mid_level
 from ..coupled_model import CoupledModel
 from ..engines import simulate
 from ..engines.coupled import chunk_function as coupled_chunk_function
 from ..engines.run import RunState, chunk_function
+from ..engines.tangent import tangent_chunk_function
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset, is_coupled
@@ -83,16 +89,6 @@ START_FROM = ("independent", "neighbour")
 DEFAULT_COUNT = 50
 #: The most points an axis takes.
 MAX_COUNT = 1000
-#: Periods a point runs after its transient, at least (the analysis window and the
-#: Lyapunov estimate each span that many).
-MIN_PERIODS = 20
-#: Crossings that turn the tangent vector onto the leading direction before the estimate
-#: starts (the second multiplier's share shrinks as |λ2/λ1|^n).
-ALIGN_CROSSINGS = 5
-#: The longest return time to the section (s): F0 below 20 Hz is no voice.
-MAX_RETURN_S = 0.05
-
-
 def _unit(name: str) -> str:
     if name in EXTRA_AXES:
         return EXTRA_AXES[name]
@@ -336,85 +332,6 @@ def asymmetric(params: GlottisParameters, Q: float | None = None,
     return params.with_(**changes) if changes else params
 
 
-# ---- the Lyapunov exponent of the Poincaré map -------------------------------------------
-@dataclass(frozen=True)
-class Lyapunov:
-    """The largest Lyapunov exponent of the Poincaré map (module docstring).
-
-    value : λ (1/s); spread : the largest distance of the running estimate from λ over the
-    last half of the crossings (1/s); crossings : the crossings summed (after the
-    alignment); level : the section's L (m); elapsed : the time they span (s)
-    """
-
-    value: float
-    spread: float
-    crossings: int
-    level: float
-    elapsed: float
-
-
-def _start_vector(n: int) -> np.ndarray:
-    """A fixed unit vector with a share in every direction (the same at every point, so a
-    map is reproducible)."""
-    v = np.random.default_rng(19).standard_normal(n)
-    return v / np.linalg.norm(v)
-
-
-def lyapunov_exponent(model, state: RunState, level: float, rearm: float | None = None, *,
-                      dt: float = 2e-5, periods: int = MIN_PERIODS,
-                      align: int = ALIGN_CROSSINGS,
-                      max_return: float = MAX_RETURN_S) -> Lyapunov:
-    """λ of the Poincaré map of ``model`` (glottis parameters or a coupled model) on
-    Σ_L = {ΔW1 = ``level``, rising} (m; re-armed below ``rearm``, m), from the accurate
-    scheme's carried ``state`` (a run's ``final_state``): ``align`` crossings to turn the
-    tangent vector, then ``periods`` crossings summed (module docstring).
-
-    Raises :class:`ParameterError` for a level at or below ε and the section's
-    :class:`~casvoice.errors.LevelLostError` when ΔW1 stops crossing it (no oscillation
-    around it within ``max_return`` s)."""
-    if state.scheme != "accurate":
-        raise ParameterError(f"the Lyapunov exponent steps the accurate scheme; the state is "
-                             f"of the {state.scheme} scheme")
-    z = np.asarray(state.z, float).copy()
-    if isinstance(model, CoupledModel):
-        sec = CoupledSection(model, level, dt, rearm=rearm)
-        s = sec.run_to_level(z, max_period=max_return).s1
-        v = _start_vector(s.size)
-        Jc = sec.carried_jacobian()
-
-        def advance(s, v):
-            m = sec.run_to_level(sec.carried(s), Jc @ v[:, None], max_period=max_return)
-            return m.s1, m.jac[:, 0], m.period
-    else:
-        params = model.validated()
-        section = LevelSection(level, rearm)
-        section.check(params)
-        ps = run_pass(section, GlottisStepper(params, dt), z, max_period=max_return)
-        s = ps.landing["x"].ravel()
-        v = _start_vector(s.size)
-
-        def advance(s, v):
-            m = section_map(section, s, params, dt, max_return)
-            return m.x1, m.jac_x @ v, m.period
-
-    logs, times = [], []
-    for i in range(align + periods):
-        s, v, T = advance(s, v)
-        r = float(np.linalg.norm(v))
-        if not (math.isfinite(r) and r > 0):
-            raise CasvoiceError(f"the tangent vector of the Poincaré map became {r!r}: the "
-                                "state left the model's range")
-        v = v / r
-        if i >= align:
-            logs.append(math.log(r))
-            times.append(T)
-    running = np.cumsum(logs) / np.cumsum(times)
-    lam = float(running[-1])
-    half = running[len(running) // 2:]
-    return Lyapunov(lam, float(np.max(np.abs(half - lam))), len(logs), float(level),
-                    float(np.sum(times)))
-
-
 def map_regime(signal: str, lyapunov: float | None, spread: float | None) -> str:
     """The map's regime from the signal's (:data:`~casvoice.analysis.oscillation.REGIMES`)
     and λ ± spread (1/s; None: not computed): a signal that is not periodic
@@ -470,15 +387,27 @@ def map_point(x: float, y: float, *, model: dict, axes: list, transient: float =
     lyap, note, level = None, None, None
     if osc.regime == "steady":
         note = "steady: no oscillation, no Poincaré section"
+    elif isinstance(m, CoupledModel):
+        # the compiled tangent run over ALIGN_CROSSINGS + periods cycles from the same state
+        # as the window (the window's span where the signal has no cycle rate)
+        cycle = 1.0 / osc.f0_hz if math.isfinite(osc.f0_hz) and osc.f0_hz > 0 else None
+        align = ALIGN_CROSSINGS * cycle if cycle else span / 4
+        try:
+            lyap = tangent_lyapunov(m, start_state, periods * cycle if cycle else span,
+                                    scales=tangent_scales(win), dt=dt, align=align,
+                                    period=cycle)
+        except CasvoiceError as exc:  # the point's regime and F0 stand without it
+            note = f"no Lyapunov exponent: {exc}"
     else:
-        eps = (m if isinstance(m, GlottisParameters) else m.parameters).eps
+        eps = m.eps
         # the mid-range of ΔW1 above ε (where the folds close, their contact is below ε and
         # a level there would meet the switching surface), re-armed halfway down from it
         d = np.asarray(win.dW1, float)
         level = mid_level([max(float(d.min()), eps), float(d.max())])
         rearm = 0.5 * (level + max(float(d.min()), eps))
         try:
-            lyap = lyapunov_exponent(m, start_state, level, rearm, dt=dt, periods=periods)
+            lyap = section_lyapunov(m, start_state, level, rearm, dt=dt, periods=periods,
+                                    max_return=MAX_RETURN_S)
         except CasvoiceError as exc:  # the point's regime and F0 stand without it
             note = f"no Lyapunov exponent: {exc}"
     lam = None if lyap is None else lyap.value
@@ -498,6 +427,7 @@ def map_point(x: float, y: float, *, model: dict, axes: list, transient: float =
         lyapunov=lam,
         lyapunov_spread=spread,
         lyapunov_crossings=None if lyap is None else lyap.crossings,
+        lyapunov_method=None if lyap is None else lyap.method,
         section_level_m=level,
         lyapunov_note=note,
     )
@@ -639,6 +569,7 @@ def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
         start (run_sweep hands it to them)."""
         if model.coupled:
             coupled_chunk_function("accurate", model.n_elements + 1)
+            tangent_chunk_function(model.n_elements + 1, 1)
         else:
             chunk_function("accurate")
 
