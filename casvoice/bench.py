@@ -416,6 +416,49 @@ def bench_workers(quick: bool = False) -> dict:
             "share": sweep_speedup / machine_speedup}
 
 
+#: The map of the issue's speed goal (set 2's glottis, p_sub × tube length) and its goal (s).
+MAP_AXES = ("p_sub=1000:2600", "length=0.18:0.45")
+MAP_GOAL_S = 60.0
+
+
+def _map_argv(count: int, workers: int, out: str, start_from: str = "neighbour") -> list[str]:
+    x, y = (f"{a}:{count}" for a in MAP_AXES)
+    return ["-m", "casvoice", "map", "--case", "set2", "--x", x, "--y", y, "--start-from",
+            start_from, "--workers", str(workers), "--out", out, "--json"]
+
+
+def bench_map(quick: bool = False) -> dict:
+    """A coupled regime map end to end from the shell (a fresh process: imports, compiled
+    functions loaded, pool, store): set 2's glottis over p_sub × tube length, 50 × 50
+    (8 × 8 with ``quick``), each point seeded by its neighbour, 2 workers; beside it the same
+    map's 12 × 12 corner (6 × 6) with 1 and 2 workers, for its share of the machine's own
+    two-process speedup (:func:`bench_workers`' baseline, measured here again)."""
+    import json
+    import tempfile
+
+    count, small = (8, 6) if quick else (50, 12)
+    with tempfile.TemporaryDirectory() as tmp:
+        _concurrently([_map_argv(2, 1, f"{tmp}/warm.jsonl")])  # compile or load, once
+        wall, _ = _concurrently([_map_argv(count, 2, f"{tmp}/map.jsonl")])
+        with open(f"{tmp}/map.jsonl", encoding="utf-8") as f:
+            recs = [json.loads(line) for line in f][1:]
+        per = {w: _concurrently([_map_argv(small, w, f"{tmp}/s{w}.jsonl")])[0] for w in (1, 2)}
+    n = 16 if quick else 26
+    one = float(_concurrently([["-c", _TUBE_POINTS, "0", str(n), str(n)]])[1][0])
+    two = max(float(t) for t in _concurrently([
+        ["-c", _TUBE_POINTS, "0", str(n // 2), str(n)],
+        ["-c", _TUBE_POINTS, str(n // 2), str(n - n // 2), str(n)]])[1])
+    point_s = sorted(r["wall_s"] for r in recs)
+    speedup = per[1] / per[2]
+    return {"grid": [count, count], "points": len(recs),
+            "failed": sum(r["status"] != "ok" for r in recs), "workers": 2,
+            "start_from": "neighbour", "wall_s": wall, "ms_per_point": 1e3 * wall / len(recs),
+            "point_median_ms": 1e3 * point_s[len(point_s) // 2], "goal_s": MAP_GOAL_S,
+            "small_grid": [small, small], "small_1_worker_s": per[1],
+            "small_2_workers_s": per[2], "small_speedup": speedup,
+            "machine_speedup": one / two, "share": speedup / (one / two)}
+
+
 def format_table(result: dict) -> str:
     m = result["machine"]
     lines = [
@@ -449,6 +492,16 @@ def format_table(result: dict) -> str:
             f"  a {lr['duration_s']:g} s run in a fresh process: {lr['wall_s']:.2f} s (incl. start-up), "
             f"peak memory {lr['peak_rss_mb']:.0f} MB"
         )
+    if "map" in result:
+        mp = result["map"]
+        g, sg = mp["grid"], mp["small_grid"]
+        lines.append(f"coupled regime map, set 2, {g[0]} x {g[1]}, neighbour-seeded, "
+                     f"{mp['workers']} workers, from the shell: {mp['wall_s']:.1f} s "
+                     f"({mp['ms_per_point']:.0f} ms a point; one point {mp['point_median_ms']:.0f}"
+                     f" ms, median; goal {mp['goal_s']:g} s for 50 x 50), {mp['failed']} failed")
+        lines.append(f"  {sg[0]} x {sg[1]}: 1 worker {mp['small_1_worker_s']:.1f} s, 2 workers "
+                     f"{mp['small_2_workers_s']:.1f} s: {mp['small_speedup']:.2f}x against the "
+                     f"machine's {mp['machine_speedup']:.2f}x, share {mp['share']:.2f} (goal 0.85)")
     if "orbits" in result:
         o = result["orbits"]
         g = o["glottis_branch"]

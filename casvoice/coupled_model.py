@@ -8,6 +8,7 @@ the geometry.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -17,6 +18,7 @@ from .errors import ParameterError
 from .parameters import THESIS_INITIAL_STATE, Conventions, FlowCutoff, GlottisParameters
 from .tract.fem import TractSystem, tract_system
 from .tract.geometry import TractGeometry, load
+from .tract.resonances import dirichlet
 
 # The reference MATLAB code's p_c coupling: p_c scaled by 0.0817 and c_p replaced by
 # Y² h/(2L) with Y = 5.4e-3 m (spec §6).
@@ -100,10 +102,12 @@ class CoupledModel:
         """Where the flow stops: ``"eps"`` (spec, ΔW1 ≤ ε) or ``"zero"`` (reference code)."""
         return FlowCutoff.ZERO if self.reference else FlowCutoff.EPS
 
-    @property
+    @functools.cached_property
     def parameters(self) -> GlottisParameters:
         """Glottis parameters with the flow's lumped constants from the geometry (spec §2):
-        exact integrals, or the trapezoid over the FEM nodes with the reference conventions."""
+        exact integrals, or the trapezoid over the FEM nodes with the reference conventions.
+        Computed once per model (it is immutable: changes make a new one, :meth:`with_`):
+        a map point asks for it a handful of times."""
         lump = self.geometry.lumped(self.glottis.rho, self.glottis.mu,
                                     nodes=self.n_elements if self.reference else None)
         c_vt = lump["C_VT"] if self.C_VT is None else self.C_VT
@@ -112,14 +116,21 @@ class CoupledModel:
         )
 
     def system(self) -> TractSystem:
-        return tract_system(
-            self.geometry,
-            self.n_elements,
-            self.theta,
-            self.glottis.rho,
-            self.glottis.c,
-            self.curved,
-        )
+        """The assembled tract (:func:`~casvoice.tract.fem.tract_system`), once per model."""
+        return self._tract["system"]
+
+    def tract_f1_hz(self) -> float:
+        """The tract's first resonance with π = 0 at the mouth (Hz; the accurate scheme's
+        step-size check), once per model."""
+        t = self._tract
+        if "f1" not in t:
+            t["f1"] = float(dirichlet(t["system"], 1).frequencies_hz[0])
+        return t["f1"]
+
+    @functools.cached_property
+    def _tract(self) -> dict:
+        return {"system": tract_system(self.geometry, self.n_elements, self.theta,
+                                       self.glottis.rho, self.glottis.c, self.curved)}
 
     def pc_gain(self) -> float:
         """Factor on μ_1 so that c_p · (gain μ_1) is the force per the chosen convention."""

@@ -259,6 +259,7 @@ def run_sweep(
     progress=None,
     label: str = "sweep",
     chain: bool = False,
+    seeds: list[int | None] | None = None,
     prepare: Callable[[], object] | None = None,
 ) -> SweepResult:
     """Run ``task(**point)`` for every point; returns a :class:`SweepResult`.
@@ -282,6 +283,13 @@ def run_sweep(
         succeeded before it (None for the first): a sweep that carries its state from point
         to point. Resumed, it skips the stored points and hands the next one the last stored
         result, so a chain interrupted anywhere continues where it stopped.
+    seeds : the points as a forest on the pool: ``seeds[i]`` the index of the point whose
+        result seeds point ``i`` (None: a root). ``task(**point, previous=result)`` gets the
+        result of its seed, or where that point failed, of the nearest one up its line that
+        succeeded (None above a root). A point is submitted as soon as its seed is known,
+        so independent lines (a map's rows) run in parallel, each point's seed fixed by the
+        forest and not by the order they finish in: a resumed sweep equals an unbroken one.
+        Every seed must come before the points it seeds, and points may not repeat.
 
     Ctrl-C stops the sweep: finished points are in the store, pending ones are cancelled,
     and ``KeyboardInterrupt`` propagates.
@@ -312,6 +320,9 @@ def run_sweep(
     if chain and executor is not None:
         raise ParameterError("a chained sweep runs its points in order in this process: "
                              "it takes no executor")
+    if chain and seeds is not None:
+        raise ParameterError("chain and seeds are two ways of seeding: give one")
+    forest = None if seeds is None else _Forest(points, seeds)
     with SweepStore(store, meta) if store is not None else contextlib.nullcontext() as st:
         if chain:
             if prepare is not None:
@@ -319,9 +330,45 @@ def run_sweep(
             results, computed = _chain(task, points, st, retry_failed, progress, label)
         else:
             results, computed = _sweep(
-                task, points, st, n_workers, executor, retry_failed, progress, label, prepare
+                task, points, st, n_workers, executor, retry_failed, progress, label, prepare,
+                forest,
             )
     return SweepResult([results[point_key(p)] for p in points], computed=computed, meta=meta)
+
+
+class _Forest:
+    """A seeded sweep's lines (:func:`run_sweep`'s ``seeds``): which point seeds which."""
+
+    def __init__(self, points: list[dict], seeds: list[int | None]):
+        keys = [point_key(p) for p in points]
+        if len(seeds) != len(points):
+            raise ParameterError(f"seeds has {len(seeds)} entries for {len(points)} points")
+        if len(set(keys)) != len(keys):
+            raise ParameterError("a seeded sweep's points must not repeat")
+        self.parent: dict[str, str | None] = {}
+        self.children: dict[str, list[str]] = {k: [] for k in keys}
+        for i, (k, j) in enumerate(zip(keys, seeds)):
+            if j is not None and not (isinstance(j, int) and 0 <= j < i):
+                raise ParameterError(f"seeds[{i}] = {j!r}: a point's seed must be the index "
+                                     "of a point before it")
+            self.parent[k] = None if j is None else keys[j]
+            if j is not None:
+                self.children[keys[j]].append(k)
+
+    _PENDING = object()
+
+    def seed(self, key: str, results: dict):
+        """The result that seeds ``key``: its seed's, or up the line past failed points;
+        None above a root; ``_PENDING`` while a point on the way has not run."""
+        a = self.parent[key]
+        while a is not None:
+            rec = results.get(a)
+            if rec is None:
+                return self._PENDING
+            if rec.ok:
+                return rec.result
+            a = self.parent[a]
+        return None
 
 
 def _chain(task, points, st, retry_failed, progress, label):
@@ -354,9 +401,10 @@ def _warm(module: str) -> None:
 
 
 def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
-           prepare=None):
+           prepare=None, forest=None):
     """The body of :func:`run_sweep` with the store open: returns (results by key, number
-    of points computed now)."""
+    of points computed now). With a ``forest`` (seeded lines), a point is submitted once
+    its seed's result is known."""
     known = st.records if st is not None else {}
     todo, seen = [], set()
     for p in points:
@@ -368,77 +416,105 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
             continue
         todo.append(p)
     results = dict(known)
+    if forest is not None:  # a rerun's seeds come from this run's results, not the store's
+        for p in todo:
+            results.pop(point_key(p), None)
 
     def keep(rec: PointResult) -> None:
         results[point_key(rec.point)] = rec
         if st is not None:
             st.append(rec)
 
+    def job(p):
+        """The task of point ``p``, with its seed where the sweep is seeded; None while the
+        seed has not run."""
+        if forest is None:
+            return task
+        seed = forest.seed(point_key(p), results)
+        return None if seed is forest._PENDING else functools.partial(task, previous=seed)
+
     with open_progress(progress, len(todo), label) as bar:
         if executor is None and (n_workers == 1 or len(todo) <= 1):
             if prepare is not None and todo:
                 prepare()
-            for i, p in enumerate(todo):
-                keep(_run_point(task, p))
+            for i, p in enumerate(todo):  # in order: every seed runs before its points
+                keep(_run_point(job(p), p))
                 bar.update(i + 1, f"{i + 1}/{len(todo)}")
-        else:
-            own = executor is None
-            ex = executor or cf.ProcessPoolExecutor(
-                max_workers=min(n_workers, len(todo)),
-                # spawn: workers start clean (no inherited CasADi state), as on every platform
-                mp_context=multiprocessing.get_context("spawn"),
-                # workers exit when this process dies, instead of living on as orphans
-                initializer=_worker_init,
-                initargs=(os.getpid(),),
-            )
-            with _single_threaded_children():  # workers start at submit
-                if prepare is not None:
-                    try:
-                        if own:  # start the workers now: they import while this prepares
-                            module = getattr(getattr(task, "func", task), "__module__", None)
-                            for _ in range(min(n_workers, len(todo))):
-                                ex.submit(_warm, module or "casvoice")
-                        prepare()
-                    except BaseException:
-                        if own:
-                            ex.shutdown(wait=False, cancel_futures=True)
-                        raise
-                recipes = recipes_for_children()
-                futures = [ex.submit(_run_point, task, p, recipes) for p in todo]
-            kept: set = set()
+            return results, len(todo)
+        own = executor is None
+        ex = executor or cf.ProcessPoolExecutor(
+            max_workers=min(n_workers, len(todo)),
+            # spawn: workers start clean (no inherited CasADi state), as on every platform
+            mp_context=multiprocessing.get_context("spawn"),
+            # workers exit when this process dies, instead of living on as orphans
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        )
+        # the whole sweep in the workers' environment: a seeded one submits as it goes, and
+        # the pool may start a worker at any submit
+        with _single_threaded_children():
+            if prepare is not None:
+                try:
+                    if own:  # start the workers now: they import while this prepares
+                        module = getattr(getattr(task, "func", task), "__module__", None)
+                        for _ in range(min(n_workers, len(todo))):
+                            ex.submit(_warm, module or "casvoice")
+                    prepare()
+                except BaseException:
+                    if own:
+                        ex.shutdown(wait=False, cancel_futures=True)
+                    raise
+            recipes = recipes_for_children()
+            waiting = {point_key(p): p for p in todo}
+            running: dict = {}
+
+            def submit_ready(keys) -> None:
+                for k in keys:
+                    p = waiting.get(k)
+                    fn = None if p is None else job(p)
+                    if fn is not None:
+                        del waiting[k]
+                        running[ex.submit(_run_point, fn, p, recipes)] = p
+
+            submit_ready(list(waiting))
+            done = 0
             try:
-                for i, fut in enumerate(cf.as_completed(futures)):
-                    try:
-                        rec = fut.result()
-                    except cf.process.BrokenProcessPool as exc:
-                        # keep whatever else finished before the pool broke, then report
-                        for f in futures:
-                            if (
-                                f not in kept
-                                and f.done()
-                                and not f.cancelled()
-                                and f.exception() is None
-                            ):
-                                keep(f.result())
-                                kept.add(f)
-                        raise WorkerError(
-                            f"a worker process of the sweep died ({exc}); {len(kept)} "
-                            f"points of {len(todo)} finished"
-                            + (
-                                f" and are kept in {st.path}: run the same sweep again to continue"
-                                if st is not None
-                                else ""
-                            )
-                        ) from None
-                    keep(rec)
-                    kept.add(fut)
-                    bar.update(i + 1, f"{i + 1}/{len(todo)}")
+                while running:
+                    finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                    for fut in finished:
+                        p = running.pop(fut)
+                        try:
+                            rec = fut.result()
+                        except cf.process.BrokenProcessPool as exc:
+                            raise _pool_broke(exc, running, keep, done, len(todo), st) from None
+                        keep(rec)
+                        done += 1
+                        bar.update(done, f"{done}/{len(todo)}")
+                        if forest is not None:
+                            # below a failed point, its children's seed is further up
+                            submit_ready(forest.children[point_key(p)])
             except BaseException:
-                for fut in futures:
+                for fut in running:
                     fut.cancel()
                 if own:
                     ex.shutdown(wait=False, cancel_futures=True)
                 raise
-            if own:
-                ex.shutdown()
+        if own:
+            ex.shutdown()
+    if waiting:  # every seed comes before its points (checked by _Forest)
+        raise AssertionError(f"{len(waiting)} seeded points never became ready")
     return results, len(todo)
+
+
+def _pool_broke(exc, running: dict, keep, done: int, total: int, st) -> WorkerError:
+    """Keep whatever else finished before the pool broke; the error that says so."""
+    kept = done
+    for f in running:
+        if f.done() and not f.cancelled() and f.exception() is None:
+            keep(f.result())
+            kept += 1
+    return WorkerError(
+        f"a worker process of the sweep died ({exc}); {kept} points of {total} finished"
+        + (f" and are kept in {st.path}: run the same sweep again to continue"
+           if st is not None else "")
+    )

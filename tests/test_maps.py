@@ -71,10 +71,16 @@ def test_grid_is_checked_against_the_model_before_work():
         rm.MapModel(case="set2", preset="glottis")
 
 
-def test_neighbour_seeding_walks_a_snake():
-    pts = rm.grid_points(rm.Axis("p_sub", 1, 3, 3), rm.Axis("Q", 1, 2, 2),
-                         "neighbour")
-    assert [(p["x"], p["y"]) for p in pts] == [(1, 1), (2, 1), (3, 1), (3, 2), (2, 2), (1, 2)]
+def test_neighbour_seeds_are_grid_neighbours():
+    """Each point from its left neighbour, a row's first point from the row below's."""
+    x, y = rm.Axis("p_sub", 1, 3, 3), rm.Axis("Q", 1, 2, 2)
+    pts = [(p["x"], p["y"]) for p in rm.grid_points(x, y)]
+    assert pts == [(1, 1), (2, 1), (3, 1), (1, 2), (2, 2), (3, 2)]
+    seeds = rm.grid_seeds(x, y)
+    assert seeds == [None, 0, 1, 0, 3, 4]
+    for k, j in enumerate(seeds):
+        if j is not None:  # one grid step apart
+            assert abs(pts[k][0] - pts[j][0]) + abs(pts[k][1] - pts[j][1]) == 1
 
 
 # ---- the asymmetry axes --------------------------------------------------------------------

@@ -9,6 +9,7 @@ import pytest
 
 from casvoice.coupled_model import CoupledModel
 from casvoice.engines import simulate
+from casvoice.engines.accurate import Z
 from casvoice.engines.run import RunState
 from casvoice.errors import ParameterError
 from casvoice.experiments.straight_tube import TUBE_SETS
@@ -43,6 +44,26 @@ def test_a_split_run_equals_the_unbroken_run(model, scheme):
         # the work adds up across the split
         w = first.end["work_supplied"] + second.end["work_supplied"]
         assert w == pytest.approx(full.end["work_supplied"], rel=1e-8)
+
+
+@pytest.mark.parametrize("t_start", [2.2, 1000.0])
+def test_a_run_started_late_keeps_its_last_step(t_start):
+    """A run continued from a state at a late time takes duration/Δt steps and ends at its
+    end: the step times are running sums whose rounding grows with t (at t = 2.2 s, 2e-12 s
+    after 5000 steps), and a tolerance of 1e-12 of the duration dropped the last step there
+    (a chained map then ended every point between two snapshots, replaying steps one by
+    one). The glottis is autonomous, so the same run shifted in time is the reference."""
+    dt, duration = 2e-5, 0.1
+    ref = simulate("glottis", duration=0.05, scheme="accurate").final_state
+    z = np.array(ref.z, float)
+    assert z[Z["t"]] == pytest.approx(0.05)
+    z[Z["t"]] = t_start
+    late = RunState(ref.scheme, z, ref.dt, ref.n_nodes, ref.rho)
+    a = simulate("glottis", duration=duration, dt=dt, scheme="accurate", state=ref)
+    b = simulate("glottis", duration=duration, dt=dt, scheme="accurate", state=late)
+    assert b.steps == a.steps == round(duration / dt)
+    assert b.t[-1] == pytest.approx(t_start + duration, abs=1e-9)
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-9 * np.max(np.abs(a.x)))
 
 
 def test_the_tract_state_maps_through_normalised_arc_length():

@@ -427,6 +427,31 @@ def test_a_chained_sweep_hands_each_point_the_previous_result(tmp_path):
         run_sweep(accumulate, points, None, chain=True, executor=object())
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_seeded_sweep_runs_its_lines_from_their_seeds(tmp_path, workers):
+    """seeds: two lines from one root, 1 → 2 → 3 → 4 and 1 → 10 → 20, on the pool: each
+    point's running sum follows its own line whatever order the workers finish in; below a
+    failed point (3) the seed is the point above it (2); a resumed sweep recomputes only the
+    missing points, from the stored seeds, and equals the unbroken one."""
+    points = pts(1, 2, 3, 4, 10, 20)
+    seeds = [None, 0, 1, 2, 0, 4]
+    task = functools.partial(accumulate, fail_at=3)
+    full = run_sweep(task, points, tmp_path / "full.jsonl", seeds=seeds, workers=workers)
+    sums = [p.result["sum"] if p.ok else None for p in full.points]
+    assert sums == [1, 3, None, 7, 11, 31]
+    part = tmp_path / "part.jsonl"
+    lines = (tmp_path / "full.jsonl").read_text().splitlines()
+    kept = [ln for ln in lines[1:] if json.loads(ln)["point"]["x"] in (1, 10)]
+    part.write_text("\n".join([lines[0], *kept]) + "\n")
+    again = run_sweep(task, points, part, seeds=seeds, workers=workers)
+    assert again.computed == 4
+    assert [p.result["sum"] if p.ok else None for p in again.points] == sums
+    with pytest.raises(ParameterError, match="before it"):
+        run_sweep(task, pts(1, 2), None, seeds=[1, None])
+    with pytest.raises(ParameterError, match="one"):
+        run_sweep(task, pts(1, 2), None, seeds=[None, 0], chain=True)
+
+
 # ---- the sweep command: its points checked when the arguments are read, failures by exit
 # status (defect 12) -----------------------------------------------------------------------
 def _sweep_cli(capsys, *argv):

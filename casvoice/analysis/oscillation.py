@@ -38,7 +38,8 @@ The regimes (:data:`REGIMES`), tested in this order:
 * ``steady``: half range of ΔW1 below :data:`MIN_AMPLITUDE` or fewer than 3 crossings;
 * ``periodic`` / ``periodic-no-closure``: the periods are constant to :data:`REPEAT_RTOL`
   (or to :data:`GRID_FRACTION` of the run's step, the jitter of its fixed grid)
-  (and the per-cycle maximum and minimum of ΔW1 to :data:`EXTREMA_RTOL`), with / without
+  (and the per-cycle maximum and minimum of ΔW1 to :data:`EXTREMA_RTOL` of the range, or
+  :data:`EXTREMA_GRID_FRACTION` of Δt/T), with / without
   ΔW1 ≤ ε in every cycle; k = 1;
 * ``period-k``: the same holds, cycle by cycle, for the subsequence of every k-th cycle,
   for some k = 2 … :data:`MAX_K` (the smallest is reported) but not for k = 1;
@@ -84,6 +85,12 @@ REPEAT_RTOL = 1e-4
 #: 2.8e-4 at 5e-6 s. A period repeats to GRID_FRACTION of a step, and the extrema to that
 #: share of the range, when these exceed REPEAT_RTOL and EXTREMA_RTOL.
 GRID_FRACTION = 0.25
+#: The extrema's share: measured on set 2 at 1889 Pa, 0.27 m (deep contact, min ΔW1 =
+#: −0.38 mm, λ = −80 1/s, so a stable orbit), 0.6 s past its transient, the per-cycle
+#: maximum spreads by 2.0e-3 of the range and the minimum by 1.6e-3 with Δt/T = 6.4e-3 (0.31
+#: and 0.25 of it), and the signal read irregular or period-4 … 8 at a quarter; half a
+#: step's share keeps a margin of 1.6.
+EXTREMA_GRID_FRACTION = 0.5
 #: Per-cycle extrema of ΔW1 are "the same" to this, relative to its peak-to-peak range.
 #: Looser than REPEAT_RTOL because measured: over the last 30 cycles of the periodic
 #: "feedback" preset (thesis scheme, 0.5 s) the extrema spread by 1.0e-4 of the range
@@ -228,8 +235,9 @@ def _cycles(y, k_up, times, eps, amp, step: float = 0.0) -> dict:
     cmax = _segment_extremum(y, starts, np.maximum)
     cmin = _segment_extremum(y, starts, np.minimum)
     T = float(np.mean(periods))
-    grid = GRID_FRACTION * step / T
-    k = _repeat(periods, cmax, cmin, 2.0 * amp, max(REPEAT_RTOL, grid), max(EXTREMA_RTOL, grid))
+    grid = step / T
+    k = _repeat(periods, cmax, cmin, 2.0 * amp, max(REPEAT_RTOL, GRID_FRACTION * grid),
+                max(EXTREMA_RTOL, EXTREMA_GRID_FRACTION * grid))
     m = (len(periods) // k) * k if k else len(periods)
     return {
         "periods": periods,

@@ -12,7 +12,10 @@ JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine
 "coupled_map_with_monodromy_s": s, "glottis_branch": {"from_pa", "to_pa", "points",
 "wall_s", "grazing_pa": [Pa]}, "tube_branch": {"set", "from_m", "to_m", "points",
 "wall_s", "events": [[kind, m], ...]}}, "sweep": {"points", "workers", "wall_s", "simulation_s",
-"ratio"}}`` (``shell`` absent with ``--no-shell``).
+"ratio"}, "map": {"grid": [nx, ny], "points", "failed", "workers", "start_from", "wall_s",
+"ms_per_point", "point_median_ms", "goal_s", "small_grid", "small_1_worker_s",
+"small_2_workers_s", "small_speedup", "machine_speedup", "share"}}`` (``shell`` and ``map``
+absent with ``--no-shell``).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ def _bench(args) -> int:
     from ..bench import (
         bench_coupled,
         bench_glottis,
+        bench_map,
         bench_orbits,
         bench_shell,
         bench_sweep,
@@ -53,5 +57,6 @@ def _bench(args) -> int:
     result["workers"] = bench_workers(quick=args.quick)
     if not args.no_shell:
         result["shell"] = bench_shell(quick=args.quick)
+        result["map"] = bench_map(quick=args.quick)
     emit(result, args.json, format_table(result))
     return 0

@@ -91,11 +91,14 @@ def register(sub) -> None:
                    help="coupled: feed the tract's pressure back to the folds [--feedback]")
     p.add_argument("--start-from", choices=("independent", "neighbour"),
                    default="independent",
-                   help="independent: every point from the default state (a process pool); "
-                   "neighbour: the rows as one chain (a snake), each point from its "
-                   "neighbour's end state (this process) [independent]")
+                   help="independent: every point from the default state; neighbour: each "
+                   "point from its left neighbour's end state, a row's first point from the "
+                   "row below's (the rows in parallel) [independent]")
     p.add_argument("--transient", type=float, default=0.3,
                    help="simulated time before the analysis, in s (0.3)")
+    p.add_argument("--seeded-transient", type=float, default=None, metavar="S",
+                   help="with --start-from neighbour: the transient of a point seeded by its "
+                   "neighbour, in s (0.08)")
     p.add_argument("--window", type=float, default=0.15,
                    help="analysed time in s, at least; also at least 20 periods (0.15)")
     p.add_argument("--periods", type=int, default=20,
@@ -127,13 +130,25 @@ def register(sub) -> None:
 
 
 def _map(args) -> int:
-    from ..experiments.regime_map import Axis, MapModel, check_map, regime_map
+    from ..experiments.regime_map import (
+        SEEDED_TRANSIENT,
+        Axis,
+        MapModel,
+        check_map,
+        regime_map,
+    )
 
     x, y = Axis.parse(args.x, "--x"), Axis.parse(args.y, "--y")
     check_number(args.transient, "--transient", "s", 0.0, None, lo_open=True)
+    if args.seeded_transient is None:
+        args.seeded_transient = SEEDED_TRANSIENT
+    elif args.start_from != "neighbour":
+        raise ParameterError("--seeded-transient needs --start-from neighbour")
+    check_number(args.seeded_transient, "--seeded-transient", "s", 0.0, None, lo_open=True)
     check_number(args.window, "--window", "s", 0.0, None, lo_open=True)
-    check_number(args.dt, "--dt", "s", 0.0, min(args.transient, args.window), lo_open=True,
-                 hi_open=True, why="a step, shorter than the transient and the window")
+    check_number(args.dt, "--dt", "s", 0.0,
+                 min(args.transient, args.seeded_transient, args.window), lo_open=True,
+                 hi_open=True, why="a step, shorter than the transients and the window")
     if args.periods < 20:
         raise ParameterError(f"--periods {args.periods} must be at least 20 crossings")
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
@@ -160,11 +175,9 @@ def _map(args) -> int:
     outputs = Outputs()
     outputs.add(args.plot, "--plot", PLOT_SUFFIXES)
     notes = []
-    if args.start_from == "neighbour" and args.workers not in (None, 1):
-        notes.append("--start-from neighbour runs its chain in this process: --workers is "
-                     "not used")
     rmap = regime_map(model, x, y, args.out, start_from=args.start_from,
-                      transient=args.transient, window=args.window, dt=args.dt,
+                      transient=args.transient, seeded_transient=args.seeded_transient,
+                      window=args.window, dt=args.dt,
                       periods=args.periods, workers=args.workers,
                       retry_failed=args.retry_failed, progress=ProgressBar())
     points = [_public(r) for r in rmap.points]

@@ -38,11 +38,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..coupled_model import CoupledModel
-from ..engines.coupled import bind, coupled_z_from, state_layout, step_function
+from ..engines.coupled import bind, coupled_z_from, state_layout
 from ..engines.results import RunState
 from ..engines.scheme import get_scheme
-from ..engines.tangent import SCHEME, TANGENT_STEPS, tangent_chunk_function
+from ..engines.tangent import (
+    SCHEME,
+    TANGENT_STEPS,
+    shifted_step_function,
+    tangent_chunk_function,
+)
 from ..errors import CasvoiceError, ParameterError
+from ._sampling import Buffered
 from .coupled_orbits import CoupledSection
 from .sections import GlottisStepper, LevelSection, run_pass, section_map
 
@@ -190,29 +196,28 @@ def tangent_scales(sim) -> dict:
 class _FlowDirection:
     """The flow direction f = dz/dt of the coupled model at a carried state (SI units per
     s), from one step of δ = :data:`FLOW_STEP` Δt of the same scheme: (z(t + δ) − z)/δ, the
-    tract's σ carried over to δ and back (:func:`~casvoice.engines.coupled.coupled_z_from`).
-    Its error is O(ωδ): 2.5e-4 relative for a 4 kHz tract component at Δt = 2e-5 s. The
-    extrapolation's previous point moves with the trajectory: its μ_1 at the rate of μ_1."""
+    tract's σ carried over to δ and back (:func:`~casvoice.engines.tangent.
+    shifted_step_function`, compiled). Its error is O(ωδ): 2.5e-4 relative for a 4 kHz
+    tract component at Δt = 2e-5 s. The extrapolation's previous point moves with the
+    trajectory: its μ_1 at the rate of μ_1."""
 
     def __init__(self, model: CoupledModel, system, dt: float, rho: float):
         sch = get_scheme(SCHEME)
-        self.sch, self.system, self.dt, self.rho = sch, system, dt, rho
         self.n = system.n_elements + 1
         self.delta = FLOW_STEP * dt
         self.run = bind(model, self.delta, sch.tract_method, system)
-        self.step = step_function(SCHEME, self.n)
+        # through the zero-copy buffers: a plain call's DM conversions of z, p and q cost
+        # ~0.15 ms, eight times the step
+        self.step = Buffered(shifted_step_function(self.n)[0])
         self.ZL = state_layout(sch, self.n)
+        self.c = 2 * rho / dt
+        self.dc = 2 * rho / self.delta - self.c
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
-        sch, n, ZL, d = self.sch, self.n, self.ZL, self.delta
-        zd = coupled_z_from(RunState(SCHEME, z, self.dt, n, self.rho), sch, self.system, d,
-                            self.rho)
-        zn = np.asarray(self.step(zd, self.run.p, self.run.q)[0]).ravel()
-        back = coupled_z_from(RunState(SCHEME, zn, d, n, self.rho), sch, self.system,
-                              self.dt, self.rho)
-        f = (back - z) / d
-        c = 2 * self.rho / self.dt
-        f[ZL["mu1_prev"]] = f[ZL["sigma"].start] - c * f[ZL["xi"].start]
+        ZL = self.ZL
+        zn = self.step(z, self.run.p, self.run.q, self.dc)[0].ravel()
+        f = (zn - z) / self.delta
+        f[ZL["mu1_prev"]] = f[ZL["sigma"].start] - self.c * f[ZL["xi"].start]
         f[ZL["t_prev"]] = f[ZL["t"]] = 1.0
         f[ZL["mode"]] = 0.0
         return f
@@ -238,7 +243,7 @@ def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
     n = system.n_elements + 1
     run = bind(model, dt, sch.tract_method, system)
     z = coupled_z_from(state, sch, system, dt, params.rho)
-    F, _ = tangent_chunk_function(n, 1)
+    F = Buffered(tangent_chunk_function(n, 1)[0])  # (no DM conversions: ~0.7 ms a call)
     Q = _Quotient(n, 2 * params.rho / dt, scales)
     flow = _FlowDirection(model, system, dt, params.rho)
     nz = z.size
@@ -266,7 +271,7 @@ def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
     t_align, t_end = t + align, t + align + duration
     logs, times = [], []
     while t < t_end - 0.5 * dt:
-        w = np.asarray(F(np.concatenate([z, v]), run.p, run.q)[0]).ravel()
+        w = F(np.concatenate([z, v]), run.p, run.q)[0].ravel()
         z, v = w[:nz], w[nz:]
         t_new = float(z[Q.ZL["t"]])
         v, r = normalised(v, z)

@@ -31,7 +31,6 @@ from ..errors import ParameterError
 from ..layout import Layout
 from ..presets import get_preset
 from ..tract.fem import TractSystem, mouth_velocity
-from ..tract.resonances import dirichlet
 from ..tract.steps import get_tract_method
 from .compile import recipe_compiled, unrolled_chunk
 from .driver import (
@@ -72,6 +71,19 @@ def initial_state(scheme: Scheme, zg: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([zg, np.zeros(2 * n), scheme.coupled_carry_initial(zg)])
 
 
+@dataclass(frozen=True)
+class StepPieces:
+    """The coupled step's two halves (:func:`step_pieces`): ``glottis(z, p) -> (zg_next, y,
+    shortened)`` (MX in, MX out: the scheme's branched glottis step; ``shortened`` nonzero
+    where the step stops at a located switch), and the tract's ``tract_full`` and
+    ``tract_short``, each ``(z, zg_next, y, q) -> (z_next, y_out)``: the full step with the
+    precomputed factors, and the step of the length h = y_t − z_t that refactorises."""
+
+    glottis: object
+    tract_full: ca.Function
+    tract_short: ca.Function
+
+
 def step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.Function:
     """``step(z, p, q) -> (z_next, y)``: ``z`` in :func:`state_layout`, ``p`` in
     :data:`P_LAYOUT`, ``q`` in :func:`~.tract_step.tract_layout`, ``y`` in :data:`Y`.
@@ -81,10 +93,30 @@ def step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.
     p_c = gain · μ_1 taken over the step as the scheme says (``scheme.coupled_pc``: held by
     the thesis scheme, as the reference algorithm does; extrapolated linearly by the accurate
     one, which keeps the coupling second order), and the tract's full and shortened steps
-    behind a conditional.
+    behind a conditional (:func:`step_pieces`).
     """
     sch = get_scheme(scheme)
     key = ("step", sch.name, n, flow_cutoff)
+    if key in _CACHE:
+        return _CACHE[key]
+    pieces = step_pieces(sch, n, flow_cutoff)
+    # cond → shortened-step branch
+    tract = ca.Function.if_else("tract", pieces.tract_short, pieces.tract_full)
+    zm = ca.MX.sym("z", state_layout(sch, n).size)
+    pm = ca.MX.sym("p", P_LAYOUT.size)
+    qm = ca.MX.sym("q", tract_layout(n).size)
+    zg_n, y, shortened = pieces.glottis(zm, pm)
+    z_next, y_out = tract(shortened, zm, zg_n, y, qm)
+    f = ca.Function(f"coupled_{sch.name}_{flow_cutoff}_{n}", [zm, pm, qm], [z_next, y_out],
+                    ["z", "p", "q"], ["z_next", "y"])
+    _CACHE[key] = f
+    return f
+
+
+def step_pieces(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> StepPieces:
+    """The pieces :func:`step_function` joins (:class:`StepPieces`), built once."""
+    sch = get_scheme(scheme)
+    key = ("pieces", sch.name, n, flow_cutoff)
     if key in _CACHE:
         return _CACHE[key]
     ZL = state_layout(sch, n)
@@ -122,17 +154,8 @@ def step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.
                 data_inputs(4, (3,)),  # q: the tract's precomputed arrays
             )
         )
-    tract = ca.Function.if_else("tract", outs[0], outs[1])  # cond → shortened-step branch
-
-    zm = ca.MX.sym("z", ZL.size)
-    pm = ca.MX.sym("p", P_LAYOUT.size)
-    qm = ca.MX.sym("q", QL.size)
-    zg_n, y, shortened = glottis(zm, pm)
-    z_next, y_out = tract(shortened, zm, zg_n, y, qm)
-    f = ca.Function(f"coupled_{sch.name}_{flow_cutoff}_{n}", [zm, pm, qm], [z_next, y_out],
-                    ["z", "p", "q"], ["z_next", "y"])
-    _CACHE[key] = f
-    return f
+    _CACHE[key] = StepPieces(glottis, tract_full=outs[1], tract_short=outs[0])
+    return _CACHE[key]
 
 
 def _staged_full_tract(sch: Scheme, n: int, ZL: Layout, QL: Layout) -> ca.Function:
@@ -267,7 +290,7 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
                  state_size=state_layout(sch, n).size, steps_inner=STEPS_INNER,
                  n_outer=N_OUTER, observe=observe, snapshot_copies=3.0)
     if opts.strict:
-        sch.check_step_size(dt, params, tract_f1_hz=float(dirichlet(system, 1).frequencies_hz[0]))
+        sch.check_step_size(dt, params, tract_f1_hz=model.tract_f1_hz())
     t0 = time.perf_counter()
     F, compiled = chunk_function(sch, n, flow_cutoff, opts.compile)
     if state is None:

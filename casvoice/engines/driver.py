@@ -552,12 +552,18 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     chunks = planned_chunks(duration, dt, steps_per_chunk)
     chunk = ChunkRunner(F, z, inputs, chunks, head=y0, every=every)
     t_stop = t0 + duration  # the run ends at the last step at or before t_stop
-    t_end = t_stop + 1e-12 * duration
+    # The step times are sums of steps, so their rounding grows with t itself and the number
+    # of steps (measured: 2e-12 s after 5000 steps at t = 2.2 s): a tolerance relative to
+    # the duration alone dropped a run's last step once a chained map had reached t ~ 2 s.
+    # A thousandth of a step is far above that rounding (until t·steps ~ 1e8 s) and far
+    # below any step (a shortened switching step ending that close to t_stop is immaterial).
+    tol = 1e-12 * duration + 1e-3 * dt
+    t_end = t_stop + tol
     sw_t, sw_open, steps = [], [], 0
     if observe is not None:
         observe(np.asarray(y0, float).reshape(ny, 1))
     with open_progress(progress, duration, f"{label}[{scheme.name}]") as bar:
-        while t_now < t_stop - 1e-12 * duration:
+        while t_now < t_stop - tol:
             Yk = unstack(chunk.run(), ny)
             _check_chunk(Yk, params, dt, scheme, strict, t_stop)
             t_now = float(Yk[Y["t"], -1])

@@ -38,11 +38,13 @@ cycle lengths alternating 7.615/7.625 ms, neighbouring runs parting at ~50–100
 within the signal's tolerance. ``regime_signal`` keeps the signal's own label.
 
 Seeding (``start_from``): ``"independent"``, every point from the model's default initial
-state (on the process pool); ``"neighbour"``, the grid walked row by row as one chain, each
-row in the direction opposite to the one before (a snake, so that every point's seed is a
-neighbour on the grid), each point from the whole end state of the point before (in this
-process; a resumed chain continues from the last stored point and equals the unbroken one).
-At bistable points the two may differ: the store's header and the result name the mode.
+state; ``"neighbour"``, every point from the whole end state of a neighbour on the grid
+(:func:`grid_seeds`): the first column as one line up the y axis, each row as a line along x
+from its first point. The rows run in parallel on the pool, and a seeded point needs only
+a short transient (``seeded_transient``, 0.08 s against 0.3 s from the default state). Every
+point's seed is fixed by the grid, not by the order the points finish in, so a resumed map
+equals an unbroken one. At bistable points the two modes may differ: the store's header and
+the result name the mode.
 """
 
 from __future__ import annotations
@@ -67,8 +69,8 @@ from ..continuation.sections import mid_level
 from ..coupled_model import CoupledModel
 from ..engines import simulate
 from ..engines.coupled import chunk_function as coupled_chunk_function
-from ..engines.run import RunState, chunk_function
-from ..engines.tangent import tangent_chunk_function
+from ..engines.run import N_OUTER, STEPS_INNER, RunState, chunk_function
+from ..engines.tangent import shifted_step_function, tangent_chunk_function
 from ..errors import CasvoiceError, ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset, is_coupled
@@ -85,6 +87,9 @@ EXTRA_AXES = {"length": "m", "F1": "Hz", "Q": "1", "mass_ratio": "1"}
 MAP_REGIMES = (*REGIMES, "chaotic")
 #: How a map seeds its points (module docstring).
 START_FROM = ("independent", "neighbour")
+#: The transient of a point seeded by its neighbour's end state (s): the seed is on a nearby
+#: attractor already. Two of the engine's chunks at Δt = 2e-5 s.
+SEEDED_TRANSIENT = 0.08
 #: The default points per axis (the issue's 50 × 50).
 DEFAULT_COUNT = 50
 #: The most points an axis takes.
@@ -351,12 +356,13 @@ def map_regime(signal: str, lyapunov: float | None, spread: float | None) -> str
 # ---- the point task ----------------------------------------------------------------------
 def map_point(x: float, y: float, *, model: dict, axes: list, transient: float = 0.3,
               window: float = 0.15, dt: float = 2e-5, periods: int = MIN_PERIODS,
-              start: dict | None = None, keep_state: bool = False) -> dict:
+              start: dict | None = None, seeded_transient: float | None = None,
+              keep_state: bool = False) -> dict:
     """One point of a map (module docstring): ``x`` and ``y`` the values of the two
     ``axes`` (names; SI units) of ``model`` (a :meth:`MapModel.to_json` dict), run from its
-    default initial state or from ``start`` (a :meth:`RunState.to_json` dict) for
-    ``transient`` s, then for at least ``window`` s and :data:`MIN_PERIODS` periods (accurate
-    scheme, step ``dt`` s).
+    default initial state for ``transient`` s, or from ``start`` (a :meth:`RunState.to_json`
+    dict) for ``seeded_transient`` s (default ``transient``), then for at least ``window`` s
+    and :data:`MIN_PERIODS` periods (accurate scheme, step ``dt`` s).
 
     Returns (JSON values; None where a quantity does not apply): ``x``, ``y``; ``regime``
     (:data:`MAP_REGIMES`), ``regime_k`` (the repeat k: 1 periodic, 2 … 8 period-k, else 0),
@@ -372,11 +378,18 @@ def map_point(x: float, y: float, *, model: dict, axes: list, transient: float =
     spec = MapModel(**model)
     m = spec.build({axes[0]: x, axes[1]: y})
     state = None if start is None else RunState.from_json(start)
+    if state is not None and seeded_transient is not None:
+        transient = seeded_transient
     sim = simulate(m, duration=transient, dt=dt, scheme="accurate", state=state)
     first = analyse_oscillation(sim)
     span = window
     if math.isfinite(first.f0_hz) and first.f0_hz > 0:  # at least MIN_PERIODS periods
         span = max(window, (MIN_PERIODS + 1.5) / first.f0_hz)
+    # whole chunks of the engine (2000 steps): it computes them whole anyway, and the end
+    # state is then a snapshot (one between snapshots is replayed step by step, interpreted:
+    # ~0.3 ms a coupled step)
+    block = STEPS_INNER * N_OUTER * dt
+    span = math.ceil(span / block - 1e-9) * block
     start_state = sim.final_state
     win = simulate(m, duration=span, dt=dt, scheme="accurate", state=start_state)
     pm = pulse_metrics(win, skip=0.0).to_dict()
@@ -439,8 +452,8 @@ def map_point(x: float, y: float, *, model: dict, axes: list, transient: float =
 
 
 def neighbour_point(x: float, y: float, previous: dict | None = None, **settings) -> dict:
-    """:func:`map_point` from the end state of the previous point of the chain
-    (``previous``, its result; the default initial state for the first)."""
+    """:func:`map_point` from the end state of the point that seeds it (``previous``, its
+    result, :func:`grid_seeds`; the default initial state for the grid's first point)."""
     start = None if previous is None else previous["end_state"]
     return map_point(x, y, start=start, keep_state=True, **settings)
 
@@ -498,15 +511,18 @@ class RegimeMap:
         return out
 
 
-def grid_points(x: Axis, y: Axis, start_from: str = "independent") -> list[dict]:
-    """The points ``{"x", "y"}`` in the order they run: row by row (y outer); a neighbour-
-    seeded map walks each row opposite to the one before (a snake)."""
-    xs, ys = [float(v) for v in x.values()], [float(v) for v in y.values()]
-    pts = []
-    for j, vy in enumerate(ys):
-        row = xs if start_from == "independent" or j % 2 == 0 else xs[::-1]
-        pts += [{"x": vx, "y": vy} for vx in row]
-    return pts
+def grid_points(x: Axis, y: Axis) -> list[dict]:
+    """The points ``{"x", "y"}`` row by row (y outer, x inner)."""
+    return [{"x": float(vx), "y": float(vy)} for vy in y.values() for vx in x.values()]
+
+
+def grid_seeds(x: Axis, y: Axis) -> list[int | None]:
+    """The seeds of a neighbour-seeded map, for :func:`grid_points`' order (``seeds`` of
+    :func:`~casvoice.sweeps.run_sweep`): each point is seeded by its left neighbour, the
+    first point of a row by the first point of the row below; the grid's first point is
+    the root."""
+    nx = x.count
+    return [(k - 1 if k % nx else (k - nx if k else None)) for k in range(x.count * y.count)]
 
 
 def check_map(model: MapModel, x: Axis, y: Axis) -> None:
@@ -526,6 +542,7 @@ def check_map(model: MapModel, x: Axis, y: Axis) -> None:
 
 def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
                start_from: str = "independent", transient: float = 0.3,
+               seeded_transient: float = SEEDED_TRANSIENT,
                window: float = 0.15, dt: float = 2e-5, periods: int = MIN_PERIODS,
                workers: int | None = None, executor=None, retry_failed: bool = False,
                progress=None) -> RegimeMap:
@@ -534,11 +551,12 @@ def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
     :func:`casvoice.sweeps.run_sweep` (``store``, a .jsonl file, keeps and resumes it;
     ``workers``, ``executor``, ``retry_failed``, ``progress`` as there).
 
-    start_from : ``"independent"`` (every point from the default initial state, on the
-        process pool) or ``"neighbour"`` (a snake through the grid, each point from its
-        neighbour's end state; in this process) — module docstring
+    start_from : ``"independent"`` (every point from the default initial state) or
+        ``"neighbour"`` (each point from a grid neighbour's end state, :func:`grid_seeds`;
+        the rows in parallel) — module docstring
     transient, window : s simulated before the analysis, and at least in it (which also
-        spans :data:`MIN_PERIODS` periods); dt : the accurate scheme's step (s); periods :
+        spans :data:`MIN_PERIODS` periods); seeded_transient : s before the analysis of a
+        point seeded by its neighbour; dt : the accurate scheme's step (s); periods :
         crossings of the Lyapunov estimate (at least :data:`MIN_PERIODS`)
 
     The store's header names the grid (both axes), the model, the seeding and the run
@@ -547,20 +565,20 @@ def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
     """
     if start_from not in START_FROM:
         raise ParameterError(f"start_from = {start_from!r}: choose one of {START_FROM}")
-    if start_from == "neighbour" and executor is not None:
-        raise ParameterError("a neighbour-seeded map runs its chain in this process: it takes "
-                             "no executor (use start_from='independent')")
-    for name, v in (("transient", transient), ("window", window), ("dt", dt)):
+    for name, v in (("transient", transient), ("seeded_transient", seeded_transient),
+                    ("window", window), ("dt", dt)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ParameterError(f"{name} = {v!r} s must be a positive time")
-    if not dt < min(transient, window):
-        raise ParameterError(f"dt = {dt:g} s must be shorter than the transient and the window")
+    if not dt < min(transient, seeded_transient, window):
+        raise ParameterError(f"dt = {dt:g} s must be shorter than the transients and the window")
     if isinstance(periods, bool) or not isinstance(periods, int) or periods < MIN_PERIODS:
         raise ParameterError(f"periods = {periods!r} must be a whole number of crossings, at "
                              f"least {MIN_PERIODS}")
     check_map(model, x, y)
     settings = dict(model=model.to_json(), axes=[x.name, y.name], transient=float(transient),
                     window=float(window), dt=float(dt), periods=int(periods))
+    if start_from == "neighbour":  # (an independent map's header stays as it was)
+        settings["seeded_transient"] = float(seeded_transient)
     meta = {"experiment": "regime_map", "x": x.to_json(), "y": y.to_json(),
             "start_from": start_from, **settings}
 
@@ -570,17 +588,16 @@ def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
         if model.coupled:
             coupled_chunk_function("accurate", model.n_elements + 1)
             tangent_chunk_function(model.n_elements + 1, 1)
+            shifted_step_function(model.n_elements + 1)
         else:
             chunk_function("accurate")
 
     label = f"regime map [{model.describe()}]"
-    points = grid_points(x, y, start_from)
-    if start_from == "neighbour":
-        res = run_sweep(functools.partial(neighbour_point, **settings), points, store,
-                        meta=meta, retry_failed=retry_failed, progress=progress,
-                        label=label + " (neighbour)", chain=True, prepare=prepare)
-    else:
-        res = run_sweep(functools.partial(map_point, **settings), points, store, meta=meta,
-                        workers=workers, executor=executor, retry_failed=retry_failed,
-                        progress=progress, label=label, prepare=prepare)
+    points = grid_points(x, y)
+    neighbour = start_from == "neighbour"
+    res = run_sweep(functools.partial(neighbour_point if neighbour else map_point, **settings),
+                    points, store, meta=meta, workers=workers, executor=executor,
+                    retry_failed=retry_failed, progress=progress,
+                    label=label + (" (neighbour)" if neighbour else ""),
+                    seeds=grid_seeds(x, y) if neighbour else None, prepare=prepare)
     return RegimeMap(x, y, model, start_from, res)

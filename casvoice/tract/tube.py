@@ -23,6 +23,9 @@ from ..constants import MU_AIR, RHO_AIR
 from ..errors import DataFileError, GeometryError
 from . import tables
 
+#: 16-point Gauss–Legendre nodes and weights on [−1, 1] (computed once: an eigenproblem).
+_GAUSS16 = np.polynomial.legendre.leggauss(16)
+
 
 class NodalGeometry(NamedTuple):
     """Geometry at FEM nodes: s (m), area (m²), sigma_inv2 (1), hydraulic_radius (m)."""
@@ -201,7 +204,7 @@ class TractGeometry:
         sections; the thesis' code computes this, and its printed formula's extra 1/π is a
         misprint (spec §2).
         """
-        x, w = np.polynomial.legendre.leggauss(16)
+        x, w = _GAUSS16
         u = (x + 1) / 2
         a = self.area[:-1, None] + np.diff(self.area)[:, None] * u
         rh = self.hydraulic_radius
