@@ -427,6 +427,26 @@ def _map_argv(count: int, workers: int, out: str, start_from: str = "neighbour")
             start_from, "--workers", str(workers), "--out", out, "--json"]
 
 
+#: A fresh process that runs the small map (argv: points a side) neighbour-seeded on a dask
+#: LocalCluster of 2 single-threaded worker processes, cluster start included, and prints
+#: its wall time: the map on dask, beside the local pool's.
+_DASK_MAP = """
+import sys, time
+t0 = time.perf_counter()
+from distributed import Client, LocalCluster
+from casvoice.experiments.regime_map import Axis, MapModel, regime_map
+n = int(sys.argv[1])
+if __name__ == "__main__":
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        rmap = regime_map(MapModel(case="set2"), Axis("p_sub", 1000.0, 2600.0, n),
+                          Axis("length", 0.18, 0.45, n), start_from="neighbour",
+                          executor=client.get_executor())
+    assert len(rmap.points) == n * n, rmap.failed[:1]
+    print(time.perf_counter() - t0)
+"""
+
+
 def bench_map(quick: bool = False) -> dict:
     """A coupled regime map end to end from the shell (a fresh process: imports, compiled
     functions loaded, pool, store): set 2's glottis over p_sub × tube length, 50 × 50
@@ -448,6 +468,12 @@ def bench_map(quick: bool = False) -> dict:
     two = max(float(t) for t in _concurrently([
         ["-c", _TUBE_POINTS, "0", str(n // 2), str(n)],
         ["-c", _TUBE_POINTS, str(n // 2), str(n - n // 2), str(n)]])[1])
+    try:  # the dask extra
+        import distributed  # noqa: F401
+
+        dask_s = float(_concurrently([["-c", _DASK_MAP, str(small)]])[1][0])
+    except ImportError:
+        dask_s = None
     point_s = sorted(r["wall_s"] for r in recs)
     speedup = per[1] / per[2]
     return {"grid": [count, count], "points": len(recs),
@@ -456,7 +482,9 @@ def bench_map(quick: bool = False) -> dict:
             "point_median_ms": 1e3 * point_s[len(point_s) // 2], "goal_s": MAP_GOAL_S,
             "small_grid": [small, small], "small_1_worker_s": per[1],
             "small_2_workers_s": per[2], "small_speedup": speedup,
-            "machine_speedup": one / two, "share": speedup / (one / two)}
+            "machine_speedup": one / two, "share": speedup / (one / two),
+            "small_dask_2_workers_s": dask_s,
+            "dask_share": None if dask_s is None else per[1] / dask_s / (one / two)}
 
 
 def format_table(result: dict) -> str:
@@ -497,11 +525,17 @@ def format_table(result: dict) -> str:
         g, sg = mp["grid"], mp["small_grid"]
         lines.append(f"coupled regime map, set 2, {g[0]} x {g[1]}, neighbour-seeded, "
                      f"{mp['workers']} workers, from the shell: {mp['wall_s']:.1f} s "
-                     f"({mp['ms_per_point']:.0f} ms a point; one point {mp['point_median_ms']:.0f}"
-                     f" ms, median; goal {mp['goal_s']:g} s for 50 x 50), {mp['failed']} failed")
+                     f"({mp['ms_per_point']:.0f} ms of wall time a point; one point takes "
+                     f"{mp['point_median_ms']:.0f} ms, median; goal {mp['goal_s']:g} s for 50 x 50), {mp['failed']} failed")
         lines.append(f"  {sg[0]} x {sg[1]}: 1 worker {mp['small_1_worker_s']:.1f} s, 2 workers "
                      f"{mp['small_2_workers_s']:.1f} s: {mp['small_speedup']:.2f}x against the "
                      f"machine's {mp['machine_speedup']:.2f}x, share {mp['share']:.2f} (goal 0.85)")
+        if mp.get("small_dask_2_workers_s") is not None:
+            lines.append(f"  the same on a dask LocalCluster (2 worker processes, its start "
+                         f"included): {mp['small_dask_2_workers_s']:.1f} s, share "
+                         f"{mp['dask_share']:.2f}")
+        else:
+            lines.append("  dask: not installed (pip install '.[dask]')")
     if "orbits" in result:
         o = result["orbits"]
         g = o["glottis_branch"]

@@ -145,3 +145,27 @@ def test_the_straight_tubes_show_the_period_2_stretch_by_both_conventions():
     # outside the stretch one opening a cycle: no second row
     assert not any(q.startswith("set1, 0.50 m: F0 by cycles") for q in rows)
     assert len(s.figures) == 1
+
+
+def test_the_map_section_reads_and_completes_a_map_store(tmp_path, capsys):
+    """--map-store: the first report computes the quick map into the store, the second reads
+    it (no point computed again) and shows the same counts; a store of another grid fails
+    the section, naming the file, and the report still builds."""
+    store = tmp_path / "set2.jsonl"
+    out = tmp_path / "r.html"
+    argv = ["report", "--quick", "--only", "map", "--out", str(out), "--map-store", str(store),
+            "--json"]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)["sections"][0]
+    assert main(argv) == 0
+    again = json.loads(capsys.readouterr().out)["sections"][0]
+    assert "(0 points computed now)" in out.read_text(encoding="utf-8")
+    assert [r["accurate"] for r in again["rows"]] == [r["accurate"] for r in first["rows"]]
+    assert sum(r["accurate"] for r in again["rows"]) == 12 * 12
+    other = tmp_path / "other.jsonl"
+    assert main(["map", "--case", "set2", "--x", "p_sub=1000:1100:2", "--y",
+                 "length=0.3:0.3:1", "--out", str(other), "--workers", "1", "--json"]) == 0
+    capsys.readouterr()
+    assert main([*argv[:-3], "--map-store", str(other), "--json"]) == 3
+    res = json.loads(capsys.readouterr().out)
+    assert res["failed"] == ["map"] and str(other) in res["sections"][0]["failed"]

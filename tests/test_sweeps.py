@@ -133,7 +133,11 @@ def test_a_dask_executor_runs_the_sweep(tmp_path):
         distributed.Client(cluster) as client,
     ):
         res = run_sweep(square, pts(1, 2, -1), tmp_path / "d.jsonl", executor=client.get_executor())
+        # a seeded sweep submits as its seeds finish: two lines from one root
+        lines = run_sweep(functools.partial(accumulate, fail_at=3), pts(1, 2, 3, 4, 10, 20),
+                          None, seeds=[None, 0, 1, 2, 0, 4], executor=client.get_executor())
     assert res.column("y")[:2] == [1, 4] and res.points[2].error["type"] == "ParameterError"
+    assert [p.result["sum"] if p.ok else None for p in lines.points] == [1, 3, None, 7, 11, 31]
 
 
 def test_a_header_cut_short_is_written_again(tmp_path):

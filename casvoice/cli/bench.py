@@ -14,7 +14,8 @@ JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine
 "wall_s", "events": [[kind, m], ...]}}, "sweep": {"points", "workers", "wall_s", "simulation_s",
 "ratio"}, "map": {"grid": [nx, ny], "points", "failed", "workers", "start_from", "wall_s",
 "ms_per_point", "point_median_ms", "goal_s", "small_grid", "small_1_worker_s",
-"small_2_workers_s", "small_speedup", "machine_speedup", "share"}}`` (``shell`` and ``map``
+"small_2_workers_s", "small_speedup", "machine_speedup", "share", "small_dask_2_workers_s":
+s|null, "dask_share": 1|null}}`` (``shell`` and ``map``
 absent with ``--no-shell``).
 """
 

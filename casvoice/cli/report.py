@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ParameterError
-from ._common import Outputs, emit
+from ._common import Outputs, check_output_path, emit
 
 
 def register(sub) -> None:
@@ -37,10 +37,13 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("report.html"), metavar="FILE.html",
                    help="the page to write (default report.html)")
     p.add_argument("--quick", action="store_true",
-                   help="shorter runs (about 20 s in all instead of about 2 minutes)")
+                   help="shorter runs (about 30 s in all instead of about 3 minutes)")
     p.add_argument("--only", default=None, metavar="KEY,...",
                    help="only these sections (keys: glottis, asymmetry, fant, stiffness, "
                    "table3.1, table4.1, fig4.2, fig4.3, fig4.1, tubes, map, egg)")
+    p.add_argument("--map-store", type=Path, default=None, metavar="FILE.jsonl",
+                   help="read set 2's regime map from this map store (casvoice map --out), "
+                   "computing only the points it lacks and adding them to it")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_report)
 
@@ -57,13 +60,16 @@ def _report(args) -> int:
                              "file in a folder you can write")
     outputs = Outputs()
     outputs.add(args.out, "--out", (".html", ".htm"))
+    if args.map_store is not None:  # appended to as points finish
+        check_output_path(args.map_store, "--map-store", (".jsonl",))
     only = None if args.only is None else [k.strip() for k in args.only.split(",") if k.strip()]
 
     def say(key, title):
         print(f"casvoice report: {title}", file=sys.stderr, flush=True)
 
     with outputs:
-        report = build_report(quick=args.quick, only=only, progress=say)
+        report = build_report(quick=args.quick, only=only, progress=say,
+                              map_store=args.map_store)
         text = render(report)
         outputs.write(args.out, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
     out = {**report.to_dict(), "out": str(args.out)}

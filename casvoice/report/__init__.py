@@ -5,6 +5,7 @@ its figure and its comparison rows now, :mod:`.core`), :func:`~.html.render` wri
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import subprocess
@@ -55,9 +56,11 @@ def header() -> dict:
             "started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}
 
 
-def build_report(quick: bool = False, only=None, progress=None) -> Report:
+def build_report(quick: bool = False, only=None, progress=None, map_store=None) -> Report:
     """Run the sections (``only``: their keys, default all) in order; ``progress(key,
-    title)`` before each. A section that raises is kept as failed, with its reason."""
+    title)`` before each. A section that raises is kept as failed, with its reason.
+    ``map_store``: the regime map's store (.jsonl), read and completed instead of computing
+    the whole map (a store of another grid fails the section, naming it)."""
     t0 = time.perf_counter()
     head = header()
     keys = [k for k, _, _ in SECTIONS]
@@ -71,5 +74,7 @@ def build_report(quick: bool = False, only=None, progress=None) -> Report:
             continue
         if progress is not None:
             progress(key, title)
+        if key == "map" and map_store is not None:
+            build = functools.partial(build, store=map_store)
         sections.append(run_section(key, title, build, quick))
     return Report(sections, head, time.perf_counter() - t0, quick)

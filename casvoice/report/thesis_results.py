@@ -399,9 +399,10 @@ def straight_tubes(s: Section, quick: bool) -> None:
                                              "(openings) and casvoice by both conventions."))
 
 
-#: The regime map of set 2 (p_sub × tube length): points a side in the full run, in quick.
-#: 12 × 12 took 65–110 s on 2 shared cores (the sweep's pool), within the full report's 5 min.
-MAP_SIDE = {False: 12, True: 3}
+#: The regime map of set 2 (p_sub × tube length): points a side in the full run, in quick
+#: (the issue's 50 × 50 and 12 × 12). Neighbour-seeded on the pool, 50 × 50 took 79 s on a
+#: 2-core AMD EPYC (docs/speed.md), within the full report's 5 min.
+MAP_SIDE = {False: 50, True: 12}
 
 
 def regime_counts(rmap: RegimeMap) -> dict[str, int]:
@@ -416,15 +417,20 @@ def regime_counts(rmap: RegimeMap) -> dict[str, int]:
     return out
 
 
-def set2_regime_map(s: Section, quick: bool) -> None:
+def set2_regime_map(s: Section, quick: bool, store=None) -> None:
+    """``store``: a map store (.jsonl) to read the map from, computing only what it lacks
+    (``casvoice report --map-store``)."""
     n = MAP_SIDE[quick]
     s.summary = (f"Set 2's glottis on the straight tube over p_sub × tube length, {n} × {n} "
                  "points (`casvoice map --case set2 --x p_sub=1000:2600:N --y "
-                 "length=0.18:0.45:N`; every point from the default state, its regime from "
-                 "ΔW1 and the largest Lyapunov exponent of its Poincaré map). The thesis maps "
-                 "no such plane: casvoice's counts, uncompared.")
+                 "length=0.18:0.45:N --start-from neighbour`; each point from its grid "
+                 "neighbour's end state, its regime from ΔW1 and the largest Lyapunov exponent "
+                 "of its Poincaré map). The thesis maps no such plane: casvoice's counts, "
+                 "uncompared.")
     rmap = regime_map(MapModel(case="set2"), Axis("p_sub", 1000.0, 2600.0, n),
-                      Axis("length", 0.18, 0.45, n))
+                      Axis("length", 0.18, 0.45, n), store, start_from="neighbour")
+    if store is not None:
+        s.summary += f" Read from {store} ({rmap.computed} points computed now)."
     for regime, count in regime_counts(rmap).items():
         s.rows.append(Row(f"points {regime}", f"of {n * n}", None, None, None, float(count),
                           0.0, relative=False))
