@@ -1,9 +1,11 @@
 """The tangent-linear run: the coupled engine's accurate step carried with K tangent vectors.
 
-``tangent_chunk_function(n, k)`` is the engine's own step (:func:`.coupled.step_function`,
-the graph every coupled simulation compiles) with its forward derivative in the state: one
-call advances the carried state z and a tangent matrix V (one column per direction) by
-:data:`TANGENT_STEPS` steps, V' = ∂step/∂z · V at every step. The derivative passes through
+``tangent_chunk_function(n, k)`` is the engine's own step (the pieces of
+:func:`.coupled.step_function`, the graph every coupled simulation compiles) with its
+derivative in the state: one call advances the carried state z and a tangent matrix V (one
+column per direction) by :data:`TANGENT_STEPS` steps, V' = ∂step/∂z · V at every step (the
+glottis half by forward AD, the tract half by its own linear step,
+:func:`tangent_step_function`). The derivative passes through
 the located switches (the shortened step that lands on the contact, whose length depends on
 the state), so this is the tangent of the hybrid flow, as the Floquet multipliers of
 :mod:`casvoice.continuation.coupled_orbits` are — but compiled: no Python per step (the
