@@ -49,7 +49,6 @@ from ..engines.tangent import (
 )
 from ..errors import CasvoiceError, ParameterError
 from ._sampling import Buffered
-from .coupled_orbits import CoupledSection
 from .sections import GlottisStepper, LevelSection, run_pass, section_map
 
 #: Crossings that turn the tangent vector onto the leading direction before the estimate
@@ -286,22 +285,3 @@ def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
     elapsed = float(np.sum(times))
     crossings = int(elapsed / period) if period else len(logs)
     return Lyapunov(lam, spread, crossings, None, elapsed, method="tangent")
-
-
-def coupled_section_lyapunov(model: CoupledModel, state: RunState, level: float,
-                             rearm: float | None = None, *, dt: float = 2e-5,
-                             periods: int = MIN_PERIODS, align: int = ALIGN_CROSSINGS,
-                             max_return: float = MAX_RETURN_S) -> Lyapunov:
-    """:func:`section_lyapunov` of the coupled model: its Poincaré map on Σ_L by
-    :class:`~.coupled_orbits.CoupledSection` with the structured tangent (~30 ms a period;
-    the reference :func:`tangent_lyapunov` is checked against)."""
-    _check_state(state)
-    sec = CoupledSection(model, level, dt, rearm=rearm)
-    s = sec.run_to_level(np.asarray(state.z, float).copy(), max_period=max_return).s1
-    Jc = sec.carried_jacobian()
-
-    def advance(s, v):
-        m = sec.run_to_level(sec.carried(s), Jc @ v[:, None], max_period=max_return)
-        return m.s1, m.jac[:, 0], m.period
-
-    return _iterate(advance, s, level, align, periods)
