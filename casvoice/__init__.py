@@ -104,6 +104,13 @@ _LAZY = {
     "FantPulse": ("casvoice.analysis.pulses", "FantPulse"),
     "LFPulse": ("casvoice.analysis.pulses", "LFPulse"),
     "fant_fit": ("casvoice.analysis.pulses", "fant_fit"),
+    # a recording's analysis, as the notebooks use it: casvoice.analysis.voice_quality and
+    # .iaif are modules of the same name, so the functions are reached here, not there
+    "read_audio": ("casvoice.analysis.audio", "read_audio"),
+    "speech_iaif": ("casvoice.analysis.speech", "speech_iaif"),
+    "voice_quality": ("casvoice.analysis.voice_quality", "voice_quality"),
+    "spectrum": ("casvoice.analysis.spectra", "spectrum"),
+    "flow_agreement": ("casvoice.analysis.iaif", "flow_agreement"),
     # deprecated aliases of simulate (they warn when called): not in __all__
     "simulate_glottis": ("casvoice.engines.run", "simulate_glottis"),
     "simulate_coupled": ("casvoice.engines.coupled", "simulate_coupled"),
@@ -154,6 +161,7 @@ __all__ = [
     "fit_glottis",
     "fit_pulse",
     "fit_recording",
+    "flow_agreement",
     "fold_modes",
     "get_preset",
     "get_scheme",
@@ -167,12 +175,16 @@ __all__ = [
     "plot_recording_fit",
     "plots",
     "pulse_metrics",
+    "read_audio",
     "regime_map",
     "run_sweep",
     "simulate",
     "simulate_reference",
     "simulation_iaif",
+    "spectrum",
+    "speech_iaif",
     "straight_tube_sweep",
     "sweeps",
     "tract",
+    "voice_quality",
 ]

@@ -117,20 +117,21 @@ class CoupledModel:
 
     def system(self) -> TractSystem:
         """The assembled tract (:func:`~casvoice.tract.fem.tract_system`), once per model."""
-        return self._tract["system"]
+        return self._system
 
     def tract_f1_hz(self) -> float:
         """The tract's first resonance with π = 0 at the mouth (Hz; the accurate scheme's
         step-size check), once per model."""
-        t = self._tract
-        if "f1" not in t:
-            t["f1"] = float(dirichlet(t["system"], 1).frequencies_hz[0])
-        return t["f1"]
+        return self._tract_f1_hz
 
     @functools.cached_property
-    def _tract(self) -> dict:
-        return {"system": tract_system(self.geometry, self.n_elements, self.theta,
-                                       self.glottis.rho, self.glottis.c, self.curved)}
+    def _system(self) -> TractSystem:
+        return tract_system(self.geometry, self.n_elements, self.theta, self.glottis.rho,
+                            self.glottis.c, self.curved)
+
+    @functools.cached_property
+    def _tract_f1_hz(self) -> float:
+        return float(dirichlet(self._system, 1).frequencies_hz[0])
 
     def pc_gain(self) -> float:
         """Factor on μ_1 so that c_p · (gain μ_1) is the force per the chosen convention."""

@@ -292,3 +292,35 @@ def test_coupled_point_lyapunov_matches_the_coupled_orbit():
     # (tests/test_tangent.py), measured −72.5 1/s at 40 periods against −69.4.
     assert r["lyapunov"] < -r["lyapunov_spread"] < 0
     assert r["lyapunov"] == pytest.approx(truth, rel=0.08)
+
+
+def test_coupled_point_without_its_tangent_still_has_its_regime(monkeypatch):
+    """Where the tangent run fails (a non-finite tangent), the point runs a plain window: its
+    regime and F0 are those of the window the tangent run gives, λ is missing and said why."""
+    model = rm.MapModel(case="set2").to_json()
+    args = dict(model=model, axes=["p_sub", "length"], transient=0.2)
+    with_lambda = rm.map_point(1800.0, 0.30, **args)
+
+    def fails(*a, **k):
+        raise CasvoiceError("the tangent vector became nan near t = 0.2 s")
+
+    monkeypatch.setattr(rm, "tangent_window", fails)
+    plain = rm.map_point(1800.0, 0.30, **args)
+    assert plain["lyapunov"] is None and "tangent vector became nan" in plain["lyapunov_note"]
+    assert plain["regime"] == with_lambda["regime"] == "periodic"
+    assert plain["f0_hz"] == pytest.approx(with_lambda["f0_hz"], rel=1e-4)
+    assert plain["open_quotient"] == pytest.approx(with_lambda["open_quotient"], abs=2e-3)
+
+
+def test_the_glottis_alone_is_chaotic_at_high_pressure():
+    """The README's and docs/maps.md's claim: the glottis alone (no tract) is chaotic above
+    about 2300 Pa and periodic below. λ > 0 beyond its spread is a property of the attractor,
+    not of one trajectory (which differs between machines once chaotic)."""
+    model = rm.MapModel(preset="glottis", glottis_only=True).to_json()
+    axes = ["p_sub", "mass_ratio"]
+    low = rm.map_point(1500.0, 1.0, model=model, axes=axes)
+    assert low["regime"] == "periodic" and low["lyapunov"] < -low["lyapunov_spread"] < 0
+    for p_sub in (2500.0, 2900.0):
+        high = rm.map_point(p_sub, 1.0, model=model, axes=axes)
+        assert high["regime"] == "chaotic"
+        assert high["lyapunov"] > max(10.0, high["lyapunov_spread"])

@@ -6,6 +6,9 @@ a change of the code that changes a printed number beyond rounding, or a figure 
 goes, fails this test until the outputs are stored again.
 """
 
+import ast
+import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -75,3 +78,51 @@ def test_comparison_tells_rounding_from_change():
                                nb(out(f"refused: {tmp}/tmpZZ99yy/set1.jsonl\n"))) == []
     for changed in (moved, reworded, no_figure):
         assert execute.differences(base, changed)
+
+
+def _deep_imports(code: str) -> list[str]:
+    """The casvoice modules deeper than ``casvoice.<subpackage>`` that ``code`` (a code cell)
+    imports: ``casvoice.a.b`` by ``import``, by ``from casvoice.a.b import x``, or as
+    ``from casvoice.a import b`` when b is a module. IPython's ``%`` and ``!`` lines are
+    dropped first (not Python)."""
+    code = "\n".join(line for line in code.splitlines()
+                     if not line.lstrip().startswith(("%", "!")))
+    deep = []
+    for node in ast.walk(ast.parse(code)):
+        if isinstance(node, ast.Import):
+            modules = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            modules = [node.module] + [f"{node.module}.{a.name}" for a in node.names
+                                       if _is_module(f"{node.module}.{a.name}")]
+        else:
+            continue
+        deep += [m for m in modules if m.split(".")[0] == "casvoice" and m.count(".") >= 2]
+    return deep
+
+
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # the parent is a module, not a package: a name in it
+        return False
+
+
+def test_notebooks_import_only_public_paths():
+    """A notebook shows how to use casvoice, so it imports only what casvoice or one of its
+    subpackages exports (``casvoice``, ``casvoice.analysis``, …), never a module below a
+    subpackage (``casvoice.analysis.speech``): the layout below may move. Read from the
+    stored notebooks' code cells, nothing executed."""
+    assert _deep_imports("from casvoice.analysis.speech import speech_iaif\n"
+                         "import casvoice.analysis.iaif as i\n"
+                         "from casvoice.analysis import spectra\n%matplotlib inline") == [
+        "casvoice.analysis.speech", "casvoice.analysis.iaif", "casvoice.analysis.spectra"]
+    assert _deep_imports("import casvoice as cv\nfrom casvoice import tract, speech_iaif\n"
+                         "from casvoice.presets import PRESETS\nimport numpy.linalg") == []
+    found = {}
+    for path in NOTEBOOKS:
+        cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+        for i, cell in enumerate(cells):
+            if cell["cell_type"] == "code":
+                for module in _deep_imports("".join(cell["source"])):
+                    found.setdefault(path.name, []).append(f"cell {i}: {module}")
+    assert NOTEBOOKS and not found, f"imports below casvoice.<subpackage>: {found}"

@@ -4,6 +4,7 @@ their dB reference, regime labels that cannot overlap, legends off the data, p_c
 axis in the Quick-start figure, and the ``continue`` table's header. Read from the
 matplotlib Axes (labels, legend texts, extents), not from pixels."""
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -53,6 +54,23 @@ def test_recording_figure_names_its_method_and_units(recording, method, name, ot
     assert "dB re" in spec.get_ylabel()
     assert "GCI" in _legend_texts(fig.axes[1])
     plots.plt.close(fig)
+
+
+def test_recording_figure_title_fits_inside_the_figure(recording):
+    """The `casvoice iaif --plot` title (path, F0, formants, method) ran past both edges of
+    the figure on one line; also with a long path and the polarity flag."""
+    res = speech_iaif(recording.samples, recording.rate, lip=1.0, method="qcp")
+    vq = voice_quality(res.flow, res.fs, res.voicing)
+    long_path = dataclasses.replace(recording, path="/a/long/folder/name" * 8 + "/take_07.wav")
+    for audio, r in ((recording, res), (long_path, dataclasses.replace(res, flipped=True))):
+        fig = _recording_figure(audio, r, vq.instants)
+        fig.canvas.draw()
+        title, box = fig.axes[0].title.get_window_extent(), fig.bbox
+        assert box.x0 <= title.x0 and title.x1 <= box.x1 and title.y1 <= box.y1, (title, box)
+        text = fig.axes[0].get_title()
+        assert audio.path.endswith(text.splitlines()[0].split(" (")[0].lstrip("…"))
+        assert "take_07.wav" in text or audio is recording
+        plots.plt.close(fig)
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from casvoice.continuation import coupled_orbit
-from casvoice.continuation.lyapunov import _FlowDirection, tangent_lyapunov, tangent_scales
+from casvoice.continuation.lyapunov import (
+    _FlowDirection,
+    tangent_lyapunov,
+    tangent_scales,
+    tangent_window,
+)
 from casvoice.engines import simulate
 from casvoice.engines.coupled import bind, coupled_z_from, state_layout, step_function
 from casvoice.engines.scheme import get_scheme
@@ -40,7 +45,7 @@ def _nominal(z, steps, run, n):
 
 
 def test_tangent_equals_central_differences_through_the_switches(closing):
-    """One call (250 steps, 1.5 periods: the contact is entered and left) against central
+    """One call (500 steps, 3 periods: the contact is entered and left) against central
     differences of the nominal steps, in a direction scaled to the state's sizes."""
     m, sim, run, z, n = closing
     v = np.random.default_rng(0).standard_normal(z.size) * (np.abs(z) + 1e-9)
@@ -88,6 +93,37 @@ def test_flow_direction_is_the_rate_of_the_trajectory(closing):
     ZL = state_layout(SCH, n)
     fx = f[ZL["x"]]
     assert np.allclose(fx, rate, rtol=2e-2, atol=2e-2 * np.max(np.abs(rate)))
+
+
+def test_tangent_window_is_the_simulation_from_the_same_state(closing):
+    """The map's window from the tangent run (its nominal half) against a plain simulation
+    of the same span from the same state: the same steps, outputs, switches, snapshots,
+    end state and acoustic work; and its λ is the one tangent_lyapunov gives."""
+    m, sim, _, _, _ = closing
+    span, align = 12 * TANGENT_STEPS * DT, 2 * TANGENT_STEPS * DT
+    scales = tangent_scales(sim, since=0.5)
+    lam, win = tangent_window(m, sim.final_state, span - align, scales=scales, align=align)
+    ref = simulate(m, duration=span, dt=DT, scheme="accurate", state=sim.final_state)
+    assert win.t.shape == ref.t.shape and win.steps == ref.steps
+    assert np.max(np.abs(win.t - ref.t)) <= 1e-12
+    for a, b in ((win.x, ref.x), (win.p_c, ref.p_c), (win.p_mouth, ref.p_mouth),
+                 (win.v_mouth, ref.v_mouth)):
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b))
+    assert len(ref.switch_times) >= 4
+    assert np.array_equal(win.switch_to_open, ref.switch_to_open)
+    assert np.max(np.abs(win.switch_times - ref.switch_times)) <= 1e-12
+    zw, zr = win.final_state.z, ref.final_state.z
+    assert np.max(np.abs(zw - zr)) <= 1e-9 * np.max(np.abs(zr))
+    assert win.end["work_supplied"] == pytest.approx(ref.end["work_supplied"], rel=1e-9)
+    assert win.end["work_dissipated"] == pytest.approx(ref.end["work_dissipated"], rel=1e-9)
+    # snapshots: every tangent chunk, at the plain run's snapshot times among them
+    common = np.isin(np.round(ref.snapshots["t"] / DT), np.round(win.snapshots["t"] / DT))
+    assert common.sum() >= 2
+    k = np.isin(np.round(win.snapshots["t"] / DT), np.round(ref.snapshots["t"] / DT))
+    assert np.allclose(win.snapshots["xi"][k], ref.snapshots["xi"][common], rtol=0,
+                       atol=1e-9 * np.max(np.abs(ref.snapshots["xi"])))
+    only = tangent_lyapunov(m, sim.final_state, span - align, scales=scales, align=align)
+    assert lam == only
 
 
 @pytest.mark.slow

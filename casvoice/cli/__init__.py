@@ -24,8 +24,8 @@ EXIT_STATUSES = (
     (2, "bad input or usage: one line on stderr names the quantity and the fix; nothing "
         "written"),
     (3, "finished with a result to look at: a check failed, a fit did not succeed, a "
-        "continuation stopped before its end, some sweep points failed; the results are "
-        "printed and kept, and a line on stderr says what to look at"),
+        "continuation stopped before its end, some sweep points or report sections failed; "
+        "the results are printed and kept, and a line on stderr says what to look at"),
     (130, "interrupted (Ctrl-C): finished work kept (sweep and branch files resume)"),
     (1, "internal error (a bug): a traceback; please report it"),
 )

@@ -99,8 +99,9 @@ def register(sub) -> None:
     p.add_argument("--seeded-transient", type=float, default=None, metavar="S",
                    help="with --start-from neighbour: the transient of a point seeded by its "
                    "neighbour, in s (0.08)")
-    p.add_argument("--window", type=float, default=0.15,
-                   help="analysed time in s, at least; also at least 20 periods (0.15)")
+    p.add_argument("--window", type=float, default=0.05,
+                   help="analysed time in s, at least; also at least 20 periods, and for a "
+                   "coupled model the tangent run's 25 (0.05)")
     p.add_argument("--periods", type=int, default=20,
                    help="crossings of the Lyapunov estimate, at least 20 (20)")
     p.add_argument("--dt", type=float, default=2e-5, help="time step in s (2e-5)")

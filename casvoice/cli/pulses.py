@@ -560,6 +560,17 @@ def _egg_lines(block: dict) -> list[str]:
     return lines
 
 
+#: Longest file path (characters) a recording figure's title shows: about half the width of
+#: the 7 in figure at 8 pt, so that the flags after it (polarity flipped) fit too.
+TITLE_PATH_CHARS = 60
+
+
+def _title_path(path: str, limit: int = TITLE_PATH_CHARS) -> str:
+    """``path`` as a figure title shows it: whole up to ``limit`` characters, else its last
+    ``limit`` − 1 after an ellipsis (the file's name is the end that tells files apart)."""
+    return path if len(path) <= limit else "…" + path[-(limit - 1):]
+
+
 def _recording_figure(audio, res, instants=None, span: float = 0.05):
     """The waveform, the recovered flow and its derivative over ``span`` s around the most
     periodic voiced frame, with the detected glottal closures (GCI, solid) and openings (GOI,
@@ -614,11 +625,13 @@ def _recording_figure(audio, res, instants=None, span: float = 0.05):
             # outside the axes, right: the flow's peaks and closures stay visible
             axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     method = {"qcp": "QCP", "iaif": "IAIF"}.get(res.method, res.method)
+    # two lines, the file's path cut to its end: on one line a path and the medians ran past
+    # both edges of the figure
     axes[0].set_title(
-        f"{audio.path}: F0 {res.f0_hz:.1f} Hz, formants "
+        _title_path(str(audio.path)) + (" (polarity flipped)" if res.flipped else "")
+        + f"\nF0 {res.f0_hz:.1f} Hz, formants "
         + ", ".join(f"{f:.0f}" for f in res.formants_hz)
-        + f" Hz ({method}; medians over {res.voiced_frames} voiced frames)"
-        + (" (polarity flipped)" if res.flipped else ""),
+        + f" Hz ({method}; medians over {res.voiced_frames} voiced frames)",
         fontsize=8,
     )
     frame = int(round(vc.frame_s * fs))

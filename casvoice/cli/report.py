@@ -37,10 +37,13 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("report.html"), metavar="FILE.html",
                    help="the page to write (default report.html)")
     p.add_argument("--quick", action="store_true",
-                   help="shorter runs (about 30 s in all instead of about 3 minutes)")
+                   help="shorter runs: about 30 s in all instead of about 3 minutes on 2 "
+                   "cores, with the compiled code cached (a first run compiles for 1-2 "
+                   "minutes more). A section that differs from the thesis is a result (exit "
+                   "0); one that cannot be built is failed (exit 3)")
     p.add_argument("--only", default=None, metavar="KEY,...",
                    help="only these sections (keys: glottis, asymmetry, fant, stiffness, "
-                   "table3.1, table4.1, fig4.2, fig4.3, fig4.1, tubes, map, egg)")
+                   "table3.1, table4.1, fig4.2, fig4.3, fig4.1, tubes, map, fig5.1, egg)")
     p.add_argument("--map-store", type=Path, default=None, metavar="FILE.jsonl",
                    help="read set 2's regime map from this map store (casvoice map --out), "
                    "computing only the points it lacks and adding them to it")

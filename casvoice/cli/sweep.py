@@ -256,7 +256,6 @@ def _check_runs(args, lengths) -> tuple[int | None, list[str]]:
     from ..engines.run import N_OUTER, STEPS_INNER
     from ..engines.scheme import STEP_OUTPUTS, get_scheme
     from ..experiments.straight_tube import lengths_for, tube_model
-    from ..tract.resonances import dirichlet
 
     if lengths is None:
         lengths = lengths_for(args.set_name)
@@ -265,8 +264,7 @@ def _check_runs(args, lengths) -> tuple[int | None, list[str]]:
     sch = get_scheme(args.scheme)
     model = tube_model(float(min(lengths)), args.set_name, n_elements=args.elements,
                        glottis=args.glottis, **tube)
-    f1 = float(dirichlet(model.system(), 1).frequencies_hz[0])
-    sch.check_step_size(args.dt, model.parameters, tract_f1_hz=f1)
+    sch.check_step_size(args.dt, model.parameters, tract_f1_hz=model.tract_f1_hz())
     layout = dict(steps_inner=STEPS_INNER, n_outer=N_OUTER)
 
     def point(duration):  # a point's two runs: coupled, then its feed-forward twin

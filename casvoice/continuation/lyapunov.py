@@ -33,12 +33,22 @@ the final one over the last half of the renormalisations.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..coupled_model import CoupledModel
-from ..engines.coupled import bind, coupled_z_from, state_layout
+from ..engines.coupled import (
+    CoupledSimulation,
+    TractWork,
+    bind,
+    coupled_simulation,
+    coupled_z_from,
+    initial_column,
+    state_layout,
+)
+from ..engines.driver import check_chunk
 from ..engines.results import RunState
 from ..engines.scheme import get_scheme
 from ..engines.tangent import (
@@ -178,15 +188,21 @@ class _Quotient:
                           V[ZL["t_prev"]][None] / self.st])
 
 
-def tangent_scales(sim) -> dict:
-    """Typical sizes of the coupled state from a run ``sim`` (a CoupledSimulation): each
-    glottis state's standard deviation, the RMS of ξ − ξ_0 and of μ over its snapshots
-    (SI units; floors keep a resting state finite), and Δt for the times."""
-    x = np.asarray(sim.x, float)  # (steps, 9)
+def tangent_scales(sim, since: float = 0.0) -> dict:
+    """Typical sizes of the coupled state from a run ``sim`` (a CoupledSimulation), over
+    its last ``1 − since`` share (``since`` in [0, 1): 0.5 leaves out a transient's first
+    half): each glottis state's standard deviation, the RMS of ξ − ξ_0 and of μ over its
+    snapshots (SI units; floors keep a resting state finite), and Δt for the times."""
+    if not 0.0 <= since < 1.0:
+        raise ParameterError(f"since = {since!r} must be a share of the run in [0, 1)")
+    t = np.asarray(sim.t, float)
+    t_from = t[0] + since * (t[-1] - t[0])
+    x = np.asarray(sim.x, float)[t >= t_from]  # (steps, 9)
     sx = np.maximum(np.std(x, axis=0), 1e-9 + 1e-6 * np.max(np.abs(x), axis=0))
     snap = sim.snapshots
-    xi = np.asarray(snap["xi"], float)
-    mu = np.asarray(snap["mu"], float)
+    keep = np.asarray(snap["t"], float) >= t_from
+    xi = np.asarray(snap["xi"], float)[keep]
+    mu = np.asarray(snap["mu"], float)[keep]
     rms = lambda a: float(np.sqrt(np.mean(a * a))) if a.size else 0.0  # noqa: E731
     return {"x": sx, "xi": max(rms(xi - xi[:, :1]), 1e-12), "mu": max(rms(mu), 1e-6),
             "t": float(sim.dt)}
@@ -232,17 +248,40 @@ def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
     report the periods summed (``crossings``).
 
     Raises :class:`CasvoiceError` when the tangent becomes non-finite or zero."""
+    return _tangent_run(model, state, duration, scales, dt, align, period, record=False)[0]
+
+
+def tangent_window(model: CoupledModel, state: RunState, duration: float, *,
+                   scales: dict, dt: float = 2e-5, align: float = 0.0,
+                   period: float | None = None) -> tuple[Lyapunov, CoupledSimulation]:
+    """:func:`tangent_lyapunov` (same arguments) and the run it rode on, ``align`` +
+    ``duration`` s from ``state``, as the :class:`~casvoice.engines.coupled.
+    CoupledSimulation` a simulation of that span would give (the nominal half of the
+    tangent step is the engine's accurate step; snapshots every :data:`~casvoice.engines.
+    tangent.TANGENT_STEPS` steps; its outputs checked as a simulation's are, once over the
+    whole run): a map point's window and its λ from one run, where a separate window would
+    step the orbit twice.
+
+    Raises :class:`~casvoice.errors.DivergenceError` where the run leaves the model's range
+    and :class:`CasvoiceError` when the tangent becomes non-finite or zero."""
+    return _tangent_run(model, state, duration, scales, dt, align, period, record=True)
+
+
+def _tangent_run(model: CoupledModel, state: RunState, duration: float, scales: dict,
+                 dt: float, align: float, period: float | None, record: bool):
     _check_state(state)
     for name, v in (("duration", duration), ("dt", dt)):
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(f"{name} = {v!r} s must be a positive time")
+    t_wall = time.perf_counter()
     sch = get_scheme(SCHEME)
     params = model.parameters.validated()
     system = model.system()
     n = system.n_elements + 1
     run = bind(model, dt, sch.tract_method, system)
     z = coupled_z_from(state, sch, system, dt, params.rho)
-    F = Buffered(tangent_chunk_function(n, 1)[0])  # (no DM conversions: ~0.7 ms a call)
+    F, compiled = tangent_chunk_function(n, 1)
+    F = Buffered(F)  # (no DM conversions: ~0.7 ms a call)
     Q = _Quotient(n, 2 * params.rho / dt, scales)
     flow = _FlowDirection(model, system, dt, params.rho)
     nz = z.size
@@ -269,9 +308,15 @@ def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
     t = float(z[Q.ZL["t"]])
     t_align, t_end = t + align, t + align + duration
     logs, times = [], []
+    if record:  # the run's outputs and snapshots, as a simulation keeps them
+        Ys, Zs = [initial_column(z, sch, system, dt, params.rho)[:, None]], [z[:, None]]
     while t < t_end - 0.5 * dt:
-        w = F(np.concatenate([z, v]), run.p, run.q)[0].ravel()
+        w, Yk = F(np.concatenate([z, v]), run.p, run.q)
+        w = w.ravel()
         z, v = w[:nz], w[nz:]
+        if record:
+            Ys.append(Yk)
+            Zs.append(z[:, None])
         t_new = float(z[Q.ZL["t"]])
         v, r = normalised(v, z)
         if t >= t_align - 0.5 * dt:
@@ -284,4 +329,15 @@ def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
     lam, spread = _estimate(logs, times)
     elapsed = float(np.sum(times))
     crossings = int(elapsed / period) if period else len(logs)
-    return Lyapunov(lam, spread, crossings, None, elapsed, method="tangent")
+    lyap = Lyapunov(lam, spread, crossings, None, elapsed, method="tangent")
+    if not record:
+        return lyap, None
+    # checked and summed once, whole: what a simulation does chunk by chunk (a NaN would
+    # have stopped the loop above already, as a non-finite tangent)
+    Yr = np.concatenate(Ys, axis=1)
+    check_chunk(Yr, params, dt, sch, True, t)
+    work = TractWork(system)
+    work(Yr)
+    sim = coupled_simulation(model, sch, dt, Yr, np.concatenate(Zs, axis=1), z, t, work,
+                             time.perf_counter() - t_wall, compiled, model.flow_cutoff)
+    return lyap, sim

@@ -280,7 +280,7 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
             raise ParameterError("give either a state to continue from, or initial_mode")
         z = coupled_z_from(run_state(state, sch, coupled=True), sch, system, dt, params.rho)
         ZL = state_layout(sch, n)
-        x0, mode0, t_begin = z[ZL["x"]], float(z[ZL["mode"]]), float(z[ZL["t"]])
+        x0, t_begin = z[ZL["x"]], float(z[ZL["t"]])
     else:
         x0, t_begin = np.asarray(model.initial_state, dtype=float), 0.0
     check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe,
@@ -296,14 +296,10 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
     if state is None:
         mode0 = resolve_initial_mode(x0, params, initial_mode)
         z = initial_state(sch, sch.initial_z(x0, 0.0, mode0), n)
-    ZL = state_layout(sch, n)
-    c_sigma = 2 * params.rho / dt
     run = bind(model, dt, sch.tract_method, system)
     p, q = run.p, run.q
-    xi0, mu0 = z[ZL["xi"]], z[ZL["sigma"]] - c_sigma * z[ZL["xi"]]
-    y0 = np.concatenate([initial_outputs(x0, mode0, t_begin),
-                         [mu0[0], mu0[-1], mouth_velocity(xi0[-2], xi0[-1], system.arrays.ds_last)]])
-    work = _TractWork(system)
+    y0 = initial_column(z, sch, system, dt, params.rho)
+    work = TractWork(system)
 
     def observed(Yk):
         work(Yk)
@@ -317,25 +313,56 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
     steps = n_keep if dec is None else dec["steps"]
     z_end = state_after(steps, z, Z, STEPS_INNER, lambda: step_function(sch, n, flow_cutoff),
                         [p, q])
-    Yr = Y_all[:, : n_keep + 1]
+    return coupled_simulation(model, sch, dt, Y_all[:, : n_keep + 1], Z, z_end,
+                              t_begin + duration, work, time.perf_counter() - t0, compiled,
+                              flow_cutoff, decimated=dec, every=every)
+
+
+def initial_column(z: np.ndarray, scheme: Scheme, system: TractSystem, dt: float,
+                   rho: float) -> np.ndarray:
+    """The outputs (:data:`Y`) of the carried state ``z`` itself: a run's first column (no
+    switch, ddW1 0; μ from σ = μ + (2ρ/Δt) ξ)."""
+    ZL = state_layout(scheme, system.n_elements + 1)
+    xi0 = z[ZL["xi"]]
+    mu0 = z[ZL["sigma"]] - 2 * rho / dt * xi0
+    x0, mode0, t0 = z[ZL["x"]], float(z[ZL["mode"]]), float(z[ZL["t"]])
+    return np.concatenate([initial_outputs(x0, mode0, t0),
+                           [mu0[0], mu0[-1],
+                            mouth_velocity(xi0[-2], xi0[-1], system.arrays.ds_last)]])
+
+
+def coupled_simulation(model: CoupledModel, scheme: Scheme, dt: float, Yr: np.ndarray,
+                       Z: np.ndarray, z_end: np.ndarray, t_stop: float, work: TractWork,
+                       wall: float, compiled: bool, flow_cutoff, decimated=None,
+                       every: int = 1) -> CoupledSimulation:
+    """The :class:`CoupledSimulation` of a run of ``model`` with step ``dt`` (s): ``Yr`` its
+    outputs (:data:`Y` rows; the first point first, one column a step up to ``t_stop`` s),
+    ``Z`` the carried states of its snapshots (one column each), ``z_end`` the carried state
+    after its last step, ``work`` its acoustic work summed chunk by chunk, ``wall`` (s) and
+    ``compiled`` its cost; ``decimated`` and ``every`` as :func:`run_chunks` gives them."""
+    params = model.parameters
+    system = model.system()
+    ZL = state_layout(scheme, system.n_elements + 1)
+    c_sigma = 2 * params.rho / dt
     return simulation_from(
         Yr,
         params,
         dt,
-        sch,
-        time.perf_counter() - t0,
+        scheme,
+        wall,
         compiled,
         flow_cutoff,
         cls=CoupledSimulation,
-        decimated=dec,
+        decimated=decimated,
         every=every,
         p_c=Yr[Y["p_c"]],
         p_mouth=Yr[Y["p_mouth"]],
         v_mouth=Yr[Y["v_mouth"]],
         system=system,
         model=model,
-        snapshots=_snapshots(Z, ZL, c_sigma, t_begin + duration),
-        final_state=RunState(sch.name, z_end, float(dt), n, float(params.rho)),
+        snapshots=_snapshots(Z, ZL, c_sigma, t_stop),
+        final_state=RunState(scheme.name, z_end, float(dt), system.n_elements + 1,
+                             float(params.rho)),
         end=dict(
             t=float(z_end[ZL["t"]]),
             xi=z_end[ZL["xi"]],
@@ -390,16 +417,16 @@ def coupled_z_from(state: RunState, scheme: Scheme, system: TractSystem, dt: flo
     return z
 
 
-def _snapshots(Z, ZL: Layout, c: float, duration: float) -> dict:
-    """Decimated tract states from the chunk outputs: one every STEPS_INNER steps, up to
-    ``duration``; μ recovered from the carried σ = μ + c ξ."""
+def _snapshots(Z, ZL: Layout, c: float, t_stop: float) -> dict:
+    """Decimated tract states from the chunk outputs (one every STEPS_INNER steps of a
+    simulation) up to the time ``t_stop`` (s); μ recovered from the carried σ = μ + c ξ."""
     t = Z[ZL["t"]]
-    keep = t <= duration * (1 + 1e-12)
+    keep = t <= t_stop * (1 + 1e-12)
     xi = Z[ZL["xi"], keep].T
     return {"t": t[keep], "xi": xi, "mu": Z[ZL["sigma"], keep].T - c * xi}
 
 
-class _TractWork:
+class TractWork:
     """Acoustic work (J) over every computed step, summed chunk by chunk from the outputs
     alone (see fem.step_work): supplied 2h μ̄_1 b̄_1 at the glottis end, dissipated
     2h μ̄ᵀ R μ̄ at the mouth. Each chunk is joined to the last step of the one before. Exact

@@ -455,8 +455,11 @@ def format_bytes(n: float) -> str:
     return f"{n / 2**20:.3g} MiB" if n < 2**30 else f"{n / 2**30:.3g} GiB"
 
 
-def _check_chunk(Yk, params: GlottisParameters, dt: float, scheme: Scheme, strict: bool,
-                 t_end: float):
+def check_chunk(Yk, params: GlottisParameters, dt: float, scheme: Scheme, strict: bool,
+                t_end: float):
+    """Check a chunk's outputs ``Yk`` (:data:`~.scheme.STEP_OUTPUTS` rows first, one column
+    a step) up to ``t_end`` (s): :class:`DivergenceError` at a NaN/inf, at folds past the
+    interpenetration bound or a closed inlet; with ``strict``, the scheme's own checks."""
     # Only the steps up to t_end count: the last chunk runs past the requested duration.
     t = Yk[Y["t"]]
     Yk = Yk[:, : max(int(np.searchsorted(t, t_end * (1 + 1e-12), side="right")), 1)]
@@ -565,7 +568,7 @@ def run_chunks(F, z, inputs, y0, duration, dt, params, scheme: Scheme, strict, p
     with open_progress(progress, duration, f"{label}[{scheme.name}]") as bar:
         while t_now < t_stop - tol:
             Yk = unstack(chunk.run(), ny)
-            _check_chunk(Yk, params, dt, scheme, strict, t_stop)
+            check_chunk(Yk, params, dt, scheme, strict, t_stop)
             t_now = float(Yk[Y["t"], -1])
             if every > 1 or observe is not None:
                 inside = Yk[:, : int(np.searchsorted(Yk[Y["t"]], t_end, side="right"))]

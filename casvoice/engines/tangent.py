@@ -26,9 +26,11 @@ from .scheme import STEP_OUTPUTS, get_scheme
 from .tract_step import tract_layout
 
 #: Steps per call of the tangent chunk: ``TANGENT_INNER`` inlined, iterated ``TANGENT_OUTER``
-#: times. 250 steps (5 ms at Δt = 2e-5 s) between renormalisations: a direction contracting at
-#: 1000 1/s shrinks by e⁻⁵ in one call, far from underflow, and the call's overhead is <1 %.
-TANGENT_INNER, TANGENT_OUTER = 25, 10
+#: times. 500 steps (10 ms at Δt = 2e-5 s) between renormalisations: a direction contracting
+#: at 1000 1/s shrinks by e⁻¹⁰ in one call, far from underflow, and the renormalisation's
+#: Python (the flow direction, the quotient; ~0.2 ms) is a tenth of the call's cost (it was a
+#: fifth at 250 steps).
+TANGENT_INNER, TANGENT_OUTER = 25, 20
 TANGENT_STEPS = TANGENT_INNER * TANGENT_OUTER
 #: The scheme the tangent runs (the maps' and the orbits' scheme).
 SCHEME = "accurate"

@@ -21,8 +21,11 @@ exponent of the Poincaré map** (1/s):
   re-armed halfway down to that) iterated with its Jacobian, one tangent vector over at
   least ``periods`` crossings after :data:`ALIGN_CROSSINGS`; for the coupled model by the
   compiled tangent run (the engine's step with its forward derivative, one tangent vector,
-  the flow direction and the state's exact symmetries divided out every 250 steps) over
+  the flow direction and the state's exact symmetries divided out every 500 steps) over
   ``periods`` cycles after :data:`ALIGN_CROSSINGS` (``section_level_m`` is then None).
+  That run *is* the coupled point's window: its nominal half is the accurate step, so the
+  signal is analysed from it (:func:`~casvoice.continuation.lyapunov.tangent_window`) and
+  the orbit is stepped once, not twice; where the tangent fails, a plain window is run.
   Both differentiate through the located switches. λ < 0 on a stable periodic orbit (it is
   log|λ1|/T there, λ1 the largest Floquet multiplier), ≈ 0 on a torus, > 0 for chaos.
   ``lyapunov_spread`` is its convergence: the largest distance of the running estimate from
@@ -62,16 +65,16 @@ from ..continuation.lyapunov import (
     MAX_RETURN_S,
     MIN_PERIODS,
     section_lyapunov,
-    tangent_lyapunov,
     tangent_scales,
+    tangent_window,
 )
 from ..continuation.sections import mid_level
 from ..coupled_model import CoupledModel
 from ..engines import simulate
 from ..engines.coupled import chunk_function as coupled_chunk_function
 from ..engines.run import N_OUTER, STEPS_INNER, RunState, chunk_function
-from ..engines.tangent import shifted_step_function, tangent_chunk_function
-from ..errors import CasvoiceError, ParameterError
+from ..engines.tangent import TANGENT_STEPS, shifted_step_function, tangent_chunk_function
+from ..errors import CasvoiceError, DivergenceError, ParameterError
 from ..parameters import GlottisParameters
 from ..presets import get_preset, is_coupled
 from ..sweeps import SweepResult, run_sweep
@@ -90,6 +93,11 @@ START_FROM = ("independent", "neighbour")
 #: The transient of a point seeded by its neighbour's end state (s): the seed is on a nearby
 #: attractor already. Two of the engine's chunks at Δt = 2e-5 s.
 SEEDED_TRANSIENT = 0.08
+#: The least analysed time of a point (s), beside at least :data:`MIN_PERIODS` + 1.5
+#: periods (and, coupled, the tangent run's ALIGN_CROSSINGS + ``periods``), which set the
+#: window above 50 ms wherever F0 < 500 Hz. Measured on set 2's 10 × 10 plane
+#: (docs/maps.md): a 50 ms floor and a 100 ms one classify 99 of the 100 points alike.
+WINDOW = 0.05
 #: The default points per axis (the issue's 50 × 50).
 DEFAULT_COUNT = 50
 #: The most points an axis takes.
@@ -355,14 +363,15 @@ def map_regime(signal: str, lyapunov: float | None, spread: float | None) -> str
 
 # ---- the point task ----------------------------------------------------------------------
 def map_point(x: float, y: float, *, model: dict, axes: list, transient: float = 0.3,
-              window: float = 0.15, dt: float = 2e-5, periods: int = MIN_PERIODS,
+              window: float = WINDOW, dt: float = 2e-5, periods: int = MIN_PERIODS,
               start: dict | None = None, seeded_transient: float | None = None,
               keep_state: bool = False) -> dict:
     """One point of a map (module docstring): ``x`` and ``y`` the values of the two
     ``axes`` (names; SI units) of ``model`` (a :meth:`MapModel.to_json` dict), run from its
     default initial state for ``transient`` s, or from ``start`` (a :meth:`RunState.to_json`
     dict) for ``seeded_transient`` s (default ``transient``), then for at least ``window`` s
-    and :data:`MIN_PERIODS` periods (accurate scheme, step ``dt`` s).
+    and :data:`MIN_PERIODS` periods (accurate scheme, step ``dt`` s; coupled, the tangent
+    run of λ: also :data:`ALIGN_CROSSINGS` + ``periods`` cycles, in whole tangent chunks).
 
     Returns (JSON values; None where a quantity does not apply): ``x``, ``y``; ``regime``
     (:data:`MAP_REGIMES`), ``regime_k`` (the repeat k: 1 periodic, 2 … 8 period-k, else 0),
@@ -382,36 +391,43 @@ def map_point(x: float, y: float, *, model: dict, axes: list, transient: float =
         transient = seeded_transient
     sim = simulate(m, duration=transient, dt=dt, scheme="accurate", state=state)
     first = analyse_oscillation(sim)
+    cycle = 1.0 / first.f0_hz if math.isfinite(first.f0_hz) and first.f0_hz > 0 else None
     span = window
-    if math.isfinite(first.f0_hz) and first.f0_hz > 0:  # at least MIN_PERIODS periods
-        span = max(window, (MIN_PERIODS + 1.5) / first.f0_hz)
-    # whole chunks of the engine (2000 steps): it computes them whole anyway, and the end
-    # state is then a snapshot (one between snapshots is replayed step by step, interpreted:
-    # ~0.3 ms a coupled step)
-    block = STEPS_INNER * N_OUTER * dt
-    span = math.ceil(span / block - 1e-9) * block
+    if cycle:  # at least MIN_PERIODS periods, and the tangent run's (coupled)
+        span = max(window, (MIN_PERIODS + 1.5) * cycle)
     start_state = sim.final_state
-    win = simulate(m, duration=span, dt=dt, scheme="accurate", state=start_state)
+    lyap = note = level = win = None
+    if isinstance(m, CoupledModel):
+        # one tangent run is the window and gives λ (its nominal half is the accurate step):
+        # ALIGN_CROSSINGS cycles to turn the vector, then `periods` (the window's span where
+        # the transient has no cycle rate, a quarter of it to turn), in whole tangent chunks
+        align = ALIGN_CROSSINGS * cycle if cycle else span / 4
+        if cycle:
+            span = max(span, align + periods * cycle)
+        block = TANGENT_STEPS * dt
+        span = math.ceil(span / block - 1e-9) * block
+        try:
+            lyap, win = tangent_window(m, start_state, span - align, dt=dt, align=align,
+                                       scales=tangent_scales(sim, since=0.5), period=cycle)
+        except DivergenceError:
+            raise
+        except CasvoiceError as exc:  # the point's regime and F0 stand without it
+            note = f"no Lyapunov exponent: {exc}"
+    if win is None:
+        # whole chunks of the engine (2000 steps): it computes them whole anyway, and the
+        # end state is then a snapshot (one between snapshots is replayed step by step,
+        # interpreted: ~0.3 ms a coupled step)
+        block = STEPS_INNER * N_OUTER * dt
+        span = math.ceil(span / block - 1e-9) * block
+        win = simulate(m, duration=span, dt=dt, scheme="accurate", state=start_state)
     pm = pulse_metrics(win, skip=0.0).to_dict()
     osc = analyse_oscillation(win, skip=0.0)
     closing = osc.closes and pm["f0_hz"] is not None
     f0 = pm["f0_hz"] if closing else osc.to_dict()["f0_hz"]
     out = {"x": float(x), "y": float(y)}
-    lyap, note, level = None, None, None
     if osc.regime == "steady":
-        note = "steady: no oscillation, no Poincaré section"
-    elif isinstance(m, CoupledModel):
-        # the compiled tangent run over ALIGN_CROSSINGS + periods cycles from the same state
-        # as the window (the window's span where the signal has no cycle rate)
-        cycle = 1.0 / osc.f0_hz if math.isfinite(osc.f0_hz) and osc.f0_hz > 0 else None
-        align = ALIGN_CROSSINGS * cycle if cycle else span / 4
-        try:
-            lyap = tangent_lyapunov(m, start_state, periods * cycle if cycle else span,
-                                    scales=tangent_scales(win), dt=dt, align=align,
-                                    period=cycle)
-        except CasvoiceError as exc:  # the point's regime and F0 stand without it
-            note = f"no Lyapunov exponent: {exc}"
-    else:
+        lyap, note = None, "steady: no oscillation, no Poincaré section"
+    elif not isinstance(m, CoupledModel):
         eps = m.eps
         # the mid-range of ΔW1 above ε (where the folds close, their contact is below ε and
         # a level there would meet the switching surface), re-armed halfway down from it
@@ -543,7 +559,7 @@ def check_map(model: MapModel, x: Axis, y: Axis) -> None:
 def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
                start_from: str = "independent", transient: float = 0.3,
                seeded_transient: float = SEEDED_TRANSIENT,
-               window: float = 0.15, dt: float = 2e-5, periods: int = MIN_PERIODS,
+               window: float = WINDOW, dt: float = 2e-5, periods: int = MIN_PERIODS,
                workers: int | None = None, executor=None, retry_failed: bool = False,
                progress=None) -> RegimeMap:
     """The regime map of ``model`` (:class:`MapModel`) over the grid ``x`` × ``y``

@@ -33,7 +33,7 @@ from ..parameters import GlottisParameters
 from ..presets import get_preset
 from ..sweeps import SweepResult, run_sweep
 from ..tract.geometry import EXPANSION_INLET_LENGTH, SPEC_TUBE_MOUTH_AREA, expansion
-from ..tract.resonances import first_resistive, formants
+from ..tract.resonances import first_resistive
 
 if TYPE_CHECKING:
     from ..continuation.records import BranchRecords
@@ -133,9 +133,9 @@ def tube_model(length: float, set_name: str = "set1", *, feedback: bool = True,
 
 def _f1(model: CoupledModel) -> float:
     """F1 of the model's tube (Hz; Dirichlet mouth, as Table 3.1) in the model's air (the
-    glottis' rho and c, which the tract's FEM takes too)."""
-    air = {"rho": model.glottis.rho, "c": model.glottis.c}
-    return float(formants(model.geometry, model.n_elements, count=1, **air)[0])
+    glottis' rho and c, which the tract's FEM takes too): its assembled tract's, computed
+    once per model."""
+    return model.tract_f1_hz()
 
 
 #: What ``continue_tube_orbits`` can continue in: the tube length or a glottis parameter.

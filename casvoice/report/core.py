@@ -70,6 +70,10 @@ class Row:
         return None if d is None else abs(d) <= self.tolerance
 
     def tolerance_text(self) -> str:
+        """The tolerance as printed; "–" for a row with nothing to compare (no reference),
+        whose tolerance is never used."""
+        if self.difference is None:
+            return "–"
         return (f"±{100 * self.tolerance:g} %" if self.relative
                 else f"±{self.tolerance:g} {self.unit}".rstrip())
 

@@ -7,10 +7,13 @@ stiffnesses ±1 N/m (the thesis prints them to the unit).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy import signal
+from scipy.io import wavfile
 
 from .. import plots
 from ..analysis.egg import compare_with_egg, egg_analysis, egg_delay
@@ -25,6 +28,7 @@ from ..engines import simulate
 from ..errors import StepSizeError
 from ..experiments.regime_map import Axis, MapModel, RegimeMap, regime_map
 from ..experiments.straight_tube import tube_model, tube_set
+from ..inverse.pulsefit import fit_pulse, reference_lf_target
 from ..inverse.stiffness import invert_stiffness
 from ..parameters import GlottisParameters
 from ..presets import get_preset
@@ -38,6 +42,10 @@ F0_TOL, FORMANT_TOL, QUOTIENT_TOL, RATIO_TOL = 0.01, 0.03, 0.03, 0.01
 
 #: A real voice with its EGG: Praat's aaaa02 (GPL-3; tests/data/README.md), in a checkout.
 EGG_VOICE = Path(__file__).resolve().parents[2] / "tests" / "data" / "aaaa02_excerpt.wav"
+#: The voices with an EGG beside it, in EGG_VOICE's folder: (file, microphone channel, EGG
+#: channel, label).
+EGG_VOICES = (("aaaa02_excerpt.wav", 0, 1, "aaaa02"),
+              ("s_egg_test_excerpt.wav", 1, 0, "s_egg_test"))
 
 
 def _code(case: str, column: str) -> float | None:
@@ -66,7 +74,8 @@ def _glottis_rows(s: Section, p: GlottisParameters, case: str, quick: bool) -> N
 
 
 def reference_glottis(s: Section, quick: bool) -> None:
-    s.summary = ("The reference glottis alone (spec §8): F0, open quotient and mean flow "
+    s.summary = ("The reference glottis alone (the parameter values of the model "
+                 "specification, docs/model-spec.md §8): F0, open quotient and mean flow "
                  "(Figs. 2.3–2.5).")
     _glottis_rows(s, GlottisParameters(), "glottis", quick)
 
@@ -80,7 +89,7 @@ def asymmetric_glottis(s: Section, quick: bool) -> None:
 def fant_pulse(s: Section, quick: bool) -> None:
     s.summary = ("Fig. 2.7: the Fant (1979) pulse fitted to one simulated pulse of the "
                  "reference glottis by its opening, peak and closing instants and its peak "
-                 "flow (spec §7). Neither the spec nor the thesis code's tables give these "
+                 "flow (docs/model-spec.md §7). Neither the specification nor the thesis code's tables give these "
                  "numbers: casvoice's values, with the fit's error, are shown uncompared.")
     dur = 0.3 if quick else 0.5
     p = GlottisParameters()
@@ -139,32 +148,62 @@ def tract_resonances(s: Section, quick: bool) -> None:
                             "(Fig. 3.5)."))
 
 
+#: Table 4.1's IAIF: the thesis' 11 formants below fs/2 = 19 kHz. F1–F4 at 10 kHz (the
+#: default LPC order), both schemes; F5–F9 at 25 kHz (a divisor of the simulation's 50 kHz)
+#: with LPC order 24 (12 pole pairs; at order 22 the lowest two merge on this tract),
+#: the accurate scheme only: the thesis scheme's mouth pressure carries its Crank–Nicolson
+#: tract's undamped high modes, in which IAIF at 25 kHz finds spurious formants (measured:
+#: F2 at 4.3 kHz).
+TABLE41_FS, TABLE41_WIDE_FS, TABLE41_WIDE_ORDER = 10000.0, 25000.0, 24
+
+
 def formants_table(s: Section, quick: bool) -> None:
     s.summary = ("Table 4.1: the tract's resonances with the resistive mouth (3.11) by Webster, "
                  "and the formants IAIF estimates from the simulated mouth pressure "
-                 "(feed-forward, the oe tract refitted to the thesis' Table 3.1, "
-                 "`oe-thesis`), F1–F4.")
+                 "(feed-forward, the oe tract refitted to the thesis' Table 3.1, `oe-thesis`): "
+                 f"F1–F4 at {TABLE41_FS / 1e3:g} kHz by both schemes, F5–F9 at "
+                 f"{TABLE41_WIDE_FS / 1e3:g} kHz (LPC order {TABLE41_WIDE_ORDER}) by the accurate "
+                 "scheme, whose tract damps the step's unresolved modes. The thesis: "
+                 "\"Three lowest formants are estimated rather well, whereas the rest are "
+                 "systematically smaller\": the last row counts how many of IAIF's F4–F9 "
+                 "(25 kHz) lie below Webster's.")
     model = get_preset("feedforward").with_(geometry=load("oe-thesis"))
     dur = 0.3 if quick else 1.0
+    count = len(PRINTED["table4.1_webster_khz"])
     sims = {k: simulate(model, duration=dur, scheme=k) for k in ("thesis", "accurate")}
-    web = resistive(sims["accurate"].system, count=4).frequencies_hz
-    est = {k: simulation_iaif(v, 10000.0, "mouth")[0].formants_hz[:4] for k, v in sims.items()}
-    for n in range(4):
+    web = resistive(sims["accurate"].system, count=count).frequencies_hz
+    est = {k: simulation_iaif(v, TABLE41_FS, "mouth")[0].formants_hz[:4]
+           for k, v in sims.items()}
+    wide = np.array(simulation_iaif(sims["accurate"], TABLE41_WIDE_FS, "mouth",
+                                    vt_order=TABLE41_WIDE_ORDER)[0].formants_hz[:count], float)
+    wide = np.pad(wide, (0, count - len(wide)), constant_values=np.nan)
+    for n in range(count):
         s.rows.append(Row(f"F{n + 1}, Webster", "Hz", 1e3 * PRINTED["table4.1_webster_khz"][n],
                           None, None, float(web[n]), FORMANT_TOL))
-    for n in range(4):
-        s.rows.append(Row(f"F{n + 1}, IAIF", "Hz", 1e3 * PRINTED["table4.1_iaif_khz"][n],
-                          None, float(est["thesis"][n]), float(est["accurate"][n]),
-                          FORMANT_TOL))
-    s.explanation = ("The thesis' tract is its MRI geometry, which is not public; `oe-thesis` "
-                     "matches its Table 3.1 formants with the Dirichlet mouth, not its area "
-                     "function, so resistive-mouth values may differ by the mouth's share")
+    for n in range(count):
+        printed = 1e3 * PRINTED["table4.1_iaif_khz"][n]
+        if n < 4:
+            s.rows.append(Row(f"F{n + 1}, IAIF ({TABLE41_FS / 1e3:g} kHz)", "Hz", printed,
+                              None, float(est["thesis"][n]), float(est["accurate"][n]),
+                              FORMANT_TOL))
+        else:
+            s.rows.append(Row(f"F{n + 1}, IAIF ({TABLE41_WIDE_FS / 1e3:g} kHz)", "Hz", printed,
+                              None, None, float(wide[n]) if np.isfinite(wide[n]) else None,
+                              FORMANT_TOL))
+    below = [bool(wide[n] < web[n]) for n in range(3, count)]
+    s.rows.append(Row("share of IAIF's F4–F9 below Webster's", "1", 1.0, None, None,
+                      sum(below) / len(below), 0.0, relative=False))
+    s.explanation = ("the thesis' tract is its MRI geometry, which is not public; `oe-thesis` "
+                     "matches its Table 3.1 formants F1–F4 with the Dirichlet mouth, not its "
+                     "area function: its F5–F9 (and the resistive-mouth values) are another "
+                     "tract's, so they differ from the printed ones by the geometry")
     fig = plot_formant_table({"thesis, Webster": [1e3 * f for f in
-                                                   PRINTED["table4.1_webster_khz"][:4]],
-                              "casvoice, Webster": web[:4],
-                              "thesis, IAIF": [1e3 * f for f in PRINTED["table4.1_iaif_khz"][:4]],
-                              "casvoice, IAIF": est["accurate"]})
-    s.figures.append(Figure(figure_png(fig), "F1–F4: the thesis' Table 4.1 beside casvoice's."))
+                                                   PRINTED["table4.1_webster_khz"]],
+                              "casvoice, Webster": web,
+                              "thesis, IAIF": [1e3 * f for f in PRINTED["table4.1_iaif_khz"]],
+                              "casvoice, IAIF": [*est["accurate"], *wide[4:]]})
+    s.figures.append(Figure(figure_png(fig), "F1–F9: the thesis' Table 4.1 beside casvoice's "
+                                             "(accurate scheme)."))
 
 
 def iaif_flow(s: Section, quick: bool) -> None:
@@ -229,6 +268,16 @@ def subharmonics(s: Section, quick: bool) -> None:
     dur = 1.0 if quick else 2.5
     model = get_preset("feedforward").with_(geometry=load("oe-thesis"))
     sim = simulate(model, duration=dur, scheme="thesis")
+    accurate = simulate(model, duration=min(dur, 1.0), scheme="accurate")
+    s.figures.append(Figure(
+        figure_png(plots.coupled_summary(accurate)),
+        "Fig. 4.1's signals (accurate scheme): glottal and mouth flow, mouth pressure, the "
+        "supraglottal pressure p_c and the spectra. The spikes of p_c at the closures are "
+        "the model's: the L-stable accurate scheme keeps them too (the row \"peak |p_c|\" "
+        "gives both schemes' sizes; the thesis scheme's excess is its Crank–Nicolson "
+        "tract's, which does not damp the step's unresolved modes). The "
+        "flow stops within ~0.1 ms and rings the tract's high resonances, which the mouth "
+        "hardly radiates."))
     m = pulse_metrics(sim)
     f0 = m.f0_hz
     f1 = float(resistive(sim.system, count=1).frequencies_hz[0])
@@ -258,6 +307,10 @@ def subharmonics(s: Section, quick: bool) -> None:
     between = _between_harmonics_db(y, fs, f0)
     s.rows.append(Row("strongest level between harmonics, long Hann window", "dB re H1",
                       None, None, between, None, 0.0, relative=False))
+    peaks = {k: plots.closure_peaks(v) for k, v in (("thesis", sim), ("accurate", accurate))}
+    s.rows.append(Row("peak |p_c| at the closures, median (second half)", "kPa", None, None,
+                      *(1e-3 * float(np.median(p)) if len(p) else None
+                        for p in peaks.values()), 0.0, relative=False))
     s.figures.append(Figure(figure_png(fig),
                             "The mouth pressure's spectrum (feed-forward, thesis scheme): the "
                             "\"subharmonics\" are the short rectangular window's side lobes."))
@@ -304,14 +357,18 @@ def _tube_run(length: float, set_name: str) -> dict:
     """One straight tube as the thesis code ran it (feedback, Δt = 2e-5 s, 0.6 s from the
     default state), F0 (Hz) over the second half: ``thesis``, the thesis scheme's by openings
     with the code's flow convention (None where its step condition fails: the glottis
-    closes by more than ε in one step); ``openings`` and ``cycles``, the accurate scheme's
+    closes by more than ε in one step), with the code's conventions on the uncurved tract;
+    ``openings`` and ``cycles``, the accurate scheme's (the specification's conventions)
     by openings (the code's definition) and by cycles of ΔW1 (each pulse, whether or not the
     glottis opens in it); its ``regime``; ``F1``, the tube's (Hz, Dirichlet mouth)."""
     model = tube_model(length, set_name)
     skip = TUBE_DURATION / 2
+    # the thesis scheme as the code runs it: its conventions (the p_c coupling, the flow
+    # stopped only at ΔW1 ≤ 0, C_iner and C_VT by the trapezoid over the nodes) on the
+    # uncurved tract, so that the two differ by nothing but rounding
+    as_code = replace(model, conventions="reference", curved=False)
     try:
-        th = simulate(model, duration=TUBE_DURATION, dt=2e-5, scheme="thesis",
-                      flow_cutoff="zero")
+        th = simulate(as_code, duration=TUBE_DURATION, dt=2e-5, scheme="thesis")
         thesis = pulse_metrics(th, skip=skip).f0_hz
     except StepSizeError:
         thesis = math.nan
@@ -331,12 +388,14 @@ def _tube_run(length: float, set_name: str) -> dict:
 def straight_tubes(s: Section, quick: bool) -> None:
     n = len(TUBE_LENGTHS["set1", quick])
     s.summary = (
-        f"Figs. 4.5–4.7: the straight tubes (spec §6, mouth area 3.5e-5 m², feedback), {n} "
+        f"Figs. 4.5–4.7: the straight tubes (docs/model-spec.md §6, mouth area 3.5e-5 m², feedback), {n} "
         "lengths a set, against the thesis code's runs of the same tubes "
         "(casvoice/data/thesis_code). The code's F0 is 1/the mean interval between "
         "openings; casvoice's F0 by openings is the same definition, compared at ±1 % (the "
-        "thesis scheme with the code's flow convention where it can step the tube at "
-        "Δt = 2e-5 s; where its step condition fails, the accurate scheme). "
+        "thesis scheme with the code's conventions, the uncurved tract, its p_c coupling, "
+        "the flow stopped only at ΔW1 ≤ 0 and the lumped constants by the trapezoid rule, "
+        "where it can step the tube at Δt = 2e-5 s; where its step condition fails, the "
+        "accurate scheme, with the specification's conventions). "
         "Where the glottis opens only every other cycle (set 1, 0.33–0.38 m: a period-2 "
         "orbit locked near F1 = 2F0) that reads half the cycle rate; casvoice's F0 by cycles "
         "of ΔW1 (accurate scheme) is shown beside it there. The thesis' \"13 Hz bump at "
@@ -397,11 +456,52 @@ def straight_tubes(s: Section, quick: bool) -> None:
     fig.tight_layout()
     s.figures.append(Figure(figure_png(fig), "F0 against the tube's length: the thesis code "
                                              "(openings) and casvoice by both conventions."))
+    s.figures.append(Figure(figure_png(orbit_diagram(quick)), ORBIT_DIAGRAM_CAPTION))
+
+
+#: The orbit diagram's tube lengths (m) a set: every 5 mm (every 20 mm in quick).
+ORBIT_LENGTHS = {("set1", q): np.round(np.arange(0.20, 0.7101, 0.02 if q else 0.005), 3)
+                 for q in (False, True)} | {
+                ("set2", q): np.round(np.arange(0.16, 0.5001, 0.02 if q else 0.005), 3)
+                for q in (False, True)}
+ORBIT_DIAGRAM_CAPTION = (
+    "The bifurcation (orbit) diagram over the sweeps: at each tube length, every local "
+    "maximum (blue) and minimum (orange) of the opening ΔW1 over the second half of a 0.6 s "
+    "run (accurate scheme, feedback, from the default state). A periodic orbit gives one dot "
+    "per distinct extremum of its cycle, a period-k orbit k times as many, a torus or chaos "
+    "a smear; the glottis closes where the minima "
+    "fall below ε (dotted).")
+
+
+def orbit_diagram(quick: bool):
+    """Every local extremum of ΔW1 (mm) over a run's second half against the tube length,
+    set 1 and set 2 (the sweeps' bifurcation diagram, brute force: :data:`ORBIT_LENGTHS`,
+    0.6 s a run)."""
+    fig = plt.figure(figsize=(10, 4.2))
+    for ax, set_name in zip(fig.subplots(1, 2), ("set1", "set2")):
+        for length in ORBIT_LENGTHS[set_name, quick]:
+            model = tube_model(float(length), set_name)
+            sim = simulate(model, duration=TUBE_DURATION, dt=2e-5, scheme="accurate")
+            late = sim.t >= TUBE_DURATION / 2
+            d = 1e3 * np.asarray(sim.dW1)[late]
+            peaks, _ = signal.find_peaks(d)
+            lows, _ = signal.find_peaks(-d)
+            ax.plot(np.full(len(peaks), length), d[peaks], ".", color="C0", ms=2)
+            if len(lows):
+                ax.plot(np.full(len(lows), length), d[lows], ".", color="C1", ms=2)
+        eps = 1e3 * tube_model(0.3, set_name).parameters.eps
+        ax.axhline(eps, color="0.5", ls=":", lw=0.8)
+        ax.set(xlabel="tube length (m)", ylabel="ΔW1 extrema (mm): maxima (blue), minima "
+               "(orange)", title=f"{set_name}: {tube_set(set_name).description}")
+        ax.title.set_fontsize(7)
+        ax.yaxis.label.set_fontsize(8)
+    fig.tight_layout()
+    return fig
 
 
 #: The regime map of set 2 (p_sub × tube length): points a side in the full run, in quick
-#: (the issue's 50 × 50 and 12 × 12). Neighbour-seeded on the pool, 50 × 50 took 79 s on a
-#: 2-core AMD EPYC (docs/speed.md), within the full report's 5 min.
+#: (the issue's 50 × 50 and 12 × 12). Neighbour-seeded on the pool, 50 × 50 took 55–68 s on
+#: a 2-core AMD EPYC (docs/speed.md), within the full report's 5 min.
 MAP_SIDE = {False: 50, True: 12}
 
 
@@ -440,39 +540,84 @@ def set2_regime_map(s: Section, quick: bool, store=None) -> None:
 
 
 def egg_voice(s: Section, quick: bool) -> None:
-    s.summary = ("A real voice against its electroglottograph (Praat's aaaa02, a sustained "
-                 "/a/ at about 200 Hz, microphone and EGG): the open quotient of the "
-                 "inverse-filtered flow (QCP) against the EGG's, the contact truth. Issue 17 "
-                 "asks for the acoustic OQ within 0.1 of the EGG's.")
-    if not EGG_VOICE.exists():
-        raise FileNotFoundError(f"{EGG_VOICE} (the GPL-3 excerpt ships with the repository's "
-                                "tests, not the package): run the report from a checkout")
-    from scipy.io import wavfile
-
-    rate, data = wavfile.read(EGG_VOICE)
-    x, e = data[:, 0].astype(float), data[:, 1].astype(float)
-    egg = egg_analysis(e, rate)
-    res = speech_iaif(x, rate, method="qcp", lip=1.0)
-    vq = voice_quality(res.flow, res.fs, res.voicing)
-    g = vq.instants
-    delay = egg_delay(egg.all_gci_s, g.all_gci_s)
-    cmp = compare_with_egg(egg, g.gci_s, g.goi_s, (g.gci_s - g.goi_s) / g.period_s,
-                           delay_s=delay)
-    egg_oq = float(np.median(egg.oq))
-    acoustic = egg_oq + cmp["oq_error"]["median"]
-    s.rows.append(Row("open quotient: acoustic (QCP) against the EGG", "", None, None, None,
-                      acoustic, 0.1, relative=False, other=("EGG", egg_oq)))
-    s.explanation = ("the recovered flow keeps rising through the EGG's contact phase "
-                     "(docs/egg-scores.md, docs/leaky-glottis.md): the acoustic opening instant "
-                     "is not the folds' parting")
-    fig = plt.figure(figsize=(8, 4))
+    s.summary = ("Real voices against their electroglottograph (Praat's test sounds: aaaa02, "
+                 "a sustained /a/ at about 200 Hz, and s_egg_test, a male voice at about "
+                 "130 Hz; microphone and EGG each): the closing and opening instants and the "
+                 "open quotient of the inverse-filtered flow (QCP) against the EGG's, the "
+                 "contact truth (the sound delayed by its measured lag behind the EGG). "
+                 "Asked: the acoustic OQ within 0.1 of the EGG's, the instants within 0.5 "
+                 "ms.")
+    fig = plt.figure(figsize=(9, 4))
     ax = fig.subplots()
-    ax.plot(egg.oq, "o-", label="EGG (DECOM)")
-    ax.axhline(acoustic, color="C1", label="acoustic (QCP), median")
+    for k, (name, mic, channel, label) in enumerate(EGG_VOICES):
+        path = EGG_VOICE.parent / name
+        if not path.exists():
+            raise FileNotFoundError(f"{path} (the GPL-3 excerpts ship with the repository's "
+                                    "tests, not the package): run the report from a checkout")
+        rate, data = wavfile.read(path)
+        x, e = data[:, mic].astype(float), data[:, channel].astype(float)
+        egg = egg_analysis(e, rate)
+        res = speech_iaif(x, rate, method="qcp", lip=1.0)
+        g = voice_quality(res.flow, res.fs, res.voicing).instants
+        delay = egg_delay(egg.all_gci_s, g.all_gci_s)
+        cmp = compare_with_egg(egg, g.gci_s, g.goi_s, (g.gci_s - g.goi_s) / g.period_s,
+                               delay_s=delay)
+        egg_oq = float(np.median(egg.oq))
+        acoustic = egg_oq + cmp["oq_error"]["median"]
+        share = f"{cmp['matched_cycles']} of {cmp['egg_cycles']} EGG cycles matched"
+        s.rows += [
+            Row(f"{label}: closing instant (GCI) − the EGG's, median ({share})", "ms", None,
+                None, None, cmp["gci_error_ms"]["median"], 0.5, relative=False,
+                other=("EGG", 0.0)),
+            Row(f"{label}: opening instant (GOI) − the EGG's, median", "ms", None, None, None,
+                cmp["goi_error_ms"]["median"], 0.5, relative=False, other=("EGG", 0.0)),
+            Row(f"{label}: open quotient, acoustic (QCP) against the EGG", "", None, None,
+                None, acoustic, 0.1, relative=False, other=("EGG", egg_oq)),
+        ]
+        ax.plot(egg.oq, "o-", ms=3, color=f"C{k}", label=f"{label}: EGG (DECOM)")
+        ax.axhline(acoustic, color=f"C{k}", ls="--", label=f"{label}: acoustic (QCP), median")
+    s.explanation = ("the closing instants agree; the recovered flow keeps rising through the "
+                     "EGG's contact phase (docs/egg-scores.md, docs/leaky-glottis.md), so the "
+                     "acoustic opening comes before the folds part and the OQ reads high")
     ax.set(xlabel="EGG cycle", ylabel="open quotient", ylim=(0, 1.05))
-    ax.legend(loc="lower right")
-    s.figures.append(Figure(figure_png(fig), "Per-cycle EGG open quotient and the acoustic "
-                                             "median."))
+    ax.legend(loc="lower right", fontsize=7)
+    s.figures.append(Figure(figure_png(fig), "Per-cycle EGG open quotient of each voice and "
+                                             "its acoustic median (dashed)."))
+
+
+def pulse_fit(s: Section, quick: bool) -> None:
+    s.summary = ("Fig. 5.1: the flow constants of (2.12) fitted to an LF pulse (tp, te, ta = "
+                 "0.7, 0.9, 0.02 of the open time T), the flow driven by the opening ΔW1 = "
+                 "A sin(πt/T) of the reference glottis (its largest opening A and open time "
+                 "T). The thesis found the mouth term and C_VT negligible at the optimum, "
+                 "which leaves two terms of (2.12) for three parameters: with p_sub free "
+                 "too, the optimum is not unique. Both are computed here: the two terms' "
+                 "shares of p_sub at the fitted pulse's peak, and the smallest singular "
+                 "value of the residual's Jacobian (log-parameters, relative to the largest; "
+                 "below 1e-4 the optimum is a curve). The thesis prints the fit's figure, not "
+                 "its constants: C_iner, C_g and the misfit are shown uncompared.")
+    n = 1000 if quick else 2000
+    target, A, T, _ = reference_lf_target(0.7, 0.9, 0.02)
+    fit = fit_pulse(target, A, T, free=("C_iner", "C_g", "C_VT"), n=n)
+    loose = fit_pulse(target, A, T, free=("C_iner", "C_g", "C_VT", "p_sub"), n=n)
+    p = GlottisParameters()
+    v_peak = float(np.max(fit.flow)) / p.A_o  # the particle velocity at the peak (m/s)
+    mouth = 0.5 * p.rho * (p.A_o / p.A_m) ** 2 * v_peak ** 2 / p.p_sub
+    s.rows += [
+        Row("C_VT v_o / p_sub at the peak", "1", 0.0, None, None,
+            fit.parameters["C_VT"] * v_peak / p.p_sub, 0.01, relative=False),
+        Row("mouth term ½ρ(A_o/A_m)² v_o² / p_sub at the peak", "1", 0.0, None, None,
+            mouth, 0.01, relative=False),
+        Row("smallest singular value, p_sub free too", "1", 0.0, None, None,
+            float(loose.singular_values[-1]), 1e-4, relative=False),
+        Row("C_iner fitted", "kg/m⁴", None, None, None, fit.parameters["C_iner"], 0.0),
+        Row("C_g fitted", "N s", None, None, None, fit.parameters["C_g"], 0.0),
+        Row("rms misfit", "% of the peak", None, None, None, 100 * fit.rms_rel, 0.0,
+            relative=False),
+    ]
+    s.figures.append(Figure(figure_png(plots.pulse_fit(fit)),
+                            "The LF target, the fitted sine-driven pulse and the start "
+                            "(C_iner, C_g, C_VT free)."))
 
 
 #: The sections in the thesis' order: (key, title, build).
@@ -485,8 +630,10 @@ SECTIONS = (
     ("table4.1", "Formants by Webster and by IAIF (Table 4.1)", formants_table),
     ("fig4.2", "IAIF's recovered flow against the model's (Fig. 4.2)", iaif_flow),
     ("fig4.3", "Feedback and the pulse's skew (Fig. 4.3)", feedback_skew),
-    ("fig4.1", "The \"subharmonics\" of Fig. 4.1", subharmonics),
+    ("fig4.1", "Fig. 4.1: flows, mouth pressure, spectra and the \"subharmonics\"",
+     subharmonics),
     ("tubes", "The straight tubes (Figs. 4.5–4.7)", straight_tubes),
     ("map", "Set 2's regimes over p_sub and tube length", set2_regime_map),
-    ("egg", "A real voice against its EGG", egg_voice),
+    ("fig5.1", "The flow constants fitted to an LF pulse (Fig. 5.1)", pulse_fit),
+    ("egg", "Real voices against their EGG", egg_voice),
 )
