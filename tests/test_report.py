@@ -6,6 +6,7 @@ import html
 import json
 import re
 
+import numpy as np
 import pytest
 
 import casvoice.report as report_pkg
@@ -144,7 +145,23 @@ def test_the_straight_tubes_show_the_period_2_stretch_by_both_conventions():
         assert by_cycles.accurate == pytest.approx(2 * by_openings.accurate, rel=1e-3)
     # outside the stretch one opening a cycle: no second row
     assert not any(q.startswith("set1, 0.50 m: F0 by cycles") for q in rows)
-    assert len(s.figures) == 1
+    assert len(s.figures) == 2  # F0 against the length, and the orbit diagram
+
+
+def test_the_orbit_diagram_splits_where_the_thesis_code_opens_every_other_cycle():
+    """The orbit diagram's column at set 1, 0.36 m holds two levels of ΔW1's maxima (the
+    period-2 orbit: the thesis code's own F0 there is half the cycle rate, the row above) and
+    at 0.50 m one (a period-1 orbit, one opening a cycle in the code's run too)."""
+    from casvoice.report.thesis_results import orbit_extrema
+
+    def levels(values, tol=0.02):  # mm: the two levels are 0.2 mm apart, the fixed grid's
+        # jitter of one level is under 1 µm
+        v = np.sort(values)
+        return 1 + int(np.sum(np.diff(v) > tol))
+
+    two, _ = orbit_extrema("set1", 0.36)
+    one, _ = orbit_extrema("set1", 0.50)
+    assert levels(one) == 1 and levels(two) == 2
 
 
 def test_the_map_section_reads_and_completes_a_map_store(tmp_path, capsys):

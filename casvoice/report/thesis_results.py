@@ -331,12 +331,13 @@ def _between_harmonics_db(y, fs, f0) -> float:
 
 
 #: Tube lengths (m) of the straight-tube section, all where the thesis code gives an F0; quick:
-#: 4 a set, full: 12. Set 1's include 0.28 and 0.33 m (either side of the step into its
-#: period-2 stretch, the "bump"), set 2's 0.19 m (the code's highest F0).
+#: 4–5 a set, full: 12. Set 1's include 0.28 and 0.33 m (either side of the step into its
+#: period-2 stretch, the "bump"), set 2's 0.19 m (the code's highest F0), 0.17 m (the first
+#: after the drop) and 0.39 m (the last closing tube before the climb).
 TUBE_LENGTHS = {
     ("set1", True): (0.28, 0.33, 0.36, 0.50),
     ("set1", False): (0.20, 0.23, 0.26, 0.28, 0.33, 0.34, 0.36, 0.38, 0.40, 0.45, 0.55, 0.71),
-    ("set2", True): (0.19, 0.24, 0.40, 0.48),
+    ("set2", True): (0.17, 0.19, 0.24, 0.39, 0.48),
     ("set2", False): (0.16, 0.17, 0.19, 0.20, 0.22, 0.24, 0.26, 0.28, 0.39, 0.42, 0.46, 0.50),
 }
 #: The thesis code's straight-tube runs last 0.6 s (its README); F0 over the second half.
@@ -400,7 +401,11 @@ def straight_tubes(s: Section, quick: bool) -> None:
         "orbit locked near F1 = 2F0) that reads half the cycle rate; casvoice's F0 by cycles "
         "of ΔW1 (accurate scheme) is shown beside it there. The thesis' \"13 Hz bump at "
         "2F0 ≈ F1\" is that stretch read by openings. Set 2's highest F0 is printed as about "
-        "400 Hz; the code reaches 449 Hz at 0.19 m.")
+        "400 Hz; the code reaches 449 Hz at 0.19 m. Its \"about 20 Hz higher\" level after "
+        "the drop is read here as F0 at 0.17 m against the last closing tube before the "
+        "climb (0.39 m: at 0.29–0.38 m the code's glottis does not close, so it gives no F0); "
+        "set 2's \"8.5 Hz\" bump at 2F0 ≈ F1 is not compared: it is not located on this "
+        "tube yet.")
     runs = {}
     for set_name in ("set1", "set2"):
         code = code_tube_f0(set_name)
@@ -436,6 +441,17 @@ def straight_tubes(s: Section, quick: bool) -> None:
     s.rows.append(Row("set 2: highest F0 by openings (of the lengths run, 0.19 m among them)",
                       "Hz", PRINTED["fig4.7_set2_max_f0_hz"], max(code2[L] for L in ran),
                       highest("thesis"), highest("openings"), F0_TOL))
+
+    def settles(scheme):  # the level after the drop over the one before the climb
+        a, b = runs["set2", 0.39][scheme], runs["set2", 0.17][scheme]
+        return None if a is None or b is None else b - a
+
+    # the difference of two F0s, each within ±1 %
+    s.rows.append(Row("set 2: F0 by openings after the drop (0.17 m) − before the climb "
+                      "(0.39 m, the last closing tube)", "Hz",
+                      PRINTED["fig4.7_set2_after_drop_hz"], code2[0.17] - code2[0.39],
+                      settles("thesis"), settles("openings"),
+                      F0_TOL * (code2[0.17] + code2[0.39]), relative=False))
     fig = plt.figure(figsize=(10, 4.2))
     for ax, set_name in zip(fig.subplots(1, 2), ("set1", "set2")):
         code = code_tube_f0(set_name)
@@ -473,22 +489,26 @@ ORBIT_DIAGRAM_CAPTION = (
     "fall below ε (dotted).")
 
 
+def orbit_extrema(set_name: str, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The local maxima and minima of ΔW1 (mm) over the second half of a 0.6 s run of the
+    straight tube ``length`` (m) of ``set_name`` (accurate scheme, feedback, from the
+    default state): one orbit diagram column."""
+    sim = simulate(tube_model(float(length), set_name), duration=TUBE_DURATION, dt=2e-5,
+                   scheme="accurate")
+    d = 1e3 * np.asarray(sim.dW1)[sim.t >= TUBE_DURATION / 2]
+    return d[signal.find_peaks(d)[0]], d[signal.find_peaks(-d)[0]]
+
+
 def orbit_diagram(quick: bool):
     """Every local extremum of ΔW1 (mm) over a run's second half against the tube length,
     set 1 and set 2 (the sweeps' bifurcation diagram, brute force: :data:`ORBIT_LENGTHS`,
-    0.6 s a run)."""
+    :func:`orbit_extrema`)."""
     fig = plt.figure(figsize=(10, 4.2))
     for ax, set_name in zip(fig.subplots(1, 2), ("set1", "set2")):
         for length in ORBIT_LENGTHS[set_name, quick]:
-            model = tube_model(float(length), set_name)
-            sim = simulate(model, duration=TUBE_DURATION, dt=2e-5, scheme="accurate")
-            late = sim.t >= TUBE_DURATION / 2
-            d = 1e3 * np.asarray(sim.dW1)[late]
-            peaks, _ = signal.find_peaks(d)
-            lows, _ = signal.find_peaks(-d)
-            ax.plot(np.full(len(peaks), length), d[peaks], ".", color="C0", ms=2)
-            if len(lows):
-                ax.plot(np.full(len(lows), length), d[lows], ".", color="C1", ms=2)
+            highs, lows = orbit_extrema(set_name, length)
+            ax.plot(np.full(len(highs), length), highs, ".", color="C0", ms=2)
+            ax.plot(np.full(len(lows), length), lows, ".", color="C1", ms=2)
         eps = 1e3 * tube_model(0.3, set_name).parameters.eps
         ax.axhline(eps, color="0.5", ls=":", lw=0.8)
         ax.set(xlabel="tube length (m)", ylabel="ΔW1 extrema (mm): maxima (blue), minima "
