@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from casvoice.cli import main
+from casvoice.cli.map import CURVE_CHOICES
 from casvoice.continuation import continue_branch, map_problem
 from casvoice.continuation.bifurcation_curves import (
+    CURVE_TYPES,
     CurveError,
     DefiningSystem,
     continue_curve,
@@ -40,9 +42,10 @@ def one_parameter_events(fn, b, x0, a0, a_range):
     the tangent for a fold, the multipliers for a period doubling)."""
     def map_fn(x, mu):
         p, j = fn(x, mu, b)
-        return p, j, np.array([1.0])
+        h = 1e-6  # ∂P/∂a (exact for the maps linear in a)
+        return p, j, (fn(x, mu + h, b, False)[0] - fn(x, mu - h, b, False)[0]) / (2 * h)
 
-    return continue_branch(map_problem(map_fn), [x0], a0, ds=0.02, mu_range=a_range,
+    return continue_branch(map_problem(map_fn), np.atleast_1d(x0), a0, ds=0.02, mu_range=a_range,
                            max_steps=500).events
 
 
@@ -97,9 +100,55 @@ def test_grazing_curve_follows_its_condition_through_a_turn():
     np.testing.assert_allclose(b, 4 * a**2, atol=1e-10)
 
 
+def delayed(x, mu, b, jacobian=True):
+    """x' = y, y' = μ y (1 − x) − b² (y − x): the delayed logistic map with a damping that
+    leaves its fixed point x = y = 1 − 1/μ where it is. There J = [[0, 1], [b² − (μ − 1),
+    1 − b²]], det J = μ − 1 − b²: the complex pair (|tr J| < 2) crosses the unit circle on
+    the parabola μ = 2 + b²."""
+    x0, y0 = x
+    c = b * b
+    p = np.array([y0, mu * y0 * (1 - x0) - c * (y0 - x0)])
+    j = np.array([[0.0, 1.0], [-mu * y0 + c, mu * (1 - x0) - c]]) if jacobian else None
+    return p, j
+
+
+def test_torus_curve_is_its_parabola_through_its_turn():
+    """The torus curve from the one-parameter branch's Neimark–Sacker point at b = 0.6 (μ =
+    2.36) follows μ = 2 + b² through its turn in μ at b = 0 and meets the one-parameter
+    torus at b = −0.8 (μ = 2.64); the multipliers (numpy's eigenvalues, not the curve's own
+    condition) are on the unit circle all along."""
+    (start,) = [e for e in one_parameter_events(delayed, 0.6, [1 / 3, 1 / 3], 1.5, (1.5, 3))
+                if e.kind == "torus"]
+    assert start.mu == pytest.approx(2.36, abs=1e-8)
+    curve = continue_curve(DefiningSystem("torus", delayed, 2, (1e-6, 1e-6)), start.point.x,
+                           start.mu, 0.6, a_range=(1.5, 3.0), b_range=(-0.9, 0.9), ds=0.05,
+                           ds_max=0.1, max_steps=200, tol=1e-12, marks=[("b", -0.8)])
+    mu, b = np.array(curve.points).T
+    assert [s["stopped"] for s in curve.stops] == ["range", "range"]
+    assert b.min() == pytest.approx(-0.9, abs=1e-9) and b.max() == pytest.approx(0.9, abs=1e-9)
+    np.testing.assert_allclose(mu, 2 + b**2, atol=1e-10)
+    for x, ab in zip(curve.states, curve.points):
+        np.testing.assert_allclose(x, 1 - 1 / ab[0], atol=1e-10)  # the fixed point
+        np.testing.assert_allclose(np.abs(np.linalg.eigvals(delayed(x, *ab)[1])), 1.0,
+                                   atol=1e-9)
+    (mark,) = curve.at("b", -0.8)
+    (other,) = [e.mu for e in one_parameter_events(delayed, -0.8, [1 / 3, 1 / 3], 1.5, (1.5, 3))
+                if e.kind == "torus"]
+    assert mark[0] == pytest.approx(other, abs=1e-8) and other == pytest.approx(2.64, abs=1e-8)
+
+
+def test_the_cli_offers_every_curve_type():
+    assert CURVE_CHOICES == CURVE_TYPES
+
+
+def test_torus_curve_needs_a_complex_pair():
+    with pytest.raises(CurveError, match="no complex pair"):
+        continue_curve(DefiningSystem("torus", cusp, 1, (1e-6, 1e-6)), [-0.5], 0.3, 1.0)
+
+
 def test_bad_curves_are_refused_by_name():
-    with pytest.raises(ParameterError, match="unknown curve type 'torus'.*grazing"):
-        DefiningSystem("torus", cusp, 1, (1e-6, 1e-6))
+    with pytest.raises(ParameterError, match="unknown curve type 'hopf'.*grazing"):
+        DefiningSystem("hopf", cusp, 1, (1e-6, 1e-6))
     with pytest.raises(ParameterError, match="grazing function"):
         DefiningSystem("grazing", cusp, 1, (1e-6, 1e-6))
     with pytest.raises(CurveError, match="start b = 3 lies outside"):
@@ -119,6 +168,11 @@ def test_cli_curves_checked_before_work(capsys):
     code = main(["map", "--case", "set2", "--x", "p_sub=1700:1900:2", "--y",
                  "length=0.186:0.176:2", "--curves-at", "1800"])
     assert code == 2 and "need --curves" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["map", "--case", "set2", "--x", "p_sub=1700:1900:2", "--y",
+              "length=0.186:0.176:2", "--curves", "--curves-types", "fold,hopf"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "hopf: choose from grazing, fold, period-doubling, torus" in err
 
 
 # ---- set 2's coupled model ------------------------------------------------------------------
@@ -152,16 +206,27 @@ def _crosses_the_map(curve):
     assert np.all(np.diff(L[np.argsort(p)]) < 0)  # shorter tubes at higher pressure
 
 
-def _meets_the_one_parameter_event(curve):
-    """At p_sub = 1850 Pa (not where the curves started) the one-parameter continuation in
-    the length locates its grazing and fold: the curve passes through them to 1e-4."""
+def _one_parameter_events(p_sub, stop):
+    """The one-parameter continuation in the length at ``p_sub`` (Pa), from 0.186 m to its
+    first event of type ``stop``: {type: the event, of each type the first}."""
     from casvoice.experiments.straight_tube import continue_tube_orbits
 
-    br, _ = continue_tube_orbits("set2", 0.186, 0.17, glottis={"p_sub": 1850.0},
-                                 on_point=lambda pt, fam: pt.label != "fold", max_steps=30)
-    events = {e.kind: e.mu for e in br.events}
+    br, _ = continue_tube_orbits("set2", 0.186, 0.17, glottis={"p_sub": p_sub},
+                                 on_point=lambda pt, fam: pt.label != stop, max_steps=40)
+    events = {}
+    for e in br.events:
+        events.setdefault(e.kind, e)
+    return events
+
+
+def _meets_the_one_parameter_event(curve, stop="fold"):
+    """At p_sub = 1850 Pa (not where the curves started) the one-parameter continuation in
+    the length locates its grazing and fold (and, past the fold, on the way back up, its
+    torus): the curve passes through them to 1e-4."""
+    events = _one_parameter_events(1850.0, stop)
     (at,) = curve.at("p_sub", 1850.0)  # the curve's point there, located on it
-    assert at[1] == pytest.approx(events[curve.type], rel=1e-4), curve.type
+    assert at[1] == pytest.approx(events[curve.type].mu, rel=1e-4), curve.type
+    return events[curve.type]
 
 
 def _curve(curves, kind):
@@ -190,6 +255,70 @@ def test_set2_fold_curve_meets_the_one_parameter_fold_at_another_pressure(set2_c
 @GRAZING_CRAWL
 def test_set2_grazing_curve_meets_the_one_parameter_grazing_at_another_pressure(set2_curves):
     _meets_the_one_parameter_event(_curve(set2_curves, "grazing"))
+
+
+@pytest.fixture(scope="module")
+def set2_torus():
+    """The branch in the length at 1800 Pa down to its fold and back up its unstable side to
+    its torus (Neimark–Sacker), and the torus curve from there across p_sub 1700–1900 Pa,
+    located at 1850 Pa too."""
+    from casvoice.experiments.map_curves import bounding_curves
+
+    return bounding_curves(SET2, X, rm.Axis("length", 0.186, 0.174, 5), at=1800.0,
+                           types=("torus",), stop_after="torus", marks=[("p_sub", 1850.0)])
+
+
+@pytest.mark.slow
+def test_set2_torus_curve_crosses_the_map_and_meets_the_one_parameter_torus(set2_torus):
+    """The torus curve leaves the map on both sides (at 1900 Pa, and at the longest tube,
+    0.186 m, near 1720 Pa), shorter tubes at higher pressure, and at 1850 Pa passes through
+    the torus the one-parameter continuation locates there (by its own test function on the
+    multipliers, not the curve's condition), to 1e-4. There the pair is on the unit circle
+    at about 135°, and a real multiplier is above 1: the torus of the orbit the fold made
+    unstable, which a simulated map cannot show (docs/maps.md)."""
+    kinds = [c.type for c in set2_torus.curves]
+    assert kinds == ["torus"], (kinds, set2_torus.failed, set2_torus.branch_message)
+    (curve,) = set2_torus.curves
+    assert [s["stopped"] for s in curve.stops] == ["range", "range"], curve.stops
+    p, L = np.array(curve.points).T
+    assert p.max() == pytest.approx(1900) and L.max() == pytest.approx(0.186)
+    assert np.all(np.diff(L[np.argsort(p)]) < 0)
+    event = _meets_the_one_parameter_event(curve, stop="torus")
+    lam = np.asarray(event.point.multipliers)
+    pair = lam[np.argsort(np.abs(np.abs(lam) - 1))[:2]]
+    np.testing.assert_allclose(np.abs(pair), 1.0, atol=1e-6)
+    assert np.all(np.abs(pair.imag) > 0.5) and np.all(pair.real < 0)
+    assert np.any((np.abs(lam.imag) < 1e-9) & (lam.real > 1.0))  # the unstable side
+
+
+@pytest.mark.slow
+def test_set1_period_doubling_curve_meets_the_one_parameter_period_doubling():
+    """Set 1's branch in the length at 800 Pa from 0.40 m, past its fold at 0.3894 m (an
+    unstable orbit there), has a period doubling near 0.397 m (docs/maps.md: it bounds no
+    region of a simulated map). The period-doubling curve from there crosses p_sub 750–900 Pa (shorter
+    tubes at higher pressure: the top edge, 0.40 m, near 790 Pa, and 900 Pa) and at 850 Pa
+    passes through the period doubling the one-parameter continuation there locates (by the
+    engine's multiplier test, where a real multiplier crosses −1), to 1e-4."""
+    from casvoice.experiments.map_curves import bounding_curves
+    from casvoice.experiments.straight_tube import continue_tube_orbits
+
+    out = bounding_curves(rm.MapModel(case="set1"), rm.Axis("p_sub", 750.0, 900.0, 4),
+                          rm.Axis("length", 0.40, 0.31, 10), at=800.0,
+                          types=("period-doubling",), stop_after="period-doubling",
+                          marks=[("p_sub", 850.0)])
+    assert [c.type for c in out.curves] == ["period-doubling"], (out.failed, out.events)
+    (curve,) = out.curves
+    assert [s["stopped"] for s in curve.stops] == ["range", "range"], curve.stops
+    p, L = np.array(curve.points).T
+    assert p.max() == pytest.approx(900) and L.max() == pytest.approx(0.40)
+    assert np.all(np.diff(L[np.argsort(p)]) < 0)
+    br, _ = continue_tube_orbits("set1", 0.40, 0.31, glottis={"p_sub": 850.0}, max_steps=40,
+                                 on_point=lambda pt, fam: pt.label != "period-doubling")
+    (pd,) = [e for e in br.events if e.kind == "period-doubling"]
+    lam = np.asarray(pd.point.multipliers)
+    assert np.min(np.abs(lam + 1)) < 1e-6  # a real multiplier at −1 there
+    (at,) = curve.at("p_sub", 850.0)
+    assert at[1] == pytest.approx(pd.mu, rel=1e-4)
 
 
 @pytest.fixture(scope="module")
@@ -249,6 +378,7 @@ def test_set2_fold_curve_ends_the_locked_region_of_carried_maps(set2_curves, car
         boundary = 0.5 * (pts[k]["x"] + pts[k + 1]["x"])
         assert abs(_curve_length(fold, p) - boundary) <= cell, (p, f0, boundary)
 
+
 def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys):
     """The command's wiring with the map and the curves stood in for (their physics is in the
     slow tests below): the contract's ``curves`` in the JSON, drawn over --plot, exit 3 and a
@@ -268,8 +398,8 @@ def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys)
         x, y, model, "independent", sweep))
     calls = []
 
-    def fake_curves(model, x, y, *, along, at, dt, stop_after):
-        calls.append((along, at, stop_after))
+    def fake_curves(model, x, y, *, along, at, dt, stop_after, types):
+        calls.append((along, at, stop_after, types))
         c = Curve("fold", ("p_sub", "length"), [(1700.0, 0.1837), (1900.0, 0.1756)],
                   start=(1800.0, 0.1796), stops=[
                       {"direction": -1, "stopped": "range", "message": "", "points": 1},
@@ -289,7 +419,8 @@ def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys)
         assert out["curves_from"]["along"] == "length" and out["curves_from"]["at"] == 1800.0
         assert plot.read_bytes()[:4] == b"\x89PNG"
         assert ("stopped inside the map (ds_min): why" in captured.err) == (status == 3)
-    assert calls == [("y", 1800.0, None)] * 2  # the branch along y, at the middle of x
+    # the branch along y, at the middle of x, every curve type
+    assert calls == [("y", 1800.0, None, CURVE_TYPES)] * 2
 
 
 def test_the_grazing_minimum_is_continuous_and_fourth_order():

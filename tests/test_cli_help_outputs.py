@@ -113,7 +113,16 @@ def test_simulate_names_its_files_and_what_is_in_them(commands, capsys, tmp_path
     assert {"out", "wav", "feedback", "mouth_pressure_rms_pa"} <= set(result)
     with np.load(npz) as archive:
         missing = [k for k in archive.files if not named(k, text)]
+        t, p = archive["t"], archive["p_mouth"]
     assert not missing, f"--out holds arrays its --help does not name: {missing}"
+    # the RMS mouth pressure is the saved signal's over the run's second half by default ...
+    half = np.sqrt(np.mean(p[t >= t[-1] / 2] ** 2))
+    assert result["mouth_pressure_rms_pa"] == pytest.approx(half, rel=1e-12)
+    # ... and after --skip when it is given (the onset included from 5 ms on)
+    result, _ = _check_keys(commands, capsys, [
+        "simulate", "--preset", "feedback", "--duration", "0.05", "--skip", "0.005"])
+    assert result["mouth_pressure_rms_pa"] == pytest.approx(
+        np.sqrt(np.mean(p[t >= 0.005] ** 2)), rel=1e-9)
 
 
 def test_geometry_names_its_plot(commands, capsys, tmp_path):

@@ -10,6 +10,7 @@ import pytest
 import casvoice.engines
 import casvoice.engines.coupled
 from casvoice.cli import main
+from casvoice.cli._common import emit
 
 
 @pytest.fixture
@@ -186,3 +187,17 @@ def test_wav_holds_the_whole_run_unless_skip(capsys, tmp_path, skip):
     d = load_npz(npz)
     assert set(COUPLED_FIELDS) <= set(d) and d["p_mouth"].shape == d["t"].shape
     assert np.all(np.isfinite(d["p_mouth"]))
+
+
+def test_json_is_standard_json(capsys):
+    """--json prints RFC 8259 JSON: a non-finite number (NumPy's too, in any container) is
+    null, not Python's NaN or Infinity, which jq and JavaScript refuse."""
+    emit({"node": float("inf"), "rows": [np.float64("nan"), 1.5, (2, -np.inf)],
+          "deep": {"a": np.array([1.0, np.inf]), "k": np.int64(3), "s": "x"}}, True)
+
+    def refuse(constant):
+        raise AssertionError(f"non-standard JSON constant {constant}")
+
+    out = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    assert out == {"node": None, "rows": [None, 1.5, [2, None]],
+                   "deep": {"a": [1.0, None], "k": 3, "s": "x"}}

@@ -34,6 +34,8 @@ def test_symmetric_rod_analytic(m, m3, k, q):
         np.testing.assert_allclose(shapes["tr"], [1, 1], atol=1e-6)
         assert abs(shapes["rot"][0] + shapes["rot"][1]) < 1e-6
         assert fm.node(int(np.argmin(np.abs(fm.omegas - w_rot)))) == pytest.approx(P0.L / 2)
+        # the translation has no node (not one 1e13 m away from the eigensolver's rounding)
+        assert fm.node(int(np.argmin(np.abs(fm.omegas - w_tr)))) == math.inf
 
 
 @pytest.mark.parametrize("preset", ["glottis", "glottis-asym", "glottis-stiff"])

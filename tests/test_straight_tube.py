@@ -171,6 +171,30 @@ def test_hysteresis_command(capsys, tmp_path):
     assert all("end_state" not in p and "spectrum_db" not in p for p in res["points"])
     for name in ("h.jsonl", "h.forward.jsonl", "h.backward.jsonl", "h.png"):
         assert (tmp_path / name).stat().st_size > 0
+    # the text table shows both chains beside the independent runs (read from the stores)
+    code, text, _ = run(capsys, "sweep", "--case", "set2", "--lengths", "0.20,0.19",
+                        "--duration", "0.2", "--mode", "hysteresis", "--workers", "1",
+                        "--out", str(out))
+    assert code == 0 and "0 computed now" in text
+    header = next(line for line in text.splitlines() if "length (m)" in line)
+    assert "F0 fwd" in header and "F0 bwd" in header
+    fwd = {p["length"]: p["f0_hz"] for p in res["forward"]}
+    bwd = {p["length"]: p["f0_hz"] for p in res["backward"]}
+    for length in (0.20, 0.19):
+        row = next(line.split() for line in text.splitlines()
+                   if line.strip().startswith(f"{length:.3f}"))
+        assert row[6:8] == [f"{fwd[length]:.2f}", f"{bwd[length]:.2f}"]
+
+
+def test_carried_chain_is_printed_in_its_order(capsys, tmp_path):
+    """--mode carry prints the chain as it was carried (towards shorter tubes here), not
+    sorted by length."""
+    code, text, _ = run(capsys, "sweep", "--case", "set2", "--lengths", "0.20,0.19",
+                        "--duration", "0.2", "--mode", "carry")
+    assert code == 0 and "carried from 0.2 to 0.19 m" in text
+    rows = [line.split()[0] for line in text.splitlines() if line.strip()[:5] in ("0.200",
+                                                                                  "0.190")]
+    assert rows == ["0.200", "0.190"]
 
 
 def test_glottis_overrides_are_the_glottis_the_tube_sees():

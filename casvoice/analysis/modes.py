@@ -19,6 +19,10 @@ from ..errors import ParameterError
 from ..glottis import fold_matrices
 from ..parameters import GlottisParameters
 
+#: Components of a mode shape (largest 1) that differ by no more than this are equal: the
+#: mode is a pure translation, with no node.
+TRANSLATION_TOL = 1e-9
+
 
 @dataclass(frozen=True)
 class FoldModes:
@@ -65,9 +69,12 @@ class FoldModes:
 
     def node(self, mode: int) -> float:
         """Position ``x`` (m) where the mode's displacement vanishes (may lie off the fold;
-        ``inf`` for a pure translation)."""
+        ``inf`` for a pure translation). The shapes are scaled to a largest component of 1,
+        so components equal to :data:`TRANSLATION_TOL` are equal: a symmetric fold's
+        translation comes out of the eigensolver as [1, 1 − 1e-16], whose node would
+        otherwise lie some 1e13 m away."""
         w1, w2 = self.shapes[:, mode]
-        if w1 == w2:
+        if abs(w1 - w2) <= TRANSLATION_TOL:
             return math.inf
         return float(self.L * w2 / (w2 - w1))
 

@@ -40,10 +40,31 @@ def _default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def strict_json(value):
+    """``value`` with every non-finite float (NaN, ±inf, NumPy's too) replaced by None, so
+    that it serialises as standard JSON (RFC 8259 has no NaN or Infinity: jq, JavaScript and
+    most JSON readers other than Python's refuse them). Containers are copied; arrays become
+    lists."""
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return strict_json(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if np.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
 def emit(result: dict, as_json: bool, text: str | None = None) -> None:
-    """Print ``result`` as one JSON object (``--json``) or as the human-readable ``text``."""
+    """Print ``result`` as one JSON object (``--json``) or as the human-readable ``text``.
+    The JSON is standard: a quantity that is not a finite number (a pure translation's node,
+    an undefined ratio) is ``null``."""
     if as_json:
-        json.dump(result, sys.stdout, default=_default)
+        json.dump(strict_json(result), sys.stdout, default=_default, allow_nan=False)
         sys.stdout.write("\n")
     else:
         if text is None:

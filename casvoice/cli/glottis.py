@@ -278,7 +278,7 @@ def _simulate(args) -> int:
         result.update(
             feedback=sim.model.feedback,
             geometry=sim.model.geometry.name,
-            mouth_pressure_rms_pa=float(np.sqrt(np.mean(sim.p_mouth[sim.t >= sim.t[-1] / 2] ** 2))),
+            mouth_pressure_rms_pa=_rms_after(sim.t, sim.p_mouth, args.skip),
         )
     with outputs:
         if args.out is not None:
@@ -362,3 +362,11 @@ def _presets(args) -> int:
         "\n".join(lines),
     )
     return 0
+
+
+def _rms_after(t, p, skip: float | None) -> float:
+    """The RMS (Pa) of ``p`` (Pa) at the times ``t`` (s) from ``skip`` on (s; None: the
+    run's second half, as the metrics' default transient)."""
+    start = t[-1] / 2 if skip is None else skip
+    kept = p[t >= start]
+    return float(np.sqrt(np.mean(kept**2))) if kept.size else float("nan")

@@ -18,14 +18,15 @@ JSON contract (``--json``): ``{"model": {"case", "preset", "tract", "glottis_onl
 "y", "type", "message"}, ...], "notes": [str, ...]}`` (points row by row, y outer; null
 where a quantity does not apply) plus ``"plot"`` when written.
 
-``--curves`` (a coupled model) adds ``"curves": [{"type": "grazing"|"fold"|"period-doubling",
+``--curves`` (a coupled model) adds ``"curves": [{"type": "grazing"|"fold"|"period-doubling"|"torus",
 "points": [[x, y], ...], "start": [x, y], "stops": [{"direction": -1|1, "stopped": str,
 "message": str, "points": int}, ...], "marks": [{"name", "value", "point": [x, y]}]}, ...]``
 and ``"curves_from": {"along": axis name, "at": SI, "branch_stopped": str, "branch_message":
 str, "events": [{"type", "value", "used"}], "failed": [{"type", "start", "message"}]}``: the
 one-parameter branch of the orbit along ``--curves-along`` (from its axis' START to STOP) at
-``--curves-at`` on the other axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1)
-and period doubling (−1) it locates continued in both parameters across the map
+``--curves-at`` on the other axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1),
+period doubling (−1) and torus (a complex pair on the unit circle, Neimark–Sacker) it locates
+(of the ``--curves-types`` asked for) continued in both parameters across the map
 (:func:`casvoice.experiments.map_curves.bounding_curves`). A curve's ``stopped`` is
 ``range`` where it left the map (its last point on the edge), else the continuation's reason.
 A curve that does not start, or stops before the map's edge, makes the exit status 3.
@@ -55,6 +56,11 @@ from ._common import (
 )
 from .glottis import check_number
 from .sweep import MAX_WORKERS
+
+#: The curve types ``--curves-types`` offers: those of
+#: :data:`casvoice.continuation.bifurcation_curves.CURVE_TYPES` (written out here so that
+#: building the parser loads no numerics; a test keeps the two equal).
+CURVE_CHOICES = ("grazing", "fold", "period-doubling", "torus")
 
 #: What a point's regime means (its outputs, with units, are in the "outputs:" section).
 REGIME_HELP = (
@@ -114,7 +120,7 @@ def register(sub) -> None:
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
                    help="the map: regimes coloured, F0 contours (Hz), failed points marked")
     p.add_argument("--curves", action="store_true",
-                   help="coupled: the bounding curves (grazing, fold, period doubling) "
+                   help="coupled: the bounding curves (grazing, fold, period doubling, torus) "
                    "continued in both parameters from the events of a one-parameter branch, "
                    "in the JSON and drawn over --plot (after the map, in this process)")
     p.add_argument("--curves-along", choices=("x", "y"), default="y",
@@ -122,10 +128,15 @@ def register(sub) -> None:
                    "STOP [y]")
     p.add_argument("--curves-at", type=float, default=None, metavar="VALUE",
                    help="the other axis' value on that branch (SI) [its middle]")
-    p.add_argument("--curves-stop-after", choices=("grazing", "fold", "period-doubling"),
-                   default=None, metavar="TYPE",
+    p.add_argument("--curves-stop-after", choices=CURVE_CHOICES, default=None, metavar="TYPE",
                    help="end that branch at its first event of TYPE (grazing, fold, "
-                   "period-doubling), e.g. fold: where a locked branch ends [the whole axis]")
+                   "period-doubling, torus), e.g. fold: where a locked branch ends [the whole "
+                   "axis]")
+    p.add_argument("--curves-types", type=_curve_types, default=CURVE_CHOICES,
+                   metavar="TYPE[,TYPE...]",
+                   help="continue only these curves' types (each costs minutes: a torus "
+                   "point takes some ten monodromies per Newton iteration) [all: "
+                   + ",".join(CURVE_CHOICES) + "]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_map)
 
@@ -168,9 +179,12 @@ def _map(args) -> int:
     if args.curves:
         from ..experiments.map_curves import check_curves
 
-        curves_at = check_curves(model, x, y, args.curves_along, args.curves_at)
-    elif args.curves_at is not None or args.curves_stop_after is not None:
-        raise ParameterError("--curves-at and --curves-stop-after need --curves")
+        curves_at = check_curves(model, x, y, args.curves_along, args.curves_at,
+                                 args.curves_types)
+    elif (args.curves_at is not None or args.curves_stop_after is not None
+          or args.curves_types != CURVE_CHOICES):
+        raise ParameterError("--curves-at, --curves-stop-after and --curves-types need "
+                             "--curves")
     if args.out is not None:  # append-only: every finished point is kept as it comes
         check_output_path(args.out, "--out", (".jsonl",))
     outputs = Outputs()
@@ -198,7 +212,8 @@ def _map(args) -> int:
         from ..experiments.map_curves import bounding_curves
 
         curves = bounding_curves(model, x, y, along=args.curves_along, at=curves_at,
-                                 dt=args.dt, stop_after=args.curves_stop_after)
+                                 dt=args.dt, stop_after=args.curves_stop_after,
+                                 types=args.curves_types)
         out["curves"], out["curves_from"] = curves.to_json(), curves.summary()
         notes += _curve_notes(curves)
     title = (f"regime map, {model.describe()}"
@@ -258,7 +273,18 @@ def _curve_notes(curves) -> list[str]:
 #: How each curve type is drawn over a map.
 CURVE_STYLES = {"grazing": dict(color="k", ls="--", lw=1.8),
                 "fold": dict(color="k", ls="-", lw=2.2),
-                "period-doubling": dict(color="m", ls="-.", lw=1.8)}
+                "period-doubling": dict(color="m", ls="-.", lw=1.8),
+                "torus": dict(color="tab:blue", ls=":", lw=2.2)}
+
+
+def _curve_types(text: str) -> tuple:
+    """``--curves-types fold,torus`` → ("fold", "torus"), each one of CURVE_CHOICES."""
+    types = tuple(t.strip() for t in text.split(",") if t.strip())
+    unknown = [t for t in types if t not in CURVE_CHOICES]
+    if unknown or not types:
+        raise argparse.ArgumentTypeError(
+            f"{', '.join(unknown) or '(none)'}: choose from {', '.join(CURVE_CHOICES)}")
+    return types
 
 
 def draw_curves(ax, curves: list[dict]) -> None:

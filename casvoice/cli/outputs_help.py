@@ -47,8 +47,8 @@ in the open phase; not the speed quotient SQ
 the simulation's wall time; compiled: whether compiled C ran; switches: the mode switches \
 located (closed ↔ open); every: K of --every
 - coupled presets also: feedback (feed-forward / feedback, glossary); geometry: the tract's \
-name; mouth_pressure_rms_pa (Pa): the RMS mouth pressure over the run's second half \
-(whatever --skip)
+name; mouth_pressure_rms_pa (Pa): the RMS mouth pressure after --skip (default: over the \
+run's second half; with --every, of the kept steps)
 - out, wav, plot: the files written
 files:
 - --out FILE.npz: t (s), x (the state per step, in the order of state_names: w11, w12, \
@@ -103,7 +103,7 @@ printed: per fold and mode, its frequency (Hz) and shape [w_j1 at x = L, w_j2 at
 - mode_shapes ({fold: [[w_j1, w_j2] per mode]}, 1): scaled to the largest |component| = 1, \
 that component positive
 - nodes_x_m ({fold: [x per mode]}, m): where the mode's displacement vanishes (it may lie \
-off the fold)
+off the fold; null for a pure translation, which has no node)
 - plot: the file written
 files:
 - --plot FILE.png (.pdf, .svg): the mode shapes (Fig. 2.3)
@@ -290,7 +290,7 @@ the flow direction removed); section_level_m (m): the level section's L (glossar
 with tangent; lyapunov_note: why λ is missing
   - with --case: F1 (Hz) and length (m), the tube's
 - failed ([{x, y, type, message}]); notes; plot: the file written
-- with --curves: curves ([{type (grazing, fold, period-doubling), points: [[x, y], ...] in \
+- with --curves: curves ([{type (grazing, fold, period-doubling, torus), points: [[x, y], ...] in \
 the axes' units, start, stops: [{direction, stopped, message}], marks}]) and curves_from (the \
 one-parameter branch they start from, its events, the curves that did not start)
 files:

@@ -348,7 +348,9 @@ def _sweep(args) -> int:
                                   **settings)
     elif mode == "carry":
         chains["carried"] = res
-    ok = sorted((p.result for p in res.points if p.ok), key=lambda r: r["length"])
+    ok = [p.result for p in res.points if p.ok]
+    if mode != "carry":  # a carried chain keeps its order: the way it was carried matters
+        ok.sort(key=lambda r: r["length"])
     # every failed point, of the chains too: (where, length, error)
     failures = [(name, p) for name, c in chains.items() if c is not res for p in c.failed]
     failures += [(None, p) for p in res.failed]
@@ -394,15 +396,29 @@ def _sweep(args) -> int:
         f"{title}: {len(res.points)} lengths, {res.computed} computed now, "
         f"{len(res.failed)} failed" + (f", kept in {args.out}" if args.out else "")
     ]
+    if mode == "carry" and ok:
+        lines.append(f"  carried from {ok[0]['length']:g} to {ok[-1]['length']:g} m, each tube "
+                     "from the previous one's end state, in this order:")
+    # --mode hysteresis: the two carried chains' F0 beside the independent runs'
+    by_chain = {name: {p.result["length"]: p.result for p in c.points if p.ok}
+                for name, c in chains.items() if c is not res}
     lines.append(f"  {'length (m)':>10s} {'F1 (Hz)':>8s} {'F0 (Hz)':>8s} {'F0 ff':>8s} "
-                 f"{'OQ':>6s} {'skew':>6s}  regime")
+                 f"{'OQ':>6s} {'skew':>6s}"
+                 + "".join(f" {CHAIN_COLUMNS[name]:>8s}" for name in by_chain) + "  regime")
     lines += [
         f"  {r['length']:10.3f} {r['F1']:8.1f} {_fmt(r['f0_hz'], '8.2f')} "
         f"{_fmt(r.get('f0_feedforward_hz'), '8.2f')} {_fmt(r['open_quotient'], '6.3f')} "
-        f"{_fmt(r['pulse_skew'], '6.3f')}  {r.get('regime', '')}"
+        f"{_fmt(r['pulse_skew'], '6.3f')}"
+        + "".join(f" {_fmt(c.get(r['length'], {}).get('f0_hz'), '8.2f')}"
+                  for c in by_chain.values())
+        + f"  {r.get('regime', '')}"
         + ("" if r.get("closes", True) else " (no closure: F0 from the signal)")
         for r in ok
     ]
+    if by_chain:
+        lines.append("  F0 fwd: carried from the first length to the last; F0 bwd: the other "
+                     "way; F0: every tube from the default state (where they differ, the "
+                     "oscillations coexist)")
     lines += [f"  {f['length']:10.3f} failed: {f['type']}: {f['message']}" for f in out["failed"]]
     from ..experiments.straight_tube import LOCK_RTOL, lock_in_range
 
@@ -419,6 +435,10 @@ def _sweep(args) -> int:
         print(f"casvoice sweep: {notes[-1]}", file=sys.stderr)
         return 3
     return 0
+
+
+#: The text table's column of each carried chain of ``--mode hysteresis``.
+CHAIN_COLUMNS = {"forward": "F0 fwd", "backward": "F0 bwd"}
 
 
 def _public(r: dict) -> dict:

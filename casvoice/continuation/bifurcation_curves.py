@@ -1,5 +1,5 @@
-"""Bifurcation curves in two parameters (issue 19 item 3): the grazings, folds and period
-doublings of periodic orbits, continued in a plane (a, b) by the pseudo-arclength engine of
+"""Bifurcation curves in two parameters (issue 19 item 3): the grazings, folds, period
+doublings and tori (Neimark–Sacker) of periodic orbits, continued in a plane (a, b) by the pseudo-arclength engine of
 :mod:`.arclength`, from the events a one-parameter branch located.
 
 Defining systems
@@ -14,6 +14,16 @@ the curve leaves its start faster, in the scaled variables) and the other append
 * **grazing** (the closure's onset): g = min over the orbit of ΔW1 − ε, the caller's
   function with its gradient in x (for the coupled model by the envelope theorem:
   :meth:`CoupledPlane.grazing`).
+* **torus** (Neimark–Sacker: a complex pair e^(±iθ) on the unit circle): g = |λ|² − 1 of
+  the tracked pair's upper member λ (the one nearest the last accepted point's), a simple
+  eigenvalue and so a smooth function of (x, a, b) while the pair stays complex. Its
+  derivative is the eigenvalue's perturbation, λ_z = lᴴ J_z r / lᴴ r with J = P_x and its
+  right and left eigenvectors r, l, and g_z = 2 Re(λ̄ λ_z); in x, by the Hessian's symmetry
+  again, λ_x = lᴴ (D_r J) / lᴴ r with D_r J the Jacobian differenced along Re r and Im r:
+  four more Jacobians. (A bialternate product or a bordered system with the angle as an
+  extra unknown would avoid the eigensolver; with n ≈ 200 the eigensolver costs less than
+  one monodromy.) Where the pair meets the real axis (a 1:2 resonance, θ = π, or a
+  neutral saddle's origin) the curve ends: that point is refused as a failed step.
 * **fold** (a multiplier at +1) and **period doubling** (−1): the minimally augmented system
   (Govaerts, *Numerical methods for bifurcations of dynamical equilibria*, 2000, §4.3): with
   A = P_x ∓ I and border vectors b, c (the left and right null vectors of A at the last
@@ -41,6 +51,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 
 from ..errors import CasvoiceError, ParameterError
 from .arclength import Branch, EventFunction, Problem, continue_branch
@@ -49,13 +60,16 @@ from .coupled_orbits import CoupledSection, StructuredTangent
 from .sections import run_pass
 
 #: The curves this module continues: the event kinds of a one-parameter branch they start
-#: from (:mod:`.coupled_branch`'s "grazing" user event, the engine's "fold" and
-#: "period-doubling").
-CURVE_TYPES = ("grazing", "fold", "period-doubling")
+#: from (:mod:`.coupled_branch`'s "grazing" user event, the engine's "fold",
+#: "period-doubling" and "torus").
+CURVE_TYPES = ("grazing", "fold", "period-doubling", "torus")
 #: The multiplier a fold and a period doubling put on the unit circle.
 CRITICAL_MULTIPLIER = {"fold": 1.0, "period-doubling": -1.0}
 #: Relative step (scaled variables) of the central difference of P_x along v.
 HESSIAN_STEP = 1e-5
+#: A multiplier is one of a complex pair when |Im λ| exceeds this share of |λ|: closer to the
+#: real axis the pair's eigenvectors (and g's gradient) are ill conditioned.
+PAIR_IMAG = 1e-6
 
 
 class CurveError(CasvoiceError):
@@ -89,6 +103,7 @@ class DefiningSystem:
         self.free = int(free)
         self.scale = np.ones(n) if scale is None else np.asarray(scale, float)
         self.borders = None  # (b, c) of the bordered systems
+        self.pair = None  # the torus' tracked multiplier at the last accepted point
 
     # ---- coordinates -------------------------------------------------------------------------
     def params(self, X, mu) -> tuple[float, float]:
@@ -107,10 +122,29 @@ class DefiningSystem:
 
     def set_borders(self, x, a, b) -> None:
         """Borders from the singular vectors of A at (x, a, b): the bordered matrix is then as
-        far from singular as it can be near there."""
+        far from singular as it can be near there. For a torus, the multiplier to track: the
+        upper member of the complex pair nearest the unit circle at the start, then the one
+        nearest the last point's."""
         _, jac = self.evaluate(x, a, b, True)
+        if self.kind == "torus":
+            self.pair = complex(self.tracked_pair(jac)[0])
+            return
         u, _, vt = np.linalg.svd(self._matrix(jac))
         self.borders = (u[:, -1].copy(), vt[-1].copy())
+
+    def tracked_pair(self, jac):
+        """(λ, r, l) of the torus' multiplier in ``jac`` = P_x: λ with Im λ > 0 (module
+        text), r its right eigenvector, l its left one conjugated (lᴴ J = λ lᴴ, as a row)."""
+        lam, vl, vr = scipy.linalg.eig(np.asarray(jac, float), left=True, right=True)
+        upper = np.flatnonzero(lam.imag > PAIR_IMAG * np.maximum(np.abs(lam), 1e-300))
+        if not upper.size:
+            raise CurveError("no complex pair of multipliers here: a torus curve needs one "
+                             "(the pair has met the real axis)")
+        if self.pair is None:
+            k = upper[np.argmin(np.abs(np.abs(lam[upper]) - 1.0))]
+        else:
+            k = upper[np.argmin(np.abs(lam[upper] - self.pair))]
+        return lam[k], vr[:, k], vl[:, k].conj()
 
     def bordered(self, A):
         """(g, v, w) of the bordered systems (module text)."""
@@ -136,6 +170,8 @@ class DefiningSystem:
             gb = (self.grazing(x, a, b + hb, False)[0]
                   - self.grazing(x, a, b - hb, False)[0]) / (2 * hb)
             return float(g), np.asarray(gx, float), (float(ga), float(gb))
+        if self.kind == "torus":
+            return self._torus_condition(x, a, b, jac)
         g, v, w = self.bordered(self._matrix(jac))
         # A_x v: the derivative of P_x along v (the Hessian is symmetric in its two x slots)
         tau = HESSIAN_STEP / max(float(np.max(np.abs(v) / self.scale)), 1e-300)
@@ -149,6 +185,32 @@ class DefiningSystem:
             gp.append(float(-w @ ((np.asarray(up, float) - np.asarray(down, float)) @ v)
                             / (2 * h)))
         return g, gx, tuple(gp)
+
+    def _directional_jacobian(self, x, a, b, v):
+        """(P_x(x + τv) − P_x(x − τv)) / 2τ: the Jacobian's derivative along the real v."""
+        tau = HESSIAN_STEP / max(float(np.max(np.abs(v) / self.scale)), 1e-300)
+        up = self.evaluate(x + tau * v, a, b, True)[1]
+        down = self.evaluate(x - tau * v, a, b, True)[1]
+        return (np.asarray(up, float) - np.asarray(down, float)) / (2 * tau)
+
+    def _torus_condition(self, x, a, b, jac):
+        """(g, g_x, (g_a, g_b)) of g = |λ|² − 1 (module text)."""
+        lam, r, l = self.tracked_pair(jac)
+        norm = complex(l @ r)
+        # D_r J = D_(Re r) J + i D_(Im r) J, J linear in its direction
+        dj = self._directional_jacobian(x, a, b, r.real).astype(complex)
+        if np.any(r.imag):
+            dj = dj + 1j * self._directional_jacobian(x, a, b, r.imag)
+        lam_x = (l @ dj) / norm
+        gx = 2.0 * np.real(np.conj(lam) * lam_x)
+        gp = []
+        for da, db, h in ((self.steps[0], 0.0, self.steps[0]), (0.0, self.steps[1],
+                                                                  self.steps[1])):
+            up = np.asarray(self.evaluate(x, a + da, b + db, True)[1], float)
+            down = np.asarray(self.evaluate(x, a - da, b - db, True)[1], float)
+            lam_p = (l @ (((up - down) / (2 * h)) @ r)) / norm
+            gp.append(float(2.0 * np.real(np.conj(lam) * lam_p)))
+        return float(abs(lam) ** 2 - 1.0), gx, tuple(gp)
 
     # ---- the residual ------------------------------------------------------------------------
     def full(self, x, a, b):
@@ -187,7 +249,7 @@ class DefiningSystem:
 class Curve:
     """A bifurcation curve in the plane (a, b).
 
-    type : "grazing", "fold" or "period-doubling"; names : the two parameters' names
+    type : "grazing", "fold", "period-doubling" or "torus"; names : the two parameters' names
     points : [(a, b), ...] along the curve, from one end to the other (the start inside)
     states : the fixed point x at each point (same order)
     start : (a, b) where it started (the one-parameter event); start_index : its index
@@ -259,6 +321,7 @@ def continue_curve(system: DefiningSystem, x0, a0: float, b0: float, *,
                              f"[{lo:g}, {hi:g}]")
     if system.kind != "grazing":
         system.set_borders(x0, a0, b0)
+    start_pair = system.pair  # a torus' multiplier at the start, tracked from there each way
     # the start's tangent in (x, a, b): which parameter the curve leaves along faster
     try:
         _, J = system.full(x0, a0, b0)
@@ -293,6 +356,7 @@ def continue_curve(system: DefiningSystem, x0, a0: float, b0: float, *,
     halves = []
     for direction in directions:
         if system.kind != "grazing":
+            system.pair = start_pair
             system.set_borders(x0, a0, b0)
 
         def hook(pt):

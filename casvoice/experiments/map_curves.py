@@ -4,7 +4,8 @@
 :func:`bounding_curves` follows the coupled model's periodic orbit along one axis of the map
 at a fixed value of the other (:func:`~casvoice.continuation.coupled_branch.
 continue_coupled_orbits`, the one-parameter branch of ``casvoice continue``), and continues
-each grazing, fold and period doubling it locates in both of the map's parameters
+each grazing, fold, period doubling and torus (Neimark–Sacker) it locates in both of the
+map's parameters
 (:func:`~casvoice.continuation.bifurcation_curves.coupled_curve`: the orbit's equations and
 the bifurcation's condition, on the branch's own section), across the map's rectangle. The
 curves' states lie on that section, so they are continued on the level and re-arm of the
