@@ -135,6 +135,34 @@ def test_folds_of_a_circle_with_both_predictors_and_scaling():
         assert np.all(np.abs(branch.x[:, 0] ** 2 + (branch.mu / 10) ** 2 - 1) < 1e-12)
 
 
+def test_the_chord_test_follows_a_branch_whose_jacobian_is_tilted():
+    """The unit circle x² + μ² = 1 with its Jacobian's gradient tilted by ±20° (alternating
+    with the point, as finite-difference columns of an ill-conditioned defining system tilt
+    the null vector): consecutive tangents then differ by up to 40°, beyond max_turn (30°),
+    and the tangent test stops the branch (ds_min) though every point lies on the circle. The
+    chord test with the secant predictor bounds what matters, the corrected point's
+    departure from its predictor, and goes on to μ = 0.9 with every point on the circle."""
+    tilt = math.radians(20.0)
+
+    def residual(x, mu):
+        gx, gm = 2 * x[0], 2 * mu
+        c, s_ = math.cos(tilt), math.sin(tilt)
+        sign = 1.0 if int(round(1e3 * math.atan2(mu, x[0]))) % 2 else -1.0
+        rx, rm = c * gx - sign * s_ * gm, sign * s_ * gx + c * gm  # the gradient, rotated
+        return np.array([x[0] ** 2 + mu**2 - 1]), np.array([[rx]]), np.array([rm])
+
+    tangent = continue_branch(residual, [1.0], 0.0, ds=0.05, ds_max=0.05, max_steps=60,
+                              mu_range=(-0.1, 0.9), detect=(), max_newton=40)
+    assert tangent.stopped == "ds_min" and "tangent turned" in tangent.message
+    chord = continue_branch(residual, [1.0], 0.0, ds=0.05, ds_max=0.05, max_steps=60,
+                            mu_range=(-0.1, 0.9), detect=(), max_newton=40,
+                            predictor="secant", turn_test="chord")
+    assert chord.stopped == "range" and chord.mu[-1] == pytest.approx(0.9), chord.message
+    assert np.all(np.abs(chord.x[:, 0] ** 2 + chord.mu**2 - 1) < 1e-9)
+    with pytest.raises(ContinuationError, match="turn_test must be"):
+        continue_branch(residual, [1.0], 0.0, turn_test="angle")
+
+
 # ---------------------------------------------------------------------------------------------
 # logistic map x → μ x (1 − x): fixed point 1 − 1/μ with multiplier 2 − μ, period doubling at
 # μ = 3; 2-cycle (μ + 1 ± √((μ + 1)(μ − 3)))/(2μ) with multiplier −μ² + 2μ + 4, doubling at

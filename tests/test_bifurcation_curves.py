@@ -190,15 +190,6 @@ def set2_curves():
                            stop_after="fold", marks=[("p_sub", 1850.0)])
 
 
-#: Known open (docs/maps.md): from this start the grazing curve runs from 1767.3 to 1806.1 Pa
-#: and stops at both ends (``ds_min``): its tangent turns by ~36° there at every step size, a
-#: corner of its defining system (perhaps two minima of ΔW1 exchanging which is lower; the
-#: sampling of the minimum is ruled out by the cubic refinement). The strict xfail fails the
-#: day the curve crosses the map, so that the checks below are turned on.
-GRAZING_CRAWL = pytest.mark.xfail(strict=True, reason="the grazing curve stops at a corner "
-                                  "of its defining system near 1767 and 1806 Pa (docs/maps.md)")
-
-
 def _crosses_the_map(curve):
     assert [s["stopped"] for s in curve.stops] == ["range", "range"], curve.stops
     p, L = np.array(curve.points).T
@@ -241,7 +232,6 @@ def test_set2_fold_curve_crosses_the_map(set2_curves):
 
 
 @pytest.mark.slow
-@GRAZING_CRAWL
 def test_set2_grazing_curve_crosses_the_map(set2_curves):
     _crosses_the_map(_curve(set2_curves, "grazing"))
 
@@ -252,7 +242,6 @@ def test_set2_fold_curve_meets_the_one_parameter_fold_at_another_pressure(set2_c
 
 
 @pytest.mark.slow
-@GRAZING_CRAWL
 def test_set2_grazing_curve_meets_the_one_parameter_grazing_at_another_pressure(set2_curves):
     _meets_the_one_parameter_event(_curve(set2_curves, "grazing"))
 
@@ -347,7 +336,6 @@ def _curve_length(curve, p_sub):
 
 
 @pytest.mark.slow
-@GRAZING_CRAWL
 def test_set2_grazing_curve_bounds_the_closing_region_of_carried_maps(set2_curves,
                                                                        carried_rows):
     """Along the carried rows the folds close down to the grazing curve and not below it:

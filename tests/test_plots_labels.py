@@ -175,3 +175,32 @@ def test_continue_table_has_a_header_with_units():
     assert text.splitlines()[-1] == "event: grazing at p_sub = 283.4 Pa"
     tube = _text("set1", "length", args, run, [], tube=True).splitlines()[1]
     assert "tube length (m)" in tube and "F1 (Hz)" in tube
+
+
+def test_map_legend_with_curves_fits_inside_the_figure():
+    """A regime map with --curves drawn over it: one legend names the regimes and the curve
+    types, and it lies inside the figure (a second legend re-added as an artist was left out
+    of the constrained layout and cut off at the right edge)."""
+    from casvoice.cli.map import draw_curves
+    from casvoice.experiments import regime_map as rm
+    from casvoice.sweeps import PointResult, SweepResult
+
+    x, y = rm.Axis("p_sub", 1700.0, 1900.0, 3), rm.Axis("length", 0.19, 0.174, 3)
+    regimes = iter(["periodic", "periodic-no-closure", "quasi-periodic"] * 3)
+    sweep = SweepResult([PointResult({"x": vx, "y": vy}, "ok", {
+        "x": vx, "y": vy, "regime": next(regimes), "f0_hz": 100.0 + vx / 10 + 1e3 * vy})
+        for vy in y.values() for vx in x.values()])
+    fig = plots.regime_map(rm.RegimeMap(x, y, rm.MapModel(case="set2"), "independent", sweep))
+    ax = fig.axes[0]
+    draw_curves(ax, [{"type": t, "points": [[1700.0, 0.185 - k / 1e3], [1900.0, 0.177]],
+                      "start": [1800.0, 0.18]} for k, t in enumerate(("grazing", "torus"))])
+    fig.canvas.draw()
+    labels = _legend_texts(ax)
+    assert {"periodic-no-closure", "quasi-periodic", "grazing curve", "torus curve"} <= set(
+        labels)
+    legends = [a for a in [*ax.get_children(), *fig.legends]
+               if isinstance(a, plots.plt.matplotlib.legend.Legend)]
+    assert len(legends) == 1
+    box, page = legends[0].get_window_extent(), fig.bbox
+    assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0 and box.y1 <= page.y1
+    plots.plt.close(fig)

@@ -288,8 +288,9 @@ def _curve_types(text: str) -> tuple:
 
 
 def draw_curves(ax, curves: list[dict]) -> None:
-    """The ``curves`` (the JSON's) over the map's axes, with a legend of their types beside
-    the regimes' (the start of each marked with a dot)."""
+    """The ``curves`` (the JSON's) over the map's axes, their types named in the regimes'
+    legend (one legend: a second one re-added as an artist is left out of the constrained
+    layout and cut off at the figure's edge), the start of each marked with a dot."""
     first = ax.get_legend()
     seen = {}
     for c in curves:
@@ -301,10 +302,11 @@ def draw_curves(ax, curves: list[dict]) -> None:
         ax.plot(*c["start"], "o", color=style["color"], ms=4)
         seen.setdefault(c["type"], line)
     if seen:
-        if first is not None:
-            ax.add_artist(first)
-        ax.legend(list(seen.values()), list(seen), fontsize=8, loc="lower left",
-                  bbox_to_anchor=(1.01, 0.0), title="curves")
+        handles = [] if first is None else list(first.legend_handles)
+        labels = [] if first is None else [t.get_text() for t in first.get_texts()]
+        ax.legend(handles + list(seen.values()), labels + [f"{k} curve" for k in seen],
+                  fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  title="regime, curves")
 
 
 def _public(r: dict) -> dict:

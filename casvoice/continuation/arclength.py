@@ -662,6 +662,7 @@ def continue_branch(
     detect: Collection[str] = BIFURCATIONS,
     max_newton: int = 10,
     max_turn: float = math.pi / 6,
+    turn_test: str = "tangent",
     grow: float = 1.5,
     fast_newton: int = 3,
     locate_tol: float = 1e-10,
@@ -685,6 +686,14 @@ def continue_branch(
     detect : the bifurcation kinds to detect and locate (subset of :data:`BIFURCATIONS`)
     max_newton : Newton iterations per corrector; max_turn : largest angle (rad) between
         consecutive tangents before a step is rejected (guards against branch jumping)
+    turn_test : what ``max_turn`` bounds: "tangent", the angle between consecutive tangents
+        (null vectors of the Jacobian), or "chord", the angle between the step's predictor
+        direction and the chord to the corrected point. The chord is as exact as the
+        corrector; use it (with the secant predictor) where the Jacobian's null vector is
+        ill-conditioned, e.g. a defining system with finite-difference columns whose
+        smallest singular value is 1e-11 of its largest: there the tangent of a point a
+        step of 1e-5 away can come out tens of degrees off while the points themselves lie
+        on the curve to 1e-11
     grow, fast_newton : Δs is multiplied by ``grow`` after a corrector that took at most
         ``fast_newton`` iterations
     locate_tol : events are located to an arclength interval below
@@ -705,6 +714,8 @@ def continue_branch(
         problem = Problem(problem)
     if predictor not in ("tangent", "secant"):
         raise ContinuationError(f"predictor must be 'tangent' or 'secant', got {predictor!r}")
+    if turn_test not in ("tangent", "chord"):
+        raise ContinuationError(f"turn_test must be 'tangent' or 'chord', got {turn_test!r}")
     if direction not in (1, -1):
         raise ContinuationError(f"direction must be +1 or -1, got {direction!r}")
     if not 0 < ds_min <= ds <= ds_max:
@@ -790,10 +801,16 @@ def continue_branch(
             try:
                 z, r, jx, jmu, it = eng.correct(cur.z + ds * d, cur.z, d, ds)
                 nxt = eng.state(z, r, jx, jmu, cur.t, cur.point.s + ds, it)
-                turn = float(nxt.t @ cur.t)
+                if turn_test == "chord":
+                    chord = nxt.z - cur.z
+                    turn = float(chord @ d) / max(float(np.linalg.norm(chord)), 1e-300)
+                    what = "the step's chord left its predictor"
+                else:
+                    turn = float(nxt.t @ cur.t)
+                    what = "the tangent turned"
                 if turn < eng.cos_turn:
                     raise _StepFailure(
-                        f"the tangent turned by {math.degrees(math.acos(min(turn, 1))):.1f}"
+                        f"{what} by {math.degrees(math.acos(max(min(turn, 1), -1))):.1f}"
                         f"° (> max_turn) at mu = {nxt.point.mu:.10g}"
                     )
                 why = None if problem.accept is None else problem.accept(cur.point, nxt.point)

@@ -296,7 +296,8 @@ def continue_curve(system: DefiningSystem, x0, a0: float, b0: float, *,
                    ds: float = 0.02, ds_min: float = 1e-5, ds_max: float = 0.05,
                    max_steps: int = 40, tol: float = 1e-7, marks: Sequence = (),
                    accept: Callable | None = None, on_point=None,
-                   directions=(-1, +1)) -> Curve:
+                   directions=(-1, +1), predictor: str = "tangent",
+                   turn_test: str = "tangent") -> Curve:
     """Continue the curve of ``system`` (its kind and map) through (x0, a0, b0) in both
     directions (``directions``) until it leaves ``a_range`` × ``b_range``.
 
@@ -307,6 +308,8 @@ def continue_curve(system: DefiningSystem, x0, a0: float, b0: float, *,
         (:attr:`Curve.marks`)
     accept : ``accept(previous, new)`` on two engine points (:class:`~.arclength.Problem`)
     on_point : ``on_point(curve_type, a, b, x)`` for each accepted point; False stops
+    predictor, turn_test : the engine's (:func:`~.arclength.continue_branch`): the coupled
+        curves take "secant" and "chord" (:func:`coupled_curve`)
     The start needs no more than to lie near the curve: it is corrected at fixed free
     parameter. Raises :class:`CurveError` when the start is outside the rectangle or the
     defining system does not converge there.
@@ -371,7 +374,8 @@ def continue_curve(system: DefiningSystem, x0, a0: float, b0: float, *,
             br = continue_branch(problem, X0, mu0, direction, ds=ds, ds_min=ds_min,
                                  ds_max=ds_max, max_steps=max_steps, mu_range=ranges[free],
                                  tol=tol, on_point=hook, scale=eng_scale, tangent=t_eng,
-                                 detect=(), locate_tol=tol)
+                                 detect=(), locate_tol=tol, predictor=predictor,
+                                 turn_test=turn_test)
         except CasvoiceError as exc:
             raise CurveError(f"the {system.kind} curve does not start at {names[0]} = "
                              f"{a0:g}, {names[1]} = {b0:g}: {exc}") from exc
@@ -569,6 +573,13 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
                             plane.map(new.x[:-1], na, nb).period, "period",
                             "another orbit, not the curve's")
 
+    # the defining system's Jacobian, with its finite-difference columns, is ill-conditioned
+    # (smallest singular value ~1e-11 of its largest on set 2's grazing curve): its null
+    # vector, the tangent, can come out tens of degrees off a step of 1e-5 away, while the
+    # corrected points lie on the curve to 1e-11. So the predictor is the secant and the
+    # branch-jumping guard the chord's angle to it (docs/maps.md).
+    settings.setdefault("predictor", "secant")
+    settings.setdefault("turn_test", "chord")
     curve = continue_curve(system, s0, a0, b0, names=names, scale=scale, a_range=a_range,
                            b_range=b_range, marks=marks, accept=accept, on_point=on_point,
                            **settings)

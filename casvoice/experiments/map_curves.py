@@ -96,7 +96,7 @@ def check_curves(model: MapModel, x: Axis, y: Axis, along: str = "y",
 
 def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
                     at: float | None = None, types=CURVE_TYPES, dt: float = 2e-5,
-                    ds: float = 0.02, ds_max: float = 0.05, max_steps: int = 60,
+                    ds: float = 0.02, ds_max: float = 0.05, max_steps: int = 150,
                     branch_steps: int = 200, stop_after: str | None = None,
                     marks=(), on_point=None) -> MapCurves:
     """The bounding curves of the map of ``model`` over ``x`` × ``y`` (module text).
@@ -106,7 +106,10 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         the other axis' value there (SI; default its middle); types : the curve types
         (:data:`~casvoice.continuation.bifurcation_curves.CURVE_TYPES`)
     ds, ds_max : the curves' arclength steps (fractions of the map); max_steps : the most
-        steps of each curve in each direction; branch_steps : of the branch; stop_after :
+        steps of each curve in each direction (150: where Newton stagnates near 1e-5 in the
+        scaled variables the steps shrink to a few 1e-3 of the map for a while, as set 2's
+        grazing curve from a branch started at 0.19 m does near 1752 and 1852 Pa, and a
+        crossing takes over 60 steps); branch_steps : of the branch; stop_after :
         end the branch at its first event of this type (e.g. "fold": where a locked branch
         ends; what lies beyond, on its unstable part, is then not continued)
     marks : more (name, value) pairs at which each curve's point is located (its crossing of
