@@ -386,8 +386,8 @@ def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys)
         x, y, model, "independent", sweep))
     calls = []
 
-    def fake_curves(model, x, y, *, along, at, dt, stop_after, types):
-        calls.append((along, at, stop_after, types))
+    def fake_curves(model, x, y, *, along, at, dt, stop_after, types, marks, earlier):
+        calls.append((along, at, stop_after, types, marks, len(earlier)))
         c = Curve("fold", ("p_sub", "length"), [(1700.0, 0.1837), (1900.0, 0.1756)],
                   start=(1800.0, 0.1796), stops=[
                       {"direction": -1, "stopped": "range", "message": "", "points": 1},
@@ -404,11 +404,22 @@ def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys)
         out = json.loads(captured.out)
         (c,) = out["curves"]
         assert c["type"] == "fold" and c["points"] == [[1700.0, 0.1837], [1900.0, 0.1756]]
-        assert out["curves_from"]["along"] == "length" and out["curves_from"]["at"] == 1800.0
+        (line,) = out["curves_from"]
+        assert line["along"] == "length" and line["at"] == 1800.0
         assert plot.read_bytes()[:4] == b"\x89PNG"
         assert ("stopped inside the map (ds_min): why" in captured.err) == (status == 3)
     # the branch along y, at the middle of x, every curve type
-    assert calls == [("y", 1800.0, None, CURVE_TYPES)] * 2
+    assert calls == [("y", 1800.0, None, CURVE_TYPES, [], 0)] * 2
+    # two --curves-at values: a branch at each, each curve located on the other's line, the
+    # second told of the first's curves (so that it does not continue them again)
+    calls.clear()
+    stop = "range"  # noqa: F841 (read by fake_curves)
+    assert main([*args, "--curves-at", "1750,1850"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [line["at"] for line in out["curves_from"]] == [1750.0, 1850.0]
+    assert len(out["curves"]) == 2
+    assert calls == [("y", 1750.0, None, CURVE_TYPES, [("p_sub", 1850.0)], 0),
+                     ("y", 1850.0, None, CURVE_TYPES, [("p_sub", 1750.0)], 1)]
 
 
 def test_the_grazing_minimum_is_continuous_and_fourth_order():

@@ -21,10 +21,11 @@ where a quantity does not apply) plus ``"plot"`` when written.
 ``--curves`` (a coupled model) adds ``"curves": [{"type": "grazing"|"fold"|"period-doubling"|"torus",
 "points": [[x, y], ...], "start": [x, y], "stops": [{"direction": -1|1, "stopped": str,
 "message": str, "points": int}, ...], "marks": [{"name", "value", "point": [x, y]}]}, ...]``
-and ``"curves_from": {"along": axis name, "at": SI, "branch_stopped": str, "branch_message":
-str, "events": [{"type", "value", "used"}], "failed": [{"type", "start", "message"}]}``: the
-one-parameter branch of the orbit along ``--curves-along`` (from its axis' START to STOP) at
-``--curves-at`` on the other axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1),
+and ``"curves_from": [{"along": axis name, "at": SI, "branch_stopped": str, "branch_message":
+str, "events": [{"type", "value", "used"}], "failed": [{"type", "start", "message"}]}, ...]``
+(one per ``--curves-at`` value): the one-parameter branch of the orbit along
+``--curves-along`` (from its axis' START to STOP) at each ``--curves-at`` value on the other
+axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1),
 period doubling (−1) and torus (a complex pair on the unit circle, Neimark–Sacker) it locates
 (of the ``--curves-types`` asked for) continued in both parameters across the map
 (:func:`casvoice.experiments.map_curves.bounding_curves`). A curve's ``stopped`` is
@@ -126,8 +127,10 @@ def register(sub) -> None:
     p.add_argument("--curves-along", choices=("x", "y"), default="y",
                    help="the axis the one-parameter branch runs along, from its START to its "
                    "STOP [y]")
-    p.add_argument("--curves-at", type=float, default=None, metavar="VALUE",
-                   help="the other axis' value on that branch (SI) [its middle]")
+    p.add_argument("--curves-at", type=_floats, default=None, metavar="VALUE[,VALUE...]",
+                   help="the other axis' value on that branch (SI); several: one branch at "
+                   "each, an event already on an earlier one's curve not continued again "
+                   "[its middle]")
     p.add_argument("--curves-stop-after", choices=CURVE_CHOICES, default=None, metavar="TYPE",
                    help="end that branch at its first event of TYPE (grazing, fold, "
                    "period-doubling, torus), e.g. fold: where a locked branch ends [the whole "
@@ -179,8 +182,8 @@ def _map(args) -> int:
     if args.curves:
         from ..experiments.map_curves import check_curves
 
-        curves_at = check_curves(model, x, y, args.curves_along, args.curves_at,
-                                 args.curves_types)
+        curves_at = [check_curves(model, x, y, args.curves_along, v, args.curves_types)
+                     for v in (args.curves_at or [None])]
     elif (args.curves_at is not None or args.curves_stop_after is not None
           or args.curves_types != CURVE_CHOICES):
         raise ParameterError("--curves-at, --curves-stop-after and --curves-types need "
@@ -207,15 +210,22 @@ def _map(args) -> int:
     out = {"model": model.to_json(), "x": x.to_json(), "y": y.to_json(),
            "start_from": args.start_from, "store": None if args.out is None else str(args.out),
            "computed": rmap.computed, "points": points, "failed": failed}
-    curves = None
+    curve_lines = None  # one MapCurves per --curves-at value
     if args.curves:
         from ..experiments.map_curves import bounding_curves
 
-        curves = bounding_curves(model, x, y, along=args.curves_along, at=curves_at,
-                                 dt=args.dt, stop_after=args.curves_stop_after,
-                                 types=args.curves_types)
-        out["curves"], out["curves_from"] = curves.to_json(), curves.summary()
-        notes += _curve_notes(curves)
+        other = y.name if args.curves_along == "x" else x.name
+        curve_lines = []
+        for at in curves_at:
+            curve_lines.append(bounding_curves(
+                model, x, y, along=args.curves_along, at=at, dt=args.dt,
+                stop_after=args.curves_stop_after, types=args.curves_types,
+                marks=[(other, v) for v in curves_at if v != at],
+                earlier=[c for line in curve_lines for c in line.curves]))
+        out["curves"] = [c for line in curve_lines for c in line.to_json()]
+        out["curves_from"] = [line.summary() for line in curve_lines]
+        for line in curve_lines:
+            notes += _curve_notes(line)
     title = (f"regime map, {model.describe()}"
              + "".join(f", {k} = {v:g}" for k, v in model.fixed.items()))
     with outputs:
@@ -223,7 +233,7 @@ def _map(args) -> int:
             from .. import plots
 
             fig = plots.regime_map(rmap, title)
-            if curves is not None:
+            if curve_lines is not None:
                 draw_curves(fig.axes[0], out["curves"])
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
@@ -249,8 +259,9 @@ def _map(args) -> int:
     emit(out, args.json, "\n".join(lines))
     if failed:
         print(f"casvoice map: {failed_note}", file=sys.stderr)
-    if curves is not None and _curve_notes(curves):
-        print(f"casvoice map: --curves: {'; '.join(_curve_notes(curves))}", file=sys.stderr)
+    short = [n for line in curve_lines or [] for n in _curve_notes(line)]
+    if short:
+        print(f"casvoice map: --curves: {'; '.join(short)}", file=sys.stderr)
         return 3
     return 3 if failed else 0
 
@@ -275,6 +286,18 @@ CURVE_STYLES = {"grazing": dict(color="k", ls="--", lw=1.8),
                 "fold": dict(color="k", ls="-", lw=2.2),
                 "period-doubling": dict(color="m", ls="-.", lw=1.8),
                 "torus": dict(color="tab:blue", ls=":", lw=2.2)}
+
+
+def _floats(text: str) -> list[float]:
+    """``--curves-at 1500,1800`` → [1500.0, 1800.0]."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give numbers separated by commas (SI)") \
+            from None
+    if not values:
+        raise argparse.ArgumentTypeError("give at least one value")
+    return values
 
 
 def _curve_types(text: str) -> tuple:

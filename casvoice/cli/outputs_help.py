@@ -291,8 +291,8 @@ with tangent; lyapunov_note: why λ is missing
   - with --case: F1 (Hz) and length (m), the tube's
 - failed ([{x, y, type, message}]); notes; plot: the file written
 - with --curves: curves ([{type (grazing, fold, period-doubling, torus), points: [[x, y], ...] in \
-the axes' units, start, stops: [{direction, stopped, message}], marks}]) and curves_from (the \
-one-parameter branch they start from, its events, the curves that did not start)
+the axes' units, start, stops: [{direction, stopped, message}], marks}]) and curves_from ([one per --curves-at \
+value: the one-parameter branch they start from, its events, the curves that did not start])
 files:
 - --out FILE.jsonl: every finished point as one JSON line (with its end state); a rerun \
 resumes from it

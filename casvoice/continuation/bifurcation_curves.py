@@ -580,6 +580,10 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
     # branch-jumping guard the chord's angle to it (docs/maps.md).
     settings.setdefault("predictor", "secant")
     settings.setdefault("turn_test", "chord")
+    # Newton on the coupled orbit stagnates near 4e-7 in the scaled variables at some points
+    # (set 2's grazing curve at 1500 Pa did not start at 1e-7): 1e-6 of the map's span is
+    # 2.7e-7 m of tube and 1.6e-3 Pa, far inside the 1e-4 the curves are checked to
+    settings.setdefault("tol", 1e-6)
     curve = continue_curve(system, s0, a0, b0, names=names, scale=scale, a_range=a_range,
                            b_range=b_range, marks=marks, accept=accept, on_point=on_point,
                            **settings)

@@ -28,8 +28,11 @@ from ..errors import CasvoiceError, ParameterError
 from .regime_map import Axis, MapModel
 
 #: Relative distance within which an event of the one-parameter branch is taken to lie on a
-#: curve already continued (the curve's own crossing of the branch's line, located there).
-SAME_EVENT = 1e-5
+#: curve already continued (the curve's own crossing of the branch's line, located there):
+#: the agreement the curves reach with the branch's own events (5.3e-5 for set 2's grazing,
+#: whose branch locates it on another refinement of ΔW1's minimum; 1e-6 or better for the
+#: multiplier events), with a margin.
+SAME_EVENT = 1e-4
 
 
 @dataclass
@@ -98,7 +101,7 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
                     at: float | None = None, types=CURVE_TYPES, dt: float = 2e-5,
                     ds: float = 0.02, ds_max: float = 0.05, max_steps: int = 150,
                     branch_steps: int = 200, stop_after: str | None = None,
-                    marks=(), on_point=None) -> MapCurves:
+                    marks=(), on_point=None, earlier=()) -> MapCurves:
     """The bounding curves of the map of ``model`` over ``x`` × ``y`` (module text).
 
     along : "x" or "y", the axis the one-parameter branch runs along, from its START to its
@@ -116,6 +119,9 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         the branch's line, ``at``, always is)
     on_point : ``on_point(curve_type, x, y)`` for every point of the branch (type "branch")
         and of the curves as found (e.g. progress)
+    earlier : curves of other branches (other values of ``at``): an event that lies on one
+        of them is not continued again (their ``marks`` must include this ``at``: pass
+        every branch's value in ``marks``)
     """
     at = check_curves(model, x, y, along, at, types)
     model.check_axes(x, y)
@@ -156,7 +162,7 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         out.events.append(entry)
         if e.kind not in types:
             continue
-        if _on_earlier_curve(out.curves, e.kind, a.name, e.mu, o.name, at):
+        if _on_earlier_curve([*earlier, *out.curves], e.kind, a.name, e.mu, o.name, at):
             continue
         level, rearm = levels.get(id(e.point), (None, None))
         if level is None:  # not reported by on_point: cannot tell its section
