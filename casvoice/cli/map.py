@@ -137,8 +137,9 @@ def register(sub) -> None:
                    "axis]")
     p.add_argument("--curves-types", type=_curve_types, default=CURVE_CHOICES,
                    metavar="TYPE[,TYPE...]",
-                   help="continue only these curves' types (each costs minutes: a torus "
-                   "point takes some ten monodromies per Newton iteration) [all: "
+                   help="continue only these curves' types (a curve across a map takes a "
+                   "minute or more: a torus point costs nine monodromies per Newton "
+                   "iteration) [all: "
                    + ",".join(CURVE_CHOICES) + "]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_map)
@@ -285,7 +286,7 @@ def _curve_notes(curves) -> list[str]:
 CURVE_STYLES = {"grazing": dict(color="k", ls="--", lw=1.8),
                 "fold": dict(color="k", ls="-", lw=2.2),
                 "period-doubling": dict(color="m", ls="-.", lw=1.8),
-                "torus": dict(color="tab:blue", ls=":", lw=2.2)}
+                "torus": dict(color="gold", ls=":", lw=2.4)}  # not a regime's colour
 
 
 def _floats(text: str) -> list[float]:

@@ -691,7 +691,7 @@ def continue_branch(
         direction and the chord to the corrected point. The chord is as exact as the
         corrector; use it (with the secant predictor) where the Jacobian's null vector is
         ill-conditioned, e.g. a defining system with finite-difference columns whose
-        smallest singular value is 1e-11 of its largest: there the tangent of a point a
+        smallest singular value is 4e-12 of its largest: there the tangent of a point a
         step of 1e-5 away can come out tens of degrees off while the points themselves lie
         on the curve to 1e-11
     grow, fast_newton : Δs is multiplied by ``grow`` after a corrector that took at most

@@ -1,6 +1,7 @@
 """Bifurcation curves in two parameters (issue 19 item 3): the grazings, folds, period
-doublings and tori (Neimark–Sacker) of periodic orbits, continued in a plane (a, b) by the pseudo-arclength engine of
-:mod:`.arclength`, from the events a one-parameter branch located.
+doublings and tori (Neimark–Sacker) of periodic orbits, continued in a plane (a, b) by the
+pseudo-arclength engine of :mod:`.arclength`, from the events a one-parameter branch
+located.
 
 Defining systems
 ----------------
@@ -574,15 +575,16 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
                             "another orbit, not the curve's")
 
     # the defining system's Jacobian, with its finite-difference columns, is ill-conditioned
-    # (smallest singular value ~1e-11 of its largest on set 2's grazing curve): its null
+    # (smallest singular value 4e-12 of its largest on set 2's grazing curve): its null
     # vector, the tangent, can come out tens of degrees off a step of 1e-5 away, while the
     # corrected points lie on the curve to 1e-11. So the predictor is the secant and the
     # branch-jumping guard the chord's angle to it (docs/maps.md).
     settings.setdefault("predictor", "secant")
     settings.setdefault("turn_test", "chord")
     # Newton on the coupled orbit stagnates near 4e-7 in the scaled variables at some points
-    # (set 2's grazing curve at 1500 Pa did not start at 1e-7): 1e-6 of the map's span is
-    # 2.7e-7 m of tube and 1.6e-3 Pa, far inside the 1e-4 the curves are checked to
+    # (set 2's grazing curve at 1500 Pa did not start at 1e-7): 1e-6 of the map's spans
+    # (the arclength's scales) is 2.7e-7 m of tube and 1.6e-3 Pa on set 2's whole plane,
+    # far inside the 1e-4 the curves are checked to
     settings.setdefault("tol", 1e-6)
     curve = continue_curve(system, s0, a0, b0, names=names, scale=scale, a_range=a_range,
                            b_range=b_range, marks=marks, accept=accept, on_point=on_point,
