@@ -79,14 +79,33 @@ def test_fast_ripple_is_rejected_by_the_hysteresis():
     assert o.regime == "periodic-no-closure"
 
 
-def test_ripple_beyond_the_hysteresis_recounted_by_the_autocorrelation():
-    # a strong 2nd harmonic gives two Schmitt rises per cycle; the autocorrelation peaks at
-    # the true period, so every second crossing is kept
+def test_a_strong_second_harmonic_is_two_cycles_a_repeat():
+    # cos + 1.5 cos(2·): ΔW1 rises through the Schmitt band twice per 1/F, a large and a
+    # small cycle in turn. Each is a return through the mean (the Poincaré section's), so
+    # the orbit is period-2 at its cycle rate 2F, not periodic at F: the convention of
+    # the continuation's period-k orbits (set 1's feed-forward period-2 orbit read F/2
+    # at some tubes and F at others under the old autocorrelation recount).
     sim = fake(np.cos(W * T) + 1.5 * np.cos(2 * W * T + 0.5), mean=4e-4)
     o = analyse_oscillation(sim)
-    assert o.f0_hz == pytest.approx(F, rel=1e-6)
-    assert (o.regime, o.k) == ("periodic-no-closure", 1)
-    assert np.allclose(o.periods, 1 / F, rtol=1e-4)
+    assert (o.regime, o.k) == ("period-k", 2)
+    assert o.f0_hz == pytest.approx(2 * F, rel=1e-6)
+    p = np.asarray(o.periods)
+    assert np.ptp(p) > 1e-2 / F  # the two cycles differ in length ...
+    assert np.allclose(p[: len(p) // 2 * 2].reshape(-1, 2).sum(axis=1), 1 / F, rtol=1e-6)
+
+
+def test_a_weakening_second_cycle_does_not_halve_f0():
+    # the family cos + a cos(2·) as a shrinks: while the small cycle still crosses the
+    # Schmitt band (a ≥ 1.5 here) the orbit is period-2 at 2F; once it does not (a ≤ 1.3),
+    # periodic at F. The old recount read F at a = 1.5, where the autocorrelation at one
+    # cycle fell below ACF_CONFIRM, and 2F at a = 2 and 3: F0 jumped by an octave inside
+    # one family of orbits.
+    for a in (3.0, 2.0, 1.5):
+        o = analyse_oscillation(fake(np.cos(W * T) + a * np.cos(2 * W * T + 0.5), mean=4e-4))
+        assert (o.regime, o.k, round(o.f0_hz / F, 6)) == ("period-k", 2, 2.0), a
+    for a in (1.2, 0.3):
+        o = analyse_oscillation(fake(np.cos(W * T) + a * np.cos(2 * W * T + 0.5), mean=4e-4))
+        assert (o.regime, o.k, round(o.f0_hz / F, 6)) == ("periodic-no-closure", 1, 1.0), a
 
 
 @pytest.mark.parametrize("k", [2, 3])

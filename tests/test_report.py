@@ -12,7 +12,7 @@ import pytest
 import casvoice.report as report_pkg
 from casvoice.cli import main
 from casvoice.report import SECTIONS, build_report
-from casvoice.report.core import Row, Section
+from casvoice.report.core import NOT_STEPPED, Row, Section
 
 
 def test_rows_compare_with_the_thesis_code_first_and_state_their_tolerance():
@@ -55,6 +55,11 @@ def test_the_quick_report_has_every_section_with_computed_verdicts(tmp_path, cap
     n_fig = sum(s["figures"] for s in res["sections"])
     assert n_fig >= 6 and page.count("data:image/png;base64,") == n_fig
     assert not re.search(r'(src|href)="(https?:)?//', page) and "<script" not in page
+    # an empty scheme column says why: the stiffness inversion steps no scheme, the EGG
+    # rows are a recording's
+    why = {s["key"]: {r["schemes"] for r in s["rows"]} for s in res["sections"]}
+    assert why["stiffness"] == {NOT_STEPPED}
+    assert html.escape(f"– ({NOT_STEPPED})") in page
 
 
 @pytest.mark.parametrize("where", ["missing/report.html", "report.txt"])
@@ -145,6 +150,18 @@ def test_the_straight_tubes_show_the_period_2_stretch_by_both_conventions():
         assert by_cycles.accurate == pytest.approx(2 * by_openings.accurate, rel=1e-3)
     # outside the stretch one opening a cycle: no second row
     assert not any(q.startswith("set1, 0.50 m: F0 by cycles") for q in rows)
+    # the thesis' F1 ≈ 3F0 (set 1) and F1 ≈ 2F0 (set 2) claims, computed: F0 rises onto
+    # F1/k by the code's own 14.06 and 13.22 Hz (its table, read here) and sits within the
+    # sweeps' lock tolerance of the line there
+    set2 = code_tube_f0("set2")
+    onto3 = rows["set 1: rise of F0 by openings from 0.28 m onto F1 ≈ 3F0 (0.23 m)"]
+    along2 = rows["set 2: rise of F0 by openings along F1 ≈ 2F0 (0.17 → 0.16 m)"]
+    assert onto3.thesis_code == pytest.approx(code[0.23] - code[0.28]) and onto3.passed
+    assert along2.thesis_code == pytest.approx(set2[0.16] - set2[0.17]) and along2.passed
+    assert along2.thesis == 8.5  # printed; its own code gives 13.2 Hz on this tube
+    for label, k in (("set1, 0.23 m", 3.0), ("set2, 0.16 m", 2.0)):
+        ratio = rows[f"{label}: F1 / F0 by openings (on F1 ≈ {int(k)}F0)"]
+        assert ratio.reference == (f"the line F1 = {int(k)}F0", k) and ratio.passed
     assert len(s.figures) == 2  # F0 against the length, and the orbit diagram
 
 

@@ -20,17 +20,21 @@ Method (all over the analysis window t ≥ start, start half the run by default 
   only decides which crossings count and leaves their times those of ΔW1 itself. In a
   periodic orbit every cycle has the same crossing, so the periods are exact, and when the
   glottis closes every cycle they agree with the periods between openings.
-* The autocorrelation of ΔW1 validates the crossing period: it must have a maximum of at
-  least :data:`ACF_CONFIRM` within ±:data:`ACF_TOLERANCE` of the mean crossing period (a
-  crossing count inflated by ripple gives a period at which the autocorrelation is low).
-  Confirmed, F0 is 1/(mean crossing period), exact to the interpolation error. Otherwise
-  (ripple beyond the hysteresis) the autocorrelation period T_a is the lag of its first
-  maximum within 0.9 of the highest (if that is ≥ :data:`ACF_CONFIRM`; parabolically
-  refined): if T_a is a whole number m ≥ 2 of crossing periods, every m-th crossing is kept
-  and the cycles recounted; if the recount is still not within tolerance of T_a, F0 is
-  1/T_a (good to a fraction of a sample). No maximum ≥ ACF_CONFIRM (noise): F0 is NaN.
-* In a period-k orbit F0 is the frequency of the *basic cycle* (one crossing, i.e. one
-  pulse, per cycle; what ``pulse_metrics`` counts), taken over a whole number of repeats
+* Every Schmitt cycle is a cycle: it is one return of ΔW1 upwards through its mean, the
+  Poincaré section a continuation of the orbit uses, so a period-2 orbit (a large and a
+  small cycle in turn) reads period-2 at its cycle rate whatever the two cycles' shapes,
+  and F0 does not halve where the family's second cycle weakens. Where the glottis closes
+  in only some of the cycles, ``closes`` is False and the opening rate (one opening per
+  repeat, :func:`~casvoice.analysis.metrics.pulse_metrics`) is a different convention: the
+  thesis code's.
+* Only where the cycles do not repeat does the autocorrelation of ΔW1 speak: it confirms
+  the crossing period if it has a maximum of at least :data:`ACF_CONFIRM` within
+  ±:data:`ACF_TOLERANCE` of the mean crossing period; otherwise (ripple beyond the
+  hysteresis) F0 is 1/T_a, T_a the lag of its first maximum within 0.9 of the highest (if
+  that is ≥ :data:`ACF_CONFIRM`; parabolically refined); no such maximum (noise): F0 is
+  NaN.
+* In a period-k orbit F0 is the frequency of the *basic cycle* (one crossing per cycle;
+  what ``pulse_metrics`` counts where every cycle closes), taken over a whole number of repeats
   so that the short and long cycles balance; the whole pattern repeats at F0/k.
 
 The regimes (:data:`REGIMES`), tested in this order:
@@ -181,36 +185,32 @@ def analyse_oscillation(sim, skip: float | None = None) -> Oscillation:
     # the run's step (s): the grid's jitter sets how well a period can repeat
     step = float(getattr(sim, "dt", 0.0) or 0.0) * int(getattr(sim, "every", 1) or 1)
     cyc = _cycles(y, k_up, times, eps, amp, step)
-    # The autocorrelation and the spectrum need a uniform grid: the thesis scheme shortens
-    # the steps at the mode switches. Linear interpolation onto the mean step.
-    n = len(t)
-    dt = (t[-1] - t[0]) / (n - 1)
-    yu = np.interp(t[0] + dt * np.arange(n), t, yc)
-    acf = _autocorrelation(yu)
-    lag = _acf_period(acf, cyc["T"] / dt)
-    if lag is None:  # the autocorrelation confirms the crossing period
-        f0 = 1.0 / cyc["T"]
-    elif math.isnan(lag):  # no periodicity at all (noise)
-        f0 = math.nan
-    else:
-        # Unconfirmed: ripple beyond the hysteresis makes m rises per true cycle. With a
-        # whole m, keep every m-th crossing and recount; otherwise F0 is the autocorrelation's.
-        T_a = lag * dt
-        m = int(round(T_a / cyc["T"]))
-        if m >= 2 and len(times) >= 3 * m and abs(T_a - m * cyc["T"]) <= ACF_TOLERANCE * T_a:
-            k_up, times = k_up[::m], times[::m]
-            cyc = _cycles(y, k_up, times, eps, amp, step)
-        confirmed = abs(cyc["T"] - T_a) <= ACF_TOLERANCE * T_a
-        f0 = 1.0 / cyc["T"] if confirmed else 1.0 / T_a
     k = cyc["k"]
-    if k == 1:
-        regime = "periodic" if cyc["closes"] else "periodic-no-closure"
-    elif k:
-        regime = "period-k"
-    elif _quasi_periodic(yu, dt, f0):
-        regime = "quasi-periodic"
+    if k:
+        # The Schmitt cycles repeat (k ≤ MAX_K): each is one return of ΔW1 through its
+        # mean, the Poincaré section's, so F0 is their rate and k their repeat, whatever
+        # the cycles' shapes. (Until 2026-12-25 an autocorrelation below ACF_CONFIRM at one
+        # cycle made every other crossing "ripple": set 1's feed-forward period-2 orbit read
+        # periodic at half its cycle rate at 0.65–0.69 m and period-2 at 0.62–0.64 m.)
+        f0 = 1.0 / cyc["T"]
+        if k > 1:
+            regime = "period-k"
+        else:
+            regime = "periodic" if cyc["closes"] else "periodic-no-closure"
     else:
-        regime = "irregular"
+        # Not repeating. The autocorrelation and the spectrum need a uniform grid (the
+        # thesis scheme shortens the steps at the mode switches): linear interpolation onto
+        # the mean step. The autocorrelation confirms the crossing rate, or gives its own
+        # period where ripple beyond the hysteresis adds crossings; none: noise, F0 NaN.
+        n = len(t)
+        dt = (t[-1] - t[0]) / (n - 1)
+        yu = np.interp(t[0] + dt * np.arange(n), t, yc)
+        lag = _acf_period(_autocorrelation(yu), cyc["T"] / dt)
+        if lag is None:
+            f0 = 1.0 / cyc["T"]
+        else:
+            f0 = math.nan if math.isnan(lag) else 1.0 / (lag * dt)
+        regime = "quasi-periodic" if _quasi_periodic(yu, dt, f0) else "irregular"
     periods = cyc["periods"]
     return Oscillation(
         f0_hz=float(f0),

@@ -248,7 +248,8 @@ resonance, Dirichlet mouth; F1_resistive, B1_resistive (Hz): its frequency and b
 with the resistive mouth
   - f0_hz (Hz), over the run's second half: F0 by openings where the glottis closes every \
 period, else F0 from the signal (glossary), f0_source says which; f0_feedforward_hz (Hz): \
-the same glottis and tube without feedback (feed-forward / feedback, glossary)
+the same glottis and tube without feedback (feed-forward / feedback, glossary), with its \
+regime_feedforward and regime_feedforward_k
   - closes; min_dW1 (m); regime (periodic, periodic-no-closure, period-k, quasi-periodic, \
 irregular, steady) and regime_k (the repeat k)
   - open_quotient (1, the model's OQ, glossary), pulse_skew (1, pulse skew, glossary), \

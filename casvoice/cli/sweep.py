@@ -14,7 +14,8 @@ path|null, "computed": int,
 "F1": Hz, "F1_resistive": Hz, "B1_resistive": Hz, "f0_hz": Hz, "open_quotient": 1,
 "mean_flow_lps": L/s, "peak_flow_lps": L/s, "pulse_skew": 1, "periods": int,
 "period_spread": 1, "f0_source": "openings"|"signal", "closes": bool, "min_dW1": m,
-"regime": str, "regime_k": int, "f0_feedforward_hz": Hz, "mouth_area": m^2,
+"regime": str, "regime_k": int, "f0_feedforward_hz": Hz, "regime_feedforward": str,
+"regime_feedforward_k": int, "mouth_area": m^2,
 "inlet_length": m}, ...], "lock_in": {"F1_low": Hz, "F1_high": Hz, "points": int,
 "f0_low": Hz, "f0_high": Hz}|null, "notes": [str, ...]}`` (points sorted by length; the
 spectra stay in the store; the pulse metrics are null where the glottis does not close) plus
@@ -411,8 +412,10 @@ def _sweep(args) -> int:
         f"{_fmt(r['pulse_skew'], '6.3f')}"
         + "".join(f" {_fmt(c.get(r['length'], {}).get('f0_hz'), '8.2f')}"
                   for c in by_chain.values())
-        + f"  {r.get('regime', '')}"
+        + f"  {_regime(r.get('regime'), r.get('regime_k'))}"
         + ("" if r.get("closes", True) else " (no closure: F0 from the signal)")
+        + ("" if r.get("regime_feedforward") in (None, "periodic", "periodic-no-closure")
+           else f"; ff {_regime(r['regime_feedforward'], r.get('regime_feedforward_k'))}")
         for r in ok
     ]
     if by_chain:
@@ -452,6 +455,13 @@ def _chain_store(out, direction: str, mode: str):
     if out is None or mode == "carry":
         return out
     return out.with_name(f"{out.stem}.{direction}{out.suffix}")
+
+
+def _regime(name: str | None, k: int | None) -> str:
+    """A regime as the table prints it: period-k with its k (period-2), others as named."""
+    if name == "period-k" and k:
+        return f"period-{k}"
+    return name or ""
 
 
 def _fmt(v, spec: str) -> str:

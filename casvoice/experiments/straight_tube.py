@@ -367,7 +367,7 @@ def tube_point(
     periods (≈ 0 for a periodic oscillation); ``f0_feedforward_hz``, F0 of the same
     glottis and tube without feedback (the tube then enters only through the lumped
     constants, so it is the glottis engine with them: it separates their effect from the
-    resonance's); and ``spectrum_db``, the mouth-pressure power spectrum of that half (dB
+    resonance's), with its ``regime_feedforward`` and ``regime_feedforward_k``; and ``spectrum_db``, the mouth-pressure power spectrum of that half (dB
     re its maximum; the maximum of the periodogram in each cell, −300 where a cell is empty
     or zero) at 0, ``spectrum_step_hz``, … ``spectrum_max_hz``; ``end_state``, the run's
     whole carried state at its end (JSON), from which the next tube of a carried sweep starts.
@@ -384,7 +384,7 @@ def tube_point(
     f0 = m["f0_hz"] if closing else osc.to_dict()["f0_hz"]
     ff = simulate(model.parameters, duration=duration, dt=dt, scheme=scheme,
                   x0=model.initial_state)
-    f0_ff = _f0_of(ff, skip)
+    f0_ff, osc_ff = _f0_of(ff, skip)
     f, level = spectrum(sim.t - t0, sim.p_mouth, dt, skip=skip)
     grid = np.arange(0.0, spectrum_max_hz + spectrum_step_hz / 2, spectrum_step_hz)
     # the maximum of the periodogram over each grid cell: harmonics are never missed
@@ -413,6 +413,8 @@ def tube_point(
         "periods": int(m["periods"]) if closing else len(osc.periods),
         "period_spread": None if math.isnan(spread) else float(spread),
         "f0_feedforward_hz": f0_ff,
+        "regime_feedforward": osc_ff.regime,
+        "regime_feedforward_k": int(osc_ff.k),
         "sim_wall_s": sim.wall_s,
         "spectrum_db": [round(float(v), 2) if np.isfinite(v) else -300.0 for v in spec],
         "end_state": sim.final_state.to_json(),
@@ -426,14 +428,15 @@ def carried_point(length: float, previous: dict | None = None, **settings) -> di
     return tube_point(length, start=start, **settings)
 
 
-def _f0_of(sim, skip: float) -> float | None:
-    """F0 from the openings where the glottis closes in every period, else from the signal;
-    None where it does not oscillate."""
+def _f0_of(sim, skip: float):
+    """F0 (Hz) from the openings where the glottis closes in every period, else from the
+    signal (None where it does not oscillate), and the run's
+    :class:`~casvoice.analysis.oscillation.Oscillation`."""
     osc = analyse_oscillation(sim, skip=skip)
     f0 = pulse_metrics(sim, skip=skip).to_dict()["f0_hz"]
     if osc.closes and f0 is not None:
-        return f0
-    return osc.to_dict()["f0_hz"]
+        return f0, osc
+    return osc.to_dict()["f0_hz"], osc
 
 
 def lengths_for(set_name: str, count: int | None = None) -> np.ndarray:

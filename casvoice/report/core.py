@@ -18,12 +18,20 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+#: Why a row has no value under either time-stepping scheme: it is computed without one.
+NOT_STEPPED = "no time stepping: one value for both schemes"
+#: ... or under the accurate scheme only.
+ACCURATE_ONLY = "accurate scheme only"
+#: ... or from a recording, not a simulation.
+RECORDING = "a recording: no simulation"
+
 
 @dataclass
 class Row:
     """One compared quantity; values in ``unit`` (None: not known). ``tolerance`` is
     absolute in ``unit``, or relative when ``relative`` (a fraction); ``other``: (name,
-    value) of another reference than the thesis, e.g. ``("EGG", 0.65)``."""
+    value) of another reference than the thesis, e.g. ``("EGG", 0.65)``; ``schemes``: why a
+    scheme's column is empty where it is (e.g. :data:`NOT_STEPPED`), shown in that cell."""
 
     quantity: str
     unit: str
@@ -34,6 +42,7 @@ class Row:
     tolerance: float = 0.01
     relative: bool = True
     other: tuple[str, float] | None = None
+    schemes: str | None = None
 
     @property
     def reference(self) -> tuple[str, float | None]:
@@ -89,7 +98,7 @@ class Row:
                 "thesis_scheme": _json(self.thesis_scheme), "accurate": _json(self.accurate),
                 "reference": self.reference[0], "compared": self.value[0],
                 "difference": _json(self.difference), "tolerance": self.tolerance,
-                "relative": self.relative, "passed": self.passed}
+                "relative": self.relative, "passed": self.passed, "schemes": self.schemes}
 
 
 @dataclass

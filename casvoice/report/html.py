@@ -32,8 +32,11 @@ def _num(v) -> str:
 
 def _row(r: Row) -> str:
     passed = {True: "yes", False: "no", None: "–"}[r.passed]
+    def scheme(v):  # an empty scheme cell says why, where the row says
+        return _num(v) if v is not None or not r.schemes else f"– ({html.escape(r.schemes)})"
+
     cells = [html.escape(f"{r.quantity} ({r.unit})" if r.unit else r.quantity),
-             _num(r.thesis), _num(r.thesis_code), _num(r.thesis_scheme), _num(r.accurate),
+             _num(r.thesis), _num(r.thesis_code), scheme(r.thesis_scheme), scheme(r.accurate),
              html.escape(f"{r.difference_text()} vs {r.reference[0]} "
                          f"({_num(r.reference[1])})"),
              html.escape(r.tolerance_text()), passed]

@@ -27,7 +27,7 @@ from ..analysis.voice_quality import voice_quality
 from ..engines import simulate
 from ..errors import StepSizeError
 from ..experiments.regime_map import Axis, MapModel, RegimeMap, regime_map
-from ..experiments.straight_tube import tube_model, tube_set
+from ..experiments.straight_tube import LOCK_RTOL, tube_model, tube_set
 from ..inverse.pulsefit import fit_pulse, reference_lf_target
 from ..inverse.stiffness import invert_stiffness
 from ..parameters import GlottisParameters
@@ -36,7 +36,14 @@ from ..thesis_values import PRINTED, thesis_code_cases, thesis_code_straight_tub
 from ..tract.geometry import SPEC_TUBE_MOUTH_AREA, load
 from ..tract.resonances import formants, resistive
 from ..tract.tract_plots import plot_formant_table, plot_geometry, plot_pressure_modes
-from .core import Figure, Row, Section, figure_png
+from .core import ACCURATE_ONLY, NOT_STEPPED, RECORDING, Figure, Row, Section, figure_png
+
+
+def _say_why(rows, why: str) -> None:
+    """Mark the rows whose scheme columns are empty with the reason (shown in the cell)."""
+    for r in rows:
+        if r.thesis_scheme is None:
+            r.schemes = why
 
 F0_TOL, FORMANT_TOL, QUOTIENT_TOL, RATIO_TOL = 0.01, 0.03, 0.03, 0.01
 
@@ -118,6 +125,7 @@ def stiffness_inversion(s: Section, quick: bool) -> None:
                Row("k2", "N/m", k2, None, None, r.k2, 1.0, relative=False),
                Row("f1 recomputed", "Hz", 100.0, None, None, r.f1_hz, 1e-9),
                Row("f2 recomputed", "Hz", 105.0, None, None, r.f2_hz, 1e-9)]
+    _say_why(s.rows, NOT_STEPPED)
     p = GlottisParameters().with_(k11=r.k1, k21=r.k1, k12=r.k2, k22=r.k2)
     s.figures.append(Figure(figure_png(plot_fold_modes(p)),
                             "The two in-vacuo modes of a fold with these springs."))
@@ -135,7 +143,7 @@ def tract_resonances(s: Section, quick: bool) -> None:
         for n in range(4):
             s.rows.append(Row(f"F{n + 1}, {'curved' if curved else 'uncurved'}", "Hz",
                               PRINTED[key][n], None, None, float(res[curved][n]),
-                              FORMANT_TOL))
+                              FORMANT_TOL, schemes=NOT_STEPPED))
     s.explanation = ("the thesis' MRI tract is not public: `oe-thesis` has the thesis' "
                      "uncurved formants by construction and keeps `oe`'s bend, which lowers "
                      "them by 0.01–0.5 %, while the thesis' curved values lie 1.3–3 % below its "
@@ -179,7 +187,7 @@ def formants_table(s: Section, quick: bool) -> None:
     wide = np.pad(wide, (0, count - len(wide)), constant_values=np.nan)
     for n in range(count):
         s.rows.append(Row(f"F{n + 1}, Webster", "Hz", 1e3 * PRINTED["table4.1_webster_khz"][n],
-                          None, None, float(web[n]), FORMANT_TOL))
+                          None, None, float(web[n]), FORMANT_TOL, schemes=NOT_STEPPED))
     for n in range(count):
         printed = 1e3 * PRINTED["table4.1_iaif_khz"][n]
         if n < 4:
@@ -189,10 +197,10 @@ def formants_table(s: Section, quick: bool) -> None:
         else:
             s.rows.append(Row(f"F{n + 1}, IAIF ({TABLE41_WIDE_FS / 1e3:g} kHz)", "Hz", printed,
                               None, None, float(wide[n]) if np.isfinite(wide[n]) else None,
-                              FORMANT_TOL))
+                              FORMANT_TOL, schemes=ACCURATE_ONLY))
     below = [bool(wide[n] < web[n]) for n in range(3, count)]
     s.rows.append(Row("share of IAIF's F4–F9 below Webster's", "1", 1.0, None, None,
-                      sum(below) / len(below), 0.0, relative=False))
+                      sum(below) / len(below), 0.0, relative=False, schemes=ACCURATE_ONLY))
     s.explanation = ("the thesis' tract is its MRI geometry, which is not public; `oe-thesis` "
                      "matches its Table 3.1 formants F1–F4 with the Dirichlet mouth, not its "
                      "area function: its F5–F9 (and the resistive-mouth values) are another "
@@ -331,13 +339,14 @@ def _between_harmonics_db(y, fs, f0) -> float:
 
 
 #: Tube lengths (m) of the straight-tube section, all where the thesis code gives an F0; quick:
-#: 4–5 a set, full: 12. Set 1's include 0.28 and 0.33 m (either side of the step into its
-#: period-2 stretch, the "bump"), set 2's 0.19 m (the code's highest F0), 0.17 m (the first
-#: after the drop) and 0.39 m (the last closing tube before the climb).
+#: 5–6 a set, full: 12–13. Set 1's include 0.28 and 0.33 m (either side of the step into its
+#: period-2 stretch, the "bump") and 0.23 m (F1 ≈ 3F0: the top of its rise on F1/3), set 2's
+#: 0.19 m (the code's highest F0), 0.16 and 0.17 m (after the drop, on F1 ≈ 2F0) and 0.39 m
+#: (the last closing tube before the climb).
 TUBE_LENGTHS = {
-    ("set1", True): (0.28, 0.33, 0.36, 0.50),
+    ("set1", True): (0.23, 0.28, 0.33, 0.36, 0.50),
     ("set1", False): (0.20, 0.23, 0.26, 0.28, 0.33, 0.34, 0.36, 0.38, 0.40, 0.45, 0.55, 0.71),
-    ("set2", True): (0.17, 0.19, 0.24, 0.39, 0.48),
+    ("set2", True): (0.16, 0.17, 0.19, 0.24, 0.39, 0.48),
     ("set2", False): (0.16, 0.17, 0.19, 0.20, 0.22, 0.24, 0.26, 0.28, 0.39, 0.42, 0.46, 0.50),
 }
 #: The thesis code's straight-tube runs last 0.6 s (its README); F0 over the second half.
@@ -404,8 +413,10 @@ def straight_tubes(s: Section, quick: bool) -> None:
         "400 Hz; the code reaches 449 Hz at 0.19 m. Its \"about 20 Hz higher\" level after "
         "the drop is read here as F0 at 0.17 m against the last closing tube before the "
         "climb (0.39 m: at 0.29–0.38 m the code's glottis does not close, so it gives no F0); "
-        "set 2's \"8.5 Hz\" bump at 2F0 ≈ F1 is not compared: it is not located on this "
-        "tube yet.")
+        "set 2's \"8.5 Hz\" bump at 2F0 ≈ F1: on this set's range F1 reaches 2F0 only "
+        "after the drop (0.16–0.17 m, F1/F0 = 2.0), where F0 follows F1/2; the bump is read "
+        "as F0's rise along it, 0.17 → 0.16 m. Set 1's \"weaker phenomenon\" at 3F0 ≈ F1 is "
+        "read as F0's rise from 0.28 m onto F1/3 (0.23 m, F1/F0 = 3.0).")
     runs = {}
     for set_name in ("set1", "set2"):
         code = code_tube_f0(set_name)
@@ -417,7 +428,8 @@ def straight_tubes(s: Section, quick: bool) -> None:
             o, c = r["openings"], r["cycles"]
             if c is not None and (o is None or abs(c / o - 1) > F0_TOL):
                 s.rows.append(Row(f"{label}: F0 by cycles of ΔW1 ({r['regime']})", "Hz",
-                                  None, None, None, c, 0.0, relative=False))
+                                  None, None, None, c, 0.0, relative=False,
+                                  schemes=ACCURATE_ONLY))
 
     def rise(scheme):
         a, b = runs["set1", 0.28][scheme], runs["set1", 0.33][scheme]
@@ -429,6 +441,32 @@ def straight_tubes(s: Section, quick: bool) -> None:
                       "(0.33 m)", "Hz", PRINTED["fig4.6_set1_bump_hz"],
                       code1[0.33] - code1[0.28], rise("thesis"), rise("openings"),
                       F0_TOL * (code1[0.33] + code1[0.28]), relative=False))
+
+    def rise_onto(set_name, low, high):  # F0 at `high` − at `low` (m), a scheme each
+        r = {L: runs[set_name, L] for L in (low, high)}
+        code = code_tube_f0(set_name)
+        diff = {sch: (None if r[low][sch] is None or r[high][sch] is None
+                      else r[high][sch] - r[low][sch]) for sch in ("thesis", "openings")}
+        return code[high] - code[low], diff, F0_TOL * (code[high] + code[low])
+
+    for set_name, low, high, harmonic, printed, label in (
+            ("set1", 0.28, 0.23, 3, None, "set 1: rise of F0 by openings from 0.28 m onto "
+             "F1 ≈ 3F0 (0.23 m)"),
+            ("set2", 0.17, 0.16, 2, PRINTED["fig4.7_set2_bump_hz"], "set 2: rise of F0 by "
+             "openings along F1 ≈ 2F0 (0.17 → 0.16 m)")):
+        code_rise, ours, tol = rise_onto(set_name, low, high)
+        s.rows.append(Row(label, "Hz", printed, code_rise, ours["thesis"], ours["openings"],
+                          tol, relative=False))
+        # the claim that F0 sits on F1/harmonic there, computed: F1/F0 at the top, against
+        # the line F1 = harmonic·F0 within the sweeps' lock tolerance (the thesis prints no
+        # number; the code's ratio beside it)
+        top = runs[set_name, high]
+        s.rows.append(Row(f"{set_name}, {high:.2f} m: F1 / F0 by openings (on F1 ≈ "
+                          f"{harmonic}F0)", "1", None,
+                          top["F1"] / code_tube_f0(set_name)[high],
+                          None if top["thesis"] is None else top["F1"] / top["thesis"],
+                          None if top["openings"] is None else top["F1"] / top["openings"],
+                          LOCK_RTOL, other=(f"the line F1 = {harmonic}F0", float(harmonic))))
 
     code2 = code_tube_f0("set2")
     ran = TUBE_LENGTHS["set2", quick]
@@ -553,7 +591,7 @@ def set2_regime_map(s: Section, quick: bool, store=None) -> None:
         s.summary += f" Read from {store} ({rmap.computed} points computed now)."
     for regime, count in regime_counts(rmap).items():
         s.rows.append(Row(f"points {regime}", f"of {n * n}", None, None, None, float(count),
-                          0.0, relative=False))
+                          0.0, relative=False, schemes=ACCURATE_ONLY))
     s.figures.append(Figure(figure_png(plots.regime_map(
         rmap, title=f"set 2: regimes over p_sub × tube length ({n} × {n})")),
         "Each point's regime, with F0 contours (Hz); failed points crossed."))
@@ -594,6 +632,7 @@ def egg_voice(s: Section, quick: bool) -> None:
             Row(f"{label}: open quotient, acoustic (QCP) against the EGG", "", None, None,
                 None, acoustic, 0.1, relative=False, other=("EGG", egg_oq)),
         ]
+        _say_why(s.rows, RECORDING)
         ax.plot(egg.oq, "o-", ms=3, color=f"C{k}", label=f"{label}: EGG (DECOM)")
         ax.axhline(acoustic, color=f"C{k}", ls="--", label=f"{label}: acoustic (QCP), median")
     s.explanation = ("the closing instants agree; the recovered flow keeps rising through the "
@@ -635,6 +674,7 @@ def pulse_fit(s: Section, quick: bool) -> None:
         Row("rms misfit", "% of the peak", None, None, None, 100 * fit.rms_rel, 0.0,
             relative=False),
     ]
+    _say_why(s.rows, NOT_STEPPED)  # (2.12) driven by a sine, integrated by the fit itself
     s.figures.append(Figure(figure_png(plots.pulse_fit(fit)),
                             "The LF target, the fitted sine-driven pulse and the start "
                             "(C_iner, C_g, C_VT free)."))
