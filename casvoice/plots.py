@@ -487,6 +487,40 @@ def _cell_edges(values) -> np.ndarray:
     return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
 
 
+#: How each curve type is drawn over a map.
+CURVE_STYLES = {"grazing": dict(color="k", ls="--", lw=1.8),
+                "fold": dict(color="k", ls="-", lw=2.2),
+                "period-doubling": dict(color="m", ls="-.", lw=1.8),
+                "torus": dict(color="gold", ls=":", lw=2.4)}  # not a regime's colour
+
+
+def draw_curves(ax, curves: list[dict]) -> None:
+    """The ``curves`` (``casvoice map --curves --json``'s ``curves``: dicts with ``type``,
+    ``points`` [[x, y], ...] in the map's axes' units, ``start`` [x, y] and ``period``, the
+    orbits' k) over a :func:`regime_map`'s axes ``ax``, their types named in the regimes'
+    legend (one legend: a second one re-added as an artist is left out of the constrained
+    layout and cut off at the figure's edge), the start of each marked with a dot."""
+    first = ax.get_legend()
+    seen = {}
+    for c in curves:
+        pts = c["points"]
+        if not pts:
+            continue
+        style = dict(CURVE_STYLES.get(c["type"], dict(color="k", lw=1.5)))
+        k = int(c.get("period", 1))
+        if k > 1:  # a period-k orbit's curve: thinner, its k in the legend
+            style["lw"] = 0.6 * style["lw"]
+        (line,) = ax.plot([p[0] for p in pts], [p[1] for p in pts], **style)
+        ax.plot(*c["start"], "o", color=style["color"], ms=4)
+        seen.setdefault(c["type"] + (f" (period-{k})" if k > 1 else ""), line)
+    if seen:
+        handles = [] if first is None else list(first.legend_handles)
+        labels = [] if first is None else [t.get_text() for t in first.get_texts()]
+        ax.legend(handles + list(seen.values()), labels + [f"{k} curve" for k in seen],
+                  fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  title="regime, curves")
+
+
 def regime_map(rmap, title: str | None = None):
     """A regime map (:func:`casvoice.experiments.regime_map.regime_map`): every point's cell
     coloured by its regime (the legend names them), F0 contours labelled in Hz, the failed

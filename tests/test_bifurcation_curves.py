@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import casvoice
+from casvoice.analysis.oscillation import analyse_oscillation
 from casvoice.cli import main
 from casvoice.cli.map import CURVE_CHOICES
 from casvoice.continuation import continue_branch, map_problem
@@ -173,6 +175,28 @@ def test_cli_curves_checked_before_work(capsys):
               "length=0.186:0.176:2", "--curves", "--curves-types", "fold,hopf"])
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "hopf: choose from grazing, fold, period-doubling, torus" in err
+    base = ["map", "--case", "set1", "--x", "p_sub=700:900:2", "--y", "length=0.40:0.31:2"]
+    assert main([*base, "--curves", "--curves-period", "0"]) == 2
+    assert "--curves-period 0" in capsys.readouterr().err
+    assert main([*base, "--curves", "--curves-period", "2", "--curves-start", "0.45"]) == 2
+    assert "--curves-start 0.45 m" in capsys.readouterr().err
+    assert main([*base, "--curves-period", "2"]) == 2
+    assert "need --curves" in capsys.readouterr().err
+
+
+def test_cycle_extremes_give_the_band_every_cycle_spans():
+    """A period-2 signal, a deep cycle (2 → −1 → 2) and a shallow one (2 → 1.5 → 2) in
+    turn: cut at its upward crossings of 1.7 every cycle falls to 1.5 and rises to 2, the
+    band where a period-2 section's level and re-arm must lie; a period-1 signal's band is
+    its whole range."""
+    from casvoice.continuation.coupled_orbits import cycle_extremes
+
+    t = np.linspace(0.0, 10.0, 20001)[:-1]  # ten repeats of two cycles, each max to max
+    c = np.cos(2 * np.pi * t)
+    deep, shallow = 0.5 + 1.5 * c, 1.75 + 0.25 * c
+    d = np.where((t // 1.0) % 2 == 0, deep, shallow)
+    assert cycle_extremes(d, 1.7) == pytest.approx((1.5, 2.0), abs=1e-6)
+    assert cycle_extremes(deep, 1.7) == pytest.approx((-1.0, 2.0), abs=1e-6)
 
 
 # ---- set 2's coupled model ------------------------------------------------------------------
@@ -310,6 +334,75 @@ def test_set1_period_doubling_curve_meets_the_one_parameter_period_doubling():
     assert at[1] == pytest.approx(pd.mu, rel=1e-4)
 
 
+@pytest.mark.slow
+def test_set1_period2_branch_is_born_at_the_period1_doubling():
+    """Set 1's period-2 orbit at 800 Pa (a closing and a non-closing cycle in turn),
+    continued as a fixed point of P∘P from 0.35 m towards longer tubes, stays stable up to a
+    torus (its complex pair leaves the unit circle) and ends where it merges into the
+    period-1 orbit: at the period doubling that the period-1 branch, continued from 0.40 m
+    with P, locates (to 1e-4). Below the torus a long simulation from the default state
+    settles on it: period-2, at the cycle rate Newton's orbit gives (to 1e-3)."""
+    from casvoice.continuation.coupled_branch import continue_coupled_orbits
+    from casvoice.experiments.straight_tube import continue_tube_orbits, tube_model
+
+    # (past its fold at 0.3894 m, on its unstable part, as in the test above)
+    one, _ = continue_tube_orbits("set1", 0.40, 0.31, glottis={"p_sub": 800.0}, max_steps=40,
+                                  on_point=lambda pt, fam: pt.label != "period-doubling")
+    (pd,) = [e for e in one.events if e.kind == "period-doubling"]
+    seen = {}
+
+    def record(pt, fam):  # the regular points (at a located grazing the map has a kink)
+        if pt.label is None:
+            m = fam.map(pt.x, pt.mu, False)
+            seen[round(pt.mu, 6)] = (m.period, [p.period for p in m.passes], pt.multipliers)
+
+    two, _ = continue_coupled_orbits(lambda L: tube_model(L, "set1"), 0.35, 0.40, returns=2,
+                                     on_point=record)
+    assert two.stopped == "event" and "merged" in two.message, two.message
+    assert two.end_mu == pytest.approx(pd.mu, rel=1e-4)
+    (torus,) = [e for e in two.events if e.kind == "torus"]
+    stable = {L: np.max(np.abs(lam)) < 1 for L, (_, _, lam) in seen.items()}
+    assert all(stable[L] for L in stable if L < torus.mu - 1e-4)
+    assert not any(stable[L] for L in stable if L > torus.mu + 1e-4)
+    # the simulation, its transient left out (1 s: the pair's modulus is 0.92 at 0.38 m)
+    L = max(v for v in seen if v < torus.mu - 0.005)
+    period, cycles, _ = seen[L]
+    assert min(cycles) < 0.99 * max(cycles)  # two different cycles
+    sim = casvoice.simulate(tube_model(L, "set1"), duration=2.0, dt=2e-5)
+    osc = analyse_oscillation(sim, skip=1.0)
+    assert (osc.regime, osc.k) == ("period-k", 2)
+    assert osc.f0_hz == pytest.approx(2 / period, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_set1_period2_grazing_curve_bounds_the_period2_region_of_a_map():
+    """The period-2 region's lower edge over p_sub 700–800 Pa: its closing cycle's grazing
+    (min ΔW1 = ε of the period-2 orbit, continued from the one-parameter period-2 branch at
+    800 Pa) runs within one cell (5 mm) of where an independent map (every point from the
+    default state) stops reading period-2, in each column; below it the map's runs settle
+    elsewhere (the unlocked oscillation, or irregular)."""
+    from casvoice.experiments.map_curves import bounding_curves
+
+    x, y = rm.Axis("p_sub", 700.0, 800.0, 3), rm.Axis("length", 0.36, 0.30, 13)
+    out = bounding_curves(rm.MapModel(case="set1"), x, y, at=800.0, returns=2, start=0.35,
+                          types=("grazing",))
+    lower = [c for c in out.curves if c.start[1] < 0.33]
+    assert len(lower) == 1 and lower[0].period == 2, (out.failed, out.events)
+    rmap = rm.regime_map(rm.MapModel(case="set1"), x, y)
+    assert not rmap.failed
+    cell = 0.005
+    ps = np.array(lower[0].points)[:, 0]
+    for p in x.values():
+        column = sorted((r for r in rmap.points if r["x"] == p), key=lambda r: -r["y"])
+        two = [r["regime"] == "period-k" and r["regime_k"] == 2 for r in column]
+        k = two.index(False)  # the first, from the long tubes, that is not period-2
+        assert k > 0 and all(two[:k]), (p, two)
+        boundary = 0.5 * (column[k - 1]["y"] + column[k]["y"])
+        q = min(max(p, ps.min()), ps.max())  # the map's edge, which the curve ends on
+        assert q == pytest.approx(p, rel=1e-6)
+        assert abs(_curve_length(lower[0], q) - boundary) <= cell, (p, two, boundary)
+
+
 @pytest.fixture(scope="module")
 def carried_rows():
     """Maps of one row each at 1750 and 1850 Pa: the length from 0.188 down to 0.174 m in
@@ -386,7 +479,9 @@ def test_cli_curves_in_the_json_and_over_the_plot(monkeypatch, tmp_path, capsys)
         x, y, model, "independent", sweep))
     calls = []
 
-    def fake_curves(model, x, y, *, along, at, dt, stop_after, types, marks, earlier):
+    def fake_curves(model, x, y, *, along, at, dt, stop_after, types, marks, earlier,
+                    returns, start):
+        assert (returns, start) == (1, None)  # the defaults: period-1, from the axis' START
         calls.append((along, at, stop_after, types, marks, len(earlier)))
         c = Curve("fold", ("p_sub", "length"), [(1700.0, 0.1837), (1900.0, 0.1756)],
                   start=(1800.0, 0.1796), stops=[

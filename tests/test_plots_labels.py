@@ -181,8 +181,8 @@ def test_map_legend_with_curves_fits_inside_the_figure():
     """A regime map with --curves drawn over it: one legend names the regimes and the curve
     types, and it lies inside the figure (a second legend re-added as an artist was left out
     of the constrained layout and cut off at the right edge)."""
-    from casvoice.cli.map import draw_curves
     from casvoice.experiments import regime_map as rm
+    from casvoice.plots import draw_curves
     from casvoice.sweeps import PointResult, SweepResult
 
     x, y = rm.Axis("p_sub", 1700.0, 1900.0, 3), rm.Axis("length", 0.19, 0.174, 3)

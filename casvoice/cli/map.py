@@ -19,13 +19,14 @@ JSON contract (``--json``): ``{"model": {"case", "preset", "tract", "glottis_onl
 where a quantity does not apply) plus ``"plot"`` when written.
 
 ``--curves`` (a coupled model) adds ``"curves": [{"type": "grazing"|"fold"|"period-doubling"|"torus",
-"points": [[x, y], ...], "start": [x, y], "stops": [{"direction": -1|1, "stopped": str,
-"message": str, "points": int}, ...], "marks": [{"name", "value", "point": [x, y]}]}, ...]``
-and ``"curves_from": [{"along": axis name, "at": SI, "branch_stopped": str, "branch_message":
-str, "events": [{"type", "value", "used"}], "failed": [{"type", "start", "message"}]}, ...]``
-(one per ``--curves-at`` value): the one-parameter branch of the orbit along
-``--curves-along`` (from its axis' START to STOP) at each ``--curves-at`` value on the other
-axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1),
+"period": k, "points": [[x, y], ...], "start": [x, y], "stops": [{"direction": -1|1,
+"stopped": str, "message": str, "points": int}, ...], "marks": [{"name", "value", "point":
+[x, y]}]}, ...]`` and ``"curves_from": [{"along": axis name, "at": SI, "period": k, "start":
+SI, "branch_stopped": str, "branch_message": str, "events": [{"type", "value", "used"}],
+"failed": [{"type", "start", "message"}]}, ...]`` (one per ``--curves-at`` value): the
+one-parameter branch of the orbit (period-k with ``--curves-period k``) along
+``--curves-along`` (from its axis' START to STOP, or from ``--curves-start`` both ways) at
+each ``--curves-at`` value on the other axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1),
 period doubling (−1) and torus (a complex pair on the unit circle, Neimark–Sacker) it locates
 (of the ``--curves-types`` asked for) continued in both parameters across the map
 (:func:`casvoice.experiments.map_curves.bounding_curves`). A curve's ``stopped`` is
@@ -141,6 +142,13 @@ def register(sub) -> None:
                    "minute or more: a torus point costs nine monodromies per Newton "
                    "iteration) [all: "
                    + ",".join(CURVE_CHOICES) + "]")
+    p.add_argument("--curves-period", type=int, default=1, metavar="K",
+                   help="follow a period-K orbit (K crossings of the section a period, a "
+                   "fixed point of P^K) and continue its curves, e.g. 2 for a period-2 "
+                   "region; give --curves-start inside that region [1]")
+    p.add_argument("--curves-start", type=float, default=None, metavar="VALUE",
+                   help="start the branch here on its axis (SI, inside it) and follow it both "
+                   "ways, to the axis' START and to its STOP [the axis' START, one way]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_map)
 
@@ -183,12 +191,14 @@ def _map(args) -> int:
     if args.curves:
         from ..experiments.map_curves import check_curves
 
-        curves_at = [check_curves(model, x, y, args.curves_along, v, args.curves_types)
+        curves_at = [check_curves(model, x, y, args.curves_along, v, args.curves_types,
+                                  returns=args.curves_period, start=args.curves_start)
                      for v in (args.curves_at or [None])]
     elif (args.curves_at is not None or args.curves_stop_after is not None
-          or args.curves_types != CURVE_CHOICES):
-        raise ParameterError("--curves-at, --curves-stop-after and --curves-types need "
-                             "--curves")
+          or args.curves_types != CURVE_CHOICES or args.curves_period != 1
+          or args.curves_start is not None):
+        raise ParameterError("--curves-at, --curves-stop-after, --curves-types, "
+                             "--curves-period and --curves-start need --curves")
     if args.out is not None:  # append-only: every finished point is kept as it comes
         check_output_path(args.out, "--out", (".jsonl",))
     outputs = Outputs()
@@ -222,7 +232,8 @@ def _map(args) -> int:
                 model, x, y, along=args.curves_along, at=at, dt=args.dt,
                 stop_after=args.curves_stop_after, types=args.curves_types,
                 marks=[(other, v) for v in curves_at if v != at],
-                earlier=[c for line in curve_lines for c in line.curves]))
+                earlier=[c for line in curve_lines for c in line.curves],
+                returns=args.curves_period, start=args.curves_start))
         out["curves"] = [c for line in curve_lines for c in line.to_json()]
         out["curves_from"] = [line.summary() for line in curve_lines]
         for line in curve_lines:
@@ -235,7 +246,7 @@ def _map(args) -> int:
 
             fig = plots.regime_map(rmap, title)
             if curve_lines is not None:
-                draw_curves(fig.axes[0], out["curves"])
+                plots.draw_curves(fig.axes[0], out["curves"])
             outputs.write(args.plot, lambda tmp: save_figure(fig, tmp))
             out["plot"] = str(args.plot)
     out["notes"] = notes
@@ -253,7 +264,8 @@ def _map(args) -> int:
               for f in failed]
     for c in out.get("curves", []):
         ends = ", ".join(f"{st['stopped']}" for st in c["stops"])
-        lines.append(f"  curve {c['type']}: {len(c['points'])} points from ({c['start'][0]:g}, "
+        kind = c["type"] + (f" (period-{c['period']})" if c.get("period", 1) > 1 else "")
+        lines.append(f"  curve {kind}: {len(c['points'])} points from ({c['start'][0]:g}, "
                      f"{c['start'][1]:g}); ends: {ends}")
     lines += [f"wrote {out['plot']}"] if "plot" in out else []
     lines += [f"note: {n}" for n in notes]
@@ -282,13 +294,6 @@ def _curve_notes(curves) -> list[str]:
     return notes
 
 
-#: How each curve type is drawn over a map.
-CURVE_STYLES = {"grazing": dict(color="k", ls="--", lw=1.8),
-                "fold": dict(color="k", ls="-", lw=2.2),
-                "period-doubling": dict(color="m", ls="-.", lw=1.8),
-                "torus": dict(color="gold", ls=":", lw=2.4)}  # not a regime's colour
-
-
 def _floats(text: str) -> list[float]:
     """``--curves-at 1500,1800`` → [1500.0, 1800.0]."""
     try:
@@ -309,28 +314,6 @@ def _curve_types(text: str) -> tuple:
         raise argparse.ArgumentTypeError(
             f"{', '.join(unknown) or '(none)'}: choose from {', '.join(CURVE_CHOICES)}")
     return types
-
-
-def draw_curves(ax, curves: list[dict]) -> None:
-    """The ``curves`` (the JSON's) over the map's axes, their types named in the regimes'
-    legend (one legend: a second one re-added as an artist is left out of the constrained
-    layout and cut off at the figure's edge), the start of each marked with a dot."""
-    first = ax.get_legend()
-    seen = {}
-    for c in curves:
-        pts = c["points"]
-        if not pts:
-            continue
-        style = CURVE_STYLES.get(c["type"], dict(color="k", lw=1.5))
-        (line,) = ax.plot([p[0] for p in pts], [p[1] for p in pts], **style)
-        ax.plot(*c["start"], "o", color=style["color"], ms=4)
-        seen.setdefault(c["type"], line)
-    if seen:
-        handles = [] if first is None else list(first.legend_handles)
-        labels = [] if first is None else [t.get_text() for t in first.get_texts()]
-        ax.legend(handles + list(seen.values()), labels + [f"{k} curve" for k in seen],
-                  fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                  title="regime, curves")
 
 
 def _public(r: dict) -> dict:

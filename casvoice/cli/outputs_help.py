@@ -291,9 +291,10 @@ the flow direction removed); section_level_m (m): the level section's L (glossar
 with tangent; lyapunov_note: why λ is missing
   - with --case: F1 (Hz) and length (m), the tube's
 - failed ([{x, y, type, message}]); notes; plot: the file written
-- with --curves: curves ([{type (grazing, fold, period-doubling, torus), points: [[x, y], ...] in \
-the axes' units, start, stops: [{direction, stopped, message}], marks}]) and curves_from ([one per --curves-at \
-value: the one-parameter branch they start from, its events, the curves that did not start])
+- with --curves: curves ([{type (grazing, fold, period-doubling, torus), period (the orbits' k, \
+--curves-period), points: [[x, y], ...] in the axes' units, start, stops: [{direction, stopped, \
+message}], marks}]) and curves_from ([one per --curves-at value: the one-parameter branch they \
+start from (its period and start), its events, the curves that did not start])
 files:
 - --out FILE.jsonl: every finished point as one JSON line (with its end state); a rerun \
 resumes from it

@@ -273,11 +273,13 @@ class Curve:
     stops: list = field(default_factory=list)
     marks: list = field(default_factory=list)
     branches: list = field(default_factory=list)
+    period: int = 1
 
     def to_json(self) -> dict:
-        """The contract's ``{"type", "points": [[x, y], ...]}`` with the start, the stops and
-        the marks."""
-        return {"type": self.type, "points": [[float(a), float(b)] for a, b in self.points],
+        """The contract's ``{"type", "points": [[x, y], ...]}`` with the start, the stops, the
+        marks and ``period``, the orbit's k (a curve of period-k orbits: of P^k)."""
+        return {"type": self.type, "period": self.period,
+                "points": [[float(a), float(b)] for a, b in self.points],
                 "start": [float(v) for v in self.start], "stops": self.stops,
                 "marks": [{"name": k, "value": v, "point": [float(u) for u in p]}
                           for k, v, p in self.marks]}
@@ -418,9 +420,12 @@ class CoupledPlane:
     from, so that its points' states are the curves' too. Sections and maps are cached (the
     corrector, its differences and the borders ask for the same ones)."""
 
-    def __init__(self, make: Callable, level: float, rearm: float, dt: float = 2e-5):
+    def __init__(self, make: Callable, level: float, rearm: float, dt: float = 2e-5,
+                 returns: int = 1):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
-        self._cache = SectionCache(make, level, rearm, dt, sections=12, maps=24)
+        self.returns = int(returns)
+        self._cache = SectionCache(make, level, rearm, dt, sections=12, maps=24,
+                                   returns=self.returns)
 
     def section(self, a: float, b: float) -> CoupledSection:
         return self._cache.section((float(a), float(b)))
@@ -441,9 +446,22 @@ class CoupledPlane:
         the minimum's fixed instant, from the tangents at the two samples (the envelope
         theorem). Unlike a parabola through the three lowest samples, the cubic's minimum
         and its gradient stay continuous when the lowest sample moves to the next step, so
-        that the curve's defining system has no kinks there."""
+        that the curve's defining system has no kinks there.
+
+        Of a period-k orbit (``returns`` > 1), the deepest of its k cycles' minima, with the
+        gradient by the chain rule through the passes before it."""
         sec = self.section(a, b)
-        return _grazing(sec, np.asarray(s, float), sec.params.eps, gradient)
+        s = np.asarray(s, float)
+        if self.returns == 1:
+            return _grazing(sec, s, sec.params.eps, gradient)
+        m = self.map(s, a, b, gradient)
+        i = int(np.argmin([p.min_dW1 for p in m.passes]))
+        start = s if i == 0 else m.passes[i - 1].s1
+        g, g_s = _grazing(sec, start, sec.params.eps, gradient)
+        if gradient:
+            for p in m.passes[:i][::-1]:  # ∂g/∂s = g_{s_i} J_{i-1} ... J_0
+                g_s = g_s @ p.jac
+        return g, g_s
 
 
 def _bracketing_cubic(d, r, dt, k):
@@ -539,7 +557,7 @@ def coupled_scale(s0, SL, t, ab_scale) -> np.ndarray:
 def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0: float,
                   b0: float, *, names=("a", "b"), a_range=(-math.inf, math.inf),
                   b_range=(-math.inf, math.inf), ab_scale=None, dt: float = 2e-5,
-                  fd_step: float | None = None, marks=(), on_point=None,
+                  fd_step: float | None = None, marks=(), on_point=None, returns: int = 1,
                   **settings) -> Curve:
     """The ``kind`` curve of the coupled model ``make(a, b)`` through its orbit's point
     ``s0`` on the section (``level``, ``rearm``, m) at (a0, b0): e.g. a located event of a
@@ -549,9 +567,11 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
     relative step of ∂/∂a, ∂/∂b (default :data:`~.coupled_branch.FD_STEP`); the other
     ``settings`` go to :func:`continue_curve` (``ds``, ``ds_max``, ``max_steps``, ...). A point
     whose period jumps by more than :data:`~.coupled_branch.MAX_PERIOD_CHANGE` is rejected
-    (the corrector found another orbit)."""
+    (the corrector found another orbit). ``returns`` = k: a curve of period-k orbits
+    (``s0`` a fixed point of P^k on that section, e.g. of a
+    :func:`~.coupled_branch.continue_coupled_orbits` branch with ``returns=k``)."""
     fd = FD_STEP if fd_step is None else float(fd_step)
-    plane = CoupledPlane(make, level, rearm, dt)
+    plane = CoupledPlane(make, level, rearm, dt, returns=returns)
     s0 = np.asarray(s0, float)
     steps = (fd * max(abs(a0), 1e-12), fd * max(abs(b0), 1e-12))
     ab_scale = (np.array([abs(a0) or 1.0, abs(b0) or 1.0]) if ab_scale is None
@@ -589,6 +609,7 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
     curve = continue_curve(system, s0, a0, b0, names=names, scale=scale, a_range=a_range,
                            b_range=b_range, marks=marks, accept=accept, on_point=on_point,
                            **settings)
+    curve.period = plane.returns
     return curve
 
 

@@ -43,7 +43,7 @@ from .arclength import (
     map_problem,
     switch_period_doubling,
 )
-from .coupled_orbits import CoupledLevelMap, CoupledSection, coupled_orbit
+from .coupled_orbits import CoupledLevelMap, CoupledSection, compose_maps, coupled_orbit
 from .ends import (
     MAX_PERIOD_CHANGE,  # noqa: F401  (its home was here: the docstrings name it)
     RELEVEL_MARGIN,
@@ -71,6 +71,16 @@ STATE_SHARE = 0.1
 #: the orbit falls below :data:`~.ends.RELEVEL_MARGIN`, or after the corrector failed
 #: because the orbit stopped crossing the level.
 MAX_RELEVELS = 40
+#: A fold of a period-k branch whose first pass returns this close to its start (relative
+#: to |s|, :meth:`CoupledFamily.merged`) is the period doubling the orbit is born at: the
+#: branch ends there (``stopped == "event"``), or it would go back along the same orbit
+#: started from its other cycle. Set 1's period-2 branch at 800 Pa: 2.2e-5 at that located
+#: fold (0.397309 m), 7.8e-3 and 4.4e-2 at the points 3 µm and 0.09 mm before it.
+MERGED = 1e-3
+#: ... and a corrected point whose first pass returns within this is the period-1 orbit
+#: itself (1e-11 on set 1's, beyond that doubling): rejected, so that the fold is located
+#: first (:meth:`CoupledFamily.accept`).
+ONE_ORBIT = 1e-6
 #: The arclength step (scaled) of the probe that orients a re-levelled segment's tangent.
 PROBE_STEP = 1e-4
 
@@ -79,12 +89,14 @@ class SectionCache:
     """The coupled model's sections and their maps at parameter values ``key`` (a tuple),
     built by ``make(*key) -> CoupledModel`` on the fixed section (``level``, ``rearm``, m;
     ``dt``, s), the oldest dropped first once ``sections`` (``maps``) are kept: the corrector,
-    the event test and the finite differences ask for the same ones."""
+    the event test and the finite differences ask for the same ones. With ``returns`` = k > 1
+    a map is P^k (:func:`~.coupled_orbits.compose_maps`), its passes cached one by one."""
 
     def __init__(self, make: Callable, level: float, rearm: float, dt: float, *,
-                 sections: int = 6, maps: int = 12):
+                 sections: int = 6, maps: int = 12, returns: int = 1):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
-        self.kept = (int(sections), int(maps))
+        self.returns = int(returns)
+        self.kept = (int(sections), int(maps) * self.returns)
         self._sections: OrderedDict = OrderedDict()
         self._maps: OrderedDict = OrderedDict()
 
@@ -100,6 +112,14 @@ class SectionCache:
         return self._sections[key]
 
     def map(self, s, key: tuple, jacobian: bool = True) -> CoupledLevelMap:
+        if self.returns == 1:
+            return self._pass(s, key, jacobian)
+        passes = [self._pass(s, key, jacobian)]
+        for _ in range(self.returns - 1):
+            passes.append(self._pass(passes[-1].s1, key, jacobian))
+        return compose_maps(passes)
+
+    def _pass(self, s, key: tuple, jacobian: bool) -> CoupledLevelMap:
         full = (np.asarray(s, float).tobytes(), *key)
         hit = self._maps.get(full)
         if hit is not None and (hit.jac is not None or not jacobian):
@@ -118,13 +138,16 @@ class CoupledFamily:
 
     ``relevels`` counts the sections the branch moved through before this one, and
     ``steps_before`` the continuation steps it took on them (what a restart on this section
-    needs to go on as the unbroken branch did)."""
+    needs to go on as the unbroken branch did). ``returns`` = k: the family's orbits are
+    period-k, fixed points of P^k (its maps are P^k's)."""
 
     def __init__(self, make: Callable[[float], CoupledModel], level: float, rearm: float,
-                 dt: float = 2e-5, *, relevels: int = 0, steps_before: int = 0):
+                 dt: float = 2e-5, *, relevels: int = 0, steps_before: int = 0,
+                 returns: int = 1):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
         self.relevels, self.steps_before = int(relevels), int(steps_before)
-        self._cache = SectionCache(make, level, rearm, dt)
+        self.returns = int(returns)
+        self._cache = SectionCache(make, level, rearm, dt, returns=self.returns)
 
     def section(self, mu: float) -> CoupledSection:
         return self._cache.section((float(mu),))
@@ -142,10 +165,41 @@ class CoupledFamily:
     def accept(self, previous, new) -> str | None:
         """Reject a corrected point whose period differs from the previous point's by more
         than :data:`MAX_PERIOD_CHANGE`: the corrector, started far from the branch (the
-        tract's field turns fast with the parameter), converged onto another orbit."""
-        return _period_jump(self.map(previous.x, previous.mu).period,
-                            self.map(new.x, new.mu).period, "period",
-                            "another orbit, not the branch")
+        tract's field turns fast with the parameter), converged onto another orbit.
+
+        Of a period-k family, also a point on the period-1 orbit taken k times (first pass
+        within :data:`ONE_ORBIT` of its start: a fixed point of P^k too, beyond the doubling
+        the period-k orbit is born at) and one whose cycles come out rotated (its periods
+        match the previous point's best in another order: the corrector went to another
+        of the orbit's k points on the section; measured on set 1's period-2 branch at
+        0.3939 m, its cycles' periods swapped, 4.66 + 4.83 → 4.84 + 4.68 ms)."""
+        old, m = self.map(previous.x, previous.mu), self.map(new.x, new.mu)
+        if self.returns > 1:
+            gap = self.merged(new.x, new.mu)
+            if gap < ONE_ORBIT:
+                return (f"its first cycle returns within {gap:.2g} of its start: the period-1 "
+                        f"orbit taken {self.returns} times, not the branch")
+            t0 = np.array([p.period for p in old.passes])
+            t1 = np.array([p.period for p in m.passes])
+            miss = [np.abs(np.roll(t1, -r) - t0).sum() for r in range(self.returns)]
+            # (decisively: near the doubling the cycles' periods are nearly equal, and their
+            # order means nothing; the swap measured moved them by 3.3 % of the whole period)
+            if int(np.argmin(miss)) != 0 and miss[0] > 0.01 * old.period:
+                return ("its cycles came out in another order (periods "
+                        + " + ".join(f"{1e3 * t:.4g}" for t in t1) + " ms after "
+                        + " + ".join(f"{1e3 * t:.4g}" for t in t0)
+                        + "): another of the orbit's points on the section")
+        return _period_jump(old.period, m.period, "period", "another orbit, not the branch")
+
+    def merged(self, s, mu) -> float | None:
+        """Of a period-k family (k > 1): how far the orbit's first pass returns from its
+        start, relative to |s|; ≈ 0 where the period-k orbit is a period-1 orbit taken k
+        times (the period doubling it is born at: a fold of P^k). None for k = 1."""
+        if self.returns == 1:
+            return None
+        s = np.asarray(s, float)
+        return float(np.linalg.norm(self.map(s, mu, False).passes[0].s1 - s)
+                     / np.linalg.norm(s))
 
     def relevel(self, s, mu) -> tuple[CoupledFamily, np.ndarray]:
         """A family on a new section through the orbit at (s, μ), the mid-range of its ΔW1
@@ -153,18 +207,21 @@ class CoupledFamily:
         it: for a branch whose oscillation no longer spans the old level."""
         m = self.map(s, mu, False)
         eps = self.section(mu).params.eps
-        level = mid_level([m.min_dW1, m.max_dW1])
+        # the band every cycle spans (the whole range of a period-1 orbit)
+        level = mid_level([m.span_min, m.span_max])
         if not level > eps:
-            raise CasvoiceError(f"no section level above eps: ΔW1 spans {m.min_dW1:.3g} to "
-                                f"{m.max_dW1:.3g} m")
-        fam = CoupledFamily(self.make, level, 0.5 * (level + max(m.min_dW1, eps)), self.dt,
-                            relevels=self.relevels + 1, steps_before=self.steps_before)
+            raise CasvoiceError(f"no section level above eps: ΔW1 spans {m.span_min:.3g} to "
+                                f"{m.span_max:.3g} m")
+        fam = CoupledFamily(self.make, level, 0.5 * (level + max(m.span_min, eps)), self.dt,
+                            relevels=self.relevels + 1, steps_before=self.steps_before,
+                            returns=self.returns)
         old = self.section(mu)
         s_new = fam.section(mu).run_to_level(old.carried(np.asarray(s, float))).s1
         return fam, s_new
 
     def grazing(self, s, mu) -> float:
-        """min over the orbit of ΔW1 − ε (m): zero where closure appears or disappears."""
+        """min over the orbit of ΔW1 − ε (m): zero where closure appears or disappears (of
+        a period-k orbit, its deepest cycle's)."""
         return self.map(s, mu).min_dW1 - self.section(mu).params.eps
 
 
@@ -227,6 +284,7 @@ class CoupledRestart:
     rearm: float
     relevels: int = 0
     steps_before: int = 0
+    returns: int = 1
 
 
 @single_threaded()  # small dense linear algebra: see ._blas
@@ -235,7 +293,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                             settle: float = 0.4, ds: float = 0.02, ds_max: float = 0.05,
                             ds_min: float = 1e-5, max_steps: int = 200,
                             on_point=None, restart: CoupledRestart | None = None,
-                            name: str = "the parameter", amplitudes=(),
+                            name: str = "the parameter", amplitudes=(), returns: int = 1,
                             ) -> tuple[Branch, CoupledFamily]:
     """Follow the coupled model's periodic orbit from μ = ``start`` towards ``stop``.
 
@@ -274,6 +332,13 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         :class:`CoupledRestart` built from a point and the family ``on_point`` was given with
         it): no simulation, and the points are those the unbroken run would have found after
         it (the restart point itself is not among them)
+    returns : k, for a branch of period-k orbits (fixed points of P^k): the first found
+        from the simulation at ``start`` (:func:`~.coupled_orbits.coupled_orbit`), its
+        multipliers, events and stability P^k's; a step whose whole period jumps (a cycle
+        stopped crossing the level), lands on the period-1 orbit or rotates the cycles is
+        rejected (:meth:`CoupledFamily.accept`), and the branch ends ``stopped == "event"``
+        at a fold where it merges into the period-1 orbit it is born from (:data:`MERGED`;
+        that fold is left out of ``events``: it is the period-1 orbit's doubling)
     """
     if start == stop:
         raise ParameterError("start and stop must differ")
@@ -287,15 +352,21 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
             raise ParameterError(
                 f"the start value {start:g} is outside the model's domain: {exc}"
             ) from None
-        orbit = coupled_orbit(first, level=level, dt=dt, settle=settle)
-        fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt)
+        orbit = coupled_orbit(first, level=level, dt=dt, settle=settle, returns=returns)
+        fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt, returns=returns)
         s0, mu0 = orbit.s0, float(start)
     else:
         fam = CoupledFamily(make, restart.level, restart.rearm, dt, relevels=restart.relevels,
-                            steps_before=restart.steps_before)
+                            steps_before=restart.steps_before, returns=restart.returns)
         point_restart = restart.point
         s0, mu0 = point_restart.x, point_restart.mu
     continuing = restart is not None  # whether a point of this branch came before
+    # A period-k branch is predicted along the secant and guarded by the chord's angle, as
+    # the two-parameter curves are: on set 1's period-2 branch at 800 Pa the tangent's own
+    # test stopped 0.02 mm before its fold at 0.3053 m ("the tangent turned by 68°"), these
+    # 0.01 mm before it (both where the section moved three times in 0.3 mm; on a fixed
+    # section, level 0.324 mm and re-arm 0.26 mm, the secant and chord passed the fold).
+    guide = {} if returns == 1 else {"predictor": "secant", "turn_test": "chord"}
     hopf = HopfWatch(name)
     for mu, amplitude in amplitudes:
         hopf.add(mu, amplitude)
@@ -305,7 +376,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
             # resumed where the unbroken run moved its section: move it here too
             try:
                 m = fam.map(point_restart.x, point_restart.mu, False)
-                if margin(m.min_dW1, m.max_dW1, fam.level, fam.rearm) < RELEVEL_MARGIN:
+                if margin(m.span_min, m.span_max, fam.level, fam.rearm) < RELEVEL_MARGIN:
                     fam, s0, tangent = _relevel(fam, point_restart.x, point_restart.mu,
                                                 point_restart.tangent, start)
                     fam.steps_before = restart.steps_before + point_restart.steps
@@ -324,6 +395,9 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                 return True
             if on_point is not None and on_point(pt, f) is False:
                 return False
+            if pt.label == "fold" and (f.merged(pt.x, pt.mu) or math.inf) < MERGED:
+                ended["merged"] = pt
+                return False
             if pt.ds_next is None or pt.label is not None:
                 return True  # a located event inside a step: no step goes on from it
             m = f.map(pt.x, pt.mu, False)
@@ -332,8 +406,11 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
             if why:
                 ended["hopf"] = why
                 return False
-            if (margin(m.min_dW1, m.max_dW1, f.level, f.rearm) < RELEVEL_MARGIN
-                    and f.relevels < MAX_RELEVELS and pt.steps > 0):
+            # (not at the range's end, where the branch stops anyway: a new section's first
+            # point would lie outside the range by rounding)
+            inside = lo + 1e-9 * (hi - lo) < pt.mu < hi - 1e-9 * (hi - lo)
+            if (margin(m.span_min, m.span_max, f.level, f.rearm) < RELEVEL_MARGIN
+                    and f.relevels < MAX_RELEVELS and pt.steps > 0 and inside):
                 ended["relevel"] = pt
                 return False
             return True
@@ -350,7 +427,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                 ds=ds, ds_min=ds_min, ds_max=ds_max,
                 mu_range=(lo, hi), max_steps=max_steps - fam.steps_before,
                 scale=scale, tol=1e-7, on_point=watch, locate_tol=1e-7,
-                restart=point_restart, tangent=tangent)
+                restart=point_restart, tangent=tangent, **guide)
         except (CasvoiceError, np.linalg.LinAlgError) as exc:
             # a segment that cannot start: the first is no branch (no solution there); a
             # later one (re-levelled, or resumed) ends the branch with the points found kept
@@ -366,6 +443,15 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         pts = branch.points[1:] if continuing and point_restart is None else branch.points
         continuing, point_restart, tangent = True, None, None
         if join_segment(whole, branch, pts, max_steps, ended, hopf):
+            break
+        if "merged" in ended:
+            # the end, not a fold of the period-k orbits: P^k's multiplier +1 there is the
+            # period-1 orbit's −1 (its doubling's curve is that orbit's, returns=1)
+            pt = ended["merged"]
+            whole.events = [e for e in whole.events if e.point is not pt]
+            whole.stopped, whole.error, whole.end_mu = "event", None, float(pt.mu)
+            whole.message = (f"the period-{fam.returns} orbit merged at {pt.mu:.6g} into the "
+                             "period-1 orbit it is born from (that orbit's period doubling)")
             break
         last = relevel_point(branch, ended, fam.relevels, MAX_RELEVELS)
         if last is None:

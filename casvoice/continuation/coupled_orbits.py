@@ -227,7 +227,11 @@ class CoupledLevelMap:
     """One application of the coupled P_L: ``s1`` the state at the next crossing (section
     coordinates, :func:`section_layout`), ``period`` (s), ``jac`` = ∂s1/∂s0 (210 × 210 at
     N = 100), ``min_dW1`` and ``max_dW1`` the smallest (refined, :class:`SampledMinimum`)
-    and largest (sampled) ΔW1 on the way (m), ``switches`` the mode switches."""
+    and largest (sampled) ΔW1 on the way (m), ``switches`` the mode switches.
+
+    Of the k-th iterate P^k (:func:`compose_maps`; a period-k orbit is its fixed point):
+    ``passes`` the k single maps, ``period`` their sum, ``jac`` their product, ``min_dW1``
+    and ``max_dW1`` over all of them."""
 
     s1: np.ndarray
     period: float
@@ -235,6 +239,51 @@ class CoupledLevelMap:
     min_dW1: float
     switches: int
     max_dW1: float = math.nan
+    passes: tuple = ()
+
+    @property
+    def span_min(self) -> float:
+        """The highest of the passes' minima of ΔW1 (m): every cycle falls to it, so a
+        re-arm above it re-arms every cycle (min_dW1 for a single map)."""
+        return max(p.min_dW1 for p in self.passes) if self.passes else self.min_dW1
+
+    @property
+    def span_max(self) -> float:
+        """The lowest of the passes' maxima of ΔW1 (m): every cycle rises to it, so a
+        level below it is crossed by every cycle (max_dW1 for a single map)."""
+        return min(p.max_dW1 for p in self.passes) if self.passes else self.max_dW1
+
+
+def compose_maps(maps) -> CoupledLevelMap:
+    """P^k from its k passes (each from the last one's ``s1``), in order: ∂P^k/∂s by the
+    chain rule (None if a pass has no Jacobian), the periods and switches summed, ΔW1's
+    extremes over all passes; one pass is returned as it is."""
+    maps = tuple(maps)
+    if len(maps) == 1:
+        return maps[0]
+    jac = None
+    if all(m.jac is not None for m in maps):
+        jac = maps[0].jac
+        for m in maps[1:]:
+            jac = m.jac @ jac
+    return CoupledLevelMap(maps[-1].s1, float(sum(m.period for m in maps)), jac,
+                           float(min(m.min_dW1 for m in maps)),
+                           int(sum(m.switches for m in maps)),
+                           float(max(m.max_dW1 for m in maps)), maps)
+
+
+def cycle_extremes(d, level: float) -> tuple[float, float]:
+    """(the highest per-cycle minimum, the lowest per-cycle maximum) of the samples ``d`` of
+    ΔW1 (m), a cycle running from one upward crossing of ``level`` to the next: where a
+    period-k orbit's section must lie so that every cycle crosses it and re-arms. The whole
+    range where ``d`` crosses ``level`` upward fewer than twice."""
+    d = np.asarray(d, float)
+    up = np.flatnonzero((d[:-1] < level) & (d[1:] >= level)) + 1
+    if len(up) < 3:
+        return float(d.min()), float(d.max())
+    mins = np.minimum.reduceat(d[up[0]:up[-1]], up[:-1] - up[0])
+    maxs = np.maximum.reduceat(d[up[0]:up[-1]], up[:-1] - up[0])
+    return float(mins.max()), float(maxs.min())
 
 
 class CoupledSection:
@@ -449,24 +498,39 @@ class CoupledOrbit(OrbitMeasures):
 
 def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float = 2e-5,
                   settle: float = 0.4, guess=None, tol: float = 1e-11,
-                  max_iter: int = 15) -> CoupledOrbit:
+                  max_iter: int = 15, returns: int = 1) -> CoupledOrbit:
     """The periodic orbit of ``model`` by Newton's method on its Poincaré map on Σ_L.
 
     Without ``guess`` (section coordinates) the start is the end of a ``settle`` s simulation
     (accurate scheme), run on to the section; ``level`` defaults to the mid-range of ΔW1 in
     the second half of that simulation, and the crossing re-arms halfway between the level
     and the lowest ΔW1 seen there (or ε, where the glottis closes).
+
+    returns : k, the orbit's crossings of the section a period: a period-k orbit (e.g. set
+        1's large and small cycle in turn) is a fixed point of P^k (:func:`compose_maps`;
+        its ``period`` the whole orbit's, its multipliers P^k's). The level then lies
+        midway in the band every cycle spans and the re-arm halfway between it and the
+        shallowest cycle's minimum (:func:`cycle_extremes`), so that each cycle is one
+        crossing.
     """
+    if int(returns) < 1:
+        raise ParameterError(f"returns = {returns} must be a whole number of at least 1")
+    returns = int(returns)
     sim = simulate(model, duration=settle, dt=dt, scheme="accurate")
     d = sim.dW1[sim.t >= settle / 2]
-    if level is None:
+    low = float(d.min())
+    if returns > 1:
+        low, high = cycle_extremes(d, mid_level(d) if level is None else level)
+        if level is None:
+            level = mid_level([low, high])
+    elif level is None:
         level = mid_level(d)
     # re-armed halfway between the level and the lowest ΔW1, or ε where the folds close: well
     # clear of the tract's ripple, and not inside the contact, whose depth changes along a
     # branch (a re-arm deeper than the next orbit's contact would skip its crossing and
     # return a two-period "orbit")
     eps = model.parameters.eps
-    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + max(float(d.min()), eps)))
+    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + max(low, eps)))
     if guess is None:
         z = sim.final_state.z.copy()
         s = sec.run_to_level(z, require_below=True).s1
@@ -474,11 +538,15 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
         s = np.asarray(guess, float)
 
     def map_fn(s):
-        m = sec.map(s)
+        passes = [sec.map(s)]
+        for _ in range(returns - 1):
+            passes.append(sec.map(passes[-1].s1))
+        m = compose_maps(passes)
         return m.s1, m.jac, m
 
-    fix = find_orbit(map_fn, s, tol=tol, max_iter=max_iter,
-                     what="the coupled model's periodic orbit")
+    what = "the coupled model's periodic orbit" + (f" (period-{returns})" if returns > 1
+                                                  else "")
+    fix = find_orbit(map_fn, s, tol=tol, max_iter=max_iter, what=what)
     m = fix.value
     return CoupledOrbit(fix.x, m.period, fix.multipliers, m.jac, fix.residual, fix.iterations,
                         m.min_dW1, bool(m.min_dW1 <= sec.params.eps), level, sec)

@@ -5,6 +5,7 @@ run at every point (a picklable function of JSON values) and what is recorded.""
 # casvoice.experiments.regime_map; it is casvoice.regime_map at the top level)
 from .regime_map import Axis, MapModel, RegimeMap, asymmetric
 from .straight_tube import (
+    LOCK_RTOL,
     TUBE_SETS,
     TubeSet,
     carried_point,
@@ -15,6 +16,6 @@ from .straight_tube import (
     tube_point,
 )
 
-__all__ = ["TUBE_SETS", "Axis", "MapModel", "RegimeMap", "TubeSet", "asymmetric",
+__all__ = ["LOCK_RTOL", "TUBE_SETS", "Axis", "MapModel", "RegimeMap", "TubeSet", "asymmetric",
            "carried_point", "continue_tube_orbits", "lengths_for", "lock_in_range",
            "straight_tube_sweep", "tube_point"]
