@@ -159,6 +159,11 @@ def test_the_straight_tubes_show_the_period_2_stretch_by_both_conventions():
     assert onto3.thesis_code == pytest.approx(code[0.23] - code[0.28]) and onto3.passed
     assert along2.thesis_code == pytest.approx(set2[0.16] - set2[0.17]) and along2.passed
     assert along2.thesis == 8.5  # printed; its own code gives 13.2 Hz on this tube
+    # the locks onto F1, computed on the thesis code's F0 and on casvoice's: set 2's spans
+    # more of F1 than set 1's ("much longer")
+    longer = rows["the lock's F1 range, set 2 over set 1 (the thesis: set 2 \"remains locked "
+                  "in to F1 much longer\")"]
+    assert longer.thesis_code > 1 and longer.passed
     for label, k in (("set1, 0.23 m", 3.0), ("set2, 0.16 m", 2.0)):
         ratio = rows[f"{label}: F1 / F0 by openings (on F1 ≈ {int(k)}F0)"]
         assert ratio.reference == (f"the line F1 = {int(k)}F0", k) and ratio.passed

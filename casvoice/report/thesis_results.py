@@ -339,12 +339,13 @@ def _between_harmonics_db(y, fs, f0) -> float:
 
 
 #: Tube lengths (m) of the straight-tube section, all where the thesis code gives an F0; quick:
-#: 5–6 a set, full: 12–13. Set 1's include 0.28 and 0.33 m (either side of the step into its
-#: period-2 stretch, the "bump") and 0.23 m (F1 ≈ 3F0: the top of its rise on F1/3), set 2's
+#: 6 a set, full: 12. Set 1's include 0.28 and 0.33 m (either side of the step into its
+#: period-2 stretch, the "bump"), 0.23 m (F1 ≈ 3F0: the top of its rise on F1/3) and 0.50
+#: and 0.71 m (on its lock onto F1, F1 ≈ F0), set 2's
 #: 0.19 m (the code's highest F0), 0.16 and 0.17 m (after the drop, on F1 ≈ 2F0) and 0.39 m
 #: (the last closing tube before the climb).
 TUBE_LENGTHS = {
-    ("set1", True): (0.23, 0.28, 0.33, 0.36, 0.50),
+    ("set1", True): (0.23, 0.28, 0.33, 0.36, 0.50, 0.71),
     ("set1", False): (0.20, 0.23, 0.26, 0.28, 0.33, 0.34, 0.36, 0.38, 0.40, 0.45, 0.55, 0.71),
     ("set2", True): (0.16, 0.17, 0.19, 0.24, 0.39, 0.48),
     ("set2", False): (0.16, 0.17, 0.19, 0.20, 0.22, 0.24, 0.26, 0.28, 0.39, 0.42, 0.46, 0.50),
@@ -416,7 +417,10 @@ def straight_tubes(s: Section, quick: bool) -> None:
         "set 2's \"8.5 Hz\" bump at 2F0 ≈ F1: on this set's range F1 reaches 2F0 only "
         "after the drop (0.16–0.17 m, F1/F0 = 2.0), where F0 follows F1/2; the bump is read "
         "as F0's rise along it, 0.17 → 0.16 m. Set 1's \"weaker phenomenon\" at 3F0 ≈ F1 is "
-        "read as F0's rise from 0.28 m onto F1/3 (0.23 m, F1/F0 = 3.0).")
+        "read as F0's rise from 0.28 m onto F1/3 (0.23 m, F1/F0 = 3.0). The locks onto F1 "
+        "(set 1's \"when F1 ≈ F0\", set 2's \"much longer\"): the F1 range of the tubes run "
+        "whose F0 by openings lies within 5 % of the tube's F1 (casvoice's F1 of the same "
+        "tube for the code's F0 too), and set 2's range over set 1's.")
     runs = {}
     for set_name in ("set1", "set2"):
         code = code_tube_f0(set_name)
@@ -490,6 +494,33 @@ def straight_tubes(s: Section, quick: bool) -> None:
                       PRINTED["fig4.7_set2_after_drop_hz"], code2[0.17] - code2[0.39],
                       settles("thesis"), settles("openings"),
                       F0_TOL * (code2[0.17] + code2[0.39]), relative=False))
+    # "set 1 locks onto F1 when F1 ≈ F0"; set 2 "remains locked in to F1 much longer":
+    # the F1 range of the tubes run whose F0 by openings lies within the sweeps' lock
+    # tolerance of F1, each set, and set 2's range over set 1's
+    def lock_range(set_name, scheme):  # (lowest, highest) F1 (Hz) of the locked tubes
+        f1 = {L: runs[set_name, L]["F1"] for L in TUBE_LENGTHS[set_name, quick]}
+        code = code_tube_f0(set_name)
+        f0 = {L: code[L] if scheme == "code" else runs[set_name, L][scheme] for L in f1}
+        locked = [f1[L] for L in f1 if f0[L] is not None and abs(f0[L] / f1[L] - 1) <= LOCK_RTOL]
+        return (min(locked), max(locked)) if locked else None
+
+    spans = {}
+    for set_name in ("set1", "set2"):
+        got = {sch: lock_range(set_name, sch) for sch in ("code", "thesis", "openings")}
+        spans[set_name] = {sch: None if r is None else r[1] - r[0] for sch, r in got.items()}
+        for end, which in ((0, "lowest"), (1, "highest")):
+            s.rows.append(Row(f"{set_name}: {which} F1 with F0 by openings within "
+                              f"{LOCK_RTOL:.0%} of it (locked; of the lengths run)", "Hz", None,
+                              *(None if got[sch] is None else got[sch][end]
+                                for sch in ("code", "thesis", "openings")), 0.0))
+
+    def ratio(sch):
+        a, b = spans["set2"][sch], spans["set1"][sch]
+        return None if a is None or b is None or b <= 0 else a / b
+
+    s.rows.append(Row("the lock's F1 range, set 2 over set 1 (the thesis: set 2 \"remains "
+                      "locked in to F1 much longer\")", "1", None, ratio("code"),
+                      ratio("thesis"), ratio("openings"), F0_TOL * 2))
     fig = plt.figure(figsize=(10, 4.2))
     for ax, set_name in zip(fig.subplots(1, 2), ("set1", "set2")):
         code = code_tube_f0(set_name)
