@@ -34,7 +34,7 @@ from .regime_map import Axis, MapModel
 #: multiplier events), with a margin.
 SAME_EVENT = 1e-4
 #: The tolerance (the map's spans' share) a curve whose start stagnates above the default is
-#: solved to instead: 1e-5 of set 1's 0.09 m of tube is 0.9 µm.
+#: solved to instead: 1e-5 of set 1's map of 0.10 m of tube is 1 µm.
 STAGNANT_TOL = 1e-5
 #: The longest repeat of the orbits whose curves are continued (``--curves-period``).
 MAX_RETURNS = 4
@@ -83,7 +83,7 @@ def check_curves(model: MapModel, x: Axis, y: Axis, along: str = "y",
                  start: float | None = None) -> float:
     """Everything about ``--curves`` that can be checked before work; returns the fixed
     value of the other axis (default its middle)."""
-    if not (isinstance(returns, int) and 1 <= returns <= MAX_RETURNS):
+    if not (isinstance(returns, (int, np.integer)) and 1 <= returns <= MAX_RETURNS):
         raise ParameterError(f"--curves-period {returns}: the orbits' period k must be a "
                              f"whole number from 1 to {MAX_RETURNS}")
     if not model.coupled:
