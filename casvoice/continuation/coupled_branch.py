@@ -395,7 +395,8 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                 return True
             if on_point is not None and on_point(pt, f) is False:
                 return False
-            if pt.label == "fold" and (f.merged(pt.x, pt.mu) or math.inf) < MERGED:
+            gap = f.merged(pt.x, pt.mu) if pt.label == "fold" else None
+            if gap is not None and gap < MERGED:
                 ended["merged"] = pt
                 return False
             if pt.ds_next is None or pt.label is not None:

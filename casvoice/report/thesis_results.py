@@ -435,32 +435,24 @@ def straight_tubes(s: Section, quick: bool) -> None:
                                   None, None, None, c, 0.0, relative=False,
                                   schemes=ACCURATE_ONLY))
 
-    def rise(scheme):
-        a, b = runs["set1", 0.28][scheme], runs["set1", 0.33][scheme]
-        return None if a is None or b is None else b - a
-
-    code1 = code_tube_f0("set1")
-    # the difference of two F0s, each within ±1 %
-    s.rows.append(Row("set 1: rise of F0 by openings from 0.28 m into the period-2 stretch "
-                      "(0.33 m)", "Hz", PRINTED["fig4.6_set1_bump_hz"],
-                      code1[0.33] - code1[0.28], rise("thesis"), rise("openings"),
-                      F0_TOL * (code1[0.33] + code1[0.28]), relative=False))
-
-    def rise_onto(set_name, low, high):  # F0 at `high` − at `low` (m), a scheme each
-        r = {L: runs[set_name, L] for L in (low, high)}
+    def rise(label, printed, set_name, low, high):
+        """A row: F0 by openings at ``high`` − at ``low`` (m) in the thesis code's runs and
+        casvoice's, within the sum of the two F0s' ±1 %."""
         code = code_tube_f0(set_name)
-        diff = {sch: (None if r[low][sch] is None or r[high][sch] is None
-                      else r[high][sch] - r[low][sch]) for sch in ("thesis", "openings")}
-        return code[high] - code[low], diff, F0_TOL * (code[high] + code[low])
+        r = {L: runs[set_name, L] for L in (low, high)}
+        ours = [None if r[low][sch] is None or r[high][sch] is None
+                else r[high][sch] - r[low][sch] for sch in ("thesis", "openings")]
+        s.rows.append(Row(label, "Hz", printed, code[high] - code[low], *ours,
+                          F0_TOL * (code[high] + code[low]), relative=False))
 
+    rise("set 1: rise of F0 by openings from 0.28 m into the period-2 stretch (0.33 m)",
+         PRINTED["fig4.6_set1_bump_hz"], "set1", 0.28, 0.33)
     for set_name, low, high, harmonic, printed, label in (
             ("set1", 0.28, 0.23, 3, None, "set 1: rise of F0 by openings from 0.28 m onto "
              "F1 ≈ 3F0 (0.23 m)"),
             ("set2", 0.17, 0.16, 2, PRINTED["fig4.7_set2_bump_hz"], "set 2: rise of F0 by "
              "openings along F1 ≈ 2F0 (0.17 → 0.16 m)")):
-        code_rise, ours, tol = rise_onto(set_name, low, high)
-        s.rows.append(Row(label, "Hz", printed, code_rise, ours["thesis"], ours["openings"],
-                          tol, relative=False))
+        rise(label, printed, set_name, low, high)
         # the claim that F0 sits on F1/harmonic there, computed: F1/F0 at the top, against
         # the line F1 = harmonic·F0 within the sweeps' lock tolerance (the thesis prints no
         # number; the code's ratio beside it)
@@ -484,16 +476,9 @@ def straight_tubes(s: Section, quick: bool) -> None:
                       "Hz", PRINTED["fig4.7_set2_max_f0_hz"], max(code2[L] for L in ran),
                       highest("thesis"), highest("openings"), F0_TOL))
 
-    def settles(scheme):  # the level after the drop over the one before the climb
-        a, b = runs["set2", 0.39][scheme], runs["set2", 0.17][scheme]
-        return None if a is None or b is None else b - a
+    rise("set 2: F0 by openings after the drop (0.17 m) − before the climb (0.39 m, the last "
+         "closing tube)", PRINTED["fig4.7_set2_after_drop_hz"], "set2", 0.39, 0.17)
 
-    # the difference of two F0s, each within ±1 %
-    s.rows.append(Row("set 2: F0 by openings after the drop (0.17 m) − before the climb "
-                      "(0.39 m, the last closing tube)", "Hz",
-                      PRINTED["fig4.7_set2_after_drop_hz"], code2[0.17] - code2[0.39],
-                      settles("thesis"), settles("openings"),
-                      F0_TOL * (code2[0.17] + code2[0.39]), relative=False))
     # "set 1 locks onto F1 when F1 ≈ F0"; set 2 "remains locked in to F1 much longer":
     # the F1 range of the tubes run whose F0 by openings lies within the sweeps' lock
     # tolerance of F1, each set, and set 2's range over set 1's
@@ -663,9 +648,9 @@ def egg_voice(s: Section, quick: bool) -> None:
             Row(f"{label}: open quotient, acoustic (QCP) against the EGG", "", None, None,
                 None, acoustic, 0.1, relative=False, other=("EGG", egg_oq)),
         ]
-        _say_why(s.rows, RECORDING)
         ax.plot(egg.oq, "o-", ms=3, color=f"C{k}", label=f"{label}: EGG (DECOM)")
         ax.axhline(acoustic, color=f"C{k}", ls="--", label=f"{label}: acoustic (QCP), median")
+    _say_why(s.rows, RECORDING)
     s.explanation = ("the closing instants agree; the recovered flow keeps rising through the "
                      "EGG's contact phase (docs/egg-scores.md, docs/leaky-glottis.md), so the "
                      "acoustic opening comes before the folds part and the OQ reads high")
