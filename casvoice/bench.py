@@ -13,13 +13,16 @@ import math
 import os
 import platform
 import time
+import timeit
 from pathlib import Path
 
 import casadi as ca
 
 from .engines import simulate
+from .engines.coupled import MODAL_MIN_STEPS
 from .engines.reference import simulate_reference
 from .presets import get_preset
+from .tract.modal import modal_basis
 
 
 def machine() -> dict:
@@ -115,18 +118,23 @@ def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
     model = get_preset("feedback")
     rows = []
     d = 0.2 if quick else 1.0
-    schemes = ("thesis", "accurate")
-    for scheme in schemes:
-        simulate(model, duration=0.01, dt=dt, scheme=scheme)  # build/compile or load
-    runs = {scheme: [] for scheme in schemes}
+    # (label, scheme, tract_basis): the accurate scheme's TR-BDF2 tract in both of its forms
+    # (``casvoice.engines.coupled.use_modal``), each named, whatever the run length's default
+    runs_of = (("thesis", "thesis", "nodal"),
+               ("accurate, nodal tract", "accurate", "nodal"),
+               ("accurate, modal tract", "accurate", "modal"))
+    for _, scheme, basis in runs_of:  # build/compile or load
+        simulate(model, duration=0.01, dt=dt, scheme=scheme, tract_basis=basis)
+    runs = {label: [] for label, _, _ in runs_of}
     for _ in range(repeats):
-        for scheme in schemes:
-            runs[scheme].append(simulate(model, duration=d, dt=dt, scheme=scheme))
-    for scheme in schemes:
-        best = min(runs[scheme], key=lambda s: s.wall_s)
+        for label, scheme, basis in runs_of:
+            runs[label].append(simulate(model, duration=d, dt=dt, scheme=scheme,
+                                        tract_basis=basis))
+    for label, _, _ in runs_of:
+        best = min(runs[label], key=lambda s: s.wall_s)
         rows.append(
             _row(
-                f"coupled {scheme}, compiled C, N = {model.n_elements}",
+                f"coupled {label}, compiled C, N = {model.n_elements}",
                 best.steps,
                 best.wall_s,
                 best.duration,
@@ -134,6 +142,7 @@ def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
         )
     for r in rows:
         r["x_thesis"] = r["us_per_step"] / rows[0]["us_per_step"]
+    basis_s = min(timeit.repeat(lambda: modal_basis(model.system().arrays), number=1, repeat=3))
     long = 1.0 if quick else 10.0
     out = subprocess.run(
         [sys.executable, "-c", _PEAK_SCRIPT, str(long)], capture_output=True, text=True, check=True
@@ -141,6 +150,7 @@ def bench_coupled(quick: bool = False, repeats: int = 3, dt: float = 2e-5) -> di
     wall, steps, rss_kb = float(out[0]), int(out[1]), int(out[2])
     return {
         "rows": rows,
+        "modal_basis_ms": 1e3 * basis_s,
         "long_run": {
             "duration_s": long,
             "wall_s": wall,
@@ -493,11 +503,11 @@ def format_table(result: dict) -> str:
         f"machine: {m['cpu']} ({m['cores']} cores), Python {m['python']}, CasADi {m['casadi']}"]
     if "glottis" in result:
         lines += [f"glottis alone, dt = {result['dt_s']:g} s",
-                  f"  {'engine':42s} {'us/step':>9s} {'x real time':>12s} {'x NumPy':>9s} "
+                  f"  {'engine':50s} {'us/step':>9s} {'x real time':>12s} {'x NumPy':>9s} "
                   f"{'1 s takes':>10s}"]
     for r in result.get("glottis", ()):
         lines.append(
-            f"  {r['engine']:42s} {r['us_per_step']:9.3f} {r['realtime_factor']:12.1f} "
+            f"  {r['engine']:50s} {r['us_per_step']:9.3f} {r['realtime_factor']:12.1f} "
             f"{r['speedup_vs_numpy']:9.1f} {1e3 / r['realtime_factor']:8.1f} ms"
         )
     if "first_run_s" in result:
@@ -508,13 +518,16 @@ def format_table(result: dict) -> str:
     if "coupled" in result:
         c = result["coupled"]
         lines.append(f"coupled glottis + oe tract (feedback), dt = {result['dt_s']:g} s")
-        lines.append(f"  {'engine':42s} {'us/step':>9s} {'x real time':>12s} {'x thesis':>9s} "
+        lines.append(f"  {'engine':50s} {'us/step':>9s} {'x real time':>12s} {'x thesis':>9s} "
                      f"{'1 s takes':>10s}")
         for r in c["rows"]:
             lines.append(
-                f"  {r['engine']:42s} {r['us_per_step']:9.3f} {r['realtime_factor']:12.1f} "
+                f"  {r['engine']:50s} {r['us_per_step']:9.3f} {r['realtime_factor']:12.1f} "
                 f"{r.get('x_thesis', math.nan):9.2f} {1e3 / r['realtime_factor']:8.1f} ms"
             )
+        lines.append(f"  the modal tract's basis (once per tract; runs of "
+                     f"{MODAL_MIN_STEPS} steps or more take it by default): "
+                     f"{c['modal_basis_ms']:.0f} ms")
         lr = c["long_run"]
         lines.append(
             f"  a {lr['duration_s']:g} s run in a fresh process: {lr['wall_s']:.2f} s (incl. start-up), "

@@ -100,10 +100,14 @@ def test_bench_quick(capsys):
     engines = [r["engine"] for r in res["glottis"]]
     assert any("oracle" in e for e in engines) and len(engines) == 5
     assert all(r["us_per_step"] > 0 for r in res["glottis"])
-    thesis, accurate = res["coupled"]["rows"]  # the accurate step beside the thesis step
-    assert "thesis" in thesis["engine"] and "accurate" in accurate["engine"]
+    # the accurate step, with each form of its tract, beside the thesis step
+    thesis, nodal, modal = res["coupled"]["rows"]
+    assert "thesis" in thesis["engine"] and "nodal" in nodal["engine"]
+    assert "modal" in modal["engine"] and res["coupled"]["modal_basis_ms"] > 0
     assert thesis["x_thesis"] == 1.0
-    assert accurate["x_thesis"] == pytest.approx(accurate["us_per_step"] / thesis["us_per_step"])
+    for accurate in (nodal, modal):
+        assert accurate["x_thesis"] == pytest.approx(accurate["us_per_step"]
+                                                     / thesis["us_per_step"])
     o = res["orbits"]
     assert o["state_size"] == 210 and o["coupled_orbit_s"] > 0
     assert o["tube_branch"]["points"] >= 4 and o["tube_branch"]["wall_s"] > 0

@@ -20,6 +20,12 @@ def _schemes():
     return SCHEMES
 
 
+def _tract_bases():
+    from ..engines.coupled import TRACT_BASES
+
+    return TRACT_BASES
+
+
 #: The longest tube --length takes (m): its F1 = c/4L is then below 30 Hz, under any
 #: voice's F0, and the tube no longer resonates with the voice.
 MAX_TUBE_LENGTH = 3.0
@@ -189,6 +195,14 @@ def register(sub) -> None:
         help="coupled presets: the thesis code's conventions at once (its p_c coupling, flow "
         "cutoff at dW1 = 0, C_iner and C_VT by the trapezoid over the FEM nodes) [spec]",
     )
+    basis = p.add_argument(
+        "--tract-basis",
+        default="auto",
+        help="coupled presets, the accurate scheme: the TR-BDF2 tract stepped node by node "
+        "(nodal) or in its eigenbasis (modal: ~half the cost a step, ~30 ms once); auto: modal "
+        "from 50000 steps on [auto]",
+    )
+    basis.choices = LazyChoices(_tract_bases)
     p.add_argument("--no-compile", action="store_true", help="run the interpreted CasADi function")
     p.add_argument("--out", type=Path, help="write the trajectory to FILE.npz")
     p.add_argument("--plot", type=Path, help="write a summary figure to FILE.png (.pdf, .svg)")
@@ -260,7 +274,7 @@ def _simulate(args) -> int:
         observer = PulseMetricsObserver(model.parameters, args.duration, args.skip)
     sim = simulate(model, args.duration, args.dt, args.scheme, flow_cutoff=args.flow_cutoff,
                    compile=False if args.no_compile else None, every=args.every,
-                   observe=observer, progress=ProgressBar())
+                   observe=observer, progress=ProgressBar(), tract_basis=args.tract_basis)
     m = pulse_metrics(sim, skip=args.skip) if observer is None else observer.result()
     result = {
         "preset": args.preset,
@@ -279,6 +293,7 @@ def _simulate(args) -> int:
             feedback=sim.model.feedback,
             geometry=sim.model.geometry.name,
             mouth_pressure_rms_pa=_rms_after(sim.t, sim.p_mouth, args.skip),
+            tract_basis=sim.tract_basis,
         )
     with outputs:
         if args.out is not None:

@@ -48,7 +48,8 @@ the simulation's wall time; compiled: whether compiled C ran; switches: the mode
 located (closed ↔ open); every: K of --every
 - coupled presets also: feedback (feed-forward / feedback, glossary); geometry: the tract's \
 name; mouth_pressure_rms_pa (Pa): the RMS mouth pressure after --skip (default: over the \
-run's second half; with --every, of the kept steps)
+run's second half; with --every, of the kept steps); tract_basis: how the tract was stepped \
+(nodal, or modal: the accurate scheme's TR-BDF2 in the tract's eigenbasis)
 - out, wav, plot: the files written
 files:
 - --out FILE.npz: t (s), x (the state per step, in the order of state_names: w11, w12, \
@@ -364,8 +365,10 @@ printed: the same numbers as tables. Timings depend on the machine and its load.
 - glottis: per engine, engine, steps, wall_s (s), us_per_step (µs), realtime_factor (1: \
 simulated over wall time), speedup_vs_numpy (1); first_run_s ({label: s}): building or \
 loading each engine
-- coupled: rows (as glottis, with x_thesis (1): the step's cost over the thesis scheme's), \
-long_run (duration_s, wall_s in s, steps, peak_rss_mb in MB)
+- coupled: rows (as glottis, with x_thesis (1): the step's cost over the thesis scheme's; \
+the thesis scheme, the accurate one with its nodal and its modal tract), modal_basis_ms \
+(ms: the modal tract's eigenbasis, once per tract), long_run (duration_s, wall_s in s, \
+steps, peak_rss_mb in MB)
 - orbits: coupled_orbit_s (s), newton_iterations, state_size, coupled_map_with_monodromy_s \
 (s), glottis_branch (from_pa, to_pa in Pa, points, wall_s in s, grazing_pa in Pa), \
 tube_branch (set, from_m, to_m in m, points, wall_s in s, events)

@@ -74,6 +74,13 @@ def simulate(
         equals the unbroken one to rounding. A coupled model continues a coupled state only
         (a glottis-alone state has no tract); its tract's state is mapped through the
         normalised arc length, so a run on one tube can continue on another
+    tract_basis : how a coupled model's TR-BDF2 tract (the accurate scheme's) is stepped:
+        ``"nodal"`` (two tridiagonal solves a step), ``"modal"`` (in the tract's eigenbasis:
+        one 2 × 2 update per mode, ~half the cost, after one eigendecomposition of ~30 ms
+        per tract; :mod:`~.modal_step`), or ``"auto"``: modal from
+        :data:`~.coupled.MODAL_MIN_STEPS` steps on, where the tract has a well-conditioned
+        basis. The two agree to rounding (~1e-12 a step). The glottis alone has no tract:
+        anything but ``"auto"`` is refused there.
 
     The keyword options above are declared in :class:`~.driver.RunOptions`. Bad arguments
     raise :class:`~casvoice.errors.ParameterError` naming them. Memory: before

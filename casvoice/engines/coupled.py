@@ -8,7 +8,9 @@ L-stable TR-BDF2 for the accurate one (``scheme.tract_method``, :mod:`.tract_ste
 step uses LDLᵀ factors precomputed for Δt (no division) and a blocked substitution
 (:func:`.tract_step.block_solve`); a shortened switching step of the thesis scheme
 refactorises inside the graph. Branches sit
-behind CasADi conditionals, so only the taken one runs.
+behind CasADi conditionals, so only the taken one runs. Long runs of the accurate scheme
+step the TR-BDF2 tract in its eigenbasis instead (:mod:`.modal_step`, :func:`use_modal`):
+the same discrete map at about half the cost a step.
 
 Chunks are unrolled MX graphs of step calls (the tract's ~900 constant inputs are passed by
 pointer, not copied per step as ``mapaccum`` would), nested in an outer ``mapaccum``.
@@ -44,6 +46,15 @@ from .driver import (
     state_after,
     warn_deprecated,
     with_run_options,
+)
+from .modal_step import (
+    basis,
+    modal_inputs,
+    modal_layout,
+    modal_pieces,
+    modal_state_layout,
+    to_modal,
+    to_nodal,
 )
 from .results import RunState, Simulation, run_state, simulation_from
 from .run import N_OUTER, STEPS_INNER
@@ -122,14 +133,10 @@ def step_pieces(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> StepP
     ZL = state_layout(sch, n)
     QL = tract_layout(n)
     z = ca.SX.sym("z", ZL.size)
-    ps = ca.SX.sym("p", P_LAYOUT.size)
-    P = G.unpack(ps[P_LAYOUT["params"]])
-    dt = ps[P_LAYOUT["dt"]]
-    xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
     # The tract carries σ = μ + (2ρ/Δt) ξ, so μ_1 = σ_1 − (2ρ/Δt) ξ_1.
-    mu1 = sigma[0] - 2 * P.rho / dt * xi[0]
-    p_c = sch.coupled_pc(ps[P_LAYOUT["pc_gain"]], mu1, z, ZL)
-    glottis = sch.branched_step(z, ps, P, dt, p_c, flow_cutoff, prefix="glottis")
+    glottis = _glottis_piece(sch, z, ZL, lambda P, dt: z[ZL["sigma"]][0]
+                             - 2 * P.rho / dt * z[ZL["xi"]][0], flow_cutoff)
+    xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
 
     zgn = ca.SX.sym("zg_next", sch.z.size)
     yg = ca.SX.sym("y", STEP_OUTPUTS.size)
@@ -158,6 +165,41 @@ def step_pieces(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> StepP
     return _CACHE[key]
 
 
+def _glottis_piece(sch: Scheme, z, layout: Layout, mu1_of, flow_cutoff: str):
+    """The scheme's branched glottis step on the carried SX state ``z`` (``layout``) with
+    p_c = gain · μ_1 taken over the step as the scheme says (``scheme.coupled_pc``);
+    ``mu1_of(P, dt)`` reads μ_1 (Pa) from ``z``."""
+    ps = ca.SX.sym("p", P_LAYOUT.size)
+    P = G.unpack(ps[P_LAYOUT["params"]])
+    dt = ps[P_LAYOUT["dt"]]
+    p_c = sch.coupled_pc(ps[P_LAYOUT["pc_gain"]], mu1_of(P, dt), z, layout)
+    return sch.branched_step(z, ps, P, dt, p_c, flow_cutoff, prefix="glottis")
+
+
+def modal_step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.Function:
+    """``step(z, p, q) -> (z_next, y)`` as :func:`step_function`, with the tract in its
+    eigenbasis (:mod:`.modal_step`): ``z`` in :func:`.modal_step.modal_state_layout`, ``q``
+    in :func:`.modal_step.modal_layout`. The TR-BDF2 schemes' simulations run it."""
+    sch = get_scheme(scheme)
+    key = ("modal-step", sch.name, n, flow_cutoff)
+    if key in _CACHE:
+        return _CACHE[key]
+    ML = modal_state_layout(sch, n)
+    z = ca.SX.sym("z", ML.size)
+    glottis = _glottis_piece(sch, z, ML, lambda P, dt: z[ML["mu1"]], flow_cutoff)
+    full, short = modal_pieces(sch, n)
+    tract = ca.Function.if_else("modal_tract", short, full)
+    zm = ca.MX.sym("z", ML.size)
+    pm = ca.MX.sym("p", P_LAYOUT.size)
+    qm = ca.MX.sym("q", modal_layout(n).size)
+    zg_n, y, shortened = glottis(zm, pm)
+    z_next, y_out = tract(shortened, zm, zg_n, y, qm)
+    f = ca.Function(f"coupled_modal_{sch.name}_{flow_cutoff}_{n}", [zm, pm, qm],
+                    [z_next, y_out], ["z", "p", "q"], ["z_next", "y"])
+    _CACHE[key] = f
+    return f
+
+
 def _staged_full_tract(sch: Scheme, n: int, ZL: Layout, QL: Layout) -> ca.Function:
     """The full tract step of a staged method (TR-BDF2) as an MX function with the inputs
     and outputs of the SX ``tract_full``: the scalars and the few vector operations around
@@ -184,17 +226,20 @@ def chunk_function(
     compile: bool | None = None,
     steps_inner: int = STEPS_INNER,
     n_outer: int = N_OUTER,
+    modal: bool = False,
 ):
     """``(F, compiled)``; ``F(z, p, q) -> (z, Y, Z)`` runs ``steps_inner * n_outer`` steps;
-    ``Z`` holds the carried state every ``steps_inner`` steps."""
+    ``Z`` holds the carried state every ``steps_inner`` steps. ``modal``: of
+    :func:`modal_step_function` (z and q in its layouts), else of :func:`step_function`."""
     scheme = get_scheme(scheme).name
-    key = ("chunk", scheme, n, flow_cutoff, compile, steps_inner, n_outer)
+    key = ("chunk", scheme, n, flow_cutoff, compile, steps_inner, n_outer, modal)
     if key in _CACHE:
         return _CACHE[key]
-    recipe = f"coupled-chunk:{scheme}:{n}:{flow_cutoff}:{steps_inner}:{n_outer}"
+    recipe = (f"coupled-chunk:{scheme}:{n}:{flow_cutoff}:{steps_inner}:{n_outer}"
+              + (":modal" if modal else ""))
 
     def build():
-        step = step_function(scheme, n, flow_cutoff)
+        step = (modal_step_function if modal else step_function)(scheme, n, flow_cutoff)
         # The state after every inner chunk comes out too: decimated snapshots, for free.
         return unrolled_chunk(step, steps_inner, n_outer,
                               f"{step.name()}_{steps_inner}x{n_outer}", snapshots=True)
@@ -222,6 +267,7 @@ class CoupledSimulation(Simulation):
     model: CoupledModel = None
     end: dict = None  # state and work totals at the end of the last computed chunk
     snapshots: dict = None  # tract state every STEPS_INNER steps: t (s), xi, mu (n_snap, N+1)
+    tract_basis: str = None  # how the tract was stepped: "nodal", or "modal" (use_modal)
 
     @property
     def mouth_flow(self) -> np.ndarray:
@@ -292,7 +338,8 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
     if opts.strict:
         sch.check_step_size(dt, params, tract_f1_hz=model.tract_f1_hz())
     t0 = time.perf_counter()
-    F, compiled = chunk_function(sch, n, flow_cutoff, opts.compile)
+    modal = use_modal(sch, system, round(duration / dt), opts.tract_basis)
+    F, compiled = chunk_function(sch, n, flow_cutoff, opts.compile, modal=modal)
     if state is None:
         mode0 = resolve_initial_mode(x0, params, initial_mode)
         z = initial_state(sch, sch.initial_z(x0, 0.0, mode0), n)
@@ -306,16 +353,62 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
         if observe is not None:
             observe(Yk)
 
+    if modal:  # the run in modal coordinates; its snapshots back in the nodal ones
+        qm = modal_inputs(system, dt)
+        z_run, inputs = to_modal(z, state_layout(sch, n), sch, system, dt, params.rho, qm), [p, qm]
+    else:
+        z_run, inputs = z, [p, q]
     Y_all, n_keep, _, (Z,), dec = run_chunks(
-        F, z, [p, q], y0, duration, dt, params, sch, opts.strict, opts.progress, label="coupled",
-        every=every, observe=observed, t0=t_begin,
+        F, z_run, inputs, y0, duration, dt, params, sch, opts.strict, opts.progress,
+        label="coupled", every=every, observe=observed, t0=t_begin,
     )
+    if modal:
+        Z = to_nodal(Z, state_layout(sch, n), sch, system, dt, params.rho, qm)
     steps = n_keep if dec is None else dec["steps"]
     z_end = state_after(steps, z, Z, STEPS_INNER, lambda: step_function(sch, n, flow_cutoff),
                         [p, q])
-    return coupled_simulation(model, sch, dt, Y_all[:, : n_keep + 1], Z, z_end,
-                              t_begin + duration, work, time.perf_counter() - t0, compiled,
-                              flow_cutoff, decimated=dec, every=every)
+    sim = coupled_simulation(model, sch, dt, Y_all[:, : n_keep + 1], Z, z_end,
+                             t_begin + duration, work, time.perf_counter() - t0, compiled,
+                             flow_cutoff, decimated=dec, every=every)
+    sim.tract_basis = "modal" if modal else "nodal"
+    return sim
+
+
+#: ``tract_basis="auto"`` runs the modal tract step (:mod:`.modal_step`) from this many steps
+#: on: its basis (one eigendecomposition, ~30 ms for N = 100, kept with the tract) is then
+#: paid back by the cheaper steps (~0.5 µs saved a step). Shorter runs (a sweep's points)
+#: take the nodal step, whose factors cost ~0.1 ms.
+MODAL_MIN_STEPS = 50_000
+TRACT_BASES = ("auto", "modal", "nodal")
+
+
+def use_modal(scheme: Scheme, system: TractSystem, steps: float, tract_basis: str = "auto"
+              ) -> bool:
+    """Whether a run of ``steps`` steps of ``scheme`` on ``system`` takes the modal tract step:
+    ``tract_basis`` ``"nodal"`` never, ``"modal"`` always (a ParameterError where the scheme's
+    tract step is not TR-BDF2 or the tract has no usable eigenbasis), ``"auto"`` for the
+    TR-BDF2 tract from :data:`MODAL_MIN_STEPS` on where the basis exists. The two agree to
+    ~1e-12 relative (``tests/test_tract_modal.py``)."""
+    if tract_basis not in TRACT_BASES:
+        raise ParameterError(f"tract_basis must be one of {', '.join(TRACT_BASES)}, got "
+                             f"{tract_basis!r}")
+    if tract_basis == "nodal":
+        return False
+    if scheme.tract_method != "trbdf2":
+        if tract_basis == "modal":
+            raise ParameterError(f"tract_basis='modal' needs the TR-BDF2 tract (the accurate "
+                                 f"scheme); the {scheme.name} scheme steps it with "
+                                 f"{scheme.tract_method!r}")
+        return False
+    if tract_basis == "auto" and steps < MODAL_MIN_STEPS:
+        return False
+    try:
+        basis(system)
+    except ParameterError:
+        if tract_basis == "modal":
+            raise
+        return False
+    return True
 
 
 def initial_column(z: np.ndarray, scheme: Scheme, system: TractSystem, dt: float,

@@ -51,6 +51,7 @@ class RunOptions:
     every: int = 1
     observe: Callable[[np.ndarray], None] | None = None
     state: RunState | dict | None = None
+    tract_basis: str = "auto"
 
 
 def run_options(caller: str, options: dict) -> RunOptions:

@@ -122,6 +122,9 @@ def _simulate_glottis(params: GlottisParameters | Preset, duration: float, dt: f
     Preset; ``flow_cutoff`` None is ``"eps"``."""
     initial_mode, state, every, observe = opts.initial_mode, opts.state, opts.every, opts.observe
     flow_cutoff = opts.flow_cutoff or "eps"
+    if opts.tract_basis != "auto":
+        raise ParameterError(f"tract_basis={opts.tract_basis!r} is for a coupled model: the "
+                             "glottis alone has no tract")
     if isinstance(params, Preset):
         default = params.initial_state if state is None else None
         params, x0 = params.parameters, (default if x0 is None else x0)
