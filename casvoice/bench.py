@@ -391,39 +391,46 @@ def _concurrently(argvs) -> tuple[float, list[str]]:
     return time.perf_counter() - t0, last
 
 
-def bench_workers(quick: bool = False) -> dict:
+def bench_workers(quick: bool = False, repeats: int | None = None) -> dict:
     """How a sweep scales to two workers, beside how the machine itself scales on the same
     work. The baseline: the time one process takes to compute all the tubes' points against
     the slower of two processes computing half each at once (the points alone: no start-up,
     no function building; caches, memory bandwidth, a VM's neighbours all in it). The sweep:
     ``casvoice sweep --case set1`` with ``--workers 1`` against ``--workers 2``, end to end
     (fresh processes: imports, compiled functions, store and pool included). ``share``: the
-    sweep's speedup over the machine's (the goal: ≥ 0.85)."""
+    sweep's speedup over the machine's (the goal: ≥ 0.85). Each of the four times is the best
+    of ``repeats`` (3; 1 with ``quick``), the four measured in turn in every round, so that
+    a change in the host's load falls on all of them (one round's share moved from 0.64 to
+    1.01 between two calls on a shared 2-core VM)."""
     import tempfile
 
     from .experiments.straight_tube import lengths_for
 
     n = 16 if quick else len(lengths_for("set1"))
+    repeats = (1 if quick else 3) if repeats is None else int(repeats)
     half = n // 2
-    # the machine's scaling of the points' computation alone (no start-up, no build): one
-    # process's points against the slower of two processes running half each, at once
-    one = float(_concurrently([["-c", _TUBE_POINTS, "0", str(n), str(n)]])[1][0])
-    two = max(float(t) for t in _concurrently([
-        ["-c", _TUBE_POINTS, "0", str(half), str(n)],
-        ["-c", _TUBE_POINTS, str(half), str(n - half), str(n)]])[1])
     lengths = lengths_for("set1", n)
     spec = f"{lengths[0]:g}:{lengths[-1]:g}:{n}"  # the same lengths as the baseline's
-    sweeps = {}
+    times = {k: math.inf for k in ("one", "two", 1, 2)}
     with tempfile.TemporaryDirectory() as tmp:
-        for w in (1, 2):
-            sweeps[w] = _concurrently([["-m", "casvoice", "sweep", "--case", "set1",
-                                        "--lengths", spec, "--workers", str(w), "--out",
-                                        f"{tmp}/w{w}.jsonl", "--json"]])[0]
-    machine_speedup, sweep_speedup = one / two, sweeps[1] / sweeps[2]
-    return {"points": n, "one_process_s": one, "two_processes_s": two,
-            "machine_speedup": machine_speedup, "sweep_1_worker_s": sweeps[1],
-            "sweep_2_workers_s": sweeps[2], "sweep_speedup": sweep_speedup,
-            "share": sweep_speedup / machine_speedup}
+        for r in range(repeats):
+            # the machine's scaling of the points' computation alone (no start-up, no build):
+            # one process's points against the slower of two processes running half each
+            one = float(_concurrently([["-c", _TUBE_POINTS, "0", str(n), str(n)]])[1][0])
+            two = max(float(t) for t in _concurrently([
+                ["-c", _TUBE_POINTS, "0", str(half), str(n)],
+                ["-c", _TUBE_POINTS, str(half), str(n - half), str(n)]])[1])
+            times["one"], times["two"] = min(times["one"], one), min(times["two"], two)
+            for w in (1, 2):
+                wall = _concurrently([["-m", "casvoice", "sweep", "--case", "set1", "--lengths",
+                                       spec, "--workers", str(w), "--out",
+                                       f"{tmp}/w{w}_{r}.jsonl", "--json"]])[0]
+                times[w] = min(times[w], wall)
+    machine_speedup, sweep_speedup = times["one"] / times["two"], times[1] / times[2]
+    return {"points": n, "repeats": repeats, "one_process_s": times["one"],
+            "two_processes_s": times["two"], "machine_speedup": machine_speedup,
+            "sweep_1_worker_s": times[1], "sweep_2_workers_s": times[2],
+            "sweep_speedup": sweep_speedup, "share": sweep_speedup / machine_speedup}
 
 
 #: The map of the issue's speed goal (set 2's glottis, p_sub × tube length) and its goal (s).

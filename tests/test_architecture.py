@@ -105,6 +105,9 @@ def test_no_import_cycles():
 # guards, or a package's lazy ``__getattr__``. Anything else belongs at the module's top.
 LAZY_IMPORTS = {
     ("casvoice.engines", "casvoice.engines.coupled"): "the package's __getattr__",
+    ("casvoice.experiments", "casvoice.experiments.regime_map"): "the package's __getattr__: "
+    "a sweep's parent and workers load no maps, continuation or Lyapunov (~0.4 s each)",
+    ("casvoice.experiments", "casvoice.experiments.straight_tube"): "as above",
     ("casvoice.engines.api", "casvoice.coupled_model"): "a glottis-only run loads no tract",
     ("casvoice.engines.api", "casvoice.engines.coupled"): "a glottis-only run loads no tract",
     ("casvoice.presets", "casvoice.coupled_model"): "`presets --show glottis` loads no tract",

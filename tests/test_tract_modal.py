@@ -142,9 +142,9 @@ def runs():
 
 
 def test_the_coupled_runs_agree_in_both_forms(runs):
-    """Step by step to rounding over the first chunk, and to ~1e-8 after 4000 steps with
-    closures (shortened switching steps: the modal step's other branch) in between: an
-    oscillator's phase carries the rounding forward."""
+    """To rounding over the first 2000 steps (measured 2e-11 of the signals' range), and
+    over 4000 steps with 19 switches (shortened steps: the modal step's other branch) in
+    between (measured 1.4e-10; an oscillator's phase carries the rounding forward)."""
     a, b = runs["nodal"], runs["modal"]
     assert (a.tract_basis, b.tract_basis) == ("nodal", "modal")
     assert len(a.switch_times) >= 4 and np.array_equal(a.steps, b.steps)
@@ -152,13 +152,13 @@ def test_the_coupled_runs_agree_in_both_forms(runs):
     for name in ("p_c", "p_mouth", "v_mouth"):
         x, y = getattr(a, name), getattr(b, name)
         scale = np.abs(x).max()
-        assert np.abs(x[first] - y[first]).max() < 1e-10 * scale, name
-        assert np.abs(x - y).max() < 1e-6 * scale, name
+        assert np.abs(x[first] - y[first]).max() < 1e-9 * scale, name
+        assert np.abs(x - y).max() < 1e-8 * scale, name
     np.testing.assert_allclose(b.switch_times, a.switch_times, rtol=0, atol=1e-9)
     za, zb = a.final_state.z, b.final_state.z
-    assert np.abs(za - zb).max() < 1e-6 * np.abs(za).max()
+    assert np.abs(za - zb).max() < 1e-8 * np.abs(za).max()
     mu = a.snapshots["mu"]
-    assert np.abs(mu - b.snapshots["mu"]).max() < 1e-6 * np.abs(mu).max()
+    assert np.abs(mu - b.snapshots["mu"]).max() < 1e-8 * np.abs(mu).max()
 
 
 def test_a_modal_run_continues_as_a_nodal_one(runs):
@@ -168,4 +168,4 @@ def test_a_modal_run_continues_as_a_nodal_one(runs):
     c = {b: casvoice.simulate(model, 0.01, DT, "accurate", tract_basis="nodal",
                               state=runs[b].final_state) for b in ("nodal", "modal")}
     scale = np.abs(c["nodal"].p_c).max()
-    assert np.abs(c["nodal"].p_c - c["modal"].p_c).max() < 1e-6 * scale
+    assert np.abs(c["nodal"].p_c - c["modal"].p_c).max() < 1e-8 * scale

@@ -10,7 +10,6 @@ from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
-from scipy.io import wavfile
 
 from ..atomic import atomic_write
 from ..errors import ParameterError
@@ -92,4 +91,6 @@ def write_wav(path, t, y, dt: float, rate: int = 44100, skip: float = 0.0) -> Pa
         channels.append(np.zeros_like(audio) if peak == 0 else 0.9 * audio / peak)
     pcm = np.round(np.column_stack(channels) * 32767).astype(np.int16)
     pcm = pcm[:, 0] if len(channels) == 1 else pcm
+    from scipy.io import wavfile  # on demand: scipy.io costs ~70 ms of every sweep worker's start
+
     return atomic_write(path, lambda tmp: wavfile.write(tmp, rate, pcm), suffix=".wav.part")

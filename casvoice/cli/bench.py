@@ -3,8 +3,8 @@ end-to-end cost of commands run from the shell (start-up included).
 
 JSON contract (``--json``): ``{"machine": {...}, "dt_s": s, "glottis": [{"engine": str,
 "steps": int, "wall_s": s, "us_per_step": µs, "realtime_factor": 1, "speedup_vs_numpy": 1},
-...], "first_run_s": {label: s}, "coupled": {"rows": [{..., "x_thesis": 1}, ...], "long_run":
-{...}}, "shell":
+...], "first_run_s": {label: s}, "coupled": {"rows": [{..., "x_thesis": 1}, ...] (thesis; accurate with the nodal, then the
+modal tract), "modal_basis_ms": ms, "long_run": {...}}, "shell":
 {"simulate": {"command": str, "duration_s": s, "shell_s": s, "wall_s": s, "overhead_s": s,
 "ratio": 1}, "floor_s": s, "startup": [{"command": str, "wall_s": s, "x_floor": 1}, ...],
 "iaif": {"command": str, "audio_s": s, "rate_hz": Hz, "wall_s": s}},

@@ -374,8 +374,9 @@ steps, peak_rss_mb in MB)
 tube_branch (set, from_m, to_m in m, points, wall_s in s, events)
 - sweep: points, workers, wall_s (s), simulation_s (s: its simulations' own wall time), \
 ratio (1)
-- workers: points, one_process_s, two_processes_s, sweep_1_worker_s, sweep_2_workers_s \
-(s), machine_speedup, sweep_speedup, share (1: the sweep's speedup over the machine's)
+- workers: points, repeats (each time the best of them), one_process_s, two_processes_s, \
+sweep_1_worker_s, sweep_2_workers_s (s), machine_speedup, sweep_speedup, share (1: the \
+sweep's speedup over the machine's)
 - shell (not with --no-shell): simulate (command, duration_s, shell_s, wall_s, overhead_s in \
 s, ratio), floor_s (s: the interpreter's and numerical libraries' start-up), startup \
 ([{command, wall_s, x_floor}]), iaif and egg (command, audio_s, wall_s in s, fit, …)

@@ -331,14 +331,15 @@ def _simulate_coupled(model: CoupledModel, duration: float, dt: float, scheme: s
         x0, t_begin = np.asarray(model.initial_state, dtype=float), 0.0
     check_run_arguments(x0, dt, duration, sch, flow_cutoff, every=every, observe=observe,
                         progress=opts.progress)
+    modal = use_modal(sch, system, round(duration / dt), opts.tract_basis)
     # the snapshots are held three times at the end: per chunk, concatenated, as ξ and μ
+    # (and once more in the modal coordinates)
     check_memory("simulate_coupled", duration, dt, every, Y.size,
                  state_size=state_layout(sch, n).size, steps_inner=STEPS_INNER,
-                 n_outer=N_OUTER, observe=observe, snapshot_copies=3.0)
+                 n_outer=N_OUTER, observe=observe, snapshot_copies=4.0 if modal else 3.0)
     if opts.strict:
         sch.check_step_size(dt, params, tract_f1_hz=model.tract_f1_hz())
     t0 = time.perf_counter()
-    modal = use_modal(sch, system, round(duration / dt), opts.tract_basis)
     F, compiled = chunk_function(sch, n, flow_cutoff, opts.compile, modal=modal)
     if state is None:
         mode0 = resolve_initial_mode(x0, params, initial_mode)
@@ -388,7 +389,7 @@ def use_modal(scheme: Scheme, system: TractSystem, steps: float, tract_basis: st
     ``tract_basis`` ``"nodal"`` never, ``"modal"`` always (a ParameterError where the scheme's
     tract step is not TR-BDF2 or the tract has no usable eigenbasis), ``"auto"`` for the
     TR-BDF2 tract from :data:`MODAL_MIN_STEPS` on where the basis exists. The two agree to
-    ~1e-12 relative (``tests/test_tract_modal.py``)."""
+    ~1e-11 a step and 2e-11 over a run's first 2000 steps (``tests/test_tract_modal.py``)."""
     if tract_basis not in TRACT_BASES:
         raise ParameterError(f"tract_basis must be one of {', '.join(TRACT_BASES)}, got "
                              f"{tract_basis!r}")

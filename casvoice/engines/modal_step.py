@@ -17,9 +17,9 @@ carries of the nodal one (:func:`.coupled.state_layout`), with the tract as its 
 modal coordinates and μ_1 carried beside them (the glottis reads it at every step). It stays
 inside a run: :func:`to_modal` and :func:`to_nodal` convert at the run's ends, so the
 snapshots, the final state and everything built on them (orbits, tangent runs, resumed runs)
-see the nodal state; a run equals the nodal engine's to 1e-10 over its first 2000 steps and
-to 1e-6 after closures, where an oscillator's phase carries the rounding forward
-(``tests/test_tract_modal.py``).
+see the nodal state; a run equals the nodal engine's to 2e-11 over its first 2000 steps and
+to 1.4e-10 over 4000 with 19 switches, where an oscillator's phase carries the rounding
+forward (``tests/test_tract_modal.py``).
 """
 
 from __future__ import annotations

@@ -172,8 +172,8 @@ _REAL_TOL = 1e-9
 # costs): it grows with θ, 2e2 at 0.06, 1e6 near 1e3, and the system at θ = inf (R = 0) is
 # defective (its double eigenvalue 0 has one eigenvector)
 _MAX_COND = 1e6
-# a block is recombined (ModalBasis.normalised) only where its two readings' angle has a
-# sine above this
+# ModalBasis.normalised refuses a block whose two readings' angle has a sine below this (the
+# recombination would lose digits; e.g. a second real pair): the nodal step runs instead
 _MIN_SIN = 0.05
 
 
