@@ -445,8 +445,9 @@ def _map_argv(count: int, workers: int, out: str, start_from: str = "neighbour")
 
 
 #: A fresh process that runs the small map (argv: points a side) neighbour-seeded on a dask
-#: LocalCluster of 2 single-threaded worker processes, cluster start included, and prints
-#: its wall time: the map on dask, beside the local pool's.
+#: LocalCluster of 2 single-threaded worker processes and prints its wall time, the import
+#: of dask and the cluster's start included, then the map's alone on the started cluster
+#: (its workers' imports of casvoice in it, as a local pool's are in the pool's time).
 _DASK_MAP = """
 import sys, time
 t0 = time.perf_counter()
@@ -456,11 +457,13 @@ n = int(sys.argv[1])
 if __name__ == "__main__":
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
+        t1 = time.perf_counter()
         rmap = regime_map(MapModel(case="set2"), Axis("p_sub", 1000.0, 2600.0, n),
                           Axis("length", 0.18, 0.45, n), start_from="neighbour",
                           executor=client.get_executor())
+        t2 = time.perf_counter()
     assert len(rmap.points) == n * n, rmap.failed[:1]
-    print(time.perf_counter() - t0)
+    print(time.perf_counter() - t0, t2 - t1)
 """
 
 
@@ -488,9 +491,10 @@ def bench_map(quick: bool = False) -> dict:
     try:  # the dask extra
         import distributed  # noqa: F401
 
-        dask_s = float(_concurrently([["-c", _DASK_MAP, str(small)]])[1][0])
+        dask_s, dask_map_s = (float(v) for v in
+                              _concurrently([["-c", _DASK_MAP, str(small)]])[1][0].split())
     except ImportError:
-        dask_s = None
+        dask_s = dask_map_s = None
     point_s = sorted(r["wall_s"] for r in recs)
     speedup = per[1] / per[2]
     return {"grid": [count, count], "points": len(recs),
@@ -500,8 +504,11 @@ def bench_map(quick: bool = False) -> dict:
             "small_grid": [small, small], "small_1_worker_s": per[1],
             "small_2_workers_s": per[2], "small_speedup": speedup,
             "machine_speedup": one / two, "share": speedup / (one / two),
-            "small_dask_2_workers_s": dask_s,
-            "dask_share": None if dask_s is None else per[1] / dask_s / (one / two)}
+            "small_dask_2_workers_s": dask_s, "small_dask_map_s": dask_map_s,
+            # the map's scaling on a running cluster (a real one is up before the map), and
+            # with the LocalCluster's start counted
+            "dask_share": None if dask_s is None else per[1] / dask_map_s / (one / two),
+            "dask_share_with_start": None if dask_s is None else per[1] / dask_s / (one / two)}
 
 
 def format_table(result: dict) -> str:
@@ -551,9 +558,11 @@ def format_table(result: dict) -> str:
                      f"{mp['small_2_workers_s']:.1f} s: {mp['small_speedup']:.2f}x against the "
                      f"machine's {mp['machine_speedup']:.2f}x, share {mp['share']:.2f} (goal 0.85)")
         if mp.get("small_dask_2_workers_s") is not None:
-            lines.append(f"  the same on a dask LocalCluster (2 worker processes, its start "
-                         f"included): {mp['small_dask_2_workers_s']:.1f} s, share "
-                         f"{mp['dask_share']:.2f}")
+            lines.append(f"  the same on a dask LocalCluster (2 worker processes): the map "
+                         f"{mp['small_dask_map_s']:.1f} s, share {mp['dask_share']:.2f}; with "
+                         f"dask's import and the cluster's start "
+                         f"{mp['small_dask_2_workers_s']:.1f} s, share "
+                         f"{mp['dask_share_with_start']:.2f}")
         else:
             lines.append("  dask: not installed (pip install '.[dask]')")
     if "orbits" in result:

@@ -455,10 +455,11 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
         with _single_threaded_children():
             if prepare is not None:
                 try:
-                    if own:  # start the workers now: they import while this prepares
-                        module = getattr(getattr(task, "func", task), "__module__", None)
-                        for _ in range(min(n_workers, len(todo))):
-                            ex.submit(_warm, module or "casvoice")
+                    # start the workers now: they import while this prepares (a local
+                    # pool's, started by these submits, and a cluster's, started bare)
+                    module = getattr(getattr(task, "func", task), "__module__", None)
+                    for _ in range(min(n_workers, len(todo))):
+                        ex.submit(_warm, module or "casvoice")
                     prepare()
                 except BaseException:
                     if own:

@@ -15,7 +15,9 @@ modal tract), "modal_basis_ms": ms, "long_run": {...}}, "shell":
 "ratio"}, "map": {"grid": [nx, ny], "points", "failed", "workers", "start_from", "wall_s",
 "ms_per_point", "point_median_ms", "goal_s", "small_grid", "small_1_worker_s",
 "small_2_workers_s", "small_speedup", "machine_speedup", "share", "small_dask_2_workers_s":
-s|null, "dask_share": 1|null}}`` (``shell`` and ``map``
+s|null (dask's import and the cluster's start included), "small_dask_map_s": s|null (the map
+alone on the started cluster), "dask_share": 1|null (of the map alone),
+"dask_share_with_start": 1|null}}`` (``shell`` and ``map``
 absent with ``--no-shell``).
 """
 

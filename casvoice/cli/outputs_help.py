@@ -380,6 +380,12 @@ sweep's speedup over the machine's)
 - shell (not with --no-shell): simulate (command, duration_s, shell_s, wall_s, overhead_s in \
 s, ratio), floor_s (s: the interpreter's and numerical libraries' start-up), startup \
 ([{command, wall_s, x_floor}]), iaif and egg (command, audio_s, wall_s in s, fit, …)
+- map (not with --no-shell): set 2's coupled map from the shell, grid, points, failed, \
+wall_s (s), point_median_ms (ms), goal_s (s); its small corner with 1 and 2 workers \
+(small_1_worker_s, small_2_workers_s in s), machine_speedup, share (1); on a dask \
+LocalCluster small_dask_map_s (s: the map on the started cluster) and dask_share, \
+small_dask_2_workers_s (s: dask's import and the cluster's start included) and \
+dask_share_with_start (null without dask)
 files: none.
 """
 
