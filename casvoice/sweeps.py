@@ -295,9 +295,10 @@ def run_sweep(
     and ``KeyboardInterrupt`` propagates.
 
     prepare : work this process does before the points can run (e.g. building the compiled
-        functions the task uses), called once after the store is opened and while the local
-        pool's workers start (their imports take a second or two): the functions it
-        compiles are handed to the workers, which load them instead of building them.
+        functions the task uses), called once after the store is opened and while the
+        workers import the task's module (a second or two; the local pool's, or as many of
+        an ``executor``'s as this sweep would start locally): the functions it compiles are
+        handed to the workers, which load them instead of building them.
 
     The workers are spawned: a script that starts a sweep must do so under
     ``if __name__ == "__main__":``, or every worker runs the script again.
