@@ -66,6 +66,8 @@ def basis(system: TractSystem) -> ModalBasis:
     if cached is None:
         raw = modal_basis(system.arrays)
         cached = raw.normalised(np.vstack(_readings(raw.Q, system)[::2]))
+        # kept on the (frozen) system itself, as a cached_property would: not a field, so
+        # invisible to its equality and repr, and gone with it
         object.__setattr__(system, "_modal_basis", cached)
     return cached
 

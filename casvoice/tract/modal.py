@@ -20,7 +20,9 @@ chain: the nodal step's substitutions wait node after node.
 
 Q is well conditioned once its columns are scaled in the energy norm
 μᵀMμ + ρ ξᵀKξ (cond ≈ 190 for the ``oe`` tract at N = 100, against ~10⁷ unscaled), so the
-modal step equals the nodal one to ~1e-10 relative (``tests/test_tract_modal.py``).
+modal step equals the nodal one to ~1e-11 relative (``tests/test_tract_modal.py``); for
+the coupled step each block is recombined to read μ_1 and the mouth velocity as plain sums
+(:meth:`ModalBasis.normalised`).
 Every formula runs on NumPy arrays and on CasADi SX/MX (blocks as vectors, elementwise).
 """
 
@@ -96,11 +98,6 @@ class ModalBasis:
         """(ξ, μ) of the modal ``z`` (a vector, or columns (2n, k))."""
         y = self.Q @ z
         return y[: self.n], y[self.n:]
-
-    def rows(self, which):
-        """Rows of Q (2n numbers each) for the nodal entries ``which``: indices into
-        y = (ξ, μ)."""
-        return self.Q[list(which)]
 
     def step(self, z, v0, v1, h):
         """The TR-BDF2 step of length ``h`` (s) on the modal ``z`` (vector or (2n, k) columns;
