@@ -200,7 +200,7 @@ def register(sub) -> None:
         default="auto",
         help="coupled presets, the accurate scheme: the TR-BDF2 tract stepped node by node "
         "(nodal) or in its eigenbasis (modal: ~half the cost a step, ~30 ms once); auto: modal "
-        "from 50000 steps on [auto]",
+        "for long runs (simulate's tract_basis) [auto]",
     )
     basis.choices = LazyChoices(_tract_bases)
     p.add_argument("--no-compile", action="store_true", help="run the interpreted CasADi function")

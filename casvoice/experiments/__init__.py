@@ -3,7 +3,7 @@ run at every point (a picklable function of JSON values) and what is recorded.
 
 The names below load their module on first use: a sweep (its parent and every worker, which
 imports the task's module) loads the straight tubes without the maps' continuation and
-Lyapunov machinery (~0.4 s a process).
+Lyapunov machinery (importing the experiment 0.74 → 0.66 s, docs/speed.md).
 """
 
 # (the function regime_map stays in its module: exported here, its name would hide the module
