@@ -399,15 +399,15 @@ def bench_workers(quick: bool = False, repeats: int | None = None) -> dict:
     ``casvoice sweep --case set1`` with ``--workers 1`` against ``--workers 2``, end to end
     (fresh processes: imports, compiled functions, store and pool included). ``share``: the
     sweep's speedup over the machine's (the goal: ≥ 0.85). Each of the four times is the best
-    of ``repeats`` (3; 1 with ``quick``), the four measured in turn in every round, so that
+    of ``repeats`` (5; 1 with ``quick``), the four measured in turn in every round, so that
     a change in the host's load falls on all of them (one round's share moved from 0.64 to
-    1.01 between two calls on a shared 2-core VM)."""
+    1.01 between two calls on a shared 2-core VM; best of 3, from 0.68 to 0.84)."""
     import tempfile
 
     from .experiments.straight_tube import lengths_for
 
     n = 16 if quick else len(lengths_for("set1"))
-    repeats = (1 if quick else 3) if repeats is None else int(repeats)
+    repeats = (1 if quick else 5) if repeats is None else int(repeats)
     half = n // 2
     lengths = lengths_for("set1", n)
     spec = f"{lengths[0]:g}:{lengths[-1]:g}:{n}"  # the same lengths as the baseline's

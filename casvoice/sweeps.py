@@ -1,8 +1,9 @@
 """Parameter sweeps: many independent runs on a process pool, kept as they finish.
 
 ``run_sweep(task, points, store)`` calls ``task(**point)`` for every point, in worker
-processes (a local ``ProcessPoolExecutor``, or any ``concurrent.futures.Executor`` you pass,
-such as ``dask.distributed.Client(...).get_executor()``). Each finished point is appended at
+processes (a local ``ProcessPoolExecutor`` beside this process, which computes points too,
+or any ``concurrent.futures.Executor`` you pass, such as
+``dask.distributed.Client(...).get_executor()``). Each finished point is appended at
 once to a JSON Lines file, so
 
 * a point that fails (a :class:`~casvoice.errors.CasvoiceError` or any other exception) is
@@ -22,6 +23,8 @@ their queue as orphans. Worker processes load the compiled functions from the on
 
 from __future__ import annotations
 
+import atexit
+import collections
 import concurrent.futures as cf
 import contextlib
 import ctypes
@@ -43,6 +46,7 @@ from .engines.compile import RECIPES_ENV, recipes_for_children
 from .errors import DataFileError, ParameterError, WorkerError
 from .progress import check_progress, open_progress
 from .stores import JsonLinesStore
+from .threads import single_threaded, single_threaded_children
 
 FORMAT = "casvoice-sweep/1"
 
@@ -189,31 +193,39 @@ def _worker_init(parent_pid: int) -> None:
     threading.Thread(
         target=_watch_parent, args=(parent_pid,), name="casvoice-watch-parent", daemon=True
     ).start()
+    atexit.register(_exit_now)
 
 
-# Thread pools of the numerical libraries, set to one thread in the workers: each worker
-# is one process already, and a 2-core machine with two workers × two OpenBLAS threads ran
-# a straight-tube sweep 3× slower (small dense eigenproblems thrash).
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+def _exit_now() -> None:
+    """A local pool's worker, leaving: flush its output and exit without the interpreter's
+    teardown of CasADi's, SciPy's and NumPy's modules (0.08-0.13 s, which the end of every
+    sweep waited for). Nothing is left to clean up by then: the worker's results are sent
+    (multiprocessing runs its finalizers, which flush its queues, before the interpreter
+    exits and runs this). atexit runs the last registered first, so what a task registers
+    still runs; what was registered before the worker started is skipped (logging's final
+    flush: its stream handlers flush every record anyway)."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(0)
 
 
 @contextlib.contextmanager
-def _single_threaded_children():
-    """Environment for the workers spawned inside: one thread per library, unless the user
-    set otherwise, and the compiled functions this process built (their libraries), so that
-    a worker loads them instead of building them again."""
-    saved = {k: os.environ.get(k) for k in (*_THREAD_VARS, RECIPES_ENV)}
-    for k in _THREAD_VARS:
-        os.environ.setdefault(k, "1")
+def _workers_environment():
+    """Environment for the workers spawned inside: one thread per numerical library, unless
+    the user set otherwise (:mod:`casvoice.threads`: two workers × two OpenBLAS threads on 2
+    cores ran a straight-tube sweep 3× slower), and the compiled functions this process
+    built (their libraries), so that a worker loads them instead of building them again."""
+    saved = os.environ.get(RECIPES_ENV)
     os.environ[RECIPES_ENV] = recipes_for_children()
     try:
-        yield
+        with single_threaded_children():
+            yield
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        if saved is None:
+            os.environ.pop(RECIPES_ENV, None)
+        else:
+            os.environ[RECIPES_ENV] = saved
 
 
 def read_sweep(path) -> tuple[dict, list[dict]]:
@@ -271,7 +283,12 @@ def run_sweep(
         ``retry_failed``). ``None`` keeps results in memory only.
     meta : what identifies the sweep besides its points (task settings); stored in the
         file's header and checked on resume. Defaults to the task's qualified name.
-    workers : processes of the local pool (default: CPU count; 1 runs in this process)
+    workers : processes that compute points (default: CPU count): this one and
+        ``workers - 1`` spawned ones, so ``workers=1`` runs every point here. This process
+        computes points between collecting the workers' results, because it has already
+        imported the task (a spawned worker spends ~0.5 s on that first). A point that
+        crashes this process (a segfault, not an exception) then ends the sweep; finished
+        points are in the store either way.
     executor : a ``concurrent.futures.Executor`` to use instead of a local pool (e.g. dask's
         ``client.get_executor()``); the caller owns its lifetime
     progress : the display, as for :func:`casvoice.simulate`: None (default) or False, none
@@ -443,23 +460,32 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
                 bar.update(i + 1, f"{i + 1}/{len(todo)}")
             return results, len(todo)
         own = executor is None
+        # A local pool: this process computes points too, beside n - 1 spawned workers. It
+        # has the task's module imported and (with ``prepare``) its functions built, where a
+        # spawned worker first spends 0.45-0.7 s importing. With 2 spawned workers on 2
+        # cores, their two imports held both cores for that long while this process
+        # waited: a sixth of a 52-tube sweep's 3 s of points.
+        pool_size = min(n_workers - 1, len(todo)) if own else None
         ex = executor or cf.ProcessPoolExecutor(
-            max_workers=min(n_workers, len(todo)),
+            max_workers=pool_size,
             # spawn: workers start clean (no inherited CasADi state), as on every platform
             mp_context=multiprocessing.get_context("spawn"),
             # workers exit when this process dies, instead of living on as orphans
             initializer=_worker_init,
             initargs=(os.getpid(),),
         )
-        # the whole sweep in the workers' environment: a seeded one submits as it goes, and
-        # the pool may start a worker at any submit
-        with _single_threaded_children():
+        # one BLAS thread here while this process computes points beside its workers (set
+        # first: it steps aside where the thread variables are set, as the next line does),
+        # and the whole sweep in the workers' environment: a seeded one submits as it goes,
+        # and the pool may start a worker at any submit
+        own_blas = single_threaded() if own else contextlib.nullcontext()
+        with own_blas, _workers_environment():
             if prepare is not None:
                 try:
                     # start the workers now: they import while this prepares (a local
                     # pool's, started by these submits, and a cluster's, started bare)
                     module = getattr(getattr(task, "func", task), "__module__", None)
-                    for _ in range(min(n_workers, len(todo))):
+                    for _ in range(pool_size if own else min(n_workers, len(todo))):
                         ex.submit(_warm, module or "casvoice")
                     prepare()
                 except BaseException:
@@ -468,33 +494,54 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
                     raise
             recipes = recipes_for_children()
             waiting = {point_key(p): p for p in todo}
+            ready: collections.deque = collections.deque()  # (task, point), in turn
             running: dict = {}
+            done = 0
 
-            def submit_ready(keys) -> None:
+            def release(keys) -> None:
+                """Move the points of ``keys`` whose seed is known to ``ready``."""
                 for k in keys:
                     p = waiting.get(k)
                     fn = None if p is None else job(p)
                     if fn is not None:
                         del waiting[k]
-                        running[ex.submit(_run_point, fn, p, recipes)] = p
+                        ready.append((fn, p))
 
-            submit_ready(list(waiting))
-            done = 0
+            def feed() -> None:
+                """Submit ready points: all of them to a caller's executor; to the local
+                pool, one per worker and a second while more than one is left, so that a
+                worker has its next point queued while this process computes one of its
+                own (and the last one is this process's rather than a queued worker's)."""
+                while ready and (not own or len(running) < pool_size
+                                 or (len(running) < 2 * pool_size and len(ready) > 1)):
+                    fn, p = ready.popleft()
+                    running[ex.submit(_run_point, fn, p, recipes)] = p
+
+            def finished(rec: PointResult) -> None:
+                nonlocal done
+                keep(rec)
+                done += 1
+                bar.update(done, f"{done}/{len(todo)}")
+                if forest is not None:
+                    # below a failed point, its children's seed is further up
+                    release(forest.children[point_key(rec.point)])
+
+            release(list(waiting))
             try:
-                while running:
-                    finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-                    for fut in finished:
-                        p = running.pop(fut)
+                while running or ready:
+                    feed()
+                    if own and ready:  # this process's own point; then collect, not wait
+                        finished(_run_point(*ready.popleft()))
+                        over, _ = cf.wait(running, timeout=0)
+                    else:
+                        over, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                    for fut in over:
+                        running.pop(fut)
                         try:
                             rec = fut.result()
                         except cf.process.BrokenProcessPool as exc:
                             raise _pool_broke(exc, running, keep, done, len(todo), st) from None
-                        keep(rec)
-                        done += 1
-                        bar.update(done, f"{done}/{len(todo)}")
-                        if forest is not None:
-                            # below a failed point, its children's seed is further up
-                            submit_ready(forest.children[point_key(p)])
+                        finished(rec)
             except BaseException:
                 for fut in running:
                     fut.cancel()

@@ -57,3 +57,11 @@ def accumulate(x, previous=None, fail_at=None):
     if x == fail_at:
         raise ValueError(f"no point at {x}")
     return {"sum": x + (0 if previous is None else previous["sum"])}
+
+
+def blas_threads(x):
+    """The most threads any loaded BLAS would use in this process, and which process."""
+    from threadpoolctl import threadpool_info
+
+    counts = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    return {"threads": max(counts, default=1), "pid": os.getpid()}

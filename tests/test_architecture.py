@@ -19,7 +19,7 @@ ROOT = Path(casvoice.__file__).parent
 # Lower layers first; a module may import from its own layer or below.
 LAYERS = [
     ("constants", "errors", "_backend", "_generated", "layout", "progress", "atomic", "stores",
-     "thesis_values"),
+     "thesis_values", "threads"),
     ("parameters",),
     ("glottis",),
     ("tract",),

@@ -14,6 +14,7 @@ import time
 import pytest
 from _sweep_tasks import (
     accumulate,
+    blas_threads,
     crash_at,
     interrupt_at,
     not_a_dict,
@@ -24,6 +25,7 @@ from _sweep_tasks import (
 from casvoice import stores
 from casvoice.errors import DataFileError, ParameterError, StoreLockedError, WorkerError
 from casvoice.sweeps import SweepStore, point_key, run_sweep
+from casvoice.threads import USER_THREAD_VARIABLES
 
 TESTS = pathlib.Path(__file__).resolve().parent
 on_linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -109,13 +111,40 @@ def test_bad_input_is_refused():
 def test_process_pool_gives_the_serial_results(tmp_path):
     res = run_sweep(square, pts(1, 2, -3, 4), tmp_path / "p.jsonl", workers=2)
     assert res.column("y")[:2] == [1, 4] and res.points[2].error["type"] == "ParameterError"
-    assert all(p.result["pid"] != os.getpid() for p in res.points if p.ok)
+    assert any(p.result["pid"] != os.getpid() for p in res.points if p.ok)
+
+
+def test_this_process_computes_points_beside_its_workers(tmp_path):
+    """workers=2 is this process and one spawned worker: the worker gets the first point
+    (and a second queued), this process the next, and the results are the serial ones."""
+    xs = [1, 2, 3, 4, 5, 6]
+    res = run_sweep(square, pts(*xs), tmp_path / "p.jsonl", workers=2)
+    assert res.column("y") == [x * x for x in xs]
+    pids = [p.result["pid"] for p in res.points]
+    assert pids[0] != os.getpid() and pids[2] == os.getpid()
+    assert len(set(pids)) == 2
+
+
+@pytest.mark.skipif(any(os.environ.get(k) for k in USER_THREAD_VARIABLES),
+                    reason="the user's thread variables are set: the sweep leaves them be")
+def test_every_process_of_a_sweep_computes_on_one_blas_thread(tmp_path):
+    """This process computes points beside its worker on one BLAS thread (a second one only
+    contends with the worker for the cores), and has its own count back afterwards."""
+    from threadpoolctl import threadpool_info
+
+    before = [i["num_threads"] for i in threadpool_info()]
+    res = run_sweep(blas_threads, pts(1, 2, 3, 4), workers=2)
+    assert {p.result["pid"] == os.getpid() for p in res.points} == {True, False}
+    assert all(p.result["threads"] == 1 for p in res.points)
+    assert [i["num_threads"] for i in threadpool_info()] == before
 
 
 def test_a_dying_worker_is_reported_and_finished_points_kept(tmp_path):
     store = tmp_path / "c.jsonl"
+    # 3 workers: both points in the two spawned ones (this process computes only what is
+    # left once each worker has one, and its own crash would end the test run)
     with pytest.raises(WorkerError, match="run the same sweep again"):
-        run_sweep(crash_at, pts(1, 2), store, workers=2, meta={"task": "crash"})
+        run_sweep(crash_at, pts(1, 2), store, workers=3, meta={"task": "crash"})
     res = run_sweep(
         functools.partial(crash_at, stop=None), pts(1, 2), store, workers=1, meta={"task": "crash"}
     )
@@ -274,7 +303,7 @@ def test_the_lock_is_held_while_the_sweep_runs_and_released_however_it_ends(tmp_
         store_is_locked,
         [{"x": 1, "path": str(store)}, {"x": 2, "path": str(store)}],
         store,
-        workers=2,
+        workers=3,  # both points in the two spawned workers
     )
     assert res.column("locked") == [True, True]  # seen from the worker processes
     with SweepStore(store, {"task": "_sweep_tasks.store_is_locked"}):  # this process too
@@ -284,7 +313,7 @@ def test_the_lock_is_held_while_the_sweep_runs_and_released_however_it_ends(tmp_
     with pytest.raises(KeyboardInterrupt):
         run_sweep(interrupt_at, pts(1, 2, 3), cut, workers=1, meta={"task": "i"})
     with pytest.raises(WorkerError):
-        run_sweep(crash_at, pts(1, 2), crashed, workers=2, meta={"task": "c"})
+        run_sweep(crash_at, pts(1, 2), crashed, workers=3, meta={"task": "c"})
     assert not store_is_locked(0, cut)["locked"] and not store_is_locked(0, crashed)["locked"]
     done = run_sweep(
         functools.partial(crash_at, stop=None), pts(1, 2), crashed, workers=1, meta={"task": "c"}
@@ -345,7 +374,7 @@ def test_workers_and_the_resource_tracker_exit_when_the_sweep_process_is_killed(
             if __name__ == "__main__":
                 run_sweep(note_pid_and_sleep,
                           [{{"x": i, "pid_dir": {str(pid_dir)!r}}} for i in range(2)],
-                          workers=2)
+                          workers=3)  # this process and the two spawned workers
         """)
     )
     env = dict(

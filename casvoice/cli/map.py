@@ -115,7 +115,8 @@ def register(sub) -> None:
     p.add_argument("--dt", type=float, default=2e-5, help="time step in s (2e-5)")
     p.add_argument("--elements", type=int, default=100, help="FEM elements N (100)")
     p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: the CPU count; 1: this process)")
+                   help="processes computing points, this one included (default: the CPU "
+                   "count; 1: only this one)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.jsonl",
                    help="keep every finished point here; rerunning resumes from it")
     p.add_argument("--retry-failed", action="store_true", help="rerun failed points")

@@ -147,7 +147,8 @@ def register(sub) -> None:
         "--workers",
         type=int,
         default=None,
-        help="worker processes (default: the CPU count; 1: this process)",
+        help="processes computing points, this one included (default: the CPU count; 1: "
+        "only this one)",
     )
     p.add_argument(
         "--out",

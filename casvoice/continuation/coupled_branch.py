@@ -33,7 +33,7 @@ import numpy as np
 
 from ..coupled_model import CoupledModel
 from ..errors import CasvoiceError, ParameterError
-from ._blas import single_threaded
+from ..threads import single_threaded
 from .arclength import (
     Branch,
     ContinuationError,
@@ -287,7 +287,7 @@ class CoupledRestart:
     returns: int = 1
 
 
-@single_threaded()  # small dense linear algebra: see ._blas
+@single_threaded()  # small dense linear algebra: see casvoice.threads
 def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float, stop: float,
                             *, dt: float = 2e-5, level: float | None = None,
                             settle: float = 0.4, ds: float = 0.02, ds_max: float = 0.05,
@@ -471,7 +471,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
     return whole, fam
 
 
-@single_threaded()  # small dense linear algebra: see ._blas
+@single_threaded()  # small dense linear algebra: see casvoice.threads
 def continue_doubled_orbits(family: CoupledFamily, event, mu_range: tuple[float, float], *,
                             amplitude: float = 2e-3, ds: float = 0.01, ds_max: float = 0.03,
                             ds_min: float = 1e-5, max_steps: int = 100,
