@@ -113,6 +113,10 @@ class JsonLinesStore:
     def __del__(self):
         self.close()
 
+    def fileno(self) -> int | None:
+        """The locked descriptor of the open file (None once closed)."""
+        return self._fd
+
     def close(self) -> None:
         """Release the file and its lock (closing the descriptor drops the ``flock``)."""
         fd, self._fd = getattr(self, "_fd", None), None

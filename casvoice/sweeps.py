@@ -17,8 +17,9 @@ its file while it runs, so a second sweep on the same file stops at once with
 :class:`~casvoice.errors.StoreLockedError` instead of computing everything again (no lock
 where ``fcntl`` is missing, i.e. on Windows: run one sweep per file there). The workers of
 the local pool exit when the sweep's process dies (even by ``kill -9``) rather than finishing
-their queue as orphans. Worker processes load the compiled functions from the on-disk cache
-(:mod:`casvoice.engines.compile`), so a sweep compiles once.
+their queue as orphans. A sweep compiles once: on Linux the local pool's workers are forked
+with the functions this process prepared (:data:`START_METHOD`), elsewhere, and on a
+caller's executor, they load them from the on-disk cache (:mod:`casvoice.engines.compile`).
 """
 
 from __future__ import annotations
@@ -171,8 +172,20 @@ def _watch_parent(parent_pid: int) -> None:
     os._exit(1)  # nobody is left to take the result; skip the pool's shutdown handshake
 
 
-def _worker_init(parent_pid: int) -> None:
-    """Initializer of the local pool's workers: exit when the sweep's process dies.
+#: How the local pool starts its workers. On Linux they are forked once this process has
+#: prepared (:func:`run_sweep`'s ``prepare``), so they start with its imports and compiled
+#: functions instead of spending 0.45-0.7 s importing them (a 52-tube sweep with 2 workers:
+#: 2.30-2.79 s forked against 2.62-2.97 s spawned, five alternating runs). The sweep holds
+#: one BLAS thread while they fork (:mod:`casvoice.threads`), which they inherit. Elsewhere
+#: fork is unsafe (macOS) or missing (Windows): they are spawned, and import first.
+START_METHOD = "fork" if sys.platform.startswith("linux") else "spawn"
+
+
+def _worker_init(parent_pid: int, store_fd: int | None = None) -> None:
+    """Initializer of the local pool's workers: exit when the sweep's process dies; a
+    forked worker closes its copy of the store's descriptor ``store_fd``, so that the
+    store's lock (an ``flock``, shared by every copy of the descriptor) goes when the
+    sweep's process closes it, whether or not a worker is still on its way out.
 
     A worker whose parent is killed (``kill -9``, the OOM killer, a cluster's job limit)
     would otherwise run the task it holds to the end and then wait forever on its queue.
@@ -185,6 +198,8 @@ def _worker_init(parent_pid: int) -> None:
     multiprocessing resource tracker needs nothing: it exits when the last process holding
     its pipe (parent and workers) is gone.
     """
+    if store_fd is not None:
+        os.close(store_fd)
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):  # no libc symbol: the thread still watches
             ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
@@ -197,9 +212,9 @@ def _worker_init(parent_pid: int) -> None:
 
 
 def _exit_now() -> None:
-    """A local pool's worker, leaving: flush its output and exit without the interpreter's
-    teardown of CasADi's, SciPy's and NumPy's modules (0.08-0.13 s, which the end of every
-    sweep waited for). Nothing is left to clean up by then: the worker's results are sent
+    """A spawned worker, leaving (a forked one leaves by ``os._exit`` already): flush its
+    output and exit without the interpreter's teardown of CasADi's, SciPy's and NumPy's
+    modules (0.08-0.13 s, which the end of every sweep waited for). Nothing is left to clean up by then: the worker's results are sent
     (multiprocessing runs its finalizers, which flush its queues, before the interpreter
     exits and runs this). atexit runs the last registered first, so what a task registers
     still runs; what was registered before the worker started is skipped (logging's final
@@ -317,8 +332,9 @@ def run_sweep(
         an ``executor``'s as this sweep would start locally): the functions it compiles are
         handed to the workers, which load them instead of building them.
 
-    The workers are spawned: a script that starts a sweep must do so under
-    ``if __name__ == "__main__":``, or every worker runs the script again.
+    Where the workers are spawned (:data:`START_METHOD`: not on Linux) a script that starts
+    a sweep must do so under ``if __name__ == "__main__":``, or every worker runs the script
+    again; keep the guard anywhere, so that the script runs on every platform.
     """
     points = [dict(p) for p in points]
     for p in points:
@@ -460,19 +476,20 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
                 bar.update(i + 1, f"{i + 1}/{len(todo)}")
             return results, len(todo)
         own = executor is None
-        # A local pool: this process computes points too, beside n - 1 spawned workers. It
-        # has the task's module imported and (with ``prepare``) its functions built, where a
-        # spawned worker first spends 0.45-0.7 s importing. With 2 spawned workers on 2
-        # cores, their two imports held both cores for that long while this process
-        # waited: a sixth of a 52-tube sweep's 3 s of points.
+        # A local pool: this process computes points too, beside n - 1 workers. It has the
+        # task's module imported and (with ``prepare``) its functions built, where a spawned
+        # worker first spends 0.45-0.7 s importing (with 2 spawned workers on 2 cores, their
+        # two imports held both cores while this process waited: a sixth of a 52-tube
+        # sweep's 3 s of points); forked ones (START_METHOD) inherit both.
         pool_size = min(n_workers - 1, len(todo)) if own else None
+        forked = own and START_METHOD == "fork"
         ex = executor or cf.ProcessPoolExecutor(
             max_workers=pool_size,
-            # spawn: workers start clean (no inherited CasADi state), as on every platform
-            mp_context=multiprocessing.get_context("spawn"),
-            # workers exit when this process dies, instead of living on as orphans
+            mp_context=multiprocessing.get_context(START_METHOD),
+            # workers exit when this process dies, instead of living on as orphans; forked
+            # ones let go of the store's descriptor, whose lock is this process's alone
             initializer=_worker_init,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), st.fileno() if forked and st is not None else None),
         )
         # one BLAS thread here while this process computes points beside its workers (set
         # first: it steps aside where the thread variables are set, as the next line does),
@@ -480,9 +497,11 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
         # and the pool may start a worker at any submit
         own_blas = single_threaded() if own else contextlib.nullcontext()
         with own_blas, _workers_environment():
-            if prepare is not None:
+            if prepare is not None and forked:
+                prepare()  # before the first submit forks the workers: they inherit it
+            elif prepare is not None:
                 try:
-                    # start the workers now: they import while this prepares (a local
+                    # start the workers now: they import while this prepares (a spawned
                     # pool's, started by these submits, and a cluster's, started bare)
                     module = getattr(getattr(task, "func", task), "__module__", None)
                     for _ in range(pool_size if own else min(n_workers, len(todo))):

@@ -22,7 +22,7 @@ from _sweep_tasks import (
     store_is_locked,
 )
 
-from casvoice import stores
+from casvoice import stores, sweeps
 from casvoice.errors import DataFileError, ParameterError, StoreLockedError, WorkerError
 from casvoice.sweeps import SweepStore, point_key, run_sweep
 from casvoice.threads import USER_THREAD_VARIABLES
@@ -108,13 +108,20 @@ def test_bad_input_is_refused():
     assert res.points[0].error["type"] == "TypeError"
 
 
-def test_process_pool_gives_the_serial_results(tmp_path):
+@pytest.fixture(params=["fork", "spawn"] if sys.platform.startswith("linux") else ["spawn"])
+def start_method(request, monkeypatch):
+    """The local pool's workers forked (Linux's way) and spawned (everywhere else's)."""
+    monkeypatch.setattr(sweeps, "START_METHOD", request.param)
+    return request.param
+
+
+def test_process_pool_gives_the_serial_results(tmp_path, start_method):
     res = run_sweep(square, pts(1, 2, -3, 4), tmp_path / "p.jsonl", workers=2)
     assert res.column("y")[:2] == [1, 4] and res.points[2].error["type"] == "ParameterError"
     assert any(p.result["pid"] != os.getpid() for p in res.points if p.ok)
 
 
-def test_this_process_computes_points_beside_its_workers(tmp_path):
+def test_this_process_computes_points_beside_its_workers(tmp_path, start_method):
     """workers=2 is this process and one spawned worker: the worker gets the first point
     (and a second queued), this process the next, and the results are the serial ones."""
     xs = [1, 2, 3, 4, 5, 6]
@@ -127,7 +134,7 @@ def test_this_process_computes_points_beside_its_workers(tmp_path):
 
 @pytest.mark.skipif(any(os.environ.get(k) for k in USER_THREAD_VARIABLES),
                     reason="the user's thread variables are set: the sweep leaves them be")
-def test_every_process_of_a_sweep_computes_on_one_blas_thread(tmp_path):
+def test_every_process_of_a_sweep_computes_on_one_blas_thread(tmp_path, start_method):
     """This process computes points beside its worker on one BLAS thread (a second one only
     contends with the worker for the cores), and has its own count back afterwards."""
     from threadpoolctl import threadpool_info
@@ -139,7 +146,7 @@ def test_every_process_of_a_sweep_computes_on_one_blas_thread(tmp_path):
     assert [i["num_threads"] for i in threadpool_info()] == before
 
 
-def test_a_dying_worker_is_reported_and_finished_points_kept(tmp_path):
+def test_a_dying_worker_is_reported_and_finished_points_kept(tmp_path, start_method):
     store = tmp_path / "c.jsonl"
     # 3 workers: both points in the two spawned ones (this process computes only what is
     # left once each worker has one, and its own crash would end the test run)
@@ -297,7 +304,7 @@ def test_a_store_locked_by_another_process_is_refused_at_once(tmp_path):
 
 
 @needs_flock
-def test_the_lock_is_held_while_the_sweep_runs_and_released_however_it_ends(tmp_path):
+def test_the_lock_is_held_while_the_sweep_runs_and_released_however_it_ends(tmp_path, start_method):
     store = tmp_path / "s.jsonl"
     res = run_sweep(
         store_is_locked,
@@ -362,14 +369,22 @@ def _reap(pids):
 
 
 @on_linux
-def test_workers_and_the_resource_tracker_exit_when_the_sweep_process_is_killed(tmp_path):
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_workers_and_the_resource_tracker_exit_when_the_sweep_process_is_killed(tmp_path,
+                                                                               method):
+    """Forked workers (Linux's default) and spawned ones (elsewhere) alike; a spawned pool
+    has multiprocessing's resource tracker beside it, a forked one none (its semaphores
+    are unlinked at once)."""
     pid_dir = tmp_path / "pids"
     pid_dir.mkdir()
     script = tmp_path / "parent.py"
     script.write_text(
         textwrap.dedent(f"""
             from _sweep_tasks import note_pid_and_sleep
+            import casvoice.sweeps
             from casvoice.sweeps import run_sweep
+
+            casvoice.sweeps.START_METHOD = {method!r}
 
             if __name__ == "__main__":
                 run_sweep(note_pid_and_sleep,
@@ -396,7 +411,7 @@ def test_workers_and_the_resource_tracker_exit_when_the_sweep_process_is_killed(
             for c in children
             if b"resource_tracker" in pathlib.Path(f"/proc/{c}/cmdline").read_bytes()
         }
-        assert len(tracker) == 1
+        assert len(tracker) == (method == "spawn")
         parent.kill()  # SIGKILL: no cleanup in the parent at all
         parent.wait()
         left = _wait_gone(children, 5.0)
