@@ -324,3 +324,13 @@ def test_the_glottis_alone_is_chaotic_at_high_pressure():
         high = rm.map_point(p_sub, 1.0, model=model, axes=axes)
         assert high["regime"] == "chaotic"
         assert high["lyapunov"] > max(10.0, high["lyapunov_spread"])
+
+
+def test_a_maps_rows_of_one_tube_take_the_modal_tangent_run():
+    """Rows along p_sub keep one tube: their points share its eigenbasis, so their tangent
+    runs step the tract in it; rows along the length change the tube at every point (a basis
+    each, 24-39 ms), and the glottis alone has no tract."""
+    x, y = rm.Axis("p_sub", 1000.0, 2600.0, 3), rm.Axis("length", 0.18, 0.45, 3)
+    assert rm.rows_share_tract(rm.MapModel(case="set2"), x, y)
+    assert not rm.rows_share_tract(rm.MapModel(case="set2"), y, x)
+    assert not rm.rows_share_tract(rm.MapModel(case="set2", glottis_only=True), x, y)

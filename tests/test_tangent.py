@@ -10,6 +10,7 @@ import pytest
 
 from casvoice.continuation import coupled_orbit
 from casvoice.continuation.lyapunov import (
+    _Coordinates,
     _FlowDirection,
     tangent_lyapunov,
     tangent_scales,
@@ -19,7 +20,9 @@ from casvoice.engines import simulate
 from casvoice.engines.coupled import bind, coupled_z_from, state_layout, step_function
 from casvoice.engines.scheme import get_scheme
 from casvoice.engines.tangent import TANGENT_STEPS, tangent_chunk_function
+from casvoice.errors import ParameterError
 from casvoice.experiments.regime_map import MapModel
+from casvoice.tract.fem import tract_system
 
 DT = 2e-5
 SCH = get_scheme("accurate")
@@ -124,6 +127,43 @@ def test_tangent_window_is_the_simulation_from_the_same_state(closing):
                        atol=1e-9 * np.max(np.abs(ref.snapshots["xi"])))
     only = tangent_lyapunov(m, sim.final_state, span - align, scales=scales, align=align)
     assert lam == only
+
+
+def test_the_modal_tangent_run_is_the_nodal_one(closing):
+    """The tangent run with the tract in its eigenbasis (another algorithm for the same
+    discrete map: 2 × 2 blocks instead of two LDLᵀ solves, in other coordinates) against the
+    nodal run, checked above against central differences: the window's outputs and end
+    state to rounding (measured 2e-12 of their range), λ and its spread to 1e-6 relative
+    (measured 2e-8: the renormalisations' sums carry the rounding)."""
+    m, sim, _, _, _ = closing
+    span, align = 12 * TANGENT_STEPS * DT, 2 * TANGENT_STEPS * DT
+    scales = tangent_scales(sim, since=0.5)
+    runs = {b: tangent_window(m, sim.final_state, span - align, scales=scales, align=align,
+                              tract_basis=b) for b in ("nodal", "modal", "auto")}
+    (ln, wn), (lm, wm) = runs["nodal"], runs["modal"]
+    assert len(wn.switch_times) >= 4 and wn.steps == wm.steps
+    for a, b in ((wm.x, wn.x), (wm.p_c, wn.p_c), (wm.p_mouth, wn.p_mouth)):
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b))
+    zn, zm = wn.final_state.z, wm.final_state.z
+    assert np.max(np.abs(zm - zn)) <= 1e-9 * np.max(np.abs(zn))
+    assert lm.value == pytest.approx(ln.value, rel=1e-6)
+    assert lm.spread == pytest.approx(ln.spread, rel=1e-6, abs=1e-6)
+    assert lm.crossings == ln.crossings
+    assert runs["auto"][0].value == lm.value  # this tract has a basis: auto is modal
+
+
+def test_the_tangent_runs_tract_basis_is_checked(closing):
+    """A tract without a usable basis (θ → ∞: defective) is refused by ``modal`` with the
+    reason, and ``auto`` steps it nodally; an unknown value is refused by name."""
+    m, sim, _, _, _ = closing
+    stiff = tract_system(m.geometry, m.n_elements, theta=1e6)
+    with pytest.raises(ParameterError, match="ill-conditioned"):
+        _Coordinates("modal", stiff, DT, m.parameters.rho)
+    assert not _Coordinates("auto", stiff, DT, m.parameters.rho).modal
+    assert _Coordinates("auto", m.system(), DT, m.parameters.rho).modal
+    with pytest.raises(ParameterError, match="tract_basis"):
+        tangent_lyapunov(m, sim.final_state, 0.02, scales=tangent_scales(sim),
+                         tract_basis="eigen")
 
 
 @pytest.mark.slow

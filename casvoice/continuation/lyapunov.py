@@ -49,6 +49,7 @@ from ..engines.coupled import (
     state_layout,
 )
 from ..engines.driver import check_chunk
+from ..engines.modal_step import modal_inputs, to_modal, to_nodal
 from ..engines.results import RunState
 from ..engines.scheme import get_scheme
 from ..engines.tangent import (
@@ -240,20 +241,29 @@ class _FlowDirection:
 
 def tangent_lyapunov(model: CoupledModel, state: RunState, duration: float, *,
                      scales: dict, dt: float = 2e-5, align: float = 0.0,
-                     period: float | None = None) -> Lyapunov:
+                     period: float | None = None, tract_basis: str = "nodal") -> Lyapunov:
     """λ of the coupled ``model``'s Poincaré map by the compiled tangent run (module
     docstring) from its carried ``state`` (the accurate scheme's, a run's ``final_state``),
     over ``duration`` s after ``align`` s that turn the vector onto the leading direction;
     ``scales`` the state's typical sizes (:func:`tangent_scales`); ``period`` (s) only to
-    report the periods summed (``crossings``).
+    report the periods summed (``crossings``). ``tract_basis`` ``"modal"`` steps the tract
+    (state and tangent) in its eigenbasis (:mod:`casvoice.engines.modal_step`): the same
+    discrete map (λ within 2e-8 relative of the nodal run's, the outputs 2e-12), a tangent
+    step 2.3 against 4.2 µs, after one eigendecomposition of the tract (24-39 ms, kept by
+    geometry: what a map's rows of one tube reuse); a ParameterError where the tract has no
+    usable basis. ``"auto"`` takes the modal step where the basis is usable, else the
+    nodal; ``"nodal"`` (default) as the engine's short runs step it. Everything around the
+    chunks (the renormalisation, the flow direction, the snapshots) stays nodal.
 
     Raises :class:`CasvoiceError` when the tangent becomes non-finite or zero."""
-    return _tangent_run(model, state, duration, scales, dt, align, period, record=False)[0]
+    return _tangent_run(model, state, duration, scales, dt, align, period, record=False,
+                        tract_basis=tract_basis)[0]
 
 
 def tangent_window(model: CoupledModel, state: RunState, duration: float, *,
                    scales: dict, dt: float = 2e-5, align: float = 0.0,
-                   period: float | None = None) -> tuple[Lyapunov, CoupledSimulation]:
+                   period: float | None = None, tract_basis: str = "nodal"
+                   ) -> tuple[Lyapunov, CoupledSimulation]:
     """:func:`tangent_lyapunov` (same arguments) and the run it rode on, ``align`` +
     ``duration`` s from ``state``, as the :class:`~casvoice.engines.coupled.
     CoupledSimulation` a simulation of that span would give (the nominal half of the
@@ -264,15 +274,49 @@ def tangent_window(model: CoupledModel, state: RunState, duration: float, *,
 
     Raises :class:`~casvoice.errors.DivergenceError` where the run leaves the model's range
     and :class:`CasvoiceError` when the tangent becomes non-finite or zero."""
-    return _tangent_run(model, state, duration, scales, dt, align, period, record=True)
+    return _tangent_run(model, state, duration, scales, dt, align, period, record=True,
+                        tract_basis=tract_basis)
+
+
+#: The tangent run's ``tract_basis`` values (:func:`tangent_lyapunov`).
+TANGENT_BASES = ("nodal", "modal", "auto")
+
+
+class _Coordinates:
+    """The tangent chunk's coordinates: the nodal state itself, or the modal one
+    (:mod:`casvoice.engines.modal_step`), a linear map of it, applied alike to the state and
+    to the tangent vector. ``tract_basis`` as :func:`tangent_lyapunov`'s."""
+
+    def __init__(self, tract_basis: str, system, dt: float, rho: float):
+        self.modal, self.args, self.q = False, None, None
+        if tract_basis == "nodal":
+            return
+        try:
+            self.q = modal_inputs(system, dt)
+        except ParameterError:  # no usable basis (modal_step.basis says why)
+            if tract_basis == "modal":
+                raise
+            return
+        sch = get_scheme(SCHEME)
+        self.modal = True
+        self.args = (state_layout(sch, system.n_elements + 1), sch, system, dt, rho, self.q)
+
+    def to_chunk(self, z: np.ndarray) -> np.ndarray:
+        return to_modal(z, *self.args) if self.modal else z
+
+    def from_chunk(self, z: np.ndarray) -> np.ndarray:
+        return to_nodal(z, *self.args) if self.modal else z
 
 
 def _tangent_run(model: CoupledModel, state: RunState, duration: float, scales: dict,
-                 dt: float, align: float, period: float | None, record: bool):
+                 dt: float, align: float, period: float | None, record: bool,
+                 tract_basis: str = "nodal"):
     _check_state(state)
     for name, v in (("duration", duration), ("dt", dt)):
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(f"{name} = {v!r} s must be a positive time")
+    if tract_basis not in TANGENT_BASES:
+        raise ParameterError(f"tract_basis = {tract_basis!r}: choose one of {TANGENT_BASES}")
     t_wall = time.perf_counter()
     sch = get_scheme(SCHEME)
     params = model.parameters.validated()
@@ -280,7 +324,9 @@ def _tangent_run(model: CoupledModel, state: RunState, duration: float, scales: 
     n = system.n_elements + 1
     run = bind(model, dt, sch.tract_method, system)
     z = coupled_z_from(state, sch, system, dt, params.rho)
-    F, compiled = tangent_chunk_function(n, 1)
+    coords = _Coordinates(tract_basis, system, dt, params.rho)
+    q = coords.q if coords.modal else run.q
+    F, compiled = tangent_chunk_function(n, 1, modal=coords.modal)
     F = Buffered(F)  # (no DM conversions: ~0.7 ms a call)
     Q = _Quotient(n, 2 * params.rho / dt, scales)
     flow = _FlowDirection(model, system, dt, params.rho)
@@ -310,10 +356,12 @@ def _tangent_run(model: CoupledModel, state: RunState, duration: float, scales: 
     logs, times = [], []
     if record:  # the run's outputs and snapshots, as a simulation keeps them
         Ys, Zs = [initial_column(z, sch, system, dt, params.rho)[:, None]], [z[:, None]]
+    zc = coords.to_chunk(z)  # the carried state in the chunk's coordinates, kept there
     while t < t_end - 0.5 * dt:
-        w, Yk = F(np.concatenate([z, v]), run.p, run.q)
+        w, Yk = F(np.concatenate([zc, coords.to_chunk(v)]), run.p, q)
         w = w.ravel()
-        z, v = w[:nz], w[nz:]
+        zc = w[:zc.size]
+        z, v = coords.from_chunk(zc), coords.from_chunk(w[zc.size:])
         if record:
             Ys.append(Yk)
             Zs.append(z[:, None])

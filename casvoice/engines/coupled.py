@@ -20,6 +20,7 @@ Geometry, parameters and initial state are inputs: one compiled function per
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -71,6 +72,7 @@ P_LAYOUT = STEP_INPUTS.then("pc_gain")
 _CACHE: dict = {}
 
 
+@functools.lru_cache(maxsize=32)  # read at every renormalisation of a tangent run
 def state_layout(scheme: Scheme, n: int) -> Layout:
     """The coupled carried state: the scheme's glottis state, the tract's ξ and σ = μ + (2ρ/Δt) ξ
     at its ``n`` nodes, and whatever else the scheme carries (``scheme.coupled_carry``)."""
@@ -184,20 +186,31 @@ def modal_step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") 
     key = ("modal-step", sch.name, n, flow_cutoff)
     if key in _CACHE:
         return _CACHE[key]
-    ML = modal_state_layout(sch, n)
-    z = ca.SX.sym("z", ML.size)
-    glottis = _glottis_piece(sch, z, ML, lambda P, dt: z[ML["mu1"]], flow_cutoff)
-    full, short = modal_pieces(sch, n)
-    tract = ca.Function.if_else("modal_tract", short, full)
-    zm = ca.MX.sym("z", ML.size)
+    pieces = modal_step_pieces(sch, n, flow_cutoff)
+    tract = ca.Function.if_else("modal_tract", pieces.tract_short, pieces.tract_full)
+    zm = ca.MX.sym("z", modal_state_layout(sch, n).size)
     pm = ca.MX.sym("p", P_LAYOUT.size)
     qm = ca.MX.sym("q", modal_layout(n).size)
-    zg_n, y, shortened = glottis(zm, pm)
+    zg_n, y, shortened = pieces.glottis(zm, pm)
     z_next, y_out = tract(shortened, zm, zg_n, y, qm)
     f = ca.Function(f"coupled_modal_{sch.name}_{flow_cutoff}_{n}", [zm, pm, qm],
                     [z_next, y_out], ["z", "p", "q"], ["z_next", "y"])
     _CACHE[key] = f
     return f
+
+
+def modal_step_pieces(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> StepPieces:
+    """The pieces of :func:`modal_step_function` (:class:`StepPieces` on the modal state
+    and inputs of :mod:`.modal_step`), built once."""
+    sch = get_scheme(scheme)
+    key = ("modal-pieces", sch.name, n, flow_cutoff)
+    if key not in _CACHE:
+        ML = modal_state_layout(sch, n)
+        z = ca.SX.sym("z", ML.size)
+        glottis = _glottis_piece(sch, z, ML, lambda P, dt: z[ML["mu1"]], flow_cutoff)
+        full, short = modal_pieces(sch, n)
+        _CACHE[key] = StepPieces(glottis, tract_full=full, tract_short=short)
+    return _CACHE[key]
 
 
 def _staged_full_tract(sch: Scheme, n: int, ZL: Layout, QL: Layout) -> ca.Function:

@@ -24,6 +24,10 @@ forward (``tests/test_tract_modal.py``).
 
 from __future__ import annotations
 
+import collections
+import functools
+import hashlib
+
 import casadi as ca
 import numpy as np
 
@@ -44,12 +48,14 @@ _TAIL = ("mu1_1", "mu1_2", "vm_1", "vm_2")
 _ROW_G = ("g_mu1", "g_mouth", "g_vm")
 
 
+@functools.lru_cache(maxsize=32)  # read at every conversion of a tangent run
 def modal_state_layout(scheme: Scheme, n: int) -> Layout:
     """The modal step's carried state: the glottis', the tract's 2n modal coordinates (block
     b at 2b, 2b + 1), μ_1 (Pa) and the scheme's coupled carries."""
     return scheme.z.then(("modes", 2 * n), "mu1", *scheme.coupled_carry)
 
 
+@functools.lru_cache(maxsize=32)  # read at every conversion of a tangent run
 def modal_layout(n: int) -> Layout:
     """The modal step's tract inputs: per block (n of them) the full step's T, H = P₁ + G and
     the shift G (:func:`to_modal`), the block A_b and β for shortened steps; the mouth
@@ -58,14 +64,37 @@ def modal_layout(n: int) -> Layout:
     return Layout(*((name, n) for name in _BLOCK), ("row_mouth", 2 * n), *_TAIL, *_ROW_G)
 
 
+#: Bases kept by the tract's arrays (:func:`basis`): a map's row of one geometry builds a
+#: new system at every point, and the basis (24-39 ms) is worth keeping across them.
+_BASES: collections.OrderedDict = collections.OrderedDict()
+_BASES_KEPT = 64  # ~0.7 MB each at N = 100
+
+
+def _arrays_key(system: TractSystem) -> bytes:
+    """The bytes of everything the basis depends on: the tract's arrays (and so N)."""
+    h = hashlib.sha1()
+    for a in system.arrays:
+        h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+    return h.digest()
+
+
 def basis(system: TractSystem) -> ModalBasis:
     """The tract's :class:`~casvoice.tract.modal.ModalBasis`, normalised on μ_1 and the mouth
-    velocity (:meth:`~casvoice.tract.modal.ModalBasis.normalised`), computed once per system.
-    ParameterError where the tract has no usable basis (the nodal step then runs)."""
+    velocity (:meth:`~casvoice.tract.modal.ModalBasis.normalised`), computed once per system
+    and kept for the last :data:`_BASES_KEPT` tracts by their arrays, so that another system
+    of the same geometry finds it. ParameterError where the tract has no usable basis (the
+    nodal step then runs)."""
     cached = getattr(system, "_modal_basis", None)
     if cached is None:
-        raw = modal_basis(system.arrays)
-        cached = raw.normalised(np.vstack(_readings(raw.Q, system)[::2]))
+        key = _arrays_key(system)
+        cached = _BASES.get(key)
+        if cached is None:
+            raw = modal_basis(system.arrays)
+            cached = raw.normalised(np.vstack(_readings(raw.Q, system)[::2]))
+            _BASES[key] = cached
+            while len(_BASES) > _BASES_KEPT:
+                _BASES.popitem(last=False)
+        _BASES.move_to_end(key)
         # kept on the (frozen) system itself, as a cached_property would: not a field, so
         # invisible to its equality and repr, and gone with it
         object.__setattr__(system, "_modal_basis", cached)

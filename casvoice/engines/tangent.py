@@ -14,6 +14,11 @@ maps' Lyapunov exponents, :mod:`casvoice.continuation.lyapunov`, run it over eve
 The parameters get zero seeds, and the tract pieces' precomputed arrays are marked
 not differentiable (:func:`.sx.data_inputs`), so a direction does not carry a derivative
 through every use of the ~900 tract numbers.
+
+``modal=True`` builds the same from the modal step (:func:`.coupled.modal_step_function`:
+the tract in its eigenbasis, :mod:`.modal_step`), whose full step is linear in the state
+too: 2.3 against 4.2 µs a tangent step (k = 1, N = 100), the map's rows of one tube sharing
+the basis (:func:`casvoice.continuation.lyapunov.tangent_lyapunov`'s ``tract_basis``).
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ from __future__ import annotations
 import casadi as ca
 
 from .compile import recipe_compiled, unrolled_chunk
-from .coupled import P_LAYOUT, state_layout, step_function, step_pieces
+from .coupled import P_LAYOUT, modal_step_pieces, state_layout, step_function, step_pieces
+from .modal_step import modal_layout, modal_state_layout
 from .scheme import STEP_OUTPUTS, get_scheme
 from .tract_step import tract_layout
 
@@ -38,10 +44,12 @@ SCHEME = "accurate"
 _CACHE: dict = {}
 
 
-def tangent_step_function(n: int, k: int) -> ca.Function:
+def tangent_step_function(n: int, k: int, modal: bool = False) -> ca.Function:
     """``step(w, p, q) -> (w_next, y)``: the coupled accurate step of :func:`.coupled.
     step_function` (``n`` tract nodes) on w = [z; vec(V)], V the ``k`` tangent columns
     (column-major), V_next = ∂z_next/∂z · V; ``y`` the step's outputs (:data:`.coupled.Y`).
+    ``modal``: of :func:`.coupled.modal_step_function` instead, z, V and q in the modal
+    layouts of :mod:`.modal_step` (the same discrete map in other coordinates).
 
     The glottis half is differentiated by CasADi's forward mode (through its located
     switch). The tract half is linear in the state for a fixed step length h (every term of
@@ -50,14 +58,19 @@ def tangent_step_function(n: int, k: int) -> ca.Function:
     to the tangent, at the nominal h: half the cost of its forward derivative, which would
     also recompute the nominal step. A shortened step (h depends on the state: it ends at
     the located switch) takes the forward derivative of the shortened tract step."""
-    key = ("step", n, k)
+    key = ("step", n, k, modal)
     if key in _CACHE:
         return _CACHE[key]
     sch = get_scheme(SCHEME)
-    pieces = step_pieces(SCHEME, n)
-    nz, ng = state_layout(sch, n).size, sch.z.size
+    if modal:  # the modal full step is linear in the state too: T z̃ + H v₁ and its readings
+        pieces = modal_step_pieces(SCHEME, n)
+        nz, nq = modal_state_layout(sch, n).size, modal_layout(n).size
+    else:
+        pieces = step_pieces(SCHEME, n)
+        nz, nq = state_layout(sch, n).size, tract_layout(n).size
+    ng = sch.z.size
     t_at = sch.z["t"]
-    np_, nq = P_LAYOUT.size, tract_layout(n).size
+    np_ = P_LAYOUT.size
     # the glottis half as one function, for its forward derivative
     z0, p0 = ca.MX.sym("z", nz), ca.MX.sym("p", np_)
     glottis = ca.Function("glottis_half", [z0, p0], list(pieces.glottis(z0, p0)))
@@ -91,26 +104,28 @@ def tangent_step_function(n: int, k: int) -> ca.Function:
                                          True, False)
     z_next, y_out = tract(shortened, z, zg_n, y, q)
     dz_next = tract_tangent(shortened, z, zg_n, y, q, z_next, y_out, V, dzg, dy)
-    _CACHE[key] = ca.Function(f"coupled_tangent{k}_{n}", [w, p, q],
+    _CACHE[key] = ca.Function(f"coupled_{'modal_' if modal else ''}tangent{k}_{n}", [w, p, q],
                               [ca.vertcat(z_next, ca.vec(dz_next)), y_out], ["w", "p", "q"],
                               ["w_next", "y"])
     return _CACHE[key]
 
 
-def tangent_chunk_function(n: int, k: int = 2, compile: bool | None = None):
+def tangent_chunk_function(n: int, k: int = 2, compile: bool | None = None,
+                           modal: bool = False):
     """``(F, compiled)``: ``F(w, p, q) -> (w_end, Y)`` runs :data:`TANGENT_STEPS` steps of
-    :func:`tangent_step_function` (``Y``: the step outputs, one column a step). Compiled once
-    per (n, k) and cached on disk like the engine's chunks (minutes the first time: the
-    forward derivative of every piece of the step is generated), handed to a sweep's
-    workers by its recipe."""
+    :func:`tangent_step_function` (``Y``: the step outputs, one column a step; ``modal`` as
+    there). Compiled once per (n, k, modal) and cached on disk like the engine's chunks
+    (minutes the first time: the forward derivative of every piece of the step is
+    generated), handed to a sweep's workers by its recipe."""
     get_scheme(SCHEME)
-    key = ("chunk", n, k, compile)
+    key = ("chunk", n, k, compile, modal)
     if key in _CACHE:
         return _CACHE[key]
-    recipe = f"coupled-tangent:{n}:{k}:{TANGENT_INNER}:{TANGENT_OUTER}"
+    recipe = (f"coupled-tangent:{n}:{k}:{TANGENT_INNER}:{TANGENT_OUTER}"
+              + (":modal" if modal else ""))
 
     def build():
-        step = tangent_step_function(n, k)
+        step = tangent_step_function(n, k, modal)
         return unrolled_chunk(step, TANGENT_INNER, TANGENT_OUTER,
                               f"{step.name()}_{TANGENT_INNER}x{TANGENT_OUTER}")
 

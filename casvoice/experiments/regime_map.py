@@ -365,13 +365,15 @@ def map_regime(signal: str, lyapunov: float | None, spread: float | None) -> str
 def map_point(x: float, y: float, *, model: dict, axes: list, transient: float = 0.3,
               window: float = WINDOW, dt: float = 2e-5, periods: int = MIN_PERIODS,
               start: dict | None = None, seeded_transient: float | None = None,
-              keep_state: bool = False) -> dict:
+              keep_state: bool = False, tract_basis: str = "nodal") -> dict:
     """One point of a map (module docstring): ``x`` and ``y`` the values of the two
     ``axes`` (names; SI units) of ``model`` (a :meth:`MapModel.to_json` dict), run from its
     default initial state for ``transient`` s, or from ``start`` (a :meth:`RunState.to_json`
     dict) for ``seeded_transient`` s (default ``transient``), then for at least ``window`` s
     and :data:`MIN_PERIODS` periods (accurate scheme, step ``dt`` s; coupled, the tangent
-    run of λ: also :data:`ALIGN_CROSSINGS` + ``periods`` cycles, in whole tangent chunks).
+    run of λ: also :data:`ALIGN_CROSSINGS` + ``periods`` cycles, in whole tangent chunks;
+    ``tract_basis`` its tract's coordinates, as :func:`~casvoice.continuation.lyapunov.
+    tangent_lyapunov`'s).
 
     Returns (JSON values; None where a quantity does not apply): ``x``, ``y``; ``regime``
     (:data:`MAP_REGIMES`), ``regime_k`` (the repeat k: 1 periodic, 2 … 8 period-k, else 0),
@@ -408,7 +410,8 @@ def map_point(x: float, y: float, *, model: dict, axes: list, transient: float =
         span = math.ceil(span / block - 1e-9) * block
         try:
             lyap, win = tangent_window(m, start_state, span - align, dt=dt, align=align,
-                                       scales=tangent_scales(sim, since=0.5), period=cycle)
+                                       scales=tangent_scales(sim, since=0.5), period=cycle,
+                                       tract_basis=tract_basis)
         except DivergenceError:
             raise
         except CasvoiceError as exc:  # the point's regime and F0 stand without it
@@ -541,6 +544,19 @@ def grid_seeds(x: Axis, y: Axis) -> list[int | None]:
     return [(k - 1 if k % nx else (k - nx if k else None)) for k in range(x.count * y.count)]
 
 
+def rows_share_tract(model: MapModel, x: Axis, y: Axis) -> bool:
+    """Whether a coupled map's rows (a row: ``x`` varies, ``y`` fixed) keep one tract: its
+    arrays the same at both ends of the first row. Then the points' tangent runs step the
+    tract in its eigenbasis (``tract_basis="auto"``), whose one eigendecomposition (24-39
+    ms) a row's points share (:func:`casvoice.engines.modal_step.basis`); a map whose rows
+    vary the tube (``--x length``) would pay it at every point, and stays nodal."""
+    if not model.coupled:
+        return False
+    ends = [model.build({x.name: v, y.name: y.start}).system().arrays for v in (x.start, x.stop)]
+    return all(np.array_equal(np.asarray(a, float), np.asarray(b, float))
+               for a, b in zip(*ends))
+
+
 def check_map(model: MapModel, x: Axis, y: Axis) -> None:
     """Everything checkable before work: the axes against the model, and the model at the
     grid's four corners (every bound is linear in each quantity, so a grid whose corners are
@@ -597,13 +613,15 @@ def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
         settings["seeded_transient"] = float(seeded_transient)
     meta = {"experiment": "regime_map", "x": x.to_json(), "y": y.to_json(),
             "start_from": start_from, **settings}
+    # not in the header: the same discrete map either way, and fixed by the grid itself
+    basis = {"tract_basis": "auto"} if rows_share_tract(model, x, y) else {}
 
     def prepare():
         """Compile (or load) the accurate scheme's chunk once, here, while the workers
         start (run_sweep hands it to them)."""
         if model.coupled:
             coupled_chunk_function("accurate", model.n_elements + 1)
-            tangent_chunk_function(model.n_elements + 1, 1)
+            tangent_chunk_function(model.n_elements + 1, 1, modal=bool(basis))
             shifted_step_function(model.n_elements + 1)
         else:
             chunk_function("accurate")
@@ -611,7 +629,8 @@ def regime_map(model: MapModel, x: Axis, y: Axis, store=None, *,
     label = f"regime map [{model.describe()}]"
     points = grid_points(x, y)
     neighbour = start_from == "neighbour"
-    res = run_sweep(functools.partial(neighbour_point if neighbour else map_point, **settings),
+    res = run_sweep(functools.partial(neighbour_point if neighbour else map_point, **settings,
+                                      **basis),
                     points, store, meta=meta, workers=workers, executor=executor,
                     retry_failed=retry_failed, progress=progress,
                     label=label + (" (neighbour)" if neighbour else ""),
