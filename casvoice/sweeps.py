@@ -214,11 +214,12 @@ def _worker_init(parent_pid: int, store_fd: int | None = None) -> None:
 def _exit_now() -> None:
     """A spawned worker, leaving (a forked one leaves by ``os._exit`` already): flush its
     output and exit without the interpreter's teardown of CasADi's, SciPy's and NumPy's
-    modules (0.08-0.13 s, which the end of every sweep waited for). Nothing is left to clean up by then: the worker's results are sent
-    (multiprocessing runs its finalizers, which flush its queues, before the interpreter
-    exits and runs this). atexit runs the last registered first, so what a task registers
-    still runs; what was registered before the worker started is skipped (logging's final
-    flush: its stream handlers flush every record anyway)."""
+    modules (0.08-0.13 s, which the end of every sweep waited for). Nothing is left to clean
+    up by then: the worker's results are sent (multiprocessing runs its finalizers, which
+    flush its queues, before the interpreter exits and runs this). atexit runs the last
+    registered first, so what a task registers still runs; what was registered before the
+    worker started is skipped (logging's final flush: its stream handlers flush every record
+    anyway)."""
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.flush()
@@ -227,7 +228,7 @@ def _exit_now() -> None:
 
 @contextlib.contextmanager
 def _workers_environment():
-    """Environment for the workers spawned inside: one thread per numerical library, unless
+    """Environment for the workers started inside: one thread per numerical library, unless
     the user set otherwise (:mod:`casvoice.threads`: two workers × two OpenBLAS threads on 2
     cores ran a straight-tube sweep 3× slower), and the compiled functions this process
     built (their libraries), so that a worker loads them instead of building them again."""
@@ -299,7 +300,8 @@ def run_sweep(
     meta : what identifies the sweep besides its points (task settings); stored in the
         file's header and checked on resume. Defaults to the task's qualified name.
     workers : processes that compute points (default: CPU count): this one and
-        ``workers - 1`` spawned ones, so ``workers=1`` runs every point here. This process
+        ``workers - 1`` workers (:data:`START_METHOD`), so ``workers=1`` runs every point
+        here. This process
         computes points between collecting the workers' results, because it has already
         imported the task (a spawned worker spends ~0.5 s on that first). A point that
         crashes this process (a segfault, not an exception) then ends the sweep; finished
@@ -327,10 +329,11 @@ def run_sweep(
     and ``KeyboardInterrupt`` propagates.
 
     prepare : work this process does before the points can run (e.g. building the compiled
-        functions the task uses), called once after the store is opened and while the
-        workers import the task's module (a second or two; the local pool's, or as many of
-        an ``executor``'s as this sweep would start locally): the functions it compiles are
-        handed to the workers, which load them instead of building them.
+        functions the task uses), called once after the store is opened. Forked workers
+        start after it and inherit what it built; spawned ones (and as many of an
+        ``executor``'s as this sweep would start locally) import the task's module while it
+        runs, and are handed the functions it compiled, which they load instead of
+        building them.
 
     Where the workers are spawned (:data:`START_METHOD`: not on Linux) a script that starts
     a sweep must do so under ``if __name__ == "__main__":``, or every worker runs the script

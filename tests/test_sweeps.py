@@ -122,7 +122,7 @@ def test_process_pool_gives_the_serial_results(tmp_path, start_method):
 
 
 def test_this_process_computes_points_beside_its_workers(tmp_path, start_method):
-    """workers=2 is this process and one spawned worker: the worker gets the first point
+    """workers=2 is this process and one worker: the worker gets the first point
     (and a second queued), this process the next, and the results are the serial ones."""
     xs = [1, 2, 3, 4, 5, 6]
     res = run_sweep(square, pts(*xs), tmp_path / "p.jsonl", workers=2)

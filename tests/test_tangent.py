@@ -133,8 +133,11 @@ def test_the_modal_tangent_run_is_the_nodal_one(closing):
     """The tangent run with the tract in its eigenbasis (another algorithm for the same
     discrete map: 2 × 2 blocks instead of two LDLᵀ solves, in other coordinates) against the
     nodal run, checked above against central differences: the window's outputs and end
-    state to rounding (measured 2e-12 of their range), λ and its spread to 1e-6 relative
-    (measured 2e-8: the renormalisations' sums carry the rounding)."""
+    state to rounding (measured 2e-12 of their range); λ to 1e-5 and its spread to 1e-4
+    relative. The estimates carry more than rounding: each renormalisation takes out the
+    flow direction, a difference quotient over δ = 10⁻³ Δt that magnifies the two forms'
+    1e-12 difference in the state by ~1/(ωδ) ≈ 5e4. Measured: λ 2e-8, the spread 2e-8 here
+    and 1.7e-6 in a fresh build on another machine (its own compiled code, its rounding)."""
     m, sim, _, _, _ = closing
     span, align = 12 * TANGENT_STEPS * DT, 2 * TANGENT_STEPS * DT
     scales = tangent_scales(sim, since=0.5)
@@ -146,8 +149,8 @@ def test_the_modal_tangent_run_is_the_nodal_one(closing):
         assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b))
     zn, zm = wn.final_state.z, wm.final_state.z
     assert np.max(np.abs(zm - zn)) <= 1e-9 * np.max(np.abs(zn))
-    assert lm.value == pytest.approx(ln.value, rel=1e-6)
-    assert lm.spread == pytest.approx(ln.spread, rel=1e-6, abs=1e-6)
+    assert lm.value == pytest.approx(ln.value, rel=1e-5)
+    assert lm.spread == pytest.approx(ln.spread, rel=1e-4)
     assert lm.crossings == ln.crossings
     assert runs["auto"][0].value == lm.value  # this tract has a basis: auto is modal
 
