@@ -446,24 +446,36 @@ def _map_argv(count: int, workers: int, out: str, start_from: str = "neighbour")
 
 #: A fresh process that runs the small map (argv: points a side) neighbour-seeded on a dask
 #: LocalCluster of 2 single-threaded worker processes and prints its wall time, the import
-#: of dask and the cluster's start included, then the map's alone on the started cluster
-#: (its workers' imports of casvoice in it, as a local pool's are in the pool's time).
+#: of dask and the cluster's start included; then the map's alone on the started cluster
+#: (its workers' imports of casvoice in it, as a local pool's are in the pool's time); then
+#: the map's alone on a cluster whose workers imported casvoice as they started (dask's
+#: ``preload``, as docs/maps.md advises for a real cluster).
 _DASK_MAP = """
 import sys, time
 t0 = time.perf_counter()
 from distributed import Client, LocalCluster
 from casvoice.experiments.regime_map import Axis, MapModel, regime_map
 n = int(sys.argv[1])
-if __name__ == "__main__":
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
-        t1 = time.perf_counter()
-        rmap = regime_map(MapModel(case="set2"), Axis("p_sub", 1000.0, 2600.0, n),
-                          Axis("length", 0.18, 0.45, n), start_from="neighbour",
-                          executor=client.get_executor())
-        t2 = time.perf_counter()
+OPTS = dict(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+
+
+def timed_map(client):
+    t = time.perf_counter()
+    rmap = regime_map(MapModel(case="set2"), Axis("p_sub", 1000.0, 2600.0, n),
+                      Axis("length", 0.18, 0.45, n), start_from="neighbour",
+                      executor=client.get_executor())
     assert len(rmap.points) == n * n, rmap.failed[:1]
-    print(time.perf_counter() - t0, t2 - t1)
+    return time.perf_counter() - t
+
+
+if __name__ == "__main__":
+    with LocalCluster(**OPTS) as cluster, Client(cluster) as client:
+        bare = timed_map(client)
+    total = time.perf_counter() - t0
+    with LocalCluster(**OPTS, preload=["casvoice.experiments.regime_map"]) as cluster, \
+            Client(cluster) as client:
+        preloaded = timed_map(client)
+    print(total, bare, preloaded)
 """
 
 
@@ -491,10 +503,10 @@ def bench_map(quick: bool = False) -> dict:
     try:  # the dask extra
         import distributed  # noqa: F401
 
-        dask_s, dask_map_s = (float(v) for v in
-                              _concurrently([["-c", _DASK_MAP, str(small)]])[1][0].split())
+        dask_s, dask_map_s, dask_pre_s = (
+            float(v) for v in _concurrently([["-c", _DASK_MAP, str(small)]])[1][0].split())
     except ImportError:
-        dask_s = dask_map_s = None
+        dask_s = dask_map_s = dask_pre_s = None
     point_s = sorted(r["wall_s"] for r in recs)
     speedup = per[1] / per[2]
     return {"grid": [count, count], "points": len(recs),
@@ -508,7 +520,11 @@ def bench_map(quick: bool = False) -> dict:
             # the map's scaling on a running cluster (a real one is up before the map), and
             # with the LocalCluster's start counted
             "dask_share": None if dask_s is None else per[1] / dask_map_s / (one / two),
-            "dask_share_with_start": None if dask_s is None else per[1] / dask_s / (one / two)}
+            "dask_share_with_start": None if dask_s is None else per[1] / dask_s / (one / two),
+            # on a cluster whose workers imported casvoice at their start (dask's preload)
+            "small_dask_preloaded_map_s": dask_pre_s,
+            "dask_share_preloaded": (None if dask_s is None
+                                     else per[1] / dask_pre_s / (one / two))}
 
 
 def format_table(result: dict) -> str:
@@ -562,7 +578,9 @@ def format_table(result: dict) -> str:
                          f"{mp['small_dask_map_s']:.1f} s, share {mp['dask_share']:.2f}; with "
                          f"dask's import and the cluster's start "
                          f"{mp['small_dask_2_workers_s']:.1f} s, share "
-                         f"{mp['dask_share_with_start']:.2f}")
+                         f"{mp['dask_share_with_start']:.2f}; on workers that imported "
+                         f"casvoice at their start (preload) {mp['small_dask_preloaded_map_s']:.1f}"
+                         f" s, share {mp['dask_share_preloaded']:.2f}")
         else:
             lines.append("  dask: not installed (pip install '.[dask]')")
     if "orbits" in result:
