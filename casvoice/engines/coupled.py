@@ -112,18 +112,21 @@ def step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> ca.
     key = ("step", sch.name, n, flow_cutoff)
     if key in _CACHE:
         return _CACHE[key]
-    pieces = step_pieces(sch, n, flow_cutoff)
-    # cond → shortened-step branch
-    tract = ca.Function.if_else("tract", pieces.tract_short, pieces.tract_full)
-    zm = ca.MX.sym("z", state_layout(sch, n).size)
-    pm = ca.MX.sym("p", P_LAYOUT.size)
-    qm = ca.MX.sym("q", tract_layout(n).size)
+    _CACHE[key] = _joined_step(step_pieces(sch, n, flow_cutoff),
+                               f"coupled_{sch.name}_{flow_cutoff}_{n}", "tract",
+                               state_layout(sch, n).size, tract_layout(n).size)
+    return _CACHE[key]
+
+
+def _joined_step(pieces: StepPieces, name: str, tract_name: str, nz: int, nq: int
+                 ) -> ca.Function:
+    """The step ``(z, p, q) -> (z_next, y)`` of ``pieces``: the glottis half, then the tract's
+    shortened or full step behind a conditional (the glottis' ``shortened`` picks)."""
+    tract = ca.Function.if_else(tract_name, pieces.tract_short, pieces.tract_full)
+    zm, pm, qm = ca.MX.sym("z", nz), ca.MX.sym("p", P_LAYOUT.size), ca.MX.sym("q", nq)
     zg_n, y, shortened = pieces.glottis(zm, pm)
     z_next, y_out = tract(shortened, zm, zg_n, y, qm)
-    f = ca.Function(f"coupled_{sch.name}_{flow_cutoff}_{n}", [zm, pm, qm], [z_next, y_out],
-                    ["z", "p", "q"], ["z_next", "y"])
-    _CACHE[key] = f
-    return f
+    return ca.Function(name, [zm, pm, qm], [z_next, y_out], ["z", "p", "q"], ["z_next", "y"])
 
 
 def step_pieces(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> StepPieces:
@@ -186,17 +189,10 @@ def modal_step_function(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") 
     key = ("modal-step", sch.name, n, flow_cutoff)
     if key in _CACHE:
         return _CACHE[key]
-    pieces = modal_step_pieces(sch, n, flow_cutoff)
-    tract = ca.Function.if_else("modal_tract", pieces.tract_short, pieces.tract_full)
-    zm = ca.MX.sym("z", modal_state_layout(sch, n).size)
-    pm = ca.MX.sym("p", P_LAYOUT.size)
-    qm = ca.MX.sym("q", modal_layout(n).size)
-    zg_n, y, shortened = pieces.glottis(zm, pm)
-    z_next, y_out = tract(shortened, zm, zg_n, y, qm)
-    f = ca.Function(f"coupled_modal_{sch.name}_{flow_cutoff}_{n}", [zm, pm, qm],
-                    [z_next, y_out], ["z", "p", "q"], ["z_next", "y"])
-    _CACHE[key] = f
-    return f
+    _CACHE[key] = _joined_step(modal_step_pieces(sch, n, flow_cutoff),
+                               f"coupled_modal_{sch.name}_{flow_cutoff}_{n}", "modal_tract",
+                               modal_state_layout(sch, n).size, modal_layout(n).size)
+    return _CACHE[key]
 
 
 def modal_step_pieces(scheme: str | Scheme, n: int, flow_cutoff: str = "eps") -> StepPieces:
