@@ -7,14 +7,15 @@ casvoice's dense linear algebra is on small matrices: the coupled branch's 210 Ã
 other processes share, OpenBLAS' second thread waits for a core and the first for it.
 Measured on this project's 2-core VM under a load of ~9 (docs/continuation.md): eigvals of
 a 210 Ã— 210 matrix 0.23 s with two threads, 0.033 s with one; a 12-step branch of set 2
-82 s against 6.6 s. A sweep's own process computing points beside one spawned worker
+82 s against 6.6 s. A sweep's own process computing points beside one worker
 (:mod:`casvoice.sweeps`): 52 tubes in 4.2-5.5 s with its two default threads, 2.5-2.8 s
 with one.
 
 Two ways, for two kinds of process:
 
 * :func:`single_threaded_children`: the environment for processes spawned inside, which
-  read it when their libraries load (a sweep's workers);
+  read it when their libraries load (a sweep's spawned workers; forked ones inherit this
+  process's count instead);
 * :func:`single_threaded`: this process, where NumPy is already loaded: the BLAS' own
   thread count set for the block and restored after, by threadpoolctl (OpenBLAS, MKL or
   BLIS, on any platform).

@@ -148,8 +148,8 @@ def test_every_process_of_a_sweep_computes_on_one_blas_thread(tmp_path, start_me
 
 def test_a_dying_worker_is_reported_and_finished_points_kept(tmp_path, start_method):
     store = tmp_path / "c.jsonl"
-    # 3 workers: both points in the two spawned ones (this process computes only what is
-    # left once each worker has one, and its own crash would end the test run)
+    # 3 workers: both points in the two workers (this process computes only what is left
+    # once each worker has one, and its own crash would end the test run)
     with pytest.raises(WorkerError, match="run the same sweep again"):
         run_sweep(crash_at, pts(1, 2), store, workers=3, meta={"task": "crash"})
     res = run_sweep(
@@ -310,7 +310,7 @@ def test_the_lock_is_held_while_the_sweep_runs_and_released_however_it_ends(tmp_
         store_is_locked,
         [{"x": 1, "path": str(store)}, {"x": 2, "path": str(store)}],
         store,
-        workers=3,  # both points in the two spawned workers
+        workers=3,  # both points in the two workers
     )
     assert res.column("locked") == [True, True]  # seen from the worker processes
     with SweepStore(store, {"task": "_sweep_tasks.store_is_locked"}):  # this process too
