@@ -332,7 +332,8 @@ def bench_orbits(quick: bool = False) -> dict:
 
 def bench_sweep(quick: bool = False) -> dict:
     """A straight-tube sweep (set 1, independent runs, the local pool) against the sum of its
-    coupled simulations' own wall time (the issue's budget: at most 4×)."""
+    coupled simulations' own wall time (the issue's budget: at most 4×; below 1× when the
+    pool's processes overlap the points)."""
     import tempfile
 
     from .experiments import straight_tube_sweep

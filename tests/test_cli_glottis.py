@@ -111,7 +111,11 @@ def test_bench_quick(capsys):
     o = res["orbits"]
     assert o["state_size"] == 210 and o["coupled_orbit_s"] > 0
     assert o["tube_branch"]["points"] >= 4 and o["tube_branch"]["wall_s"] > 0
-    assert res["sweep"]["ratio"] > 1 and res["sweep"]["points"] == 8
+    # wall / the sum of the points' simulations: below 1 when the workers overlap them, so
+    # only its being a finite positive number is asserted (speed is the benchmarks' job)
+    sw = res["sweep"]
+    assert sw["points"] == 8 and sw["simulation_s"] > 0
+    assert sw["ratio"] == pytest.approx(sw["wall_s"] / sw["simulation_s"])
     assert res["shell"]["iaif"]["rate_hz"] == 50000 and res["shell"]["iaif"]["wall_s"] > 0
     egg = res["shell"]["egg"]  # a real voice with its EGG (the checkout's excerpt)
     assert egg["wall_s"] > 0 and egg["fit"] is None  # --quick leaves the fit out
