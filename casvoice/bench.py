@@ -392,7 +392,12 @@ def _concurrently(argvs) -> tuple[float, list[str]]:
     return time.perf_counter() - t0, last
 
 
-def bench_workers(quick: bool = False, repeats: int | None = None) -> dict:
+#: Set 1's lengths in :func:`bench_workers`' sweep (5 mm apart over 0.20–0.71 m).
+WORKER_POINTS = 104
+
+
+def bench_workers(quick: bool = False, repeats: int | None = None,
+                  points: int | None = None) -> dict:
     """How a sweep scales to two workers, beside how the machine itself scales on the same
     work. The baseline: the time one process takes to compute all the tubes' points against
     the slower of two processes computing half each at once (the points alone: no start-up,
@@ -402,12 +407,23 @@ def bench_workers(quick: bool = False, repeats: int | None = None) -> dict:
     sweep's speedup over the machine's (the goal: ≥ 0.85). Each of the four times is the best
     of ``repeats`` (5; 1 with ``quick``), the four measured in turn in every round, so that
     a change in the host's load falls on all of them (one round's share moved from 0.64 to
-    1.01 between two calls on a shared 2-core VM; best of 3, from 0.68 to 0.84)."""
+    1.01 between two calls on a shared 2-core VM; best of 3, from 0.68 to 0.84).
+
+    ``points``: set 1's lengths (default :data:`WORKER_POINTS`, 5 mm apart; 16 with
+    ``quick``). Both sweeps also pay a start and an end no worker can share (Python, the
+    imports, the store, the output: ``serial_s``, the 1-worker sweep's wall less the points'
+    own time), which the baseline leaves out; ``share_bound`` estimates the share a pool
+    that loses nothing else could reach (Amdahl's law; from best-of times, so a measured
+    share can pass it by the noise), (s + P) / (s + P/m) / m with s = ``serial_s``, P the
+    points' time in one process and m the machine's speedup. On the 52 tubes at 1 cm
+    (~3 s of points, s ≈ 0.7 s) the bound is 0.84 where the machine scales 2.0×: there the
+    goal of 0.85 cannot be met by any pool, so the default sweep is long enough (~6 s of
+    points) for the start to be a tenth of it."""
     import tempfile
 
     from .experiments.straight_tube import lengths_for
 
-    n = 16 if quick else len(lengths_for("set1"))
+    n = int(points) if points else (16 if quick else WORKER_POINTS)
     repeats = (1 if quick else 5) if repeats is None else int(repeats)
     half = n // 2
     lengths = lengths_for("set1", n)
@@ -428,10 +444,13 @@ def bench_workers(quick: bool = False, repeats: int | None = None) -> dict:
                                        f"{tmp}/w{w}_{r}.jsonl", "--json"]])[0]
                 times[w] = min(times[w], wall)
     machine_speedup, sweep_speedup = times["one"] / times["two"], times[1] / times[2]
+    serial = max(times[1] - times["one"], 0.0)
+    bound = (serial + times["one"]) / (serial + times["one"] / machine_speedup) / machine_speedup
     return {"points": n, "repeats": repeats, "one_process_s": times["one"],
             "two_processes_s": times["two"], "machine_speedup": machine_speedup,
             "sweep_1_worker_s": times[1], "sweep_2_workers_s": times[2],
-            "sweep_speedup": sweep_speedup, "share": sweep_speedup / machine_speedup}
+            "sweep_speedup": sweep_speedup, "share": sweep_speedup / machine_speedup,
+            "serial_s": serial, "share_bound": bound}
 
 
 #: The map of the issue's speed goal (set 2's glottis, p_sub × tube length) and its goal (s).
@@ -613,7 +632,8 @@ def format_table(result: dict) -> str:
             f" in two at once {w['two_processes_s']:.1f} s); casvoice sweep end to end "
             f"{w['sweep_speedup']:.2f}x "
             f"({w['sweep_1_worker_s']:.1f} s with 1 worker, {w['sweep_2_workers_s']:.1f} s "
-            f"with 2): {w['share']:.2f} of the machine's")
+            f"with 2): {w['share']:.2f} of the machine's (Amdahl's bound for its "
+            f"{w['serial_s']:.2f} s of start and end in one process: {w['share_bound']:.2f})")
     if "shell" in result:
         sh = result["shell"]
         r = sh["simulate"]

@@ -20,6 +20,13 @@ from .tract.fem import TractSystem, tract_system
 from .tract.geometry import TractGeometry, load
 from .tract.resonances import dirichlet
 
+#: F1 (Hz) kept by the tract's arrays (:meth:`~.tract.fem.TractSystem.fingerprint`), the
+#: oldest dropped first: a map's row builds a model of one tube at every point, and each
+#: checks its step against F1 (a generalized eigenproblem, 0.7 ms on one BLAS thread and
+#: 30-40 ms on two where another process holds the second core).
+_F1_BY_TRACT: dict = {}
+_F1_KEPT = 256
+
 # The reference MATLAB code's p_c coupling: p_c scaled by 0.0817 and c_p replaced by
 # Y² h/(2L) with Y = 5.4e-3 m (spec §6).
 REFERENCE_PC_GAIN = 0.0817
@@ -131,7 +138,13 @@ class CoupledModel:
 
     @functools.cached_property
     def _tract_f1_hz(self) -> float:
-        return float(dirichlet(self._system, 1).frequencies_hz[0])
+        key = self._system.fingerprint()
+        f1 = _F1_BY_TRACT.get(key)
+        if f1 is None:
+            f1 = _F1_BY_TRACT[key] = float(dirichlet(self._system, 1).frequencies_hz[0])
+            while len(_F1_BY_TRACT) > _F1_KEPT:
+                _F1_BY_TRACT.pop(next(iter(_F1_BY_TRACT)))
+        return f1
 
     def pc_gain(self) -> float:
         """Factor on μ_1 so that c_p · (gain μ_1) is the force per the chosen convention."""

@@ -472,11 +472,15 @@ def _sweep(task, points, st, n_workers, executor, retry_failed, progress, label,
 
     with open_progress(progress, len(todo), label) as bar:
         if executor is None and (n_workers == 1 or len(todo) <= 1):
-            if prepare is not None and todo:
-                prepare()
-            for i, p in enumerate(todo):  # in order: every seed runs before its points
-                keep(_run_point(job(p), p))
-                bar.update(i + 1, f"{i + 1}/{len(todo)}")
+            # one BLAS thread here too: the points' matrices are small, and where another
+            # process holds the second core a second thread only waits for it (a tube's
+            # F1 eigenproblem: 0.7 ms on one thread, 30-40 ms on two beside a busy process)
+            with single_threaded():
+                if prepare is not None and todo:
+                    prepare()
+                for i, p in enumerate(todo):  # in order: every seed runs before its points
+                    keep(_run_point(job(p), p))
+                    bar.update(i + 1, f"{i + 1}/{len(todo)}")
             return results, len(todo)
         own = executor is None
         # A local pool: this process computes points too, beside n - 1 workers. It has the

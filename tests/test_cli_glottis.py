@@ -116,6 +116,9 @@ def test_bench_quick(capsys):
     sw = res["sweep"]
     assert sw["points"] == 8 and sw["simulation_s"] > 0
     assert sw["ratio"] == pytest.approx(sw["wall_s"] / sw["simulation_s"])
+    wk = res["workers"]  # the pool's scaling beside the machine's, with its serial part
+    assert wk["points"] == 16 and wk["serial_s"] >= 0 and wk["share_bound"] > 0
+    assert wk["share"] == pytest.approx(wk["sweep_speedup"] / wk["machine_speedup"])
     assert res["shell"]["iaif"]["rate_hz"] == 50000 and res["shell"]["iaif"]["wall_s"] > 0
     egg = res["shell"]["egg"]  # a real voice with its EGG (the checkout's excerpt)
     assert egg["wall_s"] > 0 and egg["fit"] is None  # --quick leaves the fit out

@@ -329,3 +329,21 @@ def test_sweep_set_fixes_a_parameter_of_the_cases_glottis(capsys, tmp_path):
     before = store.read_bytes()
     code, out, err = run(capsys, *argv[:-2])  # without --set: another sweep, refused
     assert code == 2 and "different sweep" in err and store.read_bytes() == before
+
+
+def test_models_of_one_tube_share_its_f1_and_another_tube_has_its_own(monkeypatch):
+    """A map's row builds a model of one tube at every point: F1 (the step check's) is
+    solved once for the tube's arrays, and each tube's is its own (the quarter-wave order)."""
+    import casvoice.coupled_model as cm
+    from casvoice.experiments.straight_tube import tube_model
+
+    calls = []
+    real = cm.dirichlet
+    monkeypatch.setattr(cm, "dirichlet", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setattr(cm, "_F1_BY_TRACT", {})
+    a, b = (tube_model(0.2337, glottis={"p_sub": p}) for p in (900.0, 1300.0))
+    assert a.tract_f1_hz() == b.tract_f1_hz() and len(calls) == 1
+    longer = tube_model(0.4674).tract_f1_hz()
+    assert len(calls) == 2 and a.tract_f1_hz() / longer == pytest.approx(2, rel=0.1)
+    assert a.tract_f1_hz() == pytest.approx(formants(expansion(0.2337), 100, count=1)[0],
+                                            rel=1e-9)

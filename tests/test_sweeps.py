@@ -136,13 +136,18 @@ def test_this_process_computes_points_beside_its_workers(tmp_path, start_method)
                     reason="the user's thread variables are set: the sweep leaves them be")
 def test_every_process_of_a_sweep_computes_on_one_blas_thread(tmp_path, start_method):
     """This process computes points beside its worker on one BLAS thread (a second one only
-    contends with the worker for the cores), and has its own count back afterwards."""
+    contends with the worker for the cores), and has its own count back afterwards; so it
+    does without workers (where another process holds the second core)."""
     from threadpoolctl import threadpool_info
 
     before = [i["num_threads"] for i in threadpool_info()]
     res = run_sweep(blas_threads, pts(1, 2, 3, 4), workers=2)
     assert {p.result["pid"] == os.getpid() for p in res.points} == {True, False}
     assert all(p.result["threads"] == 1 for p in res.points)
+    assert [i["num_threads"] for i in threadpool_info()] == before
+    # and a sweep without workers, whose process computes every point
+    res = run_sweep(blas_threads, pts(5, 6), workers=1)
+    assert all(p.result["threads"] == 1 and p.result["pid"] == os.getpid() for p in res.points)
     assert [i["num_threads"] for i in threadpool_info()] == before
 
 

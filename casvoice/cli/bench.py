@@ -17,7 +17,9 @@ modal tract), "modal_basis_ms": ms, "long_run": {...}}, "shell":
 "small_2_workers_s", "small_speedup", "machine_speedup", "share", "small_dask_2_workers_s":
 s|null (dask's import and the cluster's start included), "small_dask_map_s": s|null (the map
 alone on the started cluster), "dask_share": 1|null (of the map alone),
-"dask_share_with_start": 1|null}}`` (``shell`` and ``map``
+"dask_share_with_start": 1|null}, "workers": {"points", "repeats", "one_process_s",
+"two_processes_s", "machine_speedup", "sweep_1_worker_s", "sweep_2_workers_s",
+"sweep_speedup", "share", "serial_s", "share_bound"}}`` (``shell`` and ``map``
 absent with ``--no-shell``).
 """
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import collections
 import functools
-import hashlib
 
 import casadi as ca
 import numpy as np
@@ -70,14 +69,6 @@ _BASES: collections.OrderedDict = collections.OrderedDict()
 _BASES_KEPT = 64  # ~0.7 MB each at N = 100
 
 
-def _arrays_key(system: TractSystem) -> bytes:
-    """The bytes of everything the basis depends on: the tract's arrays (and so N)."""
-    h = hashlib.sha1()
-    for a in system.arrays:
-        h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
-    return h.digest()
-
-
 def basis(system: TractSystem) -> ModalBasis:
     """The tract's :class:`~casvoice.tract.modal.ModalBasis`, normalised on μ_1 and the mouth
     velocity (:meth:`~casvoice.tract.modal.ModalBasis.normalised`), computed once per system
@@ -86,7 +77,7 @@ def basis(system: TractSystem) -> ModalBasis:
     nodal step then runs)."""
     cached = getattr(system, "_modal_basis", None)
     if cached is None:
-        key = _arrays_key(system)
+        key = system.fingerprint()
         cached = _BASES.get(key)
         if cached is None:
             raw = modal_basis(system.arrays)

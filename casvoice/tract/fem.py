@@ -24,6 +24,7 @@ FE field) obeys ``dE/dt = 2 μᵀ b − 2 μᵀ R μ``, and one CN step satisfie
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -197,6 +198,15 @@ class TractSystem:
     @property
     def n_elements(self) -> int:
         return len(self.s) - 1
+
+    def fingerprint(self) -> bytes:
+        """A digest of the tract's arrays (and so of N): equal for two systems of one
+        geometry, which a map's row builds at every point; what is computed from the
+        arrays alone (the modal basis, F1) is kept by it."""
+        h = hashlib.sha1()
+        for a in self.arrays:
+            h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+        return h.digest()
 
     def sparse(self):
         """(M, K, R) as scipy.sparse CSR matrices."""
