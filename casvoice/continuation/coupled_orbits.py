@@ -148,6 +148,11 @@ def _functions(n: int, method: str):
     return _CACHE[n, method]
 
 
+#: Steps of :meth:`_LinearTract.propagate`'s convolution taken together (its history read
+#: once a block).
+_BLOCK = 32
+
+
 class _LinearTract:
     """The structured monodromy: the tract's step is y' = T y + u0 v_o + u1 v_o' with
     constant T (:meth:`FullStep.linear`), and the glottis reads the tract only through the two
@@ -179,9 +184,16 @@ class _LinearTract:
         while len(self._W0) < K:
             self._W0.append(self.T @ self._W0[-1])
             self._W1.append(self.T @ self._W1[-1])
-        while len(self._F) < K + 1:
-            self._L = self._L @ self.T
-            self._F.append(self._L @ Y0)
+        if len(self._F) < K + 1:
+            # the rows E T^k one by one (each needs the last), their products with Y_0 in
+            # one matrix product: a third of a new section's map, against two thirds as
+            # K products of two rows
+            rows = []
+            for _ in range(K + 1 - len(self._F)):
+                self._L = self._L @ self.T
+                rows.append(self._L)
+            F = (np.concatenate(rows) @ Y0).reshape(len(rows), 2, -1)
+            self._F.extend(F)
 
     def power(self, K: int) -> np.ndarray:
         if K not in self._powers:
@@ -204,17 +216,33 @@ class _LinearTract:
         self._extend(K, Y0)
         W0, W1 = np.array(self._W0[:K]), np.array(self._W1[:K])  # (K, 2n)
         H0, H1 = W0[:, self.rows], W1[:, self.rows]  # (K, 2): E T^j u
-        Gk, C = V0[:gz], V0[carry]
+        # the two sums of r_k as one: r_k = F_k + Σ_{i ≤ k} D[k − i] V_v,i − H1[k] V_v,0,
+        # with D[m] = H1[m] + H0[m − 1] (H0[−1] = 0)
+        D = H1.copy()
+        D[1:] += H0[:-1]
         Gv = np.empty((K + 1, m))
-        Gv[0] = Gk[v_row]
-        for k, Jr in enumerate(jacs):
-            r = self._F[k]
-            if k:
-                r = r + H0[k - 1 :: -1].T @ Gv[:k] + H1[k - 1 :: -1].T @ Gv[1 : k + 1]
-            G_next = Jr @ np.vstack([Gk, r, C])
-            C = np.vstack([r[1] - c * r[0], Gk[t_row]])  # this step's μ_1 and t
-            Gk = G_next
-            Gv[k + 1] = Gk[v_row]
+        Gv[0] = V0[v_row]
+        # what step k's Jacobian reads: its glottis tangent, r_k, and the previous step's
+        # carries (μ_1, t), updated in place as the steps go
+        rows = np.empty((gz + 4, m))
+        rows[:gz], rows[gz + 2 :] = V0[:gz], V0[carry]
+        r = rows[gz : gz + 2]
+        for k0 in range(0, K, _BLOCK):
+            ks = np.arange(k0, min(k0 + _BLOCK, K))
+            # F_k − H1[k] V_v,0 and the sums' part over the rows before the block, for all
+            # its steps at once (the growing history read once a block, not once a step)
+            base = np.asarray(self._F[k0 : ks[-1] + 1]) - H1[ks][:, :, None] * Gv[0]
+            if k0:
+                Dk = D[ks[:, None] - np.arange(k0)[None, :]]  # (b, k0, 2)
+                base += np.einsum("bim,ij->bmj", Dk, Gv[:k0], optimize=True)
+            for k in ks:
+                np.add(base[k - k0], D[k - k0 :: -1].T @ Gv[k0 : k + 1], out=r)
+                G_next = jacs[k] @ rows
+                rows[gz + 2] = r[1] - c * r[0]  # this step's μ_1 and t: the next one's carries
+                rows[gz + 3] = rows[t_row]
+                rows[:gz] = G_next
+                Gv[k + 1] = G_next[v_row]
+        Gk, C = rows[:gz], rows[gz + 2 :]
         V = np.empty((ZL.size, m))
         V[:gz] = Gk
         V[tract] = self.power(K) @ Y0 + W0[::-1].T @ Gv[:K] + W1[::-1].T @ Gv[1:]
