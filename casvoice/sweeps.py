@@ -301,11 +301,12 @@ def run_sweep(
         file's header and checked on resume. Defaults to the task's qualified name.
     workers : processes that compute points (default: CPU count): this one and
         ``workers - 1`` workers (:data:`START_METHOD`), so ``workers=1`` runs every point
-        here. This process
-        computes points between collecting the workers' results, because it has already
-        imported the task (a spawned worker spends ~0.5 s on that first). A point that
-        crashes this process (a segfault, not an exception) then ends the sweep; finished
-        points are in the store either way.
+        here. This process computes points between collecting the workers' results,
+        because it has already imported the task (a spawned worker spends ~0.5 s on that
+        first). A point that crashes this process (a segfault, not an exception) then ends
+        the sweep; finished points are in the store either way. Every process of the
+        sweep computes on one BLAS thread (:mod:`casvoice.threads`) unless the user set
+        the threads' variables.
     executor : a ``concurrent.futures.Executor`` to use instead of a local pool (e.g. dask's
         ``client.get_executor()``); the caller owns its lifetime
     progress : the display, as for :func:`casvoice.simulate`: None (default) or False, none

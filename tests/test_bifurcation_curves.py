@@ -182,6 +182,11 @@ def test_cli_curves_checked_before_work(capsys):
     assert "--curves-start 0.45 m" in capsys.readouterr().err
     assert main([*base, "--curves-period", "2"]) == 2
     assert "need --curves" in capsys.readouterr().err
+    assert main([*base, "--curves-dt", "1e-5"]) == 2
+    assert "need --curves" in capsys.readouterr().err
+    for bad in ("0", "-1e-5", "nan", "1"):
+        assert main([*base, "--curves", f"--curves-dt={bad}"]) == 2
+        assert "--curves-dt" in capsys.readouterr().err
 
 
 def test_cycle_extremes_give_the_band_every_cycle_spans():

@@ -23,7 +23,8 @@ where a quantity does not apply) plus ``"plot"`` when written.
 "stopped": str, "message": str, "points": int}, ...], "marks": [{"name", "value", "point":
 [x, y]}]}, ...]`` and ``"curves_from": [{"along": axis name, "at": SI, "period": k, "start":
 SI, "branch_stopped": str, "branch_message": str, "events": [{"type", "value", "used"}],
-"failed": [{"type", "start", "message"}]}, ...]`` (one per ``--curves-at`` value): the
+"failed": [{"type", "start", "message"}]}, ...]`` (one per ``--curves-at`` value) and
+``"curves_dt_s"`` (the curves' step, ``--curves-dt``, s): the
 one-parameter branch of the orbit (period-k with ``--curves-period k``) along
 ``--curves-along`` (from its axis' START to STOP, or from ``--curves-start`` both ways) at
 each ``--curves-at`` value on the other axis, and each grazing (min ΔW1 = ε), fold (a multiplier at +1),
@@ -150,6 +151,11 @@ def register(sub) -> None:
     p.add_argument("--curves-start", type=float, default=None, metavar="VALUE",
                    help="start the branch here on its axis (SI, inside it) and follow it both "
                    "ways, to the axis' START and to its STOP [the axis' START, one way]")
+    p.add_argument("--curves-dt", type=float, default=None, metavar="S",
+                   help="the curves' time step in s: where an orbit's contact is shallow its "
+                   "multipliers carry ~1 %% of discretisation error at 2e-5 s, which stalls a "
+                   "torus curve (set 1's period-2 torus from 900 Pa: at 887.5 Pa with 2e-5, "
+                   "863 Pa with 1e-5) [--dt]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_map)
 
@@ -197,9 +203,12 @@ def _map(args) -> int:
                      for v in (args.curves_at or [None])]
     elif (args.curves_at is not None or args.curves_stop_after is not None
           or args.curves_types != CURVE_CHOICES or args.curves_period != 1
-          or args.curves_start is not None):
+          or args.curves_start is not None or args.curves_dt is not None):
         raise ParameterError("--curves-at, --curves-stop-after, --curves-types, "
-                             "--curves-period and --curves-start need --curves")
+                             "--curves-period, --curves-start and --curves-dt need --curves")
+    curves_dt = args.dt if args.curves_dt is None else args.curves_dt
+    check_number(curves_dt, "--curves-dt", "s", 0.0, args.window, lo_open=True, hi_open=True,
+                 why="a step, shorter than the window")
     if args.out is not None:  # append-only: every finished point is kept as it comes
         check_output_path(args.out, "--out", (".jsonl",))
     outputs = Outputs()
@@ -230,13 +239,14 @@ def _map(args) -> int:
         curve_lines = []
         for at in curves_at:
             curve_lines.append(bounding_curves(
-                model, x, y, along=args.curves_along, at=at, dt=args.dt,
+                model, x, y, along=args.curves_along, at=at, dt=curves_dt,
                 stop_after=args.curves_stop_after, types=args.curves_types,
                 marks=[(other, v) for v in curves_at if v != at],
                 earlier=[c for line in curve_lines for c in line.curves],
                 returns=args.curves_period, start=args.curves_start))
         out["curves"] = [c for line in curve_lines for c in line.to_json()]
         out["curves_from"] = [line.summary() for line in curve_lines]
+        out["curves_dt_s"] = curves_dt
         for line in curve_lines:
             notes += _curve_notes(line)
     title = (f"regime map, {model.describe()}"
