@@ -215,8 +215,10 @@ def set2_curves():
     from its two events across p_sub 1700–1900 Pa, each located at 1850 Pa too."""
     from casvoice.experiments.map_curves import bounding_curves
 
+    # (the branch's own value and a repeat among the marks: each is located once)
     return bounding_curves(SET2, X, rm.Axis("length", 0.186, 0.174, 5), at=1800.0,
-                           stop_after="fold", marks=[("p_sub", 1850.0)])
+                           stop_after="fold",
+                           marks=[("p_sub", 1850.0), ("p_sub", 1800.0), ("p_sub", 1850.0)])
 
 
 def _crosses_the_map(curve):
@@ -257,7 +259,9 @@ def _curve(curves, kind):
 
 @pytest.mark.slow
 def test_set2_fold_curve_crosses_the_map(set2_curves):
-    _crosses_the_map(_curve(set2_curves, "fold"))
+    curve = _curve(set2_curves, "fold")
+    _crosses_the_map(curve)
+    assert [len(curve.at("p_sub", v)) for v in (1800.0, 1850.0)] == [1, 1]
 
 
 @pytest.mark.slow

@@ -209,6 +209,10 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         def progress(kind, vx, vy, s):
             return None if on_point is None else on_point(kind, vx, vy)
 
+        # the branch's own line first, then the caller's other values, each once (a mark
+        # twice is two events of one name, which the engine refuses)
+        curve_marks = list(dict.fromkeys([(o.name, float(at)),
+                                          *((str(n), float(v)) for n, v in marks)]))
         curve, failure = None, None
         for tol in (None, STAGNANT_TOL):
             try:
@@ -216,7 +220,7 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
                                       names=(x.name, y.name), a_range=ranges[0],
                                       b_range=ranges[1], ab_scale=spans, dt=dt, ds=ds,
                                       ds_max=ds_max, max_steps=max_steps,
-                                      marks=[(o.name, at), *marks], on_point=progress,
+                                      marks=curve_marks, on_point=progress,
                                       returns=returns, **({} if tol is None else {"tol": tol}))
             except (CurveError, CasvoiceError, np.linalg.LinAlgError) as exc:
                 failure = exc
