@@ -190,6 +190,10 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         events += branch.events
     spans = [abs(ax.stop - ax.start) or (abs(ax.start) or 1.0) for ax in (x, y)]
     ranges = [tuple(sorted((ax.start, ax.stop))) for ax in (x, y)]
+    # where each curve is located: the branch's own line first, then the caller's other
+    # values, each once (a mark twice is two events of one name, which the engine refuses)
+    curve_marks = list(dict.fromkeys([(o.name, float(at)),
+                                      *((str(n), float(v)) for n, v in marks)]))
     for e in events:
         ex, ey = plane(e.mu)
         entry = {"type": e.kind, "value": float(e.mu), "used": False}
@@ -209,10 +213,6 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         def progress(kind, vx, vy, s):
             return None if on_point is None else on_point(kind, vx, vy)
 
-        # the branch's own line first, then the caller's other values, each once (a mark
-        # twice is two events of one name, which the engine refuses)
-        curve_marks = list(dict.fromkeys([(o.name, float(at)),
-                                          *((str(n), float(v)) for n, v in marks)]))
         curve, failure = None, None
         for tol in (None, STAGNANT_TOL):
             try:
