@@ -16,11 +16,13 @@ The coupled accurate step has two such errors at a switch of the glottis:
   across the pressure's fast response to that jump.
 
 This script measures both on one orbit, at several sections (levels of ΔW1 between the
-orbit's extremes) and steps, for two switching steps:
+orbit's extremes) and steps, for three switching steps:
 
-* ``as built``: the coupled map of :class:`~casvoice.continuation.coupled_orbits.CoupledSection`
-  (multipliers by its AD monodromy);
-* ``split``: a candidate (:class:`SplitSwitchSection`, here only): on a step with a switch at
+* ``ramp``: the coupled map of :class:`~casvoice.continuation.coupled_orbits.CoupledSection`
+  as the engine steps (multipliers by its AD monodromy);
+* ``split``: the same map with ``switching="split"`` (:mod:`casvoice.engines.switch_step`:
+  the tract split at the switch, the glottis as the engine takes it; AD monodromy);
+* ``split+p_c``: a prototype (:class:`SplitSwitchSection`, here only): on a step with a switch at
   τ, the tract steps to τ with v_o up to its value there, then on with v_o from its value
   after the reset; on closing (v_o = 0 after it, whatever the glottis does) the tract's rest
   comes first and the glottis' rest takes p_c linear between the tract's values at τ and at
@@ -171,14 +173,17 @@ def coupled_table(case: str, length: float, dts, fractions) -> None:
         t0 = time.perf_counter()
         built = [coupled_orbit(model, dt=dt, level=L) for L in levels]
         split = [split_orbit(model, dt, L, b) for L, b in zip(levels, built, strict=True)]
-        rows = (("as built", [b.period for b in built], [abs(b.multipliers[0]) for b in built],
+        package = [coupled_orbit(model, dt=dt, level=L, switching="split") for L in levels]
+        rows = (("ramp", [b.period for b in built], [abs(b.multipliers[0]) for b in built],
                  max(b.residual for b in built)),
-                ("split", [s[0] for s in split], [abs(s[1][0]) for s in split],
+                ("split", [b.period for b in package], [abs(b.multipliers[0]) for b in package],
+                 max(b.residual for b in package)),
+                ("split+p_c", [s[0] for s in split], [abs(s[1][0]) for s in split],
                  max(s[3] for s in split)))
         print(f"  dt = {dt:g} s  ({time.perf_counter() - t0:.0f} s; on closing v_o falls from "
               f"{split[0][2][1]:.2f} m/s to 0 inside the step)")
         for name, periods, lam, res in rows:
-            print(f"    {name:9s} T = {' '.join(f'{p * 1e3:.8f}' for p in periods)} ms, "
+            print(f"    {name:10s} T = {' '.join(f'{p * 1e3:.8f}' for p in periods)} ms, "
                   f"spread {np.ptp(periods):.2e} s;  |λ1| = "
                   f"{' '.join(f'{v:.5f}' for v in lam)}, spread {np.ptp(lam):.1e} "
                   f"(residual ≤ {res:.0e})")
@@ -186,7 +191,7 @@ def coupled_table(case: str, length: float, dts, fractions) -> None:
 
 def jump_scan(case: str, length: float, dt: float, span: float = 8e-3,
               spacing: float = 1e-5) -> None:
-    """Both maps at one state (the built map's orbit at ``length``), on tubes ``span`` m
+    """The three maps at one state (the built map's orbit at ``length``), on tubes ``span`` m
     longer in steps of ``spacing`` m: the switches move across the time grid, and where the
     map is discontinuous its period jumps. Prints the largest jumps of each (the second
     differences in the length, against their median) and where the closing step's τ wraps
@@ -195,11 +200,13 @@ def jump_scan(case: str, length: float, dt: float, span: float = 8e-3,
 
     orbit = coupled_orbit(tube_model(length, case), dt=dt)
     lengths = length + np.arange(0.0, span, spacing)
-    periods, taus = {"as built": [], "split": []}, []
+    periods, taus = {"ramp": [], "split": [], "split+p_c": []}, []
     for ell in lengths:
         model = tube_model(ell, case)
-        for name, cls in (("as built", CoupledSection), ("split", SplitSwitchSection)):
-            sec = cls(model, orbit.level, dt, rearm=orbit.section.rearm)
+        for name, cls, kw in (("ramp", CoupledSection, {}),
+                              ("split", CoupledSection, {"switching": "split"}),
+                              ("split+p_c", SplitSwitchSection, {})):
+            sec = cls(model, orbit.level, dt, rearm=orbit.section.rearm, **kw)
             sec.closing_jump = (np.nan,) * 3
             periods[name].append(sec.run_to_level(sec.carried(orbit.s0)).period)
         taus.append(sec.closing_jump[2])
@@ -210,7 +217,7 @@ def jump_scan(case: str, length: float, dt: float, span: float = 8e-3,
         d2 = np.diff(np.asarray(T), 2)
         top = np.argsort(-np.abs(d2))[:4]
         jumps = ", ".join(f"{abs(d2[i]):.1e} s at {lengths[i + 1]:.5f} m" for i in sorted(top))
-        print(f"    {name:9s} period's second differences: median {np.median(np.abs(d2)):.1e} s;"
+        print(f"    {name:10s} period's second differences: median {np.median(np.abs(d2)):.1e} s;"
               f" largest {jumps}")
 
 

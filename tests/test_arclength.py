@@ -78,6 +78,9 @@ def test_fold_of_cycles_of_the_bautin_normal_form(poincare):
         on_point=seen.append,
     )
     assert branch.stopped == "range", branch.message
+    # the last point lies on the bound itself, not within the location's tolerance of it
+    # (a resumed branch recognises its end by its value)
+    assert branch.points[-1].mu == pytest.approx(-0.02, rel=1e-14, abs=0)  # after the fold
     assert seen == branch.points
     folds = branch.events_of("fold")
     assert [e.kind for e in branch.events] == ["fold"]
@@ -424,3 +427,14 @@ def test_a_resumed_closed_branch_still_closes():
     assert whole.stopped == rest.stopped == "loop"
     assert rest.points[-1].mu == pytest.approx(whole.points[-1].mu, abs=1e-12)
     assert len(first.points) + len(rest.points) == len(whole.points)
+
+
+def test_a_range_end_lies_on_its_bound_whatever_the_location_tolerance():
+    """The range end is located on the step by Illinois iterations to ``locate_tol``, then
+    put on the bound itself: with a coarse tolerance the located point alone misses it (the
+    branch r² = μ of the radial map's outer cycles bends, so the secant overshoots)."""
+    branch = continue_branch(map_problem(radial_map), [outer_r(0.5)], 0.5, ds=0.3, ds_max=0.3,
+                             mu_range=(0.3, 2.0), locate_tol=1e-3)
+    assert branch.stopped == "range", branch.message
+    assert branch.points[-1].mu == pytest.approx(2.0, rel=1e-13, abs=0)
+    assert branch.points[-1].x[0] == pytest.approx(outer_r(2.0), rel=1e-8)

@@ -18,12 +18,26 @@ def orbit():
     return coupled_orbit(get_preset("feedback"))
 
 
+@pytest.fixture(scope="module")
+def split_orbit():
+    """The same orbit on the map whose switching steps split the tract (engines/switch_step):
+    its monodromy carries dense steps between the convolution's runs."""
+    return coupled_orbit(get_preset("feedback"), switching="split")
+
+
+@pytest.fixture(params=["ramp", "split"])
+def either_orbit(request, orbit, split_orbit):
+    return orbit if request.param == "ramp" else split_orbit
+
+
 def test_the_map_steps_as_the_compiled_engine():
-    """The map's NumPy + SX stepping equals the engine's compiled chunks over 500 steps."""
+    """The map's NumPy + SX stepping equals the engine's compiled chunks over 500 steps, with
+    the engine's switching step (the map's default splits it: see
+    tests/test_switch_step.py)."""
     m = get_preset("feedback")
     start = simulate(m, duration=0.05, scheme="accurate")
     ref = simulate(m, duration=0.01, scheme="accurate", state=start.final_state)
-    sec = CoupledSection(m, 2e-4)
+    sec = CoupledSection(m, 2e-4, switching="ramp")
     z = start.final_state.z.copy()
     for _ in range(ref.steps):
         z, _, _ = sec.reference_step(z)
@@ -41,7 +55,9 @@ def test_the_orbit_is_the_simulated_oscillation(orbit):
     assert np.min(np.abs(orbit.multipliers)) < 1e-6
 
 
-def test_the_monodromy_by_ad_equals_central_differences(orbit):
+def test_the_monodromy_by_ad_equals_central_differences(either_orbit):
+    orbit = either_orbit
+    assert orbit.closes  # so that the split map has its switching steps
     sec, s = orbit.section, orbit.s0
     rng = np.random.default_rng(1)
     for _ in range(2):
@@ -95,10 +111,12 @@ class _SteppedReference:
         self.V = self._V_next
 
 
-def test_the_structured_monodromy_equals_the_stepped_one(orbit):
+def test_the_structured_monodromy_equals_the_stepped_one(either_orbit):
     """The fast map (the tract as a constant linear map, its tangent rows by convolution,
-    _LinearTract) against the reference that steps all 210 tangent columns through the
-    tract's formulas: the same map and monodromy to rounding."""
+    _LinearTract; a split switching step's dense Jacobian between the runs) against the
+    reference that steps all 210 tangent columns through the tract's formulas: the same map
+    and monodromy to rounding."""
+    orbit = either_orbit
     sec, s = orbit.section, orbit.s0
     fast = sec.map(s)
     stepped = _SteppedReference(sec, sec.carried_jacobian())

@@ -557,6 +557,20 @@ class _Engine:
         t = np.linalg.svd(jz)[2][-1]
         return -t if t @ t_ref < 0 else t
 
+    def on_mu(self, st, mu: float, base):
+        """``st`` moved onto μ = ``mu`` exactly (Newton with the plane μ = mu in place of the
+        arclength's): a located end lies on its bound to the corrector's tolerance, not to
+        the location's (a resumed branch recognises its end by it). ``st`` itself where that
+        corrector fails (it was on the plane normal to the step, within the location's
+        tolerance of mu)."""
+        e = np.zeros(self.n + 1)
+        e[-1] = 1.0
+        try:
+            z, r, jx, jmu, it = self.correct(st.z, np.zeros(self.n + 1), e, mu / self.scale[-1])
+        except _StepFailure:
+            return st
+        return self.state(z, r, jx, jmu, base.t, st.point.s, it, label=st.point.label)
+
     def state(self, z, r, jx, jmu, t_ref, s, iterations, label=None):
         """Build the point at a corrected z (tangent oriented along t_ref) with its tests."""
         x, mu = self.split(z)
@@ -841,6 +855,7 @@ def continue_branch(
                     return st.point.mu - bound
 
                 nxt, step_ds, _ = eng.locate("range", cur, nxt, d, step_ds, g_range)
+                nxt = eng.on_mu(nxt, bound, cur)
                 nxt.point.label = None
                 end = "range"
 

@@ -421,11 +421,11 @@ class CoupledPlane:
     corrector, its differences and the borders ask for the same ones)."""
 
     def __init__(self, make: Callable, level: float, rearm: float, dt: float = 2e-5,
-                 returns: int = 1):
+                 returns: int = 1, switching: str = "ramp"):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
         self.returns = int(returns)
         self._cache = SectionCache(make, level, rearm, dt, sections=12, maps=24,
-                                   returns=self.returns)
+                                   returns=self.returns, switching=switching)
 
     def section(self, a: float, b: float) -> CoupledSection:
         return self._cache.section((float(a), float(b)))
@@ -533,7 +533,7 @@ def _grazing(sec, s, eps, gradient=True):
         return float(value - eps), None
 
     def grad(i):  # ∂ΔW1(z_i)/∂s and ∂(dΔW1/dt)(z_i)/∂s
-        V = sec.linear.propagate(V0, rec.jacs[:i], ZL, sec.tract.c)
+        V = rec.matrix(i)
         return V[ZL["w21"]] - V[ZL["w11"]], V[ZL["dw21"]] - V[ZL["dw11"]]
 
     (gd0, gr0), (gd1, gr1) = grad(j), grad(j + 1)
@@ -558,7 +558,7 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
                   b0: float, *, names=("a", "b"), a_range=(-math.inf, math.inf),
                   b_range=(-math.inf, math.inf), ab_scale=None, dt: float = 2e-5,
                   fd_step: float | None = None, marks=(), on_point=None, returns: int = 1,
-                  **settings) -> Curve:
+                  switching: str = "ramp", **settings) -> Curve:
     """The ``kind`` curve of the coupled model ``make(a, b)`` through its orbit's point
     ``s0`` on the section (``level``, ``rearm``, m) at (a0, b0): e.g. a located event of a
     :func:`~.coupled_branch.continue_coupled_orbits` branch (its family's level and re-arm).
@@ -569,9 +569,10 @@ def coupled_curve(kind: str, make: Callable, level: float, rearm: float, s0, a0:
     whose period jumps by more than :data:`~.coupled_branch.MAX_PERIOD_CHANGE` is rejected
     (the corrector found another orbit). ``returns`` = k: a curve of period-k orbits
     (``s0`` a fixed point of P^k on that section, e.g. of a
-    :func:`~.coupled_branch.continue_coupled_orbits` branch with ``returns=k``)."""
+    :func:`~.coupled_branch.continue_coupled_orbits` branch with ``returns=k``);
+    ``switching``: the maps' step with a switch (:data:`~.coupled_orbits.SWITCHINGS`)."""
     fd = FD_STEP if fd_step is None else float(fd_step)
-    plane = CoupledPlane(make, level, rearm, dt, returns=returns)
+    plane = CoupledPlane(make, level, rearm, dt, returns=returns, switching=switching)
     s0 = np.asarray(s0, float)
     steps = (fd * max(abs(a0), 1e-12), fd * max(abs(b0), 1e-12))
     ab_scale = (np.array([abs(a0) or 1.0, abs(b0) or 1.0]) if ab_scale is None

@@ -93,9 +93,10 @@ class SectionCache:
     a map is P^k (:func:`~.coupled_orbits.compose_maps`), its passes cached one by one."""
 
     def __init__(self, make: Callable, level: float, rearm: float, dt: float, *,
-                 sections: int = 6, maps: int = 12, returns: int = 1):
+                 sections: int = 6, maps: int = 12, returns: int = 1,
+                 switching: str = "ramp"):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
-        self.returns = int(returns)
+        self.returns, self.switching = int(returns), switching
         self.kept = (int(sections), int(maps) * self.returns)
         self._sections: OrderedDict = OrderedDict()
         self._maps: OrderedDict = OrderedDict()
@@ -106,7 +107,8 @@ class SectionCache:
                 model = self.make(*key)
             except ParameterError as exc:  # out of the model's domain: a failed step
                 raise CasvoiceError(str(exc)) from None
-            self._sections[key] = CoupledSection(model, self.level, self.dt, rearm=self.rearm)
+            self._sections[key] = CoupledSection(model, self.level, self.dt, rearm=self.rearm,
+                                                 switching=self.switching)
             if len(self._sections) > self.kept[0]:
                 self._sections.popitem(last=False)
         return self._sections[key]
@@ -139,15 +141,17 @@ class CoupledFamily:
     ``relevels`` counts the sections the branch moved through before this one, and
     ``steps_before`` the continuation steps it took on them (what a restart on this section
     needs to go on as the unbroken branch did). ``returns`` = k: the family's orbits are
-    period-k, fixed points of P^k (its maps are P^k's)."""
+    period-k, fixed points of P^k (its maps are P^k's). ``switching``: the maps' step with a
+    switch (:data:`~.coupled_orbits.SWITCHINGS`)."""
 
     def __init__(self, make: Callable[[float], CoupledModel], level: float, rearm: float,
                  dt: float = 2e-5, *, relevels: int = 0, steps_before: int = 0,
-                 returns: int = 1):
+                 returns: int = 1, switching: str = "ramp"):
         self.make, self.level, self.rearm, self.dt = make, float(level), float(rearm), float(dt)
         self.relevels, self.steps_before = int(relevels), int(steps_before)
-        self.returns = int(returns)
-        self._cache = SectionCache(make, level, rearm, dt, returns=self.returns)
+        self.returns, self.switching = int(returns), switching
+        self._cache = SectionCache(make, level, rearm, dt, returns=self.returns,
+                                   switching=switching)
 
     def section(self, mu: float) -> CoupledSection:
         return self._cache.section((float(mu),))
@@ -214,7 +218,7 @@ class CoupledFamily:
                                 f"{m.span_max:.3g} m")
         fam = CoupledFamily(self.make, level, 0.5 * (level + max(m.span_min, eps)), self.dt,
                             relevels=self.relevels + 1, steps_before=self.steps_before,
-                            returns=self.returns)
+                            returns=self.returns, switching=self.switching)
         old = self.section(mu)
         s_new = fam.section(mu).run_to_level(old.carried(np.asarray(s, float))).s1
         return fam, s_new
@@ -294,7 +298,7 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
                             ds_min: float = 1e-5, max_steps: int = 200,
                             on_point=None, restart: CoupledRestart | None = None,
                             name: str = "the parameter", amplitudes=(), returns: int = 1,
-                            ) -> tuple[Branch, CoupledFamily]:
+                            switching: str = "ramp") -> tuple[Branch, CoupledFamily]:
     """Follow the coupled model's periodic orbit from μ = ``start`` towards ``stop``.
 
     make : μ → the :class:`~casvoice.coupled_model.CoupledModel` at that parameter value (it may
@@ -339,6 +343,9 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
         rejected (:meth:`CoupledFamily.accept`), and the branch ends ``stopped == "event"``
         at a fold where it merges into the period-1 orbit it is born from (:data:`MERGED`;
         that fold is left out of ``events``: it is the period-1 orbit's doubling)
+    switching : the maps' step with a switch of the glottis
+        (:data:`~.coupled_orbits.SWITCHINGS`: ``"ramp"``, the compiled engine's, or
+        ``"split"``, :mod:`casvoice.engines.switch_step`)
     """
     if start == stop:
         raise ParameterError("start and stop must differ")
@@ -352,12 +359,15 @@ def continue_coupled_orbits(make: Callable[[float], CoupledModel], start: float,
             raise ParameterError(
                 f"the start value {start:g} is outside the model's domain: {exc}"
             ) from None
-        orbit = coupled_orbit(first, level=level, dt=dt, settle=settle, returns=returns)
-        fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt, returns=returns)
+        orbit = coupled_orbit(first, level=level, dt=dt, settle=settle, returns=returns,
+                              switching=switching)
+        fam = CoupledFamily(make, orbit.level, orbit.section.rearm, dt, returns=returns,
+                            switching=switching)
         s0, mu0 = orbit.s0, float(start)
     else:
         fam = CoupledFamily(make, restart.level, restart.rearm, dt, relevels=restart.relevels,
-                            steps_before=restart.steps_before, returns=restart.returns)
+                            steps_before=restart.steps_before, returns=restart.returns,
+                            switching=switching)
         point_restart = restart.point
         s0, mu0 = point_restart.x, point_restart.mu
     continuing = restart is not None  # whether a point of this branch came before

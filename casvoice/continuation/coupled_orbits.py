@@ -46,6 +46,7 @@ from ..engines import accurate
 from ..engines.api import simulate
 from ..engines.compile import compile_function
 from ..engines.coupled import P_LAYOUT, bind, state_layout
+from ..engines.switch_step import split_switch_step
 from ..engines.tract_step import tract_layout
 from ..errors import ParameterError
 from ..layout import Layout
@@ -148,9 +149,50 @@ def _functions(n: int, method: str):
     return _CACHE[n, method]
 
 
+def _split_functions(n: int, method: str, from_open: bool, leaky: bool):
+    """The split switching step (:mod:`casvoice.engines.switch_step`) on the whole carried
+    state, for one case (the mode before the switch, a chink or not): ``(values,
+    with_jacobian)``, ``(z, p, q) -> z_next`` and ``-> (z_next, ∂z_next/∂z)`` (dense), built
+    once, interpreted, as the other switch functions (a few steps a pass). The Jacobian's
+    function is built without common-subexpression elimination: with it, 33 s to build
+    (2.4 million instructions); without, 1.2 s (3.8 million, ~25 ms a call)."""
+    key = ("split", n, method, from_open, leaky)
+    if key in _CACHE:
+        return _CACHE[key]
+    ZL, QL = state_layout(SCHEME, n), tract_layout(n)
+    z = ca.SX.sym("z", ZL.size)
+    ps = ca.SX.sym("p", P_LAYOUT.size)
+    q = ca.SX.sym("q", QL.size)
+    z_next, _ = split_switch_step(z, ps, q, n, method, QL, from_open=from_open, leaky=leaky)
+    values = Buffered(ca.Function("coupled_split_switch_values", [z, ps, q], [z_next]))
+    jac = Buffered(ca.Function("coupled_split_switch", [z, ps, q],
+                               [z_next, ca.densify(ca.jacobian(z_next, z))]))
+    _CACHE[key] = (values, jac)
+    return _CACHE[key]
+
+
+#: The coupled map's treatments of a step with a switch of the glottis: ``"ramp"`` (the
+#: default, the compiled engine's step: the tract over the whole step with v_o linear, so
+#: the map follows the engine's runs exactly) and ``"split"``
+#: (:mod:`casvoice.engines.switch_step`: the tract split at the switch, to compare: on set
+#: 2's closing orbit its multipliers depend 7-10x less on the section; on set 1's
+#: shallow-contact period-2 orbit more, see docs/continuation.md).
+SWITCHINGS = ("ramp", "split")
+
+
+@dataclass(frozen=True)
+class DenseStep:
+    """A step whose tangent is a dense matrix on the whole carried state (the split
+    switching step): :class:`StructuredTangent` applies it between convolution segments."""
+
+    J: np.ndarray
+
+
 #: Steps of :meth:`_LinearTract.propagate`'s convolution taken together (its history read
 #: once a block).
 _BLOCK = 32
+#: Rows E T^k Y_0 computed together (:meth:`_LinearTract._extend`).
+_F_BLOCK = 128
 
 
 class _LinearTract:
@@ -174,30 +216,36 @@ class _LinearTract:
         n = self.T.shape[0] // 2
         self.rows = [0, n]  # ξ and σ at the glottis node, within y = (ξ, σ)
         self._W0, self._W1 = [self.u0], [self.u1]  # T^j u
+        self._ET = [np.eye(self.T.shape[0])[self.rows]]  # E T^k, k = 0, 1, …
         self._Y0 = None
+        self._F: list = []
         self._powers: dict[int, np.ndarray] = {}
 
-    def _extend(self, K: int, Y0: np.ndarray) -> None:
-        if self._Y0 is None or not np.array_equal(self._Y0, Y0):
-            self._Y0, self._L = Y0.copy(), np.eye(self.T.shape[0])[self.rows]
-            self._F = [self._L @ Y0]
+    def _extend(self, K: int, Y0: np.ndarray) -> list:
+        """E T^k Y_0 for k ≤ K: kept for the last Y_0 seen (a section's start tangent is
+        the same at every map; a segment after a dense step starts anew)."""
         while len(self._W0) < K:
             self._W0.append(self.T @ self._W0[-1])
             self._W1.append(self.T @ self._W1[-1])
-        if len(self._F) < K + 1:
-            # the rows E T^k one by one (each needs the last), their products with Y_0 in
-            # one matrix product: a third of a new section's map, against two thirds as
-            # K products of two rows
-            rows = []
-            for _ in range(K + 1 - len(self._F)):
-                self._L = self._L @ self.T
-                rows.append(self._L)
-            F = (np.concatenate(rows) @ Y0).reshape(len(rows), 2, -1)
-            self._F.extend(F)
+        while len(self._ET) < K + 1:  # the rows E T^k one by one (each needs the last)
+            self._ET.append(self._ET[-1] @ self.T)
+        if self._Y0 is None or not np.array_equal(self._Y0, Y0):
+            self._Y0, self._F = Y0.copy(), []
+        while len(self._F) < K + 1:
+            # their products with Y_0 in one matrix product a block of rows (a third of a new
+            # section's map, against two thirds as K products of two rows); whole blocks, so
+            # that the values do not depend on the maps before (a resumed branch equals an
+            # uninterrupted one to the bit)
+            k0 = len(self._F)
+            while len(self._ET) < k0 + _F_BLOCK:
+                self._ET.append(self._ET[-1] @ self.T)
+            F = np.concatenate(self._ET[k0 : k0 + _F_BLOCK]) @ Y0
+            self._F.extend(F.reshape(_F_BLOCK, 2, -1))
+        return self._F
 
     def power(self, K: int) -> np.ndarray:
         if K not in self._powers:
-            if len(self._powers) > 8:
+            if len(self._powers) > 16:  # segments between dense steps vary in length
                 self._powers.clear()
             self._powers[K] = np.linalg.matrix_power(self.T, K)
         return self._powers[K]
@@ -213,7 +261,7 @@ class _LinearTract:
         carry = [ZL["mu1_prev"], ZL["t_prev"]]
         v_row, t_row = ZL["v_o"], ZL["t"]
         Y0 = V0[tract]
-        self._extend(K, Y0)
+        F = self._extend(K, Y0)
         W0, W1 = np.array(self._W0[:K]), np.array(self._W1[:K])  # (K, 2n)
         H0, H1 = W0[:, self.rows], W1[:, self.rows]  # (K, 2): E T^j u
         # the two sums of r_k as one: r_k = F_k + Σ_{i ≤ k} D[k − i] V_v,i − H1[k] V_v,0,
@@ -231,7 +279,7 @@ class _LinearTract:
             ks = np.arange(k0, min(k0 + _BLOCK, K))
             # F_k − H1[k] V_v,0 and the sums' part over the rows before the block, for all
             # its steps at once (the growing history read once a block, not once a step)
-            base = np.asarray(self._F[k0 : ks[-1] + 1]) - H1[ks][:, :, None] * Gv[0]
+            base = np.asarray(F[k0 : ks[-1] + 1]) - H1[ks][:, :, None] * Gv[0]
             if k0:
                 Dk = D[ks[:, None] - np.arange(k0)[None, :]]  # (b, k0, 2)
                 base += np.einsum("bim,ij->bmj", Dk, Gv[:k0], optimize=True)
@@ -322,13 +370,20 @@ class CoupledSection:
     fallen below this (m; default L): the tract adds ripple to ΔW1, and a ripple that dips
     just below L and rises again must not end the period (it would give a "period" of a
     fraction of the true one); tract_method : the tract step (default the accurate
-    scheme's, TR-BDF2; ``"cn"`` to compare, as ``benchmarks/tract_step_multipliers.py`` does).
+    scheme's, TR-BDF2; ``"cn"`` to compare, as ``benchmarks/tract_step_multipliers.py`` does);
+    switching : the step with a switch of the glottis (:data:`SWITCHINGS`): ``"ramp"`` (the
+    default, the compiled engine's) or ``"split"`` (:mod:`casvoice.engines.switch_step`).
     """
 
     def __init__(self, model: CoupledModel, level: float, dt: float = 2e-5,
-                 rearm: float | None = None, tract_method: str = SCHEME.tract_method):
+                 rearm: float | None = None, tract_method: str = SCHEME.tract_method,
+                 switching: str = "ramp"):
         if not isinstance(model, CoupledModel):
             raise ParameterError(f"needs a CoupledModel, got {type(model).__name__}")
+        if switching not in SWITCHINGS:
+            raise ParameterError(f"switching = {switching!r}: choose one of "
+                                 f"{', '.join(SWITCHINGS)}")
+        self.switching = switching
         self.model = model
         self.params = model.parameters.validated()
         self.section = LevelSection(float(level), None if rearm is None else float(rearm))
@@ -340,8 +395,13 @@ class CoupledSection:
         self.SL = section_layout(self.n)
         self.tract = FullStep(self.system.arrays, dt, tract_method)
         self.linear = _LinearTract(self.tract)
-        (self.glottis, self.switching, self.cross, self._glottis_values,
+        (self._glottis, self._switching, self.cross, self._glottis_values,
          self._switching_values) = _functions(self.n, tract_method)
+        self._split = None
+        if switching == "split":
+            leaky = bool(G.is_leaky(self.params))
+            self._split = {mode: _split_functions(self.n, tract_method, mode == G.OPEN, leaky)
+                           for mode in (G.OPEN, G.CLOSED)}
         self._cols = coupling_columns(self.ZL)
         self._y = slice(self.ZL["xi"].start, self.ZL["sigma"].stop)
 
@@ -387,19 +447,25 @@ class CoupledSection:
         return T
 
     # ---- the map ------------------------------------------------------------------------
-    def _glottis_step(self, z, jacobian: bool = True):
-        """(zg', J on the coupling columns or None, switched) of the glottis step from ``z``."""
+    def _glottis_step(self, z, jacobian: bool = True, switch: bool = True):
+        """(zg', J on the coupling columns or None, switched) of the glottis step from ``z``
+        (with ``switch`` False, a step that switches returns (None, None, True): the caller
+        takes it whole)."""
         mode = G.OPEN if z[self.ZL["mode"]] > 0.5 else G.CLOSED
         if not jacobian:
             zg, crossed = self._glottis_values[mode](z, self.p)
             switched = bool(crossed.item())
             if switched:
+                if not switch:
+                    return None, None, True
                 zg, _ = self._switching_values(z, self.p)
             return zg.ravel(), None, switched
-        zg, crossed, Jr = self.glottis[mode](z, self.p)
+        zg, crossed, Jr = self._glottis[mode](z, self.p)
         switched = bool(crossed.item())
         if switched:
-            zg, _, Jr = self.switching(z, self.p)
+            if not switch:
+                return None, None, True
+            zg, _, Jr = self._switching(z, self.p)
         return zg.ravel(), Jr, switched
 
     def _carry_values(self, z, z_next):
@@ -410,9 +476,13 @@ class CoupledSection:
     def reference_step(self, z, V=None):
         """One coupled step from ``z`` (the tract by the engine's formulas) and, with ``V``
         (a tangent matrix), its image, stepped densely. Returns (z', V', switched). The
-        reference for the map's faster paths (the tests step the dense tangent with it)."""
+        reference for the map's faster paths (the tests step the dense tangent with it); a
+        split switching step is taken whole, its Jacobian by AD."""
         ZL, g = self.ZL, SCHEME.z.size
-        zg, Jr, switched = self._glottis_step(z)
+        zg, Jr, switched = self._glottis_step(z, switch=self._split is None)
+        if zg is None:
+            z_next, J = self._split_step(z)[1](z, self.p, self.q)
+            return z_next.ravel(), None if V is None else J @ V, True
         xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
         v_old, v_new = z[ZL["v_o"]], zg[SCHEME.z["v_o"]]
         xi_n, sigma_n = self.tract.step(xi[:, None], sigma[:, None], np.array([v_old]),
@@ -434,6 +504,10 @@ class CoupledSection:
         self._carry_values(V, V_next)
         return z_next, V_next, switched
 
+    def _split_step(self, z):
+        """The split switching step's functions for the mode at ``z``."""
+        return self._split[G.OPEN if z[self.ZL["mode"]] > 0.5 else G.CLOSED]
+
     # ---- the stepper of :func:`~.sections.run_pass` -------------------------------------
     def time(self, z) -> float:
         return float(z[self.ZL["t"]])
@@ -449,7 +523,13 @@ class CoupledSection:
         """The step's value with the tract as y' = T y + u0 v_o + u1 v_o' (equal to
         :meth:`reference_step` to rounding), and, with ``jacobian``, the glottis Jacobian on
         the coupling columns for :class:`_LinearTract`."""
-        zg, Jr, switched = self._glottis_step(z, jacobian)
+        zg, Jr, switched = self._glottis_step(z, jacobian, switch=self._split is None)
+        if zg is None:  # a split switching step, whole
+            values, with_jacobian = self._split_step(z)
+            if not jacobian:
+                return Step(values(z, self.p, self.q)[0].ravel(), True)
+            z_next, J = with_jacobian(z, self.p, self.q)
+            return Step(z_next.ravel(), True, jac=DenseStep(J))
         lin, ZL = self.linear, self.ZL
         z_next = np.empty(ZL.size)
         z_next[: SCHEME.z.size] = zg
@@ -496,10 +576,19 @@ class StructuredTangent:
     def push(self, z, step: Step) -> None:
         self.jacs.append(step.jac)
 
-    def matrix(self) -> np.ndarray:
-        """The tangent at the start of the crossing step."""
+    def matrix(self, steps: int | None = None) -> np.ndarray:
+        """The tangent after the first ``steps`` steps (default all: at the start of the
+        crossing step): the convolution over the runs of plain steps, each
+        :class:`DenseStep` (a split switch) applied between them."""
         sec = self.sec
-        return sec.linear.propagate(self.V0, self.jacs, sec.ZL, sec.tract.c)
+        V, run = self.V0, []
+        for j in self.jacs[:steps]:
+            if isinstance(j, DenseStep):
+                V = j.J @ sec.linear.propagate(V, run, sec.ZL, sec.tract.c)
+                run = []
+            else:
+                run.append(j)
+        return sec.linear.propagate(V, run, sec.ZL, sec.tract.c)
 
 
 @dataclass
@@ -526,7 +615,8 @@ class CoupledOrbit(OrbitMeasures):
 
 def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float = 2e-5,
                   settle: float = 0.4, guess=None, tol: float = 1e-11,
-                  max_iter: int = 15, returns: int = 1) -> CoupledOrbit:
+                  max_iter: int = 15, returns: int = 1,
+                  switching: str = "ramp") -> CoupledOrbit:
     """The periodic orbit of ``model`` by Newton's method on its Poincaré map on Σ_L.
 
     Without ``guess`` (section coordinates) the start is the end of a ``settle`` s simulation
@@ -540,6 +630,7 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
         midway in the band every cycle spans and the re-arm halfway between it and the
         shallowest cycle's minimum (:func:`cycle_extremes`), so that each cycle is one
         crossing.
+    switching : the map's step with a switch (:data:`SWITCHINGS`; :class:`CoupledSection`)
     """
     if int(returns) < 1:
         raise ParameterError(f"returns = {returns} must be a whole number of at least 1")
@@ -558,7 +649,8 @@ def coupled_orbit(model: CoupledModel, *, level: float | None = None, dt: float 
     # branch (a re-arm deeper than the next orbit's contact would skip its crossing and
     # return a two-period "orbit")
     eps = model.parameters.eps
-    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + max(low, eps)))
+    sec = CoupledSection(model, level, dt, rearm=0.5 * (level + max(low, eps)),
+                         switching=switching)
     if guess is None:
         z = sim.final_state.z.copy()
         s = sec.run_to_level(z, require_below=True).s1

@@ -121,7 +121,7 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
                     ds: float = 0.02, ds_max: float = 0.05, max_steps: int = 150,
                     branch_steps: int = 200, stop_after: str | None = None,
                     marks=(), on_point=None, earlier=(), returns: int = 1,
-                    start: float | None = None) -> MapCurves:
+                    start: float | None = None, switching: str = "ramp") -> MapCurves:
     """The bounding curves of the map of ``model`` over ``x`` × ``y`` (module text).
 
     along : "x" or "y", the axis the one-parameter branch runs along, from its START to its
@@ -147,6 +147,8 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         starts (inside it; default the axis' START): the orbit the simulation there settles
         on is followed both ways, to the axis' START and to its STOP, the events of both
         continued (a period-k orbit lives inside a region of the map, not at its edge)
+    switching : the orbit maps' step with a switch of the glottis
+        (:data:`~casvoice.continuation.coupled_orbits.SWITCHINGS`)
     """
     at = check_curves(model, x, y, along, at, types, returns=returns, start=start)
     model.check_axes(x, y)
@@ -176,7 +178,7 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
         try:
             branch, _ = continue_coupled_orbits(make1, out.start, end, dt=dt,
                                                 max_steps=branch_steps, on_point=record,
-                                                returns=returns)
+                                                returns=returns, switching=switching)
         except CasvoiceError as exc:
             out.branch_stopped, out.branch_message = "error", f"the branch did not start: {exc}"
             return out
@@ -221,7 +223,8 @@ def bounding_curves(model: MapModel, x: Axis, y: Axis, *, along: str = "y",
                                       b_range=ranges[1], ab_scale=spans, dt=dt, ds=ds,
                                       ds_max=ds_max, max_steps=max_steps,
                                       marks=curve_marks, on_point=progress,
-                                      returns=returns, **({} if tol is None else {"tol": tol}))
+                                      returns=returns, switching=switching,
+                                      **({} if tol is None else {"tol": tol}))
             except (CurveError, CasvoiceError, np.linalg.LinAlgError) as exc:
                 failure = exc
                 # Newton stagnates near 1e-5 (scaled) at some grazing starts (set 1's period-2
