@@ -192,7 +192,7 @@ class DenseStep:
 #: once a block).
 _BLOCK = 32
 #: Rows E T^k Y_0 computed together (:meth:`_LinearTract._extend`).
-_F_BLOCK = 128
+_F_BLOCK = 32
 
 
 class _LinearTract:
