@@ -46,12 +46,11 @@ from ..engines import accurate
 from ..engines.api import simulate
 from ..engines.compile import compile_function
 from ..engines.coupled import P_LAYOUT, bind, state_layout
-from ..engines.switch_step import split_switch_step
+from ..engines.switch_step import split_switch_step, tract_arrays
 from ..engines.tract_step import tract_layout
 from ..errors import ParameterError
 from ..layout import Layout
 from ..parameters import STATE_NAMES
-from ..tract.fem import TractArrays
 from ..tract.steps import FullStep, get_tract_method
 from ._sampling import Buffered
 from .orbits import OrbitMeasures
@@ -136,8 +135,7 @@ def _functions(n: int, method: str):
     x_full = accurate.imex_step(x, G.OPEN, dt, p_c, P)
     tau, x_at = accurate.switch_point(x, x_full, G.OPEN, P, dt, p_c,
                                       guard=lambda X: G.openings(X, P)[0] - level)
-    a = TractArrays(q[QL["m2_diag"]] / 2, q[QL["m2_off"]] / 2, q[QL["k_diag"]], q[QL["k_off"]],
-                    q[QL["r_diag"]], q[QL["a_inlet"]], q[QL["rho"]], q[QL["ds_last"]])
+    a = tract_arrays(q, QL)
     xi, sigma = z[ZL["xi"]], z[ZL["sigma"]]
     partial = get_tract_method(method).step
     xi_at, mu_at = partial(xi, sigma - c * xi, x[G.V_O], x_at[G.V_O], tau, a)
